@@ -1,0 +1,101 @@
+//! `imp check`: how big the tape is and how good its Lipschitz bound is.
+
+use super::input::load;
+use super::json::Json;
+use super::{CliError, SurfaceArgs};
+use crate::lipschitz::{empirical_max_gradient, global_bound, SearchOptions};
+
+/// Arguments of `imp check`.
+#[derive(clap::Args, Debug)]
+pub struct CheckArgs {
+    #[command(flatten)]
+    surface: SurfaceArgs,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+    /// Random samples for the empirical max |grad f|.
+    #[arg(long, default_value_t = 10_000)]
+    samples: usize,
+}
+
+/// Exit 0 when the bound in force covers the sampled gradient, 1 when it
+/// does not (or there is none), 2 on errors.
+pub fn run(a: CheckArgs) -> Result<u8, CliError> {
+    let l = load(&a.surface.file, a.surface.bounds)?;
+    let s = &l.surface;
+    let (lo, hi) = (s.bounds.lo, s.bounds.hi);
+    let bound = global_bound(&s.tape, lo, hi, SearchOptions::default());
+    let sampled = empirical_max_gradient(&s.tape, lo, hi, a.samples, 1).max(bound.sampled);
+    let in_force = s.lipschitz.or(bound.value);
+    let ratio = in_force.map(|l| if sampled > 0.0 { l / sampled } else { f64::INFINITY });
+    let sound = in_force.is_some_and(|l| l >= sampled);
+    let text = std::fs::read_to_string(&l.name).unwrap_or_default();
+    let culprit = bound.culprit.map(|(_, span)| {
+        crate::lang::Diagnostic::new(span, "the automatic bound is unbounded here").locate(&l.name, &text)
+    });
+    if a.json {
+        let j = Json::obj([
+            ("file", Json::Str(l.name.clone())),
+            ("lipschitz", Json::opt(bound.value)),
+            ("lipschitz_declared", Json::opt(s.lipschitz)),
+            ("lipschitz_in_force", Json::opt(in_force)),
+            ("empirical_max_gradient", Json::Num(sampled)),
+            ("ratio", Json::opt(ratio)),
+            ("sound", Json::Bool(sound)),
+            ("unbounded", Json::Bool(bound.value.is_none())),
+            (
+                "unbounded_at",
+                culprit.as_ref().map_or(Json::Null, |c| {
+                    Json::obj([
+                        ("line", Json::Num(c.line as f64)),
+                        ("column", Json::Num(c.column as f64)),
+                        ("text", Json::Str(c.line_text.clone())),
+                    ])
+                }),
+            ),
+            ("tape_ops", Json::Num(s.tape.len() as f64)),
+            ("registers", Json::Num(s.tape.registers() as f64)),
+            ("bounds", Json::obj([("lo", Json::nums(&lo)), ("hi", Json::nums(&hi))])),
+            ("cells", Json::Num(bound.cells as f64)),
+            ("converged", Json::Bool(bound.converged)),
+        ]);
+        println!("{j}");
+    } else {
+        println!("{}: {} ops, {} registers", l.name, s.tape.len(), s.tape.registers());
+        println!("bounds      {:?} .. {:?}", lo, hi);
+        match bound.value {
+            Some(v) => println!(
+                "automatic   {v:.6} ({} cells{})",
+                bound.cells,
+                if bound.converged {
+                    ", converged"
+                } else {
+                    ", budget reached"
+                }
+            ),
+            None => println!("automatic   unbounded"),
+        }
+        if let Some(c) = &culprit {
+            println!("{c}");
+        }
+        match s.lipschitz {
+            Some(d) => println!("declared    {d}"),
+            None => println!("declared    none"),
+        }
+        println!(
+            "sampled     {sampled:.6} (max |grad f| from {} samples + local refinement)",
+            a.samples
+        );
+        if let Some(r) = ratio {
+            println!("ratio       {r:.4} (bound in force / sampled)");
+        }
+        match (in_force, sound) {
+            (None, _) => println!("sound       no bound: add a `lipschitz` statement or pass --lipschitz to render"),
+            (Some(_), true) => println!("sound       yes"),
+            (Some(_), false) => {
+                println!("sound       NO: the bound in force is below a sampled gradient; renders may have holes")
+            }
+        }
+    }
+    Ok(if sound { 0 } else { 1 })
+}

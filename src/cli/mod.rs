@@ -1,0 +1,98 @@
+//! The `imp` command line: a thin layer over the library.
+
+mod bench;
+mod check;
+mod eval;
+mod input;
+mod json;
+
+use crate::compile::Bounds;
+use crate::lang::SourceError;
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Errors of the command line; each is printed to stderr with exit code 2.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// A malformed source file.
+    #[error("{0}")]
+    Source(Box<SourceError>),
+    /// A file could not be read or written.
+    #[error("error: {0}")]
+    Io(String),
+    /// Bad arguments or input data.
+    #[error("error: {0}")]
+    Usage(String),
+}
+
+/// imp: implicit surfaces with automatic Lipschitz bounds and a progressive tracer.
+#[derive(Parser, Debug)]
+#[command(name = "imp", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Report tape size, the automatic Lipschitz bound and how tight it is.
+    Check(check::CheckArgs),
+    /// Evaluate f (and its gradient) at points read from stdin.
+    Eval(eval::EvalArgs),
+    /// Print the bytecode tape.
+    Tape(TapeArgs),
+    /// Time batch evaluation of the tape.
+    Bench(bench::BenchArgs),
+}
+
+/// Options shared by every command that reads a surface.
+#[derive(clap::Args, Debug, Clone)]
+pub struct SurfaceArgs {
+    /// A `.imp` file, a `.vm` tape, or `-` for stdin.
+    pub file: String,
+    /// Override the bounds box: x0,y0,z0,x1,y1,z1.
+    #[arg(long, value_parser = input::parse_bounds, allow_hyphen_values = true)]
+    pub bounds: Option<Bounds>,
+}
+
+#[derive(clap::Args, Debug)]
+struct TapeArgs {
+    #[command(flatten)]
+    surface: SurfaceArgs,
+}
+
+/// Runs the command line and returns the process exit code.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    // Compilation recurses along the bracket nesting (limited by the parser);
+    // a large stack keeps deeply nested but legal files far from overflow.
+    let worker = std::thread::Builder::new()
+        .stack_size(256 << 20)
+        .spawn(move || run(cli));
+    let result = match worker {
+        Ok(handle) => handle
+            .join()
+            .unwrap_or_else(|_| Err(CliError::Usage("internal error".into()))),
+        Err(e) => Err(CliError::Io(format!("cannot start: {e}"))),
+    };
+    match result {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => {
+            eprintln!("{e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<u8, CliError> {
+    match cli.command {
+        Command::Check(a) => check::run(a),
+        Command::Eval(a) => eval::run(a),
+        Command::Tape(a) => {
+            let l = input::load(&a.surface.file, a.surface.bounds)?;
+            print!("{}", l.surface.tape.disassemble());
+            Ok(0)
+        }
+        Command::Bench(a) => bench::run(a),
+    }
+}

@@ -1,0 +1,308 @@
+//! The SSA expression graph: hash-consed (common subexpressions are shared),
+//! constant-folded and lightly simplified as it is built.
+//!
+//! Nodes are created after their inputs, so node order is a topological
+//! order, and the scheduler can emit them as they are numbered.
+
+use crate::lang::Span;
+use crate::tape::{BinaryOp, BlendOp, UnaryOp};
+use std::collections::HashMap;
+
+/// Index of a node in its [`Graph`].
+pub type NodeId = u32;
+
+/// An `f64` compared and hashed by its bits, so constants can be hash-consed.
+#[derive(Clone, Copy, Debug)]
+pub struct Bits(pub f64);
+
+impl PartialEq for Bits {
+    fn eq(&self, o: &Self) -> bool {
+        self.0.to_bits() == o.0.to_bits()
+    }
+}
+impl Eq for Bits {}
+impl std::hash::Hash for Bits {
+    fn hash<H: std::hash::Hasher>(&self, h: &mut H) {
+        self.0.to_bits().hash(h)
+    }
+}
+
+/// One node of the graph.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Node {
+    /// A constant.
+    Const(Bits),
+    /// x, y or z.
+    Input(u8),
+    /// `op(a)`
+    Unary(UnaryOp, NodeId),
+    /// `op(a, b)`
+    Binary(BinaryOp, NodeId, NodeId),
+    /// `op(a, b, k)`
+    Blend(BlendOp, NodeId, NodeId, Bits),
+    /// Noise number `index` at (x, y, z).
+    Noise(NodeId, NodeId, NodeId, u16),
+    /// Blob set number `index` at (x, y, z).
+    Blobs(NodeId, NodeId, NodeId, u16),
+}
+
+impl Node {
+    /// The node's inputs, in order.
+    pub fn inputs(&self) -> impl Iterator<Item = NodeId> {
+        let (n, a) = match *self {
+            Node::Const(_) | Node::Input(_) => (0, [0; 3]),
+            Node::Unary(_, a) => (1, [a, 0, 0]),
+            Node::Binary(_, a, b) | Node::Blend(_, a, b, _) => (2, [a, b, 0]),
+            Node::Noise(x, y, z, _) | Node::Blobs(x, y, z, _) => (3, [x, y, z]),
+        };
+        a.into_iter().take(n)
+    }
+}
+
+/// The graph under construction.
+#[derive(Default, Debug)]
+pub struct Graph {
+    nodes: Vec<Node>,
+    spans: Vec<Span>,
+    index: HashMap<Node, NodeId>,
+}
+
+impl Graph {
+    /// An empty graph.
+    pub fn new() -> Self {
+        Graph::default()
+    }
+
+    /// The nodes, in creation (topological) order.
+    pub fn nodes(&self) -> &[Node] {
+        &self.nodes
+    }
+
+    /// The span of the source that first created node `id`.
+    pub fn span(&self, id: NodeId) -> Span {
+        self.spans[id as usize]
+    }
+
+    /// Node `id`.
+    pub fn node(&self, id: NodeId) -> Node {
+        self.nodes[id as usize]
+    }
+
+    /// The constant value of `id`, if it is a constant.
+    pub fn constant(&self, id: NodeId) -> Option<f64> {
+        match self.node(id) {
+            Node::Const(Bits(v)) => Some(v),
+            _ => None,
+        }
+    }
+
+    fn intern(&mut self, node: Node, span: Span) -> NodeId {
+        if let Some(&id) = self.index.get(&node) {
+            return id;
+        }
+        let id = self.nodes.len() as NodeId;
+        self.nodes.push(node);
+        self.spans.push(span);
+        self.index.insert(node, id);
+        id
+    }
+
+    /// A constant node.
+    pub fn constant_node(&mut self, v: f64, span: Span) -> NodeId {
+        self.intern(Node::Const(Bits(v)), span)
+    }
+
+    /// The input x (0), y (1) or z (2).
+    pub fn input(&mut self, axis: u8, span: Span) -> NodeId {
+        self.intern(Node::Input(axis), span)
+    }
+
+    /// `op(a)`, folded and simplified.
+    pub fn unary(&mut self, op: UnaryOp, a: NodeId, span: Span) -> NodeId {
+        if let Some(v) = self.constant(a) {
+            return self.constant_node(op.apply(v), span);
+        }
+        match (op, self.node(a)) {
+            (UnaryOp::Neg, Node::Unary(UnaryOp::Neg, inner)) => return inner,
+            (UnaryOp::Square | UnaryOp::Abs, Node::Unary(UnaryOp::Neg, inner)) => return self.unary(op, inner, span),
+            (UnaryOp::Abs, Node::Unary(UnaryOp::Abs | UnaryOp::Square | UnaryOp::Exp, _)) => return a,
+            (UnaryOp::Abs, Node::Binary(BinaryOp::Hypot, _, _)) => return a,
+            (UnaryOp::Sqrt, _) => {
+                if let Some(h) = self.norm_of_squares(a, span) {
+                    return h;
+                }
+            }
+            _ => {}
+        }
+        self.intern(Node::Unary(op, a), span)
+    }
+
+    /// `op(a, b)`, folded, simplified and with commutative operands ordered.
+    pub fn binary(&mut self, op: BinaryOp, a: NodeId, b: NodeId, span: Span) -> NodeId {
+        let (ca, cb) = (self.constant(a), self.constant(b));
+        if let (Some(x), Some(y)) = (ca, cb) {
+            return self.constant_node(op.apply(x, y), span);
+        }
+        match op {
+            BinaryOp::Add if cb == Some(0.0) => return a,
+            BinaryOp::Add if ca == Some(0.0) => return b,
+            BinaryOp::Sub if cb == Some(0.0) => return a,
+            BinaryOp::Sub if ca == Some(0.0) => return self.unary(UnaryOp::Neg, b, span),
+            BinaryOp::Sub if a == b => return self.constant_node(0.0, span),
+            BinaryOp::Mul if cb == Some(1.0) => return a,
+            BinaryOp::Mul if ca == Some(1.0) => return b,
+            BinaryOp::Mul if cb == Some(-1.0) => return self.unary(UnaryOp::Neg, a, span),
+            BinaryOp::Mul if ca == Some(-1.0) => return self.unary(UnaryOp::Neg, b, span),
+            BinaryOp::Mul if ca == Some(0.0) || cb == Some(0.0) => return self.constant_node(0.0, span),
+            BinaryOp::Mul if a == b => return self.unary(UnaryOp::Square, a, span),
+            BinaryOp::Div if cb == Some(1.0) => return a,
+            BinaryOp::Min | BinaryOp::Max if a == b => return a,
+            BinaryOp::Hypot => {
+                if cb == Some(0.0) {
+                    return self.unary(UnaryOp::Abs, a, span);
+                }
+                if ca == Some(0.0) {
+                    return self.unary(UnaryOp::Abs, b, span);
+                }
+                let a = self.strip_neg(a);
+                let b = self.strip_neg(b);
+                return self.intern_commutative(op, a, b, span);
+            }
+            _ => {}
+        }
+        if op.commutes() {
+            self.intern_commutative(op, a, b, span)
+        } else {
+            self.intern(Node::Binary(op, a, b), span)
+        }
+    }
+
+    fn intern_commutative(&mut self, op: BinaryOp, a: NodeId, b: NodeId, span: Span) -> NodeId {
+        let (a, b) = if a <= b { (a, b) } else { (b, a) };
+        self.intern(Node::Binary(op, a, b), span)
+    }
+
+    fn strip_neg(&self, a: NodeId) -> NodeId {
+        match self.node(a) {
+            Node::Unary(UnaryOp::Neg, inner) => inner,
+            _ => a,
+        }
+    }
+
+    /// `op(a, b, k)`; `k` must be a positive constant.
+    pub fn blend(&mut self, op: BlendOp, a: NodeId, b: NodeId, k: f64, span: Span) -> NodeId {
+        if let (Some(x), Some(y)) = (self.constant(a), self.constant(b)) {
+            return self.constant_node(op.apply(x, y, k), span);
+        }
+        if a == b {
+            // smin(a, a, k) = a - k/4 and smax(a, a, k) = a + k/4.
+            let shift = self.constant_node(0.25 * k, span);
+            let bop = if op == BlendOp::SMin {
+                BinaryOp::Sub
+            } else {
+                BinaryOp::Add
+            };
+            return self.binary(bop, a, shift, span);
+        }
+        let (a, b) = if a <= b { (a, b) } else { (b, a) };
+        self.intern(Node::Blend(op, a, b, Bits(k)), span)
+    }
+
+    /// Noise number `index` at (x, y, z).
+    pub fn noise(&mut self, xyz: [NodeId; 3], index: u16, span: Span) -> NodeId {
+        self.intern(Node::Noise(xyz[0], xyz[1], xyz[2], index), span)
+    }
+
+    /// Blob set number `index` at (x, y, z).
+    pub fn blobs(&mut self, xyz: [NodeId; 3], index: u16, span: Span) -> NodeId {
+        self.intern(Node::Blobs(xyz[0], xyz[1], xyz[2], index), span)
+    }
+
+    /// When `a` is a sum of squares and non-negative constants, the node
+    /// `hypot(hypot(e1, e2), ...)` equal to `sqrt(a)`: a norm is 1-Lipschitz
+    /// in its arguments, where a plain square root has an unbounded slope at 0.
+    fn norm_of_squares(&mut self, a: NodeId, span: Span) -> Option<NodeId> {
+        let mut stack = vec![a];
+        let mut terms = Vec::new();
+        let mut constant = 0.0;
+        while let Some(n) = stack.pop() {
+            match self.node(n) {
+                Node::Binary(BinaryOp::Add, l, r) => {
+                    stack.push(r);
+                    stack.push(l);
+                }
+                Node::Unary(UnaryOp::Square, e) => terms.push(e),
+                Node::Const(Bits(c)) if c >= 0.0 => constant += c,
+                _ => return None,
+            }
+            if terms.len() > 4096 {
+                return None;
+            }
+        }
+        if constant > 0.0 {
+            let c = self.constant_node(constant.sqrt(), span);
+            terms.push(c);
+        }
+        let mut acc = *terms.first()?;
+        if terms.len() == 1 {
+            return Some(self.unary(UnaryOp::Abs, acc, span));
+        }
+        for &t in &terms[1..] {
+            acc = self.binary(BinaryOp::Hypot, acc, t, span);
+        }
+        Some(acc)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn common_subexpressions_are_shared() {
+        let mut g = Graph::new();
+        let s = Span::default();
+        let x = g.input(0, s);
+        let y = g.input(1, s);
+        let a = g.binary(BinaryOp::Add, x, y, s);
+        let b = g.binary(BinaryOp::Add, y, x, s);
+        assert_eq!(a, b);
+        assert_eq!(g.nodes().len(), 3);
+    }
+
+    #[test]
+    fn constants_fold() {
+        let mut g = Graph::new();
+        let s = Span::default();
+        let two = g.constant_node(2.0, s);
+        let three = g.constant_node(3.0, s);
+        let p = g.binary(BinaryOp::Mul, two, three, s);
+        assert_eq!(g.constant(p), Some(6.0));
+        let r = g.unary(UnaryOp::Sqrt, p, s);
+        assert_eq!(g.constant(r), Some(6f64.sqrt()));
+    }
+
+    #[test]
+    fn sqrt_of_sum_of_squares_becomes_a_norm() {
+        let mut g = Graph::new();
+        let s = Span::default();
+        let x = g.input(0, s);
+        let y = g.input(1, s);
+        let x2 = g.binary(BinaryOp::Mul, x, x, s);
+        let y2 = g.unary(UnaryOp::Square, y, s);
+        let sum = g.binary(BinaryOp::Add, x2, y2, s);
+        let r = g.unary(UnaryOp::Sqrt, sum, s);
+        assert_eq!(g.node(r), Node::Binary(BinaryOp::Hypot, x, y));
+    }
+
+    #[test]
+    fn sqrt_of_other_sums_stays_a_sqrt() {
+        let mut g = Graph::new();
+        let s = Span::default();
+        let x = g.input(0, s);
+        let y = g.input(1, s);
+        let sum = g.binary(BinaryOp::Add, x, y, s);
+        let r = g.unary(UnaryOp::Sqrt, sum, s);
+        assert_eq!(g.node(r), Node::Unary(UnaryOp::Sqrt, sum));
+    }
+}

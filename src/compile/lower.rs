@@ -1,0 +1,538 @@
+//! Lowering of the syntax tree to the scalar graph: name resolution, type
+//! checking, inlining of user functions, and vec3 split into scalars.
+
+use super::graph::{Graph, NodeId};
+use super::value::Value;
+use crate::blobs::{Blob, BlobSet, Kernel};
+use crate::lang::ast::{AddOp, BlobDef, Expr, ExprKind, Ident, MulOp};
+use crate::lang::{Diagnostic, Span};
+use crate::noise::Noise;
+use crate::tape::{BinaryOp, UnaryOp};
+use std::collections::HashMap;
+
+/// Most nested lowering steps (expression depth summed over inlined calls).
+pub const MAX_DEPTH: usize = 2000;
+/// Most expression nodes lowered in all, inlined calls included: a guard
+/// against exponential inlining (`fn f2(v) = f1(f1(v))` ...).
+pub const MAX_WORK: usize = 20_000_000;
+
+/// What a global name stands for.
+#[derive(Clone, Debug)]
+pub enum Def<'a> {
+    /// A `let` value.
+    Value(Value),
+    /// A user function.
+    Fn {
+        /// Parameter names.
+        params: &'a [Ident],
+        /// Body.
+        body: &'a Expr,
+    },
+    /// A `blobs` set, by index.
+    Blobs(u16),
+}
+
+/// A global definition with the position of its statement.
+#[derive(Clone, Debug)]
+pub struct Global<'a> {
+    /// The definition.
+    pub def: Def<'a>,
+    /// Statement number; a use must come from a later statement.
+    pub order: usize,
+}
+
+/// The names visible while lowering one expression.
+pub struct Scope<'s> {
+    /// Function parameters (empty at top level).
+    pub params: &'s HashMap<&'s str, Value>,
+    /// Only globals with `order < visible_before` are visible.
+    pub visible_before: usize,
+    /// The function being inlined, for the recursion message.
+    pub in_fn: Option<&'s str>,
+}
+
+/// The lowering state shared by all statements of a file.
+pub struct Lowerer<'a> {
+    /// The graph being built.
+    pub graph: Graph,
+    /// Global names.
+    pub globals: HashMap<&'a str, Global<'a>>,
+    /// Blob sets defined so far.
+    pub blob_sets: Vec<BlobSet>,
+    /// Noise functions used so far (one per seed; index 0 is the file's seed).
+    pub noises: Vec<Noise>,
+    /// The file's noise seed.
+    pub seed: u64,
+    /// Every name the file defines anywhere, to tell "used before its
+    /// definition" from "unknown".
+    pub declared: std::collections::HashSet<&'a str>,
+    depth: usize,
+    work: usize,
+}
+
+/// Built-in variable and constant names.
+pub const BUILTIN_NAMES: &[&str] = &["x", "y", "z", "p", "pi", "tau"];
+
+impl<'a> Lowerer<'a> {
+    /// A lowerer for a file whose noise seed is `seed`.
+    pub fn new(seed: u64) -> Self {
+        Lowerer {
+            graph: Graph::new(),
+            globals: HashMap::new(),
+            blob_sets: Vec::new(),
+            noises: Vec::new(),
+            seed,
+            declared: Default::default(),
+            depth: 0,
+            work: 0,
+        }
+    }
+
+    /// Defines a global name, rejecting built-in names and redefinitions.
+    pub fn define(&mut self, name: &'a Ident, def: Def<'a>, order: usize) -> Result<(), Diagnostic> {
+        if BUILTIN_NAMES.contains(&name.name.as_str()) || super::builtins::is_builtin(&name.name) {
+            return Err(Diagnostic::new(
+                name.span,
+                format!("`{}` is a built-in name and cannot be redefined", name.name),
+            ));
+        }
+        if self.globals.contains_key(name.name.as_str()) {
+            return Err(Diagnostic::new(
+                name.span,
+                format!("`{}` is already defined", name.name),
+            ));
+        }
+        self.globals.insert(&name.name, Global { def, order });
+        Ok(())
+    }
+
+    /// Lowers `e` in `scope`.
+    pub fn expr(&mut self, e: &Expr, scope: &Scope) -> Result<Value, Diagnostic> {
+        self.work += 1;
+        if self.work > MAX_WORK {
+            return Err(Diagnostic::new(
+                e.span,
+                "the surface is too large after inlining functions (over 20 million nodes)",
+            ));
+        }
+        self.depth += 1;
+        if self.depth > MAX_DEPTH {
+            self.depth -= 1;
+            return Err(Diagnostic::new(
+                e.span,
+                format!("expression nested too deeply after inlining functions (limit {MAX_DEPTH})"),
+            ));
+        }
+        let r = self.expr_inner(e, scope);
+        self.depth -= 1;
+        r
+    }
+
+    fn expr_inner(&mut self, e: &Expr, scope: &Scope) -> Result<Value, Diagnostic> {
+        let span = e.span;
+        match &e.kind {
+            ExprKind::Num(v) => Ok(Value::Scalar(self.graph.constant_node(*v, span))),
+            ExprKind::Name(name) => self.name(name, span, scope),
+            ExprKind::Vector(items) => {
+                let mut out = [0; 3];
+                for (o, item) in out.iter_mut().zip(items.iter()) {
+                    *o = self.expr(item, scope)?.scalar(item.span, "a vector component")?;
+                }
+                Ok(Value::Vector(out))
+            }
+            ExprKind::Sum(first, rest) => {
+                let mut acc = self.expr(first, scope)?;
+                for (op, term) in rest {
+                    let t = self.expr(term, scope)?;
+                    let bop = match op {
+                        AddOp::Add => BinaryOp::Add,
+                        AddOp::Sub => BinaryOp::Sub,
+                    };
+                    acc = self.add_sub(bop, acc, t, span, term.span)?;
+                }
+                Ok(acc)
+            }
+            ExprKind::Product(first, rest) => {
+                let mut acc = self.expr(first, scope)?;
+                let mut acc_span = first.span;
+                for (op, factor) in rest {
+                    let f = self.expr(factor, scope)?;
+                    acc = self.mul_div(*op, acc, f, span, acc_span, factor.span)?;
+                    acc_span = acc_span.to(factor.span);
+                }
+                Ok(acc)
+            }
+            ExprKind::Neg { count, operand } => {
+                let v = self.expr(operand, scope)?;
+                Ok(if count % 2 == 1 { self.neg(v, span) } else { v })
+            }
+            ExprKind::Pow(base, exps) => self.pow(base, exps, span, scope),
+            ExprKind::Component(base, fields) => {
+                let mut v = self.expr(base, scope)?;
+                for f in fields {
+                    let comps = match v {
+                        Value::Vector(c) => c,
+                        Value::Scalar(_) => {
+                            return Err(Diagnostic::new(
+                                f.span,
+                                format!("type mismatch: `.{}` needs a vector, found a scalar", f.name),
+                            ))
+                        }
+                    };
+                    let i = match f.name.as_str() {
+                        "x" => 0,
+                        "y" => 1,
+                        "z" => 2,
+                        other => {
+                            return Err(Diagnostic::new(
+                                f.span,
+                                format!("unknown component `.{other}` (use .x, .y or .z)"),
+                            ))
+                        }
+                    };
+                    v = Value::Scalar(comps[i]);
+                }
+                Ok(v)
+            }
+            ExprKind::Call { name, args } => self.call(name, args, span, scope),
+        }
+    }
+
+    fn name(&mut self, name: &str, span: Span, scope: &Scope) -> Result<Value, Diagnostic> {
+        if let Some(v) = scope.params.get(name) {
+            return Ok(*v);
+        }
+        match name {
+            "x" | "y" | "z" => {
+                let axis = name.as_bytes()[0] - b'x';
+                return Ok(Value::Scalar(self.graph.input(axis, span)));
+            }
+            "p" => {
+                let v = [0, 1, 2].map(|a| self.graph.input(a, span));
+                return Ok(Value::Vector(v));
+            }
+            "pi" => return Ok(Value::Scalar(self.graph.constant_node(std::f64::consts::PI, span))),
+            "tau" => return Ok(Value::Scalar(self.graph.constant_node(std::f64::consts::TAU, span))),
+            _ => {}
+        }
+        let g = self.visible(name, span, scope)?;
+        match &g.def {
+            Def::Value(v) => Ok(*v),
+            Def::Fn { .. } => Err(Diagnostic::new(
+                span,
+                format!("`{name}` is a function: call it as `{name}(...)`"),
+            )),
+            Def::Blobs(_) => Err(Diagnostic::new(
+                span,
+                format!("`{name}` is a blob set: call it with a point, as `{name}(p)`"),
+            )),
+        }
+    }
+
+    /// The global `name` if the scope may see it, else the right error.
+    fn visible(&self, name: &str, span: Span, scope: &Scope) -> Result<Global<'a>, Diagnostic> {
+        match self.globals.get(name) {
+            Some(g) if g.order < scope.visible_before => Ok(g.clone()),
+            Some(_) if scope.in_fn == Some(name) => Err(Diagnostic::new(
+                span,
+                format!("recursion is not allowed: `{name}` calls itself"),
+            )),
+            Some(_) => Err(Diagnostic::new(span, format!("`{name}` is used before its definition"))),
+            None if self.declared.contains(name) => {
+                Err(Diagnostic::new(span, format!("`{name}` is used before its definition")))
+            }
+            None => {
+                let mut msg = format!("unknown name `{name}`");
+                if let Some(s) = self.suggest(name, scope) {
+                    msg.push_str(&format!(" (did you mean `{s}`?)"));
+                }
+                Err(Diagnostic::new(span, msg))
+            }
+        }
+    }
+
+    /// The closest known name, for "did you mean".
+    fn suggest(&self, name: &str, scope: &Scope) -> Option<String> {
+        let candidates = scope
+            .params
+            .keys()
+            .copied()
+            .chain(self.globals.keys().copied())
+            .chain(BUILTIN_NAMES.iter().copied())
+            .chain(super::builtins::NAMES.iter().copied());
+        candidates
+            .map(|c| (edit_distance(name, c), c))
+            .filter(|&(d, c)| d <= 2 && d < c.len().max(name.len()))
+            .min()
+            .map(|(_, c)| c.to_string())
+    }
+
+    fn call(&mut self, name: &Ident, args: &[Expr], span: Span, scope: &Scope) -> Result<Value, Diagnostic> {
+        if scope.params.contains_key(name.name.as_str()) {
+            return Err(Diagnostic::new(
+                name.span,
+                format!("`{}` is a parameter, not a function", name.name),
+            ));
+        }
+        let mut vals = Vec::with_capacity(args.len());
+        for a in args {
+            vals.push((self.expr(a, scope)?, a.span));
+        }
+        if super::builtins::is_builtin(&name.name) {
+            return super::builtins::call(self, name, &vals, span);
+        }
+        let g = self.visible(&name.name, name.span, scope)?;
+        match g.def {
+            Def::Value(_) => Err(Diagnostic::new(
+                name.span,
+                format!("`{}` is a value, not a function", name.name),
+            )),
+            Def::Blobs(index) => {
+                expect_arity(name, &vals, &["point"], span)?;
+                let v = vals[0].0.vector(vals[0].1, "the point of a blob set")?;
+                Ok(Value::Scalar(self.graph.blobs(v, index, span)))
+            }
+            Def::Fn { params, body } => {
+                let names: Vec<&str> = params.iter().map(|p| p.name.as_str()).collect();
+                expect_arity(name, &vals, &names, span)?;
+                let bound: HashMap<&str, Value> = names.iter().copied().zip(vals.iter().map(|(v, _)| *v)).collect();
+                let inner = Scope {
+                    params: &bound,
+                    visible_before: g.order,
+                    in_fn: Some(&name.name),
+                };
+                self.expr(body, &inner)
+            }
+        }
+    }
+
+    /// `a + b` or `a - b` for two scalars or two vectors.
+    fn add_sub(&mut self, op: BinaryOp, a: Value, b: Value, span: Span, b_span: Span) -> Result<Value, Diagnostic> {
+        match (a, b) {
+            (Value::Scalar(a), Value::Scalar(b)) => Ok(Value::Scalar(self.graph.binary(op, a, b, span))),
+            (Value::Vector(a), Value::Vector(b)) => Ok(Value::Vector(
+                [0, 1, 2].map(|i| self.graph.binary(op, a[i], b[i], span)),
+            )),
+            (a, b) => Err(Diagnostic::new(
+                b_span,
+                format!(
+                    "type mismatch: cannot {} {} and {}",
+                    if op == BinaryOp::Add { "add" } else { "subtract" },
+                    a.type_name(),
+                    b.type_name()
+                ),
+            )),
+        }
+    }
+
+    fn mul_div(
+        &mut self,
+        op: MulOp,
+        a: Value,
+        b: Value,
+        span: Span,
+        a_span: Span,
+        b_span: Span,
+    ) -> Result<Value, Diagnostic> {
+        let bop = match op {
+            MulOp::Mul => BinaryOp::Mul,
+            MulOp::Div => BinaryOp::Div,
+        };
+        match (a, b, op) {
+            (Value::Scalar(a), Value::Scalar(b), _) => Ok(Value::Scalar(self.graph.binary(bop, a, b, span))),
+            (Value::Vector(v), Value::Scalar(s), _) => Ok(Value::Vector(v.map(|c| self.graph.binary(bop, c, s, span)))),
+            (Value::Scalar(s), Value::Vector(v), MulOp::Mul) => {
+                Ok(Value::Vector(v.map(|c| self.graph.binary(bop, s, c, span))))
+            }
+            (Value::Scalar(_), Value::Vector(_), MulOp::Div) => Err(Diagnostic::new(
+                b_span,
+                "type mismatch: cannot divide a scalar by a vector",
+            )),
+            (Value::Vector(_), Value::Vector(_), _) => Err(Diagnostic::new(
+                a_span.to(b_span),
+                format!(
+                    "type mismatch: cannot {} two vectors (use dot or cross)",
+                    if op == MulOp::Mul { "multiply" } else { "divide" }
+                ),
+            )),
+        }
+    }
+
+    /// `-v` for a scalar or a vector.
+    pub fn neg(&mut self, v: Value, span: Span) -> Value {
+        match v {
+            Value::Scalar(a) => Value::Scalar(self.graph.unary(UnaryOp::Neg, a, span)),
+            Value::Vector(c) => Value::Vector(c.map(|a| self.graph.unary(UnaryOp::Neg, a, span))),
+        }
+    }
+
+    fn pow(&mut self, base: &Expr, exps: &[Expr], span: Span, scope: &Scope) -> Result<Value, Diagnostic> {
+        let b = self.expr(base, scope)?;
+        let b = b.scalar(base.span, "the base of `^`")?;
+        // Right-associative: fold the exponents from the right; all must be constants.
+        let mut e: Option<f64> = None;
+        for ex in exps.iter().rev() {
+            let v = self.expr(ex, scope)?.scalar(ex.span, "an exponent")?;
+            let c = self
+                .graph
+                .constant(v)
+                .ok_or_else(|| Diagnostic::new(ex.span, "`^` needs a constant non-negative integer exponent"))?;
+            let val = match e {
+                None => c,
+                Some(n) => c.powf(n),
+            };
+            e = Some(val);
+        }
+        let Some(n) = e else { return Ok(Value::Scalar(b)) };
+        let exp_span = exps[0].span;
+        if !(n >= 0.0 && n.fract() == 0.0 && n <= 1e6) {
+            return Err(Diagnostic::new(
+                exp_span,
+                format!("`^` needs a non-negative integer exponent (at most 1000000), found {n}"),
+            ));
+        }
+        Ok(Value::Scalar(self.powi(b, n as u64, span)))
+    }
+
+    /// `b^n` by repeated squaring.
+    pub fn powi(&mut self, b: NodeId, n: u64, span: Span) -> NodeId {
+        if n == 0 {
+            return self.graph.constant_node(1.0, span);
+        }
+        let mut result: Option<NodeId> = None;
+        let mut sq = b;
+        let mut n = n;
+        loop {
+            if n & 1 == 1 {
+                result = Some(match result {
+                    None => sq,
+                    Some(r) => self.graph.binary(BinaryOp::Mul, r, sq, span),
+                });
+            }
+            n >>= 1;
+            if n == 0 {
+                break;
+            }
+            sq = self.graph.unary(UnaryOp::Square, sq, span);
+        }
+        result.unwrap_or(b)
+    }
+
+    /// The constant value of a lowered scalar, or an error naming `what`.
+    pub fn constant_scalar(&self, v: Value, span: Span, what: &str) -> Result<f64, Diagnostic> {
+        let n = v.scalar(span, what)?;
+        self.graph
+            .constant(n)
+            .ok_or_else(|| Diagnostic::new(span, format!("{what} must be a constant (it depends on x, y or z)")))
+    }
+
+    /// The constant value of a lowered vector, or an error naming `what`.
+    pub fn constant_vector(&self, v: Value, span: Span, what: &str) -> Result<[f64; 3], Diagnostic> {
+        let n = v.vector(span, what)?;
+        let mut out = [0.0; 3];
+        for (o, c) in out.iter_mut().zip(n) {
+            *o = self
+                .graph
+                .constant(c)
+                .ok_or_else(|| Diagnostic::new(span, format!("{what} must be a constant (it depends on x, y or z)")))?;
+        }
+        Ok(out)
+    }
+
+    /// Builds a blob set from its definitions; every number must be constant.
+    pub fn blob_set(&mut self, kernel: Option<&Ident>, defs: &[BlobDef], scope: &Scope) -> Result<u16, Diagnostic> {
+        let kernel = match kernel {
+            None => Kernel::Wyvill,
+            Some(k) => Kernel::from_name(&k.name).ok_or_else(|| {
+                Diagnostic::new(
+                    k.span,
+                    format!("unknown kernel `{}` (use wyvill, blinn or metaball)", k.name),
+                )
+            })?,
+        };
+        let mut blobs = Vec::with_capacity(defs.len());
+        for d in defs {
+            let c = self.expr(&d.center, scope)?;
+            let center = self.constant_vector(c, d.center.span, "a blob centre")?;
+            let r = self.expr(&d.radius, scope)?;
+            let radius = self.constant_scalar(r, d.radius.span, "a blob radius")?;
+            if !(radius > 0.0 && radius.is_finite()) {
+                return Err(Diagnostic::new(
+                    d.radius.span,
+                    format!("a blob radius must be positive, found {radius}"),
+                ));
+            }
+            let strength = match &d.strength {
+                None => 1.0,
+                Some(s) => {
+                    let v = self.expr(s, scope)?;
+                    let k = self.constant_scalar(v, s.span, "a blob strength")?;
+                    if !k.is_finite() {
+                        return Err(Diagnostic::new(s.span, "a blob strength must be finite"));
+                    }
+                    k
+                }
+            };
+            if center.iter().any(|c| !c.is_finite()) {
+                return Err(Diagnostic::new(d.center.span, "a blob centre must be finite"));
+            }
+            blobs.push(Blob {
+                center,
+                radius,
+                strength,
+            });
+        }
+        self.add_blob_set(
+            BlobSet::new(kernel, blobs),
+            defs.first().map_or(Span::default(), |d| d.span),
+        )
+    }
+
+    /// Registers a blob set and returns its index.
+    pub fn add_blob_set(&mut self, set: BlobSet, span: Span) -> Result<u16, Diagnostic> {
+        if self.blob_sets.len() >= u16::MAX as usize {
+            return Err(Diagnostic::new(span, "too many blob sets (at most 65 535)"));
+        }
+        self.blob_sets.push(set);
+        Ok((self.blob_sets.len() - 1) as u16)
+    }
+
+    /// The index of the file's noise, created on first use.
+    pub fn noise_index(&mut self) -> u16 {
+        if self.noises.is_empty() {
+            self.noises.push(Noise::new(self.seed));
+        }
+        0
+    }
+}
+
+/// Checks the argument count of a call against parameter names.
+pub fn expect_arity(name: &Ident, args: &[(Value, Span)], params: &[&str], span: Span) -> Result<(), Diagnostic> {
+    if args.len() == params.len() {
+        return Ok(());
+    }
+    Err(Diagnostic::new(
+        span,
+        format!(
+            "wrong number of arguments: `{}` takes {} ({}), found {}",
+            name.name,
+            params.len(),
+            params.join(", "),
+            args.len()
+        ),
+    ))
+}
+
+/// Levenshtein distance (for suggestions; names are short).
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut cur = vec![i + 1; b.len() + 1];
+        for (j, &cb) in b.iter().enumerate() {
+            cur[j + 1] = (prev[j] + usize::from(ca != cb)).min(prev[j + 1] + 1).min(cur[j] + 1);
+        }
+        prev = cur;
+    }
+    prev[b.len()]
+}

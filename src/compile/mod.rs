@@ -1,0 +1,306 @@
+//! The compiler: syntax tree -> scalar SSA graph -> register-allocated tape,
+//! plus the scene settings of the file.
+//!
+//! Lowering ([`lower`]) resolves names, checks types and inlines user
+//! functions; the graph ([`graph`]) folds constants and shares common
+//! subexpressions as nodes are created; the scheduler ([`schedule`])
+//! drops dead nodes and assigns registers.
+
+mod builtins;
+mod graph;
+mod lower;
+mod schedule;
+#[cfg(test)]
+mod tests;
+mod value;
+mod vm;
+
+pub use vm::compile_vm;
+
+use crate::lang::ast::{Program, Stmt, StmtKind};
+use crate::lang::{self, Diagnostic, Span};
+use crate::tape::Tape;
+use lower::{Def, Lowerer, Scope};
+use std::collections::HashMap;
+use value::Value;
+
+/// The default bounds box of LANGUAGE.md.
+pub const DEFAULT_BOUNDS: ([f64; 3], [f64; 3]) = ([-2.0; 3], [2.0; 3]);
+
+/// An axis-aligned box.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bounds {
+    /// Lower corner.
+    pub lo: [f64; 3],
+    /// Upper corner.
+    pub hi: [f64; 3],
+}
+
+/// A `camera` statement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraSpec {
+    /// Eye position.
+    pub eye: [f64; 3],
+    /// Point looked at (default: the centre of the bounds box).
+    pub target: Option<[f64; 3]>,
+    /// Vertical field of view in degrees (default 35).
+    pub fov: Option<f64>,
+}
+
+/// A `light` statement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LightSpec {
+    /// Position.
+    pub position: [f64; 3],
+    /// Intensity (default 1).
+    pub intensity: f64,
+}
+
+/// A compiled file: the tape of f and the scene settings.
+#[derive(Clone, Debug)]
+pub struct Surface {
+    /// The tape of f.
+    pub tape: Tape,
+    /// The bounds box (f and its bound matter only inside).
+    pub bounds: Bounds,
+    /// The declared `lipschitz` bound, if any.
+    pub lipschitz: Option<f64>,
+    /// The source span of the `lipschitz` statement.
+    pub lipschitz_span: Option<Span>,
+    /// The camera, if given.
+    pub camera: Option<CameraSpec>,
+    /// The lights, in order.
+    pub lights: Vec<LightSpec>,
+    /// Surface colour.
+    pub color: Option<[f64; 3]>,
+    /// Background colour.
+    pub background: Option<[f64; 3]>,
+    /// Noise seed.
+    pub seed: u64,
+}
+
+/// Parses and compiles a `.imp` source text.
+pub fn compile_source(source: &str) -> Result<Surface, Diagnostic> {
+    let program = lang::parse(source)?;
+    compile(&program)
+}
+
+/// Compiles a parsed program.
+pub fn compile(program: &Program) -> Result<Surface, Diagnostic> {
+    let seed = find_seed(program)?;
+    let mut l = Lowerer::new(seed);
+    for stmt in &program.stmts {
+        if let StmtKind::Let { name, .. } | StmtKind::Fn { name, .. } | StmtKind::Blobs { name, .. } = &stmt.kind {
+            l.declared.insert(&name.name);
+        }
+    }
+    let mut settings = Settings::default();
+    let mut surface: Option<(Value, Span)> = None;
+    let no_params = HashMap::new();
+    for (order, stmt) in program.stmts.iter().enumerate() {
+        let scope = Scope {
+            params: &no_params,
+            visible_before: order,
+            in_fn: None,
+        };
+        match &stmt.kind {
+            StmtKind::Let { name, value } => {
+                let v = l.expr(value, &scope)?;
+                l.define(name, Def::Value(v), order)?;
+            }
+            StmtKind::Fn { name, params, body } => {
+                let mut seen: HashMap<&str, Span> = HashMap::new();
+                for p in params {
+                    if seen.insert(&p.name, p.span).is_some() {
+                        return Err(Diagnostic::new(
+                            p.span,
+                            format!("parameter `{}` is given twice", p.name),
+                        ));
+                    }
+                }
+                l.define(name, Def::Fn { params, body }, order)?;
+            }
+            StmtKind::Blobs { name, kernel, blobs } => {
+                let index = l.blob_set(kernel.as_ref(), blobs, &scope)?;
+                l.define(name, Def::Blobs(index), order)?;
+            }
+            StmtKind::Surface(e) => {
+                if surface.is_some() {
+                    return Err(Diagnostic::new(
+                        stmt.span,
+                        "a second `surface` statement (a file has exactly one)",
+                    ));
+                }
+                let v = l.expr(e, &scope)?;
+                let n = v.scalar(e.span, "the surface")?;
+                surface = Some((Value::Scalar(n), e.span));
+            }
+            _ => settings.apply(&mut l, stmt, &scope)?,
+        }
+    }
+    let Some((Value::Scalar(out), _)) = surface else {
+        let end = program.stmts.last().map_or(0, |s| s.span.end);
+        return Err(Diagnostic::new(
+            Span::new(end, end),
+            "missing `surface` statement (a file has exactly one)",
+        ));
+    };
+    let tape = schedule::schedule(&l.graph, out, l.noises, l.blob_sets)?;
+    let bounds = settings.bounds.unwrap_or(Bounds {
+        lo: DEFAULT_BOUNDS.0,
+        hi: DEFAULT_BOUNDS.1,
+    });
+    Ok(Surface {
+        tape,
+        bounds,
+        lipschitz: settings.lipschitz.map(|(v, _)| v),
+        lipschitz_span: settings.lipschitz.map(|(_, s)| s),
+        camera: settings.camera,
+        lights: settings.lights,
+        color: settings.color,
+        background: settings.background,
+        seed,
+    })
+}
+
+/// The `seed` statement is read first: noise anywhere in the file uses it.
+fn find_seed(program: &Program) -> Result<u64, Diagnostic> {
+    let mut seed = None;
+    for stmt in &program.stmts {
+        if let StmtKind::Seed(e) = &stmt.kind {
+            if seed.is_some() {
+                return Err(Diagnostic::new(stmt.span, "a second `seed` statement"));
+            }
+            let l = Lowerer::new(0);
+            let mut l = l;
+            let no_params = HashMap::new();
+            let scope = Scope {
+                params: &no_params,
+                visible_before: 0,
+                in_fn: None,
+            };
+            let v = l.expr(e, &scope)?;
+            let s = l.constant_scalar(v, e.span, "the seed")?;
+            if !(s >= 0.0 && s.fract() == 0.0 && s < 9.007_199_254_740_992e15) {
+                return Err(Diagnostic::new(
+                    e.span,
+                    format!("the seed must be a non-negative integer, found {s}"),
+                ));
+            }
+            seed = Some(s as u64);
+        }
+    }
+    Ok(seed.unwrap_or(0))
+}
+
+/// Scene settings collected from their statements.
+#[derive(Default)]
+struct Settings {
+    bounds: Option<Bounds>,
+    lipschitz: Option<(f64, Span)>,
+    camera: Option<CameraSpec>,
+    lights: Vec<LightSpec>,
+    color: Option<[f64; 3]>,
+    background: Option<[f64; 3]>,
+    seen: HashMap<&'static str, Span>,
+}
+
+impl Settings {
+    fn once(&mut self, what: &'static str, span: Span) -> Result<(), Diagnostic> {
+        if self.seen.insert(what, span).is_some() {
+            return Err(Diagnostic::new(span, format!("a second `{what}` statement")));
+        }
+        Ok(())
+    }
+
+    fn apply(&mut self, l: &mut Lowerer, stmt: &Stmt, scope: &Scope) -> Result<(), Diagnostic> {
+        let vector = |l: &mut Lowerer, e: &lang::ast::Expr, what: &str| -> Result<[f64; 3], Diagnostic> {
+            let v = l.expr(e, scope)?;
+            let c = l.constant_vector(v, e.span, what)?;
+            if c.iter().any(|x| !x.is_finite()) {
+                return Err(Diagnostic::new(e.span, format!("{what} must be finite")));
+            }
+            Ok(c)
+        };
+        match &stmt.kind {
+            StmtKind::Bounds { lo, hi } => {
+                self.once("bounds", stmt.span)?;
+                let a = vector(l, lo, "the lower corner")?;
+                let b = vector(l, hi, "the upper corner")?;
+                if (0..3).any(|i| a[i] >= b[i]) {
+                    return Err(Diagnostic::new(
+                        stmt.span,
+                        "bounds: every lower coordinate must be below the upper one",
+                    ));
+                }
+                self.bounds = Some(Bounds { lo: a, hi: b });
+            }
+            StmtKind::Lipschitz(e) => {
+                self.once("lipschitz", stmt.span)?;
+                let v = l.expr(e, scope)?;
+                let k = l.constant_scalar(v, e.span, "the Lipschitz bound")?;
+                if !(k > 0.0 && k.is_finite()) {
+                    return Err(Diagnostic::new(
+                        e.span,
+                        format!("the Lipschitz bound must be positive, found {k}"),
+                    ));
+                }
+                self.lipschitz = Some((k, e.span));
+            }
+            StmtKind::Camera { eye, target, fov } => {
+                self.once("camera", stmt.span)?;
+                let Some(eye) = eye else {
+                    return Err(Diagnostic::new(stmt.span, "a camera needs an `eye` position"));
+                };
+                let eye = vector(l, eye, "the camera eye")?;
+                let target = target.as_ref().map(|t| vector(l, t, "the camera target")).transpose()?;
+                let fov = match fov {
+                    None => None,
+                    Some(f) => {
+                        let v = l.expr(f, scope)?;
+                        let d = l.constant_scalar(v, f.span, "the field of view")?;
+                        if !(d > 0.0 && d < 180.0) {
+                            return Err(Diagnostic::new(
+                                f.span,
+                                format!("the field of view must be between 0 and 180 degrees, found {d}"),
+                            ));
+                        }
+                        Some(d)
+                    }
+                };
+                self.camera = Some(CameraSpec { eye, target, fov });
+            }
+            StmtKind::Light { position, intensity } => {
+                let position = vector(l, position, "the light position")?;
+                let intensity = match intensity {
+                    None => 1.0,
+                    Some(e) => {
+                        let v = l.expr(e, scope)?;
+                        let k = l.constant_scalar(v, e.span, "the light intensity")?;
+                        if !(k >= 0.0 && k.is_finite()) {
+                            return Err(Diagnostic::new(
+                                e.span,
+                                format!("the light intensity must be non-negative, found {k}"),
+                            ));
+                        }
+                        k
+                    }
+                };
+                self.lights.push(LightSpec { position, intensity });
+            }
+            StmtKind::Color(e) => {
+                self.once("color", stmt.span)?;
+                self.color = Some(vector(l, e, "the colour")?);
+            }
+            StmtKind::Background(e) => {
+                self.once("background", stmt.span)?;
+                self.background = Some(vector(l, e, "the background colour")?);
+            }
+            StmtKind::Seed(_) => {}
+            StmtKind::Let { .. } | StmtKind::Fn { .. } | StmtKind::Blobs { .. } | StmtKind::Surface(_) => {
+                unreachable!("handled by compile")
+            }
+        }
+        Ok(())
+    }
+}

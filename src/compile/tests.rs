@@ -1,0 +1,311 @@
+//! Compiler tests: one per construct and one per error.
+
+use super::*;
+use crate::eval::{GradEval, PointEval};
+
+fn f(src: &str, p: [f64; 3]) -> f64 {
+    let s = compile_source(src).unwrap_or_else(|e| panic!("{src}: {}", e.locate("t.imp", src)));
+    PointEval::new(&s.tape).eval(p)
+}
+
+/// The rendered error of a source that must not compile.
+fn err(src: &str) -> String {
+    match compile_source(src) {
+        Ok(_) => panic!("compiled but should not: {src}"),
+        Err(e) => e.locate("t.imp", src).to_string(),
+    }
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * (1.0 + b.abs())
+}
+
+#[test]
+fn let_values_scalar_and_vector() {
+    assert!(close(
+        f(
+            "let r = 2; let c = [1, 0, 0]; surface length(p - c) - r;",
+            [1.0, 3.0, 0.0]
+        ),
+        1.0
+    ));
+}
+
+#[test]
+fn user_functions_inline_with_vector_and_scalar_parameters() {
+    let src = "fn ring(q, R, r) = hypot(hypot(q.x, q.z) - R, q.y) - r;\nsurface ring(p, 1, 0.25);";
+    assert!(close(f(src, [1.0, 0.25, 0.0]), 0.0));
+}
+
+#[test]
+fn functions_see_earlier_lets() {
+    assert!(close(
+        f("let k = 3; fn g(a) = a * k; surface g(x);", [2.0, 0.0, 0.0]),
+        6.0
+    ));
+}
+
+#[test]
+fn blob_sets_sum_their_kernels() {
+    let src =
+        "blobs b { kernel metaball; blob [0, 0, 0] radius 1; blob [3, 0, 0] radius 1 strength 2; }\nsurface b(p);";
+    assert!(close(f(src, [0.0; 3]), 1.0));
+    assert!(close(f(src, [3.0, 0.0, 0.0]), 2.0));
+}
+
+#[test]
+fn components_and_vector_arithmetic() {
+    let src = "let v = 2 * [x, y, z] / 4 + [1, 1, 1] - p; surface v.x + v.y * 10 + v.z * 100;";
+    // v = p/2 + 1 - p = 1 - p/2
+    let p = [2.0, 4.0, 6.0];
+    assert!(close(f(src, p), -10.0 - 200.0));
+}
+
+#[test]
+fn precedence_and_powers() {
+    assert!(close(f("surface -x^2;", [3.0, 0.0, 0.0]), -9.0));
+    assert!(close(f("surface 2^3^2 + x;", [0.0; 3]), 512.0));
+    assert!(close(f("surface 1 - 2 - 3 + x * 2 / 4;", [2.0, 0.0, 0.0]), -3.0));
+    assert!(close(f("surface x^0 + y^1 + z^5;", [9.0, 2.0, 2.0]), 1.0 + 2.0 + 32.0));
+}
+
+#[test]
+fn builtins_follow_the_contract() {
+    let p = [0.3, -0.7, 1.1];
+    let cases: &[(&str, f64)] = &[
+        ("abs(y)", 0.7),
+        ("sqrt(z)", 1.1f64.sqrt()),
+        ("exp(x)", 0.3f64.exp()),
+        ("sin(x) + cos(y)", 0.3f64.sin() + 0.7f64.cos()),
+        ("min(x, y, z)", -0.7),
+        ("max(x, y, z)", 1.1),
+        ("clamp(z, 0, 1)", 1.0),
+        ("mix(x, z, 0.5)", 0.7),
+        ("hypot(x, y)", 0.3f64.hypot(0.7)),
+        ("dot(p, [1, 2, 3])", 0.3 - 1.4 + 3.3),
+        ("cross(p, [0, 0, 1]).x", -0.7),
+        ("length(p)", (0.09f64 + 0.49 + 1.21).sqrt()),
+        ("rotate_z([1, 0, 0], 90).y", 1.0),
+        ("rotate_x([0, 1, 0], 90).z", 1.0),
+        ("rotate_y([0, 0, 1], 90).x", 1.0),
+        ("sphere(p, 1)", (0.09f64 + 0.49 + 1.21).sqrt() - 1.0),
+        ("box([2, 0, 0], [1, 1, 1])", 1.0),
+        ("box([0, 0, 0], [1, 2, 3])", -1.0),
+        ("torus([1, 0, 0], 1, 0.25)", -0.25),
+        ("smin(0, 0, 1)", -0.25),
+        ("smax(0, 0, 1)", 0.25),
+        ("smin(x, 5, 1)", 0.3),
+        ("wyvill([0, 0, 0], 2)", 1.0),
+        ("metaball([1, 0, 0], 2)", 1.5 * 0.25),
+        ("blinn([1, 0, 0], 2)", (-1.0f64).exp()),
+        ("pi + tau", 3.0 * std::f64::consts::PI),
+        ("abs([x, y, z]).y", 0.7),
+    ];
+    for (e, want) in cases {
+        let got = f(&format!("surface {e};"), p);
+        assert!((got - want).abs() < 1e-9, "{e}: {got} vs {want}");
+    }
+}
+
+#[test]
+fn noise_functions_compile_and_vary() {
+    for e in [
+        "noise(p)",
+        "fbm(p)",
+        "fbm(p, 3)",
+        "turbulence(p, 4, 2.1, 0.4)",
+        "ridged(p * 2)",
+    ] {
+        let src = format!("surface {e};");
+        let a = f(&src, [0.31, 0.72, 0.13]);
+        let b = f(&src, [1.37, -0.4, 0.9]);
+        assert!(a.is_finite() && b.is_finite() && a != b, "{e}: {a} {b}");
+    }
+}
+
+#[test]
+fn seeds_change_noise() {
+    let a = f("seed 1; surface noise(p);", [0.3, 0.4, 0.5]);
+    let b = f("seed 2; surface noise(p);", [0.3, 0.4, 0.5]);
+    assert_ne!(a, b);
+    let c = f("surface noise(p); seed 1;", [0.3, 0.4, 0.5]);
+    assert_eq!(a, c, "seed applies wherever it is written");
+}
+
+#[test]
+fn settings_are_read() {
+    let src = "bounds [-1, -2, -3] .. [1, 2, 3]; lipschitz 4.5; camera eye [0, 1, 5] target [0, 0, 0] fov 40;\n\
+               light [1, 2, 3] 0.5; light [0, 5, 0]; color [0.8, 0.6, 0.4]; background [0.1, 0.1, 0.1]; surface x;";
+    let s = compile_source(src).unwrap();
+    assert_eq!(
+        s.bounds,
+        Bounds {
+            lo: [-1.0, -2.0, -3.0],
+            hi: [1.0, 2.0, 3.0]
+        }
+    );
+    assert_eq!(s.lipschitz, Some(4.5));
+    assert_eq!(
+        s.camera,
+        Some(CameraSpec {
+            eye: [0.0, 1.0, 5.0],
+            target: Some([0.0; 3]),
+            fov: Some(40.0)
+        })
+    );
+    assert_eq!(s.lights.len(), 2);
+    assert_eq!(s.lights[1].intensity, 1.0);
+    assert_eq!(s.color, Some([0.8, 0.6, 0.4]));
+    assert_eq!(s.background, Some([0.1; 3]));
+    let d = compile_source("surface x;").unwrap();
+    assert_eq!(
+        d.bounds,
+        Bounds {
+            lo: [-2.0; 3],
+            hi: [2.0; 3]
+        }
+    );
+}
+
+#[test]
+fn common_subexpressions_and_constants_shrink_the_tape() {
+    let a = compile_source("surface (x*x + y*y) * (x*x + y*y) + 2 * 3;").unwrap();
+    // x, y, square x, square y, add, square, add-imm
+    assert_eq!(a.tape.len(), 7, "{}", a.tape.disassemble());
+    let unused = compile_source("let big = sin(x) * cos(y) * exp(z); surface x;").unwrap();
+    assert_eq!(unused.tape.len(), 1);
+}
+
+#[test]
+fn gradients_flow_through_functions_and_blobs() {
+    let s = compile_source("blobs b { blob [0, 0, 0] radius 2; } surface 0.3 - b(p);").unwrap();
+    let g = GradEval::new(&s.tape).eval([0.5, 0.0, 0.0]);
+    assert!(g.d[0] > 0.0 && g.d[1].abs() < 1e-12);
+}
+
+#[test]
+fn error_unknown_name_with_suggestion() {
+    let e = err("let radius = 1;\nsurface length(p) - radus;");
+    assert!(
+        e.contains("t.imp:2:21: error: unknown name `radus` (did you mean `radius`?)"),
+        "{e}"
+    );
+    assert!(e.contains("^^^^^"), "{e}");
+}
+
+#[test]
+fn error_unknown_function() {
+    assert!(err("surface frob(p);").contains("unknown name `frob`"));
+}
+
+#[test]
+fn error_wrong_arity() {
+    let e = err("surface sphere(p);");
+    assert!(
+        e.contains("wrong number of arguments: `sphere` takes 2 (v, r), found 1"),
+        "{e}"
+    );
+    let e = err("fn g(a, b) = a + b;\nsurface g(x);");
+    assert!(
+        e.contains("t.imp:2:9") && e.contains("`g` takes 2 (a, b), found 1"),
+        "{e}"
+    );
+    assert!(err("surface min(x);").contains("takes 2 or more"));
+}
+
+#[test]
+fn error_type_mismatch() {
+    assert!(err("surface p;").contains("the surface must be a scalar"));
+    assert!(err("surface x + p;").contains("cannot add a scalar and a vector"));
+    assert!(err("surface length(x);").contains("must be a vector, found a scalar"));
+    assert!(err("surface (p * p).x;").contains("cannot multiply two vectors"));
+    assert!(err("surface x.y;").contains("`.y` needs a vector"));
+    assert!(err("surface p.w;").contains("`.w`"));
+    assert!(err("surface sin(p);").contains("must be a scalar"));
+    assert!(err("surface 1 / p;").contains("cannot divide a scalar by a vector"));
+}
+
+#[test]
+fn error_non_integer_exponent() {
+    assert!(err("surface x ^ 1.5;").contains("non-negative integer exponent"));
+    assert!(err("surface x ^ y;").contains("constant non-negative integer exponent"));
+    assert!(err("surface x ^ (0 - 2);").contains("non-negative integer exponent"));
+}
+
+#[test]
+fn error_recursion() {
+    let e = err("fn f(a) = f(a) + 1;\nsurface f(x);");
+    assert!(e.contains("recursion is not allowed: `f` calls itself"), "{e}");
+}
+
+#[test]
+fn error_use_before_definition() {
+    assert!(err("surface x + a;\nlet a = 1;").contains("`a` is used before its definition"));
+    assert!(err("fn g(v) = h(v); fn h(v) = v; surface g(x);").contains("`h` is used before its definition"));
+}
+
+#[test]
+fn error_missing_and_second_surface() {
+    assert!(err("let a = 1;").contains("missing `surface` statement"));
+    let e = err("surface x;\nsurface y;");
+    assert!(e.contains("t.imp:2:1") && e.contains("a second `surface`"), "{e}");
+}
+
+#[test]
+fn error_redefinition_and_builtin_names() {
+    assert!(err("let a = 1; let a = 2; surface x;").contains("`a` is already defined"));
+    assert!(err("let x = 1; surface x;").contains("`x` is a built-in name"));
+    assert!(err("fn sphere(v) = 1; surface x;").contains("built-in name"));
+}
+
+#[test]
+fn error_constant_settings() {
+    assert!(err("lipschitz x; surface x;").contains("must be a constant"));
+    assert!(err("lipschitz -1; surface x;").contains("must be positive"));
+    assert!(err("bounds [1, 0, 0] .. [0, 1, 1]; surface x;").contains("lower coordinate"));
+    assert!(err("seed 1.5; surface x;").contains("non-negative integer"));
+    assert!(err("blobs b { blob [x, 0, 0] radius 1; } surface b(p);").contains("must be a constant"));
+    assert!(err("blobs b { blob [0, 0, 0] radius 0; } surface b(p);").contains("must be positive"));
+    assert!(err("blobs b { kernel gauss; blob [0, 0, 0] radius 1; } surface b(p);").contains("unknown kernel"));
+    assert!(err("surface smin(x, y, 0);").contains("blend width must be positive"));
+    assert!(err("surface fbm(p, 0);").contains("octaves must be an integer"));
+    assert!(err("surface x; color [1, 1, 1]; color [0, 0, 0];").contains("a second `color`"));
+}
+
+#[test]
+fn error_misuse_of_names() {
+    assert!(err("fn g(a) = a; surface g + 1;").contains("`g` is a function"));
+    assert!(err("let a = 1; surface a(x);").contains("`a` is a value, not a function"));
+    assert!(err("blobs b { blob [0, 0, 0] radius 1; } surface b;").contains("is a blob set"));
+    assert!(err("blobs b { blob [0, 0, 0] radius 1; } surface b(x);").contains("must be a vector"));
+}
+
+#[test]
+fn exponential_inlining_is_an_error_not_a_hang() {
+    let mut src = String::from("fn f0(a) = a + 1;\n");
+    for i in 1..40 {
+        src += &format!("fn f{i}(a) = f{}(f{}(a));\n", i - 1, i - 1);
+    }
+    src += "surface f39(x);\n";
+    let start = std::time::Instant::now();
+    assert!(err(&src).contains("too large after inlining"));
+    assert!(start.elapsed().as_secs() < 30);
+}
+
+#[test]
+fn deep_call_chains_are_an_error_not_an_overflow() {
+    let mut src = String::from("fn f0(a) = a + 1;\n");
+    for i in 1..5000 {
+        src += &format!("fn f{i}(a) = f{}(a) * 1.0001;\n", i - 1);
+    }
+    src += "surface f4999(x);\n";
+    // Runs on a thread with the default 2 MiB test stack: the depth limit must
+    // trigger before the stack runs out.
+    assert!(err(&src).contains("nested too deeply"));
+}
+
+#[test]
+fn sqrt_of_a_sum_of_squares_is_a_norm_in_the_tape() {
+    let s = compile_source("surface sqrt(x^2 + y^2 + z^2) - 1;").unwrap();
+    assert!(!s.tape.disassemble().contains("sqrt"), "{}", s.tape.disassemble());
+}

@@ -1,0 +1,162 @@
+//! The `.vm` text format of fidget and libfive-style tapes: one node a line,
+//! `NAME OPCODE ARGS...`, ARGS naming earlier nodes, `#` comments, the last
+//! line the output. It compiles through the same graph as `.imp` files, so
+//! such models get constant folding, common subexpressions, the norm rule for
+//! `sqrt` of sums of squares, and a Lipschitz bound.
+
+use super::graph::{Graph, NodeId};
+use super::{schedule, Bounds, Surface};
+use crate::lang::{Diagnostic, Span};
+use crate::tape::{BinaryOp, UnaryOp};
+use std::collections::HashMap;
+
+/// Default bounds of a `.vm` model.
+pub const VM_BOUNDS: Bounds = Bounds {
+    lo: [-1.0; 3],
+    hi: [1.0; 3],
+};
+
+/// Compiles a `.vm` text.
+pub fn compile_vm(source: &str) -> Result<Surface, Diagnostic> {
+    let mut g = Graph::new();
+    let mut names: HashMap<&str, NodeId> = HashMap::new();
+    let mut last = None;
+    let mut offset = 0;
+    for line in source.split_inclusive('\n') {
+        let start = offset;
+        offset += line.len();
+        let code = line.split('#').next().unwrap_or("");
+        let mut words = Vec::new();
+        let mut pos = 0;
+        for w in code.split(|c: char| c.is_ascii_whitespace()) {
+            if !w.is_empty() {
+                words.push((w, Span::new(start + pos, start + pos + w.len())));
+            }
+            pos += w.len() + 1;
+        }
+        if words.is_empty() {
+            continue;
+        }
+        let (name, name_span) = words[0];
+        let Some(&(opcode, op_span)) = words.get(1) else {
+            return Err(Diagnostic::new(name_span, "expected an opcode after the node name"));
+        };
+        let args = &words[2..];
+        let arg = |i: usize| -> Result<NodeId, Diagnostic> {
+            let (a, sp) = args[i];
+            names
+                .get(a)
+                .copied()
+                .ok_or_else(|| Diagnostic::new(sp, format!("unknown node `{a}`")))
+        };
+        let want = |n: usize| -> Result<(), Diagnostic> {
+            if args.len() == n {
+                Ok(())
+            } else {
+                Err(Diagnostic::new(
+                    op_span,
+                    format!("`{opcode}` takes {n} argument(s), found {}", args.len()),
+                ))
+            }
+        };
+        let span = name_span.to(args.last().map_or(op_span, |a| a.1));
+        let id = match opcode {
+            "const" => {
+                want(1)?;
+                let (text, sp) = args[0];
+                let v: f64 = text
+                    .parse()
+                    .map_err(|_| Diagnostic::new(sp, format!("`{text}` is not a number")))?;
+                g.constant_node(v, span)
+            }
+            "var-x" | "var-y" | "var-z" => {
+                want(0)?;
+                g.input(opcode.as_bytes()[4] - b'x', span)
+            }
+            "neg" | "abs" | "sqrt" | "square" | "sin" | "cos" | "exp" => {
+                want(1)?;
+                let op = match opcode {
+                    "neg" => UnaryOp::Neg,
+                    "abs" => UnaryOp::Abs,
+                    "sqrt" => UnaryOp::Sqrt,
+                    "square" => UnaryOp::Square,
+                    "sin" => UnaryOp::Sin,
+                    "cos" => UnaryOp::Cos,
+                    _ => UnaryOp::Exp,
+                };
+                let a = arg(0)?;
+                g.unary(op, a, span)
+            }
+            "add" | "sub" | "mul" | "div" | "min" | "max" => {
+                want(2)?;
+                let op = match opcode {
+                    "add" => BinaryOp::Add,
+                    "sub" => BinaryOp::Sub,
+                    "mul" => BinaryOp::Mul,
+                    "div" => BinaryOp::Div,
+                    "min" => BinaryOp::Min,
+                    _ => BinaryOp::Max,
+                };
+                let (a, b) = (arg(0)?, arg(1)?);
+                g.binary(op, a, b, span)
+            }
+            "floor" | "ceil" | "round" | "tan" | "asin" | "acos" | "atan" | "ln" | "not" | "atan2" | "compare"
+            | "mod" | "and" | "or" => {
+                return Err(Diagnostic::new(
+                    op_span,
+                    format!("unsupported opcode `{opcode}`: imp has no Lipschitz rule for it"),
+                ))
+            }
+            other => return Err(Diagnostic::new(op_span, format!("unknown opcode `{other}`"))),
+        };
+        names.insert(name, id);
+        last = Some(id);
+    }
+    let Some(out) = last else {
+        return Err(Diagnostic::new(
+            Span::new(source.len(), source.len()),
+            "the .vm file has no nodes",
+        ));
+    };
+    let tape = schedule::schedule(&g, out, Vec::new(), Vec::new())?;
+    Ok(Surface {
+        tape,
+        bounds: VM_BOUNDS,
+        lipschitz: None,
+        lipschitz_span: None,
+        camera: None,
+        lights: Vec::new(),
+        color: None,
+        background: None,
+        seed: 0,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::PointEval;
+
+    #[test]
+    fn the_format_example_compiles() {
+        let src = "x var-x\ny var-y\nx2 square x\ny2 square y\nr2 add x2 y2\nhalf const 0.5\nout sub r2 half\n";
+        let s = compile_vm(src).unwrap();
+        let v = PointEval::new(&s.tape).eval([0.5, 0.25, 0.0]);
+        assert!((v - (0.25 + 0.0625 - 0.5)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn unsupported_opcodes_name_the_line() {
+        let src = "x var-x\nf floor x\n";
+        let e = compile_vm(src).unwrap_err().locate("m.vm", src);
+        assert_eq!((e.line, e.column), (2, 3));
+        assert!(e.message.contains("floor"));
+    }
+
+    #[test]
+    fn sqrt_of_squares_becomes_a_norm() {
+        let src = "x var-x\ny var-y\na square x\nb square y\nc add a b\nd sqrt c\n";
+        let s = compile_vm(src).unwrap();
+        assert!(s.tape.disassemble().contains("hypot"), "{}", s.tape.disassemble());
+    }
+}

@@ -1,0 +1,166 @@
+//! Evaluation over slices of points, structure of arrays.
+//!
+//! Each register holds [`BATCH`] values; an op is dispatched once per batch
+//! and then runs a tight loop over the batch that the compiler vectorises.
+//! That pays the interpreter's dispatch cost once per op per `BATCH` points.
+
+use crate::tape::{BinaryOp, Op, Tape};
+
+/// Points per batch. 256 f64 registers of 2 KiB each keep the register file
+/// of typical tapes in L1/L2 while amortising dispatch.
+pub const BATCH: usize = 256;
+
+/// Evaluates a tape over many points at once.
+pub struct BatchEval<'a> {
+    tape: &'a Tape,
+    regs: Vec<f64>,
+}
+
+impl<'a> BatchEval<'a> {
+    /// An evaluator for `tape`.
+    pub fn new(tape: &'a Tape) -> Self {
+        BatchEval {
+            tape,
+            regs: vec![0.0; tape.registers() * BATCH],
+        }
+    }
+
+    /// `out[i] = f(xs[i], ys[i], zs[i])`. All slices must have one length.
+    pub fn eval(&mut self, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]) {
+        assert!(xs.len() == ys.len() && ys.len() == zs.len() && zs.len() == out.len());
+        let mut start = 0;
+        while start < out.len() {
+            let end = (start + BATCH).min(out.len());
+            self.eval_chunk(&xs[start..end], &ys[start..end], &zs[start..end]);
+            let o = self.tape.output() as usize * BATCH;
+            out[start..end].copy_from_slice(&self.regs[o..o + end - start]);
+            start = end;
+        }
+    }
+
+    fn eval_chunk(&mut self, xs: &[f64], ys: &[f64], zs: &[f64]) {
+        let n = xs.len();
+        let regs = &mut self.regs;
+        for op in self.tape.ops() {
+            match *op {
+                Op::Const { out, value } => reg_mut(regs, out as usize, n).fill(value),
+                Op::Input { out, axis } => {
+                    let src = [xs, ys, zs][axis as usize];
+                    reg_mut(regs, out as usize, n).copy_from_slice(src);
+                }
+                Op::Unary { op, out, a } => {
+                    let (o, a) = split1(regs, out as usize, a as usize, n);
+                    map1(o, a, |v| op.apply(v));
+                }
+                Op::Binary { op, out, a, b } => {
+                    let (o, a, b) = split2(regs, out as usize, a as usize, b as usize, n);
+                    binary(op, o, a, b);
+                }
+                Op::BinaryImm {
+                    op,
+                    imm_left,
+                    out,
+                    a,
+                    imm,
+                } => {
+                    let (o, a) = split1(regs, out as usize, a as usize, n);
+                    binary_imm(op, imm_left, o, a, imm);
+                }
+                Op::Blend { op, out, a, b, k } => {
+                    let (o, a, b) = split2(regs, out as usize, a as usize, b as usize, n);
+                    for ((o, &a), &b) in o.iter_mut().zip(a).zip(b) {
+                        *o = op.apply(a, b, k);
+                    }
+                }
+                Op::Noise { out, x, y, z, index } => {
+                    let (o, [x, y, z]) = split3(regs, out as usize, [x, y, z], n);
+                    self.tape.noises()[index as usize].eval_batch(x, y, z, o);
+                }
+                Op::Blobs { out, x, y, z, index } => {
+                    let (o, [x, y, z]) = split3(regs, out as usize, [x, y, z], n);
+                    self.tape.blob_sets()[index as usize].eval_batch(x, y, z, o);
+                }
+            }
+        }
+    }
+}
+
+/// Dispatches on the op outside the loop so each loop is monomorphic.
+fn binary(op: BinaryOp, o: &mut [f64], a: &[f64], b: &[f64]) {
+    match op {
+        BinaryOp::Add => map2(o, a, b, |x, y| x + y),
+        BinaryOp::Sub => map2(o, a, b, |x, y| x - y),
+        BinaryOp::Mul => map2(o, a, b, |x, y| x * y),
+        BinaryOp::Div => map2(o, a, b, |x, y| x / y),
+        BinaryOp::Min => map2(o, a, b, f64::min),
+        BinaryOp::Max => map2(o, a, b, f64::max),
+        BinaryOp::Hypot => map2(o, a, b, |x, y| (x * x + y * y).sqrt()),
+    }
+}
+
+fn binary_imm(op: BinaryOp, imm_left: bool, o: &mut [f64], a: &[f64], c: f64) {
+    match (op, imm_left) {
+        (BinaryOp::Add, _) => map1(o, a, |x| x + c),
+        (BinaryOp::Mul, _) => map1(o, a, |x| x * c),
+        (BinaryOp::Min, _) => map1(o, a, |x| x.min(c)),
+        (BinaryOp::Max, _) => map1(o, a, |x| x.max(c)),
+        (BinaryOp::Hypot, _) => map1(o, a, |x| (x * x + c * c).sqrt()),
+        (BinaryOp::Sub, false) => map1(o, a, |x| x - c),
+        (BinaryOp::Sub, true) => map1(o, a, |x| c - x),
+        (BinaryOp::Div, false) => map1(o, a, |x| x / c),
+        (BinaryOp::Div, true) => map1(o, a, |x| c / x),
+    }
+}
+
+#[inline(always)]
+fn map1(o: &mut [f64], a: &[f64], f: impl Fn(f64) -> f64) {
+    for (o, &a) in o.iter_mut().zip(a) {
+        *o = f(a);
+    }
+}
+
+#[inline(always)]
+fn map2(o: &mut [f64], a: &[f64], b: &[f64], f: impl Fn(f64, f64) -> f64) {
+    for ((o, &a), &b) in o.iter_mut().zip(a).zip(b) {
+        *o = f(a, b);
+    }
+}
+
+fn reg_mut(regs: &mut [f64], r: usize, n: usize) -> &mut [f64] {
+    &mut regs[r * BATCH..r * BATCH + n]
+}
+
+/// Register `out` mutably and register `a` (`a != out`) shared.
+fn split1(regs: &mut [f64], out: usize, a: usize, n: usize) -> (&mut [f64], &[f64]) {
+    let (o, [a]) = split3(regs, out, [a], n);
+    (o, a)
+}
+
+/// Register `out` mutably and registers `a`, `b` (both `!= out`) shared.
+fn split2(regs: &mut [f64], out: usize, a: usize, b: usize, n: usize) -> (&mut [f64], &[f64], &[f64]) {
+    let (o, [a, b]) = split3(regs, out, [a, b], n);
+    (o, a, b)
+}
+
+/// Register `out` mutably and `N` input registers (none equal to `out`,
+/// which the scheduler guarantees) shared.
+fn split3<const N: usize>(
+    regs: &mut [f64],
+    out: usize,
+    inputs: [impl Into<usize>; N],
+    n: usize,
+) -> (&mut [f64], [&[f64]; N]) {
+    let (below, rest) = regs.split_at_mut(out * BATCH);
+    let (o, above) = rest.split_at_mut(BATCH);
+    let (below, above): (&[f64], &[f64]) = (below, above);
+    let ins = inputs.map(|r| {
+        let r: usize = r.into();
+        debug_assert_ne!(r, out, "an op's output aliases its input");
+        if r < out {
+            &below[r * BATCH..r * BATCH + n]
+        } else {
+            &above[(r - out - 1) * BATCH..(r - out - 1) * BATCH + n]
+        }
+    });
+    (&mut o[..n], ins)
+}

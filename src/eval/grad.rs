@@ -1,0 +1,179 @@
+//! Forward-mode automatic differentiation: values with their gradients.
+
+use crate::tape::{BinaryOp, BlendOp, Op, Tape, UnaryOp};
+
+/// A value and its gradient with respect to (x, y, z).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Grad {
+    /// The value.
+    pub v: f64,
+    /// Its partial derivatives.
+    pub d: [f64; 3],
+}
+
+impl Grad {
+    /// A constant (zero gradient).
+    pub fn constant(v: f64) -> Grad {
+        Grad { v, d: [0.0; 3] }
+    }
+
+    /// The input along `axis`.
+    pub fn input(v: f64, axis: usize) -> Grad {
+        let mut d = [0.0; 3];
+        d[axis] = 1.0;
+        Grad { v, d }
+    }
+
+    /// Euclidean norm of the gradient.
+    pub fn norm(&self) -> f64 {
+        (self.d[0] * self.d[0] + self.d[1] * self.d[1] + self.d[2] * self.d[2]).sqrt()
+    }
+
+    fn chain(self, v: f64, slope: f64) -> Grad {
+        Grad {
+            v,
+            d: self.d.map(|d| d * slope),
+        }
+    }
+
+    fn combine(v: f64, a: Grad, sa: f64, b: Grad, sb: f64) -> Grad {
+        Grad {
+            v,
+            d: [0, 1, 2].map(|i| a.d[i] * sa + b.d[i] * sb),
+        }
+    }
+
+    /// `op(self)`. Where the derivative is undefined (abs at 0, sqrt at 0)
+    /// a one-sided value is taken.
+    pub fn unary(self, op: UnaryOp) -> Grad {
+        let a = self.v;
+        let v = op.apply(a);
+        let slope = match op {
+            UnaryOp::Neg => -1.0,
+            UnaryOp::Abs => {
+                if a < 0.0 {
+                    -1.0
+                } else {
+                    1.0
+                }
+            }
+            UnaryOp::Sqrt => 0.5 / v,
+            UnaryOp::Square => 2.0 * a,
+            UnaryOp::Exp => v,
+            UnaryOp::Sin => a.cos(),
+            UnaryOp::Cos => -a.sin(),
+        };
+        self.chain(v, slope)
+    }
+
+    /// `op(self, b)`. At ties of min/max the first operand's gradient is taken.
+    pub fn binary(self, op: BinaryOp, b: Grad) -> Grad {
+        let (x, y) = (self.v, b.v);
+        let v = op.apply(x, y);
+        let (sa, sb) = match op {
+            BinaryOp::Add => (1.0, 1.0),
+            BinaryOp::Sub => (1.0, -1.0),
+            BinaryOp::Mul => (y, x),
+            BinaryOp::Div => (1.0 / y, -x / (y * y)),
+            BinaryOp::Min => {
+                if x <= y {
+                    (1.0, 0.0)
+                } else {
+                    (0.0, 1.0)
+                }
+            }
+            BinaryOp::Max => {
+                if x >= y {
+                    (1.0, 0.0)
+                } else {
+                    (0.0, 1.0)
+                }
+            }
+            BinaryOp::Hypot => {
+                // f64::hypot does not underflow where x * x does.
+                let h = x.hypot(y);
+                if h > 0.0 {
+                    (x / h, y / h)
+                } else {
+                    (0.0, 0.0)
+                }
+            }
+        };
+        Grad::combine(v, self, sa, b, sb)
+    }
+
+    /// `op(self, b, k)`.
+    pub fn blend(self, op: BlendOp, b: Grad, k: f64) -> Grad {
+        let s = op.weight(self.v, b.v, k);
+        Grad::combine(op.apply(self.v, b.v, k), self, s, b, 1.0 - s)
+    }
+
+    /// `g(self, b, c)` for a function `g` of a vector with value `v` and
+    /// gradient `dg` at `(self.v, b.v, c.v)`: the chain rule.
+    pub fn vector(v: f64, dg: [f64; 3], args: [Grad; 3]) -> Grad {
+        Grad {
+            v,
+            d: [0, 1, 2].map(|i| dg[0] * args[0].d[i] + dg[1] * args[1].d[i] + dg[2] * args[2].d[i]),
+        }
+    }
+}
+
+/// Evaluates f and its gradient, at one point or over slices.
+pub struct GradEval<'a> {
+    tape: &'a Tape,
+    regs: Vec<Grad>,
+}
+
+impl<'a> GradEval<'a> {
+    /// An evaluator for `tape`.
+    pub fn new(tape: &'a Tape) -> Self {
+        GradEval {
+            tape,
+            regs: vec![Grad::default(); tape.registers()],
+        }
+    }
+
+    /// f and its gradient at `p`.
+    pub fn eval(&mut self, p: [f64; 3]) -> Grad {
+        let r = &mut self.regs;
+        for op in self.tape.ops() {
+            let g = match *op {
+                Op::Const { value, .. } => Grad::constant(value),
+                Op::Input { axis, .. } => Grad::input(p[axis as usize], axis as usize),
+                Op::Unary { op, a, .. } => r[a as usize].unary(op),
+                Op::Binary { op, a, b, .. } => r[a as usize].binary(op, r[b as usize]),
+                Op::BinaryImm {
+                    op, imm_left, a, imm, ..
+                } => {
+                    let c = Grad::constant(imm);
+                    if imm_left {
+                        c.binary(op, r[a as usize])
+                    } else {
+                        r[a as usize].binary(op, c)
+                    }
+                }
+                Op::Blend { op, a, b, k, .. } => r[a as usize].blend(op, r[b as usize], k),
+                Op::Noise { x, y, z, index, .. } => {
+                    let args = [r[x as usize], r[y as usize], r[z as usize]];
+                    let (v, dg) = self.tape.noises()[index as usize].value_grad(args.map(|g| g.v));
+                    Grad::vector(v, dg, args)
+                }
+                Op::Blobs { x, y, z, index, .. } => {
+                    let args = [r[x as usize], r[y as usize], r[z as usize]];
+                    let (v, dg) = self.tape.blob_sets()[index as usize].value_grad(args.map(|g| g.v));
+                    Grad::vector(v, dg, args)
+                }
+            };
+            r[op.out() as usize] = g;
+        }
+        r[self.tape.output() as usize]
+    }
+
+    /// `out[i]` = f and gradient at `(xs[i], ys[i], zs[i])`.
+    pub fn eval_slice(&mut self, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [Grad]) {
+        assert!(xs.len() == ys.len() && ys.len() == zs.len() && zs.len() == out.len());
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = self.eval([xs[i], ys[i], zs[i]]);
+        }
+    }
+}

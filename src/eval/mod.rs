@@ -1,0 +1,24 @@
+//! Evaluators of a [`Tape`](crate::tape::Tape), named by what they compute on:
+//!
+//! | evaluator | input | output |
+//! | --- | --- | --- |
+//! | [`PointEval`] | one point | f |
+//! | [`BatchEval`] | slices of x, y, z | f per point (the tracers' hot path) |
+//! | [`IntervalEval`] | a box | an interval holding f over the box |
+//! | [`GradEval`] | one point, or slices | f and its gradient (forward mode) |
+//!
+//! All of them share the per-op semantics of [`crate::tape`] (`apply`) or of
+//! the number types ([`Interval`](crate::interval::Interval), [`Grad`]), so the
+//! evaluators cannot disagree on what an op means.
+
+mod batch;
+mod grad;
+mod interval;
+mod point;
+#[cfg(test)]
+mod suite;
+
+pub use batch::{BatchEval, BATCH};
+pub use grad::{Grad, GradEval};
+pub use interval::IntervalEval;
+pub use point::PointEval;

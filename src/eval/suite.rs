@@ -1,0 +1,236 @@
+//! One test suite, written once, run against every evaluator: each case is
+//! a surface in the language and the same function written in Rust.
+//! Property tests then do the same over random expressions.
+
+use super::{BatchEval, GradEval, IntervalEval, PointEval};
+use crate::compile::compile_source;
+use crate::lipschitz::{global_bound, JetEval, Rng, SearchOptions};
+use crate::tape::Tape;
+use proptest::prelude::*;
+
+type Reference = fn([f64; 3]) -> f64;
+
+fn smin(a: f64, b: f64, k: f64) -> f64 {
+    let h = (k - (a - b).abs()).max(0.0);
+    a.min(b) - h * h / (4.0 * k)
+}
+
+fn len(v: [f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+/// Surfaces and their reference implementations.
+const CASES: &[(&str, &str, Reference)] = &[
+    ("sphere", "surface x^2 + y^2 + z^2 - 1;", |p| {
+        p[0] * p[0] + p[1] * p[1] + p[2] * p[2] - 1.0
+    }),
+    ("length", "surface length(p) - 1.2;", |p| len(p) - 1.2),
+    ("torus", "surface torus(p, 1, 0.25);", |p| {
+        ((p[0] * p[0] + p[2] * p[2]).sqrt() - 1.0).hypot(p[1]) - 0.25
+    }),
+    (
+        "csg",
+        "surface smin(max(abs(x) - 1, abs(y) - 0.5), sphere(p - [0.5, 0, 0], 0.7), 0.3);",
+        |p| {
+            let b = (p[0].abs() - 1.0).max(p[1].abs() - 0.5);
+            smin(b, len([p[0] - 0.5, p[1], p[2]]) - 0.7, 0.3)
+        },
+    ),
+    ("trig", "surface sin(3 * x) * cos(2 * y) + exp(z / 2) - 1.5;", |p| {
+        (3.0 * p[0]).sin() * (2.0 * p[1]).cos() + (p[2] / 2.0).exp() - 1.5
+    }),
+    ("rational", "surface (x * y - z) / (2 + x * x) + 0.1;", |p| {
+        (p[0] * p[1] - p[2]) / (2.0 + p[0] * p[0]) + 0.1
+    }),
+    ("rotated_box", "surface box(rotate_y(p, 30), [0.5, 0.7, 0.9]);", |p| {
+        let (s, c) = (30f64.to_radians().sin(), 30f64.to_radians().cos());
+        let q = [p[0] * c + p[2] * s, p[1], -p[0] * s + p[2] * c];
+        let d = [q[0].abs() - 0.5, q[1].abs() - 0.7, q[2].abs() - 0.9];
+        len(d.map(|v| v.max(0.0))) + d[0].max(d[1]).max(d[2]).min(0.0)
+    }),
+    (
+        "smax_mix_clamp",
+        "surface smax(mix(x, y, 0.25), clamp(z, -0.5, 0.5), 0.2) - 0.1;",
+        |p| -smin(-(p[0] + (p[1] - p[0]) * 0.25), -p[2].clamp(-0.5, 0.5), 0.2) - 0.1,
+    ),
+];
+
+fn compiled(src: &str) -> Tape {
+    compile_source(src).unwrap_or_else(|e| panic!("{src}: {e:?}")).tape
+}
+
+fn box_of(rng: &mut Rng) -> ([f64; 3], [f64; 3]) {
+    let c = rng.point([-1.8; 3], [1.8; 3]);
+    let w = 0.01 + rng.unit() * 0.5;
+    (c.map(|v| v - w), c.map(|v| v + w))
+}
+
+#[test]
+fn point_eval_matches_reference() {
+    let mut rng = Rng::new(3);
+    for &(name, src, f) in CASES {
+        let tape = compiled(src);
+        let mut ev = PointEval::new(&tape);
+        for _ in 0..500 {
+            let p = rng.point([-2.0; 3], [2.0; 3]);
+            let (a, b) = (ev.eval(p), f(p));
+            assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "{name} at {p:?}: {a} vs {b}");
+        }
+    }
+}
+
+fn check_batch_equals_point(tape: &Tape, rng: &mut Rng, n: usize) {
+    let pts: Vec<[f64; 3]> = (0..n).map(|_| rng.point([-2.0; 3], [2.0; 3])).collect();
+    let [xs, ys, zs] = [0, 1, 2].map(|i| pts.iter().map(|p| p[i]).collect::<Vec<_>>());
+    let mut out = vec![0.0; n];
+    BatchEval::new(tape).eval(&xs, &ys, &zs, &mut out);
+    let mut ev = PointEval::new(tape);
+    for (p, &o) in pts.iter().zip(&out) {
+        let v = ev.eval(*p);
+        assert!(
+            v.to_bits() == o.to_bits() || (v.is_nan() && o.is_nan()),
+            "{p:?}: batch {o} point {v}"
+        );
+    }
+}
+
+fn check_grad(tape: &Tape, rng: &mut Rng, tolerance: f64) {
+    let mut g = GradEval::new(tape);
+    let mut ev = PointEval::new(tape);
+    let h = 1e-6;
+    let mut checked = 0;
+    for _ in 0..300 {
+        let p = rng.point([-1.9; 3], [1.9; 3]);
+        let r = g.eval(p);
+        let v = ev.eval(p);
+        assert!(r.v.to_bits() == v.to_bits() || (v.is_nan() && r.v.is_nan()));
+        if !v.is_finite() {
+            continue;
+        }
+        for i in 0..3 {
+            let (mut a, mut b) = (p, p);
+            a[i] += h;
+            b[i] -= h;
+            let fd = (ev.eval(a) - ev.eval(b)) / (2.0 * h);
+            if fd.is_finite() {
+                assert!(
+                    (fd - r.d[i]).abs() <= tolerance * (1.0 + fd.abs()),
+                    "d{i} at {p:?}: {} vs {fd}",
+                    r.d[i]
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 0);
+}
+
+fn check_interval_and_jet(tape: &Tape, rng: &mut Rng) {
+    let mut iv = IntervalEval::new(tape);
+    let mut jets = JetEval::new(tape);
+    let mut g = GradEval::new(tape);
+    for _ in 0..60 {
+        let (lo, hi) = box_of(rng);
+        let range = iv.eval(lo, hi);
+        let jet = jets.eval(lo, hi).jet;
+        for _ in 0..40 {
+            let p = rng.point(lo, hi);
+            let r = g.eval(p);
+            if !r.v.is_finite() {
+                continue;
+            }
+            assert!(range.contains(r.v), "value {} outside {range} in {lo:?}..{hi:?}", r.v);
+            assert!(jet.v.contains(r.v), "jet value {} outside {}", r.v, jet.v);
+            if r.d.iter().all(|d| d.is_finite()) {
+                for i in 0..3 {
+                    assert!(jet.g[i].contains(r.d[i]), "d{i} {} outside {}", r.d[i], jet.g[i]);
+                }
+                assert!(r.norm() <= jet.k, "|grad| {} above bound {} at {p:?}", r.norm(), jet.k);
+            }
+        }
+    }
+}
+
+#[test]
+fn batch_eval_matches_point_eval() {
+    let mut rng = Rng::new(4);
+    for &(_, src, _) in CASES {
+        check_batch_equals_point(&compiled(src), &mut rng, 1000);
+    }
+}
+
+#[test]
+fn gradients_match_finite_differences() {
+    let mut rng = Rng::new(5);
+    for &(_, src, _) in CASES {
+        check_grad(&compiled(src), &mut rng, 1e-4);
+    }
+}
+
+#[test]
+fn intervals_and_jets_contain_samples() {
+    let mut rng = Rng::new(6);
+    for &(_, src, _) in CASES {
+        check_interval_and_jet(&compiled(src), &mut rng);
+    }
+}
+
+/// Random expressions of x, y, z over every op the language lowers to.
+fn expr() -> impl Strategy<Value = String> {
+    let leaf = prop_oneof![
+        Just("x".to_string()),
+        Just("y".to_string()),
+        Just("z".to_string()),
+        (-3.0f64..3.0).prop_map(|c| format!("({c:.3})")),
+    ];
+    leaf.prop_recursive(5, 40, 3, |inner| {
+        prop_oneof![
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} + {b})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} - {b})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} * {b})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} / (1.5 + abs({b})))")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("min({a}, {b})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("max({a}, {b})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("hypot({a}, {b})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("smin({a}, {b}, 0.4)")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("smax({a}, {b}, 0.3)")),
+            inner.clone().prop_map(|a| format!("abs({a})")),
+            inner.clone().prop_map(|a| format!("sin({a})")),
+            inner.clone().prop_map(|a| format!("cos({a})")),
+            inner.clone().prop_map(|a| format!("exp({a} / 4)")),
+            inner.clone().prop_map(|a| format!("sqrt(1 + {a} ^ 2)")),
+            inner.clone().prop_map(|a| format!("({a}) ^ 3")),
+            inner.clone().prop_map(|a| format!("-{a}")),
+        ]
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, .. ProptestConfig::default() })]
+
+    #[test]
+    fn random_expressions_agree_across_evaluators(e in expr(), seed in 0u64..1000) {
+        let tape = compiled(&format!("surface {e};"));
+        let mut rng = Rng::new(seed);
+        check_batch_equals_point(&tape, &mut rng, 300);
+        check_interval_and_jet(&tape, &mut rng);
+    }
+
+    #[test]
+    fn random_global_bounds_cover_sampled_gradients(e in expr(), seed in 0u64..1000) {
+        let tape = compiled(&format!("surface {e};"));
+        let (lo, hi) = ([-1.0; 3], [1.0; 3]);
+        let opts = SearchOptions { max_cells: 300, ..SearchOptions::default() };
+        let b = global_bound(&tape, lo, hi, opts);
+        let mut rng = Rng::new(seed);
+        let mut g = GradEval::new(&tape);
+        if let Some(l) = b.value {
+            for _ in 0..400 {
+                let n = g.eval(rng.point(lo, hi)).norm();
+                if n.is_finite() {
+                    prop_assert!(n <= l, "|grad| {} above the bound {} of {}", n, l, e);
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,317 @@
+//! Closed intervals of `f64` with outward rounding.
+//!
+//! Every operation returns an interval that contains the exact result of the
+//! operation applied to every pair of points of its operands. Rust gives no
+//! control of the FPU rounding mode, so results computed with round-to-nearest
+//! are widened by one ulp on each side (`next_down` / `next_up`); library
+//! transcendental functions (`exp`, `sin`, `cos`), whose error is not
+//! guaranteed to be below half an ulp, are widened by [`LIBM_ULPS`] ulps.
+//!
+//! An interval may be unbounded (`-inf` or `+inf` ends). The empty interval is
+//! never produced: an operation outside its domain (the square root of a
+//! negative interval) yields NaN ends, which [`Interval::is_nan`] reports.
+
+use std::fmt;
+
+/// How many ulps a libm transcendental result is widened by on each side.
+pub const LIBM_ULPS: u32 = 2;
+
+/// A closed interval `[lo, hi]` with `lo <= hi` (or NaN ends when undefined).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interval {
+    /// Lower end.
+    pub lo: f64,
+    /// Upper end.
+    pub hi: f64,
+}
+
+/// Widen `v` downwards by `n` ulps.
+fn down(v: f64, n: u32) -> f64 {
+    let mut v = v;
+    for _ in 0..n {
+        v = v.next_down();
+    }
+    v
+}
+
+/// Widen `v` upwards by `n` ulps.
+fn up(v: f64, n: u32) -> f64 {
+    let mut v = v;
+    for _ in 0..n {
+        v = v.next_up();
+    }
+    v
+}
+
+// Named methods (`a.add(b)`) rather than operator traits: interval formulas
+// read as what they compute, and no operator hides an outward rounding.
+#[allow(clippy::should_implement_trait)]
+impl Interval {
+    /// The interval `[lo, hi]`; callers guarantee `lo <= hi`.
+    pub fn new(lo: f64, hi: f64) -> Self {
+        debug_assert!(
+            lo <= hi || lo.is_nan() || hi.is_nan(),
+            "interval [{lo}, {hi}] is inverted"
+        );
+        Interval { lo, hi }
+    }
+
+    /// The degenerate interval `[v, v]`.
+    pub fn point(v: f64) -> Self {
+        Interval { lo: v, hi: v }
+    }
+
+    /// The whole real line.
+    pub fn entire() -> Self {
+        Interval {
+            lo: f64::NEG_INFINITY,
+            hi: f64::INFINITY,
+        }
+    }
+
+    /// True when either end is NaN (the operation was undefined somewhere).
+    pub fn is_nan(self) -> bool {
+        self.lo.is_nan() || self.hi.is_nan()
+    }
+
+    /// True when both ends are finite.
+    pub fn is_finite(self) -> bool {
+        self.lo.is_finite() && self.hi.is_finite()
+    }
+
+    /// True when `v` lies in the interval.
+    pub fn contains(self, v: f64) -> bool {
+        self.lo <= v && v <= self.hi
+    }
+
+    /// Width `hi - lo` (rounded up).
+    pub fn width(self) -> f64 {
+        up(self.hi - self.lo, 1)
+    }
+
+    /// Midpoint (not rounded: a point inside the interval, not a bound).
+    pub fn mid(self) -> f64 {
+        0.5 * self.lo + 0.5 * self.hi
+    }
+
+    /// Largest absolute value of the interval's points.
+    pub fn mag(self) -> f64 {
+        self.lo.abs().max(self.hi.abs())
+    }
+
+    /// Smallest absolute value of the interval's points.
+    pub fn mig(self) -> f64 {
+        if self.lo > 0.0 {
+            self.lo
+        } else if self.hi < 0.0 {
+            -self.hi
+        } else {
+            0.0
+        }
+    }
+
+    /// The smallest interval holding both operands.
+    pub fn hull(self, o: Interval) -> Interval {
+        Interval::new(self.lo.min(o.lo), self.hi.max(o.hi))
+    }
+
+    /// Negation (exact).
+    pub fn neg(self) -> Interval {
+        Interval::new(-self.hi, -self.lo)
+    }
+
+    /// Sum.
+    pub fn add(self, o: Interval) -> Interval {
+        Interval::new(down(self.lo + o.lo, 1), up(self.hi + o.hi, 1))
+    }
+
+    /// Difference.
+    pub fn sub(self, o: Interval) -> Interval {
+        Interval::new(down(self.lo - o.hi, 1), up(self.hi - o.lo, 1))
+    }
+
+    /// Product. `0 * inf` is taken as 0 (the limit a bounded factor gives).
+    pub fn mul(self, o: Interval) -> Interval {
+        let p = |a: f64, b: f64| if a == 0.0 || b == 0.0 { 0.0 } else { a * b };
+        let c = [p(self.lo, o.lo), p(self.lo, o.hi), p(self.hi, o.lo), p(self.hi, o.hi)];
+        let lo = c.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = c.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if self.is_nan() || o.is_nan() {
+            return Interval::new(f64::NAN, f64::NAN);
+        }
+        Interval::new(down(lo, 1), up(hi, 1))
+    }
+
+    /// Product with a constant.
+    pub fn scale(self, k: f64) -> Interval {
+        self.mul(Interval::point(k))
+    }
+
+    /// Quotient; the whole line when the divisor contains 0.
+    pub fn div(self, o: Interval) -> Interval {
+        if o.lo <= 0.0 && o.hi >= 0.0 {
+            return Interval::entire();
+        }
+        let c = [self.lo / o.lo, self.lo / o.hi, self.hi / o.lo, self.hi / o.hi];
+        let lo = c.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = c.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        Interval::new(down(lo, 1), up(hi, 1))
+    }
+
+    /// Reciprocal; the whole line when the interval contains 0.
+    pub fn recip(self) -> Interval {
+        Interval::point(1.0).div(self)
+    }
+
+    /// Square (tight: never negative).
+    pub fn square(self) -> Interval {
+        let m = self.mag();
+        let n = self.mig();
+        Interval::new(down(n * n, 1).max(0.0), up(m * m, 1))
+    }
+
+    /// Integer power `x^n` (tight for even and odd n).
+    pub fn powi(self, n: u32) -> Interval {
+        match n {
+            0 => Interval::point(1.0),
+            1 => self,
+            _ if n.is_multiple_of(2) => {
+                let m = self.mag();
+                let k = self.mig();
+                Interval::new(down(k.powi(n as i32), n).max(0.0), up(m.powi(n as i32), n))
+            }
+            _ => Interval::new(down(self.lo.powi(n as i32), n), up(self.hi.powi(n as i32), n)),
+        }
+    }
+
+    /// Absolute value.
+    pub fn abs(self) -> Interval {
+        Interval::new(self.mig(), self.mag())
+    }
+
+    /// Square root; NaN ends when the whole interval is negative, and the
+    /// negative part is clipped otherwise (the tape's `sqrt` gives NaN there,
+    /// which the tracers treat as "no surface").
+    pub fn sqrt(self) -> Interval {
+        if self.hi < 0.0 {
+            return Interval::new(f64::NAN, f64::NAN);
+        }
+        Interval::new(down(self.lo.max(0.0).sqrt(), 1).max(0.0), up(self.hi.sqrt(), 1))
+    }
+
+    /// Exponential.
+    pub fn exp(self) -> Interval {
+        Interval::new(down(self.lo.exp(), LIBM_ULPS).max(0.0), up(self.hi.exp(), LIBM_ULPS))
+    }
+
+    /// Sine.
+    pub fn sin(self) -> Interval {
+        // sin(x) = cos(x - pi/2); shift with outward rounding.
+        self.sub(Interval::point(std::f64::consts::FRAC_PI_2))
+            .cos_shifted_exact()
+    }
+
+    /// Cosine.
+    pub fn cos(self) -> Interval {
+        self.cos_shifted_exact()
+    }
+
+    fn cos_shifted_exact(self) -> Interval {
+        if !self.is_finite() || self.width() >= 2.0 * std::f64::consts::PI {
+            return Interval::new(-1.0, 1.0);
+        }
+        let tau = std::f64::consts::TAU;
+        let pi = std::f64::consts::PI;
+        let (a, b) = (self.lo.cos(), self.hi.cos());
+        let mut lo = down(a.min(b), LIBM_ULPS).max(-1.0);
+        let mut hi = up(a.max(b), LIBM_ULPS).min(1.0);
+        // Maxima of cos at 2k*pi, minima at (2k+1)*pi. Test with a little slack
+        // so that rounding in the division never hides an extremum.
+        let k_lo = (self.lo / tau - 1e-9).ceil();
+        let k_hi = (self.hi / tau + 1e-9).floor();
+        if k_lo <= k_hi {
+            hi = 1.0;
+        }
+        let m_lo = ((self.lo - pi) / tau - 1e-9).ceil();
+        let m_hi = ((self.hi - pi) / tau + 1e-9).floor();
+        if m_lo <= m_hi {
+            lo = -1.0;
+        }
+        Interval::new(lo, hi)
+    }
+
+    /// Minimum of two intervals.
+    pub fn min(self, o: Interval) -> Interval {
+        Interval::new(self.lo.min(o.lo), self.hi.min(o.hi))
+    }
+
+    /// Maximum of two intervals.
+    pub fn max(self, o: Interval) -> Interval {
+        Interval::new(self.lo.max(o.lo), self.hi.max(o.hi))
+    }
+}
+
+impl fmt::Display for Interval {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "[{}, {}]", self.lo, self.hi)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn iv() -> impl Strategy<Value = Interval> {
+        (-100.0f64..100.0, 0.0f64..20.0).prop_map(|(a, w)| Interval::new(a, a + w))
+    }
+
+    fn pick(i: Interval, t: f64) -> f64 {
+        (i.lo + (i.hi - i.lo) * t).clamp(i.lo, i.hi)
+    }
+
+    proptest! {
+        #[test]
+        fn binary_ops_contain_pointwise(a in iv(), b in iv(), s in 0.0f64..1.0, t in 0.0f64..1.0) {
+            let (x, y) = (pick(a, s), pick(b, t));
+            prop_assert!(a.add(b).contains(x + y));
+            prop_assert!(a.sub(b).contains(x - y));
+            prop_assert!(a.mul(b).contains(x * y));
+            prop_assert!(a.min(b).contains(x.min(y)));
+            prop_assert!(a.max(b).contains(x.max(y)));
+            if !b.contains(0.0) {
+                prop_assert!(a.div(b).contains(x / y));
+            }
+        }
+
+        #[test]
+        fn unary_ops_contain_pointwise(a in iv(), s in 0.0f64..1.0, n in 0u32..7) {
+            let x = pick(a, s);
+            prop_assert!(a.square().contains(x * x));
+            prop_assert!(a.abs().contains(x.abs()));
+            prop_assert!(a.sin().contains(x.sin()), "sin {a} {x}");
+            prop_assert!(a.cos().contains(x.cos()), "cos {a} {x}");
+            prop_assert!(a.scale(0.01).exp().contains((x * 0.01).exp()));
+            prop_assert!(a.powi(n).contains(x.powi(n as i32)));
+            if x >= 0.0 {
+                prop_assert!(a.sqrt().contains(x.sqrt()));
+            }
+        }
+    }
+
+    #[test]
+    fn trig_extrema_are_found() {
+        let i = Interval::new(-0.1, 0.1);
+        assert_eq!(i.cos().hi, 1.0);
+        assert!(i.cos().lo > 0.99);
+        let j = Interval::new(1.0, 2.0);
+        assert_eq!(j.sin().hi, 1.0);
+        assert!(Interval::new(3.0, 3.3).cos().lo == -1.0);
+    }
+
+    #[test]
+    fn division_by_zero_interval_is_entire() {
+        let r = Interval::new(1.0, 2.0).div(Interval::new(-1.0, 1.0));
+        assert_eq!(r, Interval::entire());
+    }
+}

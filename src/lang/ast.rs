@@ -1,0 +1,174 @@
+//! The syntax tree of a `.imp` file, as the parser builds it.
+//!
+//! Every node carries the [`Span`] of the source text it came from, so that
+//! the compiler can point at the culprit of a type error or of an unbounded
+//! Lipschitz bound. Operator chains are kept flat (`a + b - c` is one
+//! [`ExprKind::Sum`] with two tail terms), so that a file of millions of terms
+//! builds a shallow tree: nothing downstream recurses deeper than the
+//! bracket nesting, which the parser limits to [`MAX_NESTING`].
+
+use super::Span;
+
+/// Deepest nesting of `(`, `[` and call parentheses the parser accepts.
+pub const MAX_NESTING: usize = 256;
+
+/// A whole `.imp` file: its statements in source order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Program {
+    /// Statements in source order.
+    pub stmts: Vec<Stmt>,
+}
+
+/// A name as written in the source.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ident {
+    /// The name.
+    pub name: String,
+    /// Where it is written.
+    pub span: Span,
+}
+
+/// One statement with its span (the whole statement, up to its `;` or `}`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stmt {
+    /// What the statement says.
+    pub kind: StmtKind,
+    /// The whole statement.
+    pub span: Span,
+}
+
+/// The statements of LANGUAGE.md.
+#[derive(Clone, Debug, PartialEq)]
+pub enum StmtKind {
+    /// `bounds LO .. HI;` (two vec3 expressions).
+    Bounds {
+        /// Lower corner.
+        lo: Expr,
+        /// Upper corner.
+        hi: Expr,
+    },
+    /// `let NAME = EXPR;`
+    Let {
+        /// The name defined.
+        name: Ident,
+        /// Its value.
+        value: Expr,
+    },
+    /// `fn NAME(PARAMS) = EXPR;`
+    Fn {
+        /// The function's name.
+        name: Ident,
+        /// Parameter names, in order.
+        params: Vec<Ident>,
+        /// The body, which may use the parameters, earlier names and x, y, z, p.
+        body: Expr,
+    },
+    /// `blobs NAME { kernel K; blob C radius R [strength S]; ... }`
+    Blobs {
+        /// The name of the function it defines.
+        name: Ident,
+        /// The `kernel` line, if any (default wyvill).
+        kernel: Option<Ident>,
+        /// The blobs, in order.
+        blobs: Vec<BlobDef>,
+    },
+    /// `surface EXPR;`
+    Surface(Expr),
+    /// `lipschitz EXPR;`
+    Lipschitz(Expr),
+    /// `camera eye E [target T] [fov F];` (each part at most once, any order)
+    Camera {
+        /// `eye` vec3.
+        eye: Option<Expr>,
+        /// `target` vec3.
+        target: Option<Expr>,
+        /// `fov` scalar, vertical, degrees.
+        fov: Option<Expr>,
+    },
+    /// `light POS [INTENSITY];`
+    Light {
+        /// Position (vec3).
+        position: Expr,
+        /// Intensity (scalar), default 1.
+        intensity: Option<Expr>,
+    },
+    /// `color RGB;`
+    Color(Expr),
+    /// `background RGB;`
+    Background(Expr),
+    /// `seed N;`
+    Seed(Expr),
+}
+
+/// One `blob` line of a `blobs` block.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BlobDef {
+    /// Centre (vec3).
+    pub center: Expr,
+    /// Radius of influence (scalar).
+    pub radius: Expr,
+    /// Strength (scalar), default 1.
+    pub strength: Option<Expr>,
+    /// The whole `blob ...;` line.
+    pub span: Span,
+}
+
+/// An expression with its span.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Expr {
+    /// What it computes.
+    pub kind: ExprKind,
+    /// Its source text.
+    pub span: Span,
+}
+
+/// `+` or `-` in a sum.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AddOp {
+    /// `+`
+    Add,
+    /// `-`
+    Sub,
+}
+
+/// `*` or `/` in a product.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MulOp {
+    /// `*`
+    Mul,
+    /// `/`
+    Div,
+}
+
+/// Expression forms. Chains are flat, see the module docs.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ExprKind {
+    /// A number literal.
+    Num(f64),
+    /// A name: a `let`, a parameter, `x y z p pi tau`.
+    Name(String),
+    /// `[a, b, c]`
+    Vector(Box<[Expr; 3]>),
+    /// `first op1 t1 op2 t2 ...`, evaluated left to right.
+    Sum(Box<Expr>, Vec<(AddOp, Expr)>),
+    /// `first op1 f1 op2 f2 ...`, evaluated left to right.
+    Product(Box<Expr>, Vec<(MulOp, Expr)>),
+    /// `-e` (one node per minus sign would nest; `count` minus signs).
+    Neg {
+        /// How many `-` signs precede the operand.
+        count: usize,
+        /// The operand.
+        operand: Box<Expr>,
+    },
+    /// `base ^ e1 ^ e2 ...`, right-associative: `base ^ (e1 ^ (e2 ...))`.
+    Pow(Box<Expr>, Vec<Expr>),
+    /// `e.x`, `e.y`, `e.z` (possibly chained, which is a type error later).
+    Component(Box<Expr>, Vec<Ident>),
+    /// `name(args...)`
+    Call {
+        /// Function name.
+        name: Ident,
+        /// Arguments.
+        args: Vec<Expr>,
+    },
+}

@@ -1,0 +1,8 @@
+//! The `.imp` language: grammar, syntax tree and errors with spans.
+
+pub mod ast;
+mod diagnostic;
+mod parser;
+
+pub use diagnostic::{Diagnostic, SourceError, Span};
+pub use parser::parse;

@@ -1,0 +1,18 @@
+//! imp: implicit surfaces from a small language to a progressive render.
+//!
+//! The pipeline, one module a stage: [`lang`] (grammar, syntax tree, errors
+//! with spans) -> [`compile`] (graph, folding, sharing, registers) -> [`tape`]
+//! (the bytecode) -> [`eval`] (point, batch, interval and gradient
+//! evaluators) -> [`lipschitz`] (sound bounds of |grad f|) -> [`render`].
+
+#![warn(missing_docs)]
+
+pub mod blobs;
+pub mod cli;
+pub mod compile;
+pub mod eval;
+pub mod interval;
+pub mod lang;
+pub mod lipschitz;
+pub mod noise;
+pub mod tape;

@@ -1,0 +1,431 @@
+//! Interval jets: over a box, an enclosure of f, an enclosure of each
+//! partial derivative, and a bound `k` on |grad f|, propagated op by op.
+//!
+//! Two rules bound the gradient of every op and the better one is kept at
+//! each node:
+//! - *interval gradients*: forward-mode differentiation in interval
+//!   arithmetic gives `g`, an enclosure of each partial; `|grad f| <= |g|max`
+//!   (the norm of the componentwise magnitudes);
+//! - *composition*: Lipschitz constants combine by rules such as
+//!   `k(a + b) <= k(a) + k(b)`, `k(a b) <= |b|max k(a) + |a|max k(b)`,
+//!   `k(min(a, b)) <= max(k(a), k(b))`, `k(hypot(a, b)) <= sqrt(k(a)^2 + k(b)^2)`,
+//!   `k(smin(a, b)) <= max(k(a), k(b))` (its gradient is a convex combination),
+//!   `k(g(u(p))) <= L_g sigma(J_u)` for noise and blob sets of a vector `u`.
+//!
+//! Composition is exact on distance-like trees (min, max, norms), interval
+//! gradients on polynomials over small boxes; neither dominates. A bound is
+//! infinite where an op's slope is (sqrt or division reaching 0): the first
+//! such op of the tape is reported as the culprit.
+
+use crate::interval::Interval;
+use crate::noise::NOISE_LIPSCHITZ;
+use crate::tape::{BinaryOp, BlendOp, Op, Tape, UnaryOp};
+
+/// Relative margin applied to every composed bound, covering the rounding
+/// of the few float operations that compute it.
+const MARGIN: f64 = 1.0 + 1e-14;
+
+/// Value enclosure, gradient enclosure and gradient-norm bound over a box.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Jet {
+    /// Enclosure of the value.
+    pub v: Interval,
+    /// Enclosure of each partial derivative.
+    pub g: [Interval; 3],
+    /// Upper bound of |grad| over the box (may be `inf`).
+    pub k: f64,
+}
+
+const ZERO: Interval = Interval { lo: 0.0, hi: 0.0 };
+
+impl Jet {
+    fn constant(v: f64) -> Jet {
+        Jet {
+            v: Interval::point(v),
+            g: [ZERO; 3],
+            k: 0.0,
+        }
+    }
+
+    fn input(v: Interval, axis: usize) -> Jet {
+        let mut g = [ZERO; 3];
+        g[axis] = Interval::point(1.0);
+        Jet { v, g, k: 1.0 }
+    }
+
+    /// Keeps the better of the two gradient bounds.
+    fn tighten(mut self) -> Jet {
+        self.k = self.k.min(norm_max(&self.g));
+        if self.k.is_nan() {
+            self.k = f64::INFINITY;
+        }
+        self
+    }
+
+    fn scaled(self, v: Interval, slope: Interval, k: f64) -> Jet {
+        Jet {
+            v,
+            g: self.g.map(|g| g.mul(slope)),
+            k,
+        }
+        .tighten()
+    }
+
+    fn unary(self, op: UnaryOp) -> Jet {
+        let a = self.v;
+        let v = op.apply_interval(a);
+        if self.k == 0.0 {
+            return Jet {
+                v,
+                g: [ZERO; 3],
+                k: 0.0,
+            };
+        }
+        match op {
+            UnaryOp::Neg => Jet {
+                v,
+                g: self.g.map(Interval::neg),
+                k: self.k,
+            },
+            UnaryOp::Abs => {
+                let g = if a.lo >= 0.0 {
+                    self.g
+                } else if a.hi <= 0.0 {
+                    self.g.map(Interval::neg)
+                } else {
+                    self.g.map(|g| Interval::new(-g.mag(), g.mag()))
+                };
+                Jet { v, g, k: self.k }
+            }
+            UnaryOp::Square => self.scaled(v, a.scale(2.0), up(2.0 * a.mag() * self.k)),
+            UnaryOp::Sqrt => {
+                if a.lo.is_nan() || a.lo <= 0.0 {
+                    return Jet::infinite(v);
+                }
+                let slope = Interval::point(0.5).div(v);
+                self.scaled(v, slope, up(self.k / (2.0 * v.lo)))
+            }
+            UnaryOp::Exp => self.scaled(v, v, up(v.hi * self.k)),
+            UnaryOp::Sin => {
+                let c = a.cos();
+                self.scaled(v, c, up(c.mag() * self.k))
+            }
+            UnaryOp::Cos => {
+                let s = a.sin().neg();
+                self.scaled(v, s, up(s.mag() * self.k))
+            }
+        }
+    }
+
+    fn infinite(v: Interval) -> Jet {
+        Jet {
+            v,
+            g: [Interval::entire(); 3],
+            k: f64::INFINITY,
+        }
+    }
+
+    fn binary(self, op: BinaryOp, b: Jet) -> Jet {
+        let a = self;
+        let v = op.apply_interval(a.v, b.v);
+        if a.k == 0.0 && b.k == 0.0 {
+            return Jet {
+                v,
+                g: [ZERO; 3],
+                k: 0.0,
+            };
+        }
+        let zip =
+            |f: &dyn Fn(Interval, Interval) -> Interval| -> [Interval; 3] { [0, 1, 2].map(|i| f(a.g[i], b.g[i])) };
+        match op {
+            BinaryOp::Add => Jet {
+                v,
+                g: zip(&|x, y| x.add(y)),
+                k: up(a.k + b.k),
+            },
+            BinaryOp::Sub => Jet {
+                v,
+                g: zip(&|x, y| x.sub(y)),
+                k: up(a.k + b.k),
+            },
+            BinaryOp::Mul => Jet {
+                v,
+                g: zip(&|ga, gb| ga.mul(b.v).add(gb.mul(a.v))),
+                k: up(b.v.mag() * a.k + a.v.mag() * b.k),
+            },
+            BinaryOp::Div => {
+                if b.v.contains(0.0) {
+                    return Jet::infinite(v);
+                }
+                let b2 = b.v.square();
+                let m = b.v.mig();
+                Jet {
+                    v,
+                    g: zip(&|ga, gb| ga.mul(b.v).sub(gb.mul(a.v)).div(b2)),
+                    k: up(a.k / m + a.v.mag() * b.k / (m * m)),
+                }
+            }
+            BinaryOp::Min | BinaryOp::Max => {
+                let a_wins = if op == BinaryOp::Min {
+                    a.v.hi < b.v.lo
+                } else {
+                    a.v.lo > b.v.hi
+                };
+                let b_wins = if op == BinaryOp::Min {
+                    b.v.hi < a.v.lo
+                } else {
+                    b.v.lo > a.v.hi
+                };
+                if a_wins {
+                    return Jet { v, ..a };
+                }
+                if b_wins {
+                    return Jet { v, ..b };
+                }
+                Jet {
+                    v,
+                    g: zip(&|x, y| x.hull(y)),
+                    k: a.k.max(b.k),
+                }
+            }
+            BinaryOp::Hypot => {
+                // |d hypot / dx_i| <= sqrt(da_i^2 + db_i^2) (Cauchy-Schwarz).
+                let mut g = zip(&|x, y| {
+                    let m = up((x.mag() * x.mag() + y.mag() * y.mag()).sqrt());
+                    Interval::new(-m, m)
+                });
+                if v.lo > 0.0 {
+                    let exact = zip(&|x, y| x.mul(a.v).add(y.mul(b.v)).div(v));
+                    for i in 0..3 {
+                        g[i] = Interval::new(g[i].lo.max(exact[i].lo), g[i].hi.min(exact[i].hi));
+                    }
+                }
+                // The gradient is J^T u with |u| <= 1 for the 2-row Jacobian J of (a, b).
+                let sigma = jacobian_norm(&[a, b]);
+                Jet {
+                    v,
+                    g,
+                    k: up((a.k * a.k + b.k * b.k).sqrt()).min(sigma),
+                }
+            }
+        }
+        .tighten()
+    }
+
+    fn blend(self, op: BlendOp, b: Jet, k: f64) -> Jet {
+        let a = self;
+        let v = op.apply_interval(a.v, b.v, k);
+        // grad = s grad a + (1 - s) grad b with s = clamp(0.5 + d / 2k, 0, 1).
+        let d = match op {
+            BlendOp::SMin => b.v.sub(a.v),
+            BlendOp::SMax => a.v.sub(b.v),
+        };
+        let s = Interval::point(0.5).add(d.div(Interval::point(2.0 * k)));
+        let s = Interval::new(s.lo.clamp(0.0, 1.0), s.hi.clamp(0.0, 1.0));
+        let t = Interval::point(1.0).sub(s);
+        let t = Interval::new(t.lo.max(0.0), t.hi.min(1.0));
+        Jet {
+            v,
+            g: [0, 1, 2].map(|i| a.g[i].mul(s).add(b.g[i].mul(t))),
+            k: a.k.max(b.k),
+        }
+        .tighten()
+    }
+
+    /// `h(u)` for a function `h` of the vector `u = (args)` with value
+    /// enclosure `v`, gradient enclosure `gh` and gradient-norm bound `lh`
+    /// over the box the args span.
+    fn vector(v: Interval, gh: [Interval; 3], lh: f64, args: [Jet; 3]) -> Jet {
+        let g = [0, 1, 2].map(|j| {
+            gh[0]
+                .mul(args[0].g[j])
+                .add(gh[1].mul(args[1].g[j]))
+                .add(gh[2].mul(args[2].g[j]))
+        });
+        let sigma = jacobian_norm(&args);
+        Jet {
+            v,
+            g,
+            k: up(lh * sigma),
+        }
+        .tighten()
+    }
+}
+
+/// Upper bound of the spectral norm of the Jacobian of `u = (args)` (up to
+/// three rows) over
+/// the box: the least of the Frobenius bound `sqrt(sum k_i^2)`, and
+/// `sigma(J_mid) + |J_rad|_F` (Weyl), which is exact for affine maps such as
+/// the scalings and rotations that noise and blob arguments usually go through.
+fn jacobian_norm(args: &[Jet]) -> f64 {
+    let frob = up(args.iter().map(|a| a.k * a.k).sum::<f64>().sqrt());
+    let mut mid = [[0.0; 3]; 3];
+    let mut rad2 = 0.0;
+    for (row, arg) in mid.iter_mut().zip(args) {
+        for (m, g) in row.iter_mut().zip(arg.g) {
+            if !g.is_finite() {
+                return frob;
+            }
+            *m = g.mid();
+            let r = (g.hi - *m).max(*m - g.lo);
+            rad2 += r * r;
+        }
+    }
+    let weyl = up(spectral_norm_bound(&mid) + up(rad2.sqrt()));
+    frob.min(weyl)
+}
+
+/// Upper bound of the largest singular value of a 3x3 matrix, from the
+/// closed-form largest eigenvalue of `M^T M` with a margin for its rounding
+/// (and never above the trace, which always bounds it).
+pub(crate) fn spectral_norm_bound(m: &[[f64; 3]; 3]) -> f64 {
+    let mut s = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            s[i][j] = (0..3).map(|r| m[r][i] * m[r][j]).sum();
+        }
+    }
+    let tr = s[0][0] + s[1][1] + s[2][2];
+    if tr == 0.0 {
+        return 0.0;
+    }
+    let lambda = largest_symmetric_eigenvalue(&s);
+    let bound = (lambda + 1e-7 * tr).min(tr) * MARGIN;
+    bound.sqrt() * MARGIN
+}
+
+/// Largest eigenvalue of a symmetric 3x3 matrix (trigonometric method).
+fn largest_symmetric_eigenvalue(a: &[[f64; 3]; 3]) -> f64 {
+    let p1 = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
+    let q = (a[0][0] + a[1][1] + a[2][2]) / 3.0;
+    if p1 == 0.0 {
+        return a[0][0].max(a[1][1]).max(a[2][2]);
+    }
+    let p2 = (a[0][0] - q).powi(2) + (a[1][1] - q).powi(2) + (a[2][2] - q).powi(2) + 2.0 * p1;
+    let p = (p2 / 6.0).sqrt();
+    let b = |i: usize, j: usize| (a[i][j] - if i == j { q } else { 0.0 }) / p;
+    let det = b(0, 0) * (b(1, 1) * b(2, 2) - b(1, 2) * b(2, 1)) - b(0, 1) * (b(1, 0) * b(2, 2) - b(1, 2) * b(2, 0))
+        + b(0, 2) * (b(1, 0) * b(2, 1) - b(1, 1) * b(2, 0));
+    let r = (det / 2.0).clamp(-1.0, 1.0);
+    q + 2.0 * p * (r.acos() / 3.0).cos()
+}
+
+/// `sqrt(sum mag(g_i)^2)`, rounded up.
+fn norm_max(g: &[Interval; 3]) -> f64 {
+    let m = g.map(|i| i.mag());
+    up((m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt())
+}
+
+fn up(x: f64) -> f64 {
+    x * MARGIN
+}
+
+/// Evaluates jets of a tape over boxes.
+pub struct JetEval<'a> {
+    tape: &'a Tape,
+    regs: Vec<Jet>,
+}
+
+/// The result of one jet evaluation over a box.
+#[derive(Clone, Copy, Debug)]
+pub struct BoxBound {
+    /// The output's jet.
+    pub jet: Jet,
+    /// Index of the first op whose bound was infinite, if any.
+    pub culprit: Option<usize>,
+}
+
+impl<'a> JetEval<'a> {
+    /// An evaluator for `tape`.
+    pub fn new(tape: &'a Tape) -> Self {
+        JetEval {
+            tape,
+            regs: vec![Jet::constant(0.0); tape.registers()],
+        }
+    }
+
+    /// The jet of f over the box `[lo, hi]`.
+    pub fn eval(&mut self, lo: [f64; 3], hi: [f64; 3]) -> BoxBound {
+        let r = &mut self.regs;
+        let mut culprit = None;
+        for (i, op) in self.tape.ops().iter().enumerate() {
+            let j = match *op {
+                Op::Const { value, .. } => Jet::constant(value),
+                Op::Input { axis, .. } => {
+                    let a = axis as usize;
+                    Jet::input(Interval::new(lo[a], hi[a]), a)
+                }
+                Op::Unary { op, a, .. } => r[a as usize].unary(op),
+                Op::Binary { op, a, b, .. } => r[a as usize].binary(op, r[b as usize]),
+                Op::BinaryImm {
+                    op, imm_left, a, imm, ..
+                } => {
+                    let c = Jet::constant(imm);
+                    if imm_left {
+                        c.binary(op, r[a as usize])
+                    } else {
+                        r[a as usize].binary(op, c)
+                    }
+                }
+                Op::Blend { op, a, b, k, .. } => r[a as usize].blend(op, r[b as usize], k),
+                Op::Noise { x, y, z, index, .. } => {
+                    let args = [r[x as usize], r[y as usize], r[z as usize]];
+                    let (l, h) = (args.map(|a| a.v.lo), args.map(|a| a.v.hi));
+                    let n = &self.tape.noises()[index as usize];
+                    Jet::vector(n.range(l, h), n.grad_range(l, h), NOISE_LIPSCHITZ, args)
+                }
+                Op::Blobs { x, y, z, index, .. } => {
+                    let args = [r[x as usize], r[y as usize], r[z as usize]];
+                    let (l, h) = (args.map(|a| a.v.lo), args.map(|a| a.v.hi));
+                    let b = &self.tape.blob_sets()[index as usize];
+                    Jet::vector(b.range(l, h), b.grad_range(l, h), b.lipschitz(l, h), args)
+                }
+            };
+            if culprit.is_none() && !j.k.is_finite() {
+                culprit = Some(i);
+            }
+            r[op.out() as usize] = j;
+        }
+        BoxBound {
+            jet: r[self.tape.output() as usize],
+            culprit,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spectral_norm_is_exact_for_rotations_and_scalings() {
+        let t: f64 = 0.3;
+        let rot = [[t.cos(), -t.sin(), 0.0], [t.sin(), t.cos(), 0.0], [0.0, 0.0, 1.0]];
+        let s = spectral_norm_bound(&rot);
+        assert!((1.0..1.0 + 1e-6).contains(&s), "{s}");
+        let scale = [[4.0, 0.0, 0.0], [0.0, 4.0, 0.0], [0.0, 0.0, 2.0]];
+        let s = spectral_norm_bound(&scale);
+        assert!((4.0..4.0 + 1e-5).contains(&s), "{s}");
+    }
+
+    #[test]
+    fn spectral_norm_bounds_random_matrices() {
+        let mut seed = 1u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        for _ in 0..2000 {
+            let m = [[rnd(), rnd(), rnd()], [rnd(), rnd(), rnd()], [rnd(), rnd(), rnd()]];
+            let bound = spectral_norm_bound(&m);
+            // |M v| for random unit v never exceeds the bound.
+            for _ in 0..20 {
+                let v = [rnd(), rnd(), rnd()];
+                let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+                let mv: Vec<f64> = (0..3).map(|i| (0..3).map(|j| m[i][j] * v[j]).sum::<f64>()).collect();
+                let r = (mv[0] * mv[0] + mv[1] * mv[1] + mv[2] * mv[2]).sqrt() / n;
+                assert!(r <= bound, "{r} > {bound}");
+            }
+        }
+    }
+}

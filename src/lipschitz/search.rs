@@ -1,0 +1,209 @@
+//! Branch and bound for `sup |grad f|` over a box.
+
+use super::jet::JetEval;
+use crate::eval::GradEval;
+use crate::lang::Span;
+use crate::tape::{Op, Tape};
+use rayon::prelude::*;
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use std::time::{Duration, Instant};
+
+/// How hard [`global_bound`] works.
+#[derive(Clone, Copy, Debug)]
+pub struct SearchOptions {
+    /// Stop once the bound is within this factor of the sampled maximum.
+    pub tolerance: f64,
+    /// Most cells evaluated.
+    pub max_cells: usize,
+    /// Wall-clock budget; the bound stays sound when it runs out, only looser.
+    pub time_limit: Duration,
+    /// A cell still unbounded at this depth makes the bound unbounded.
+    pub max_unbounded_depth: u32,
+}
+
+impl Default for SearchOptions {
+    fn default() -> Self {
+        SearchOptions {
+            tolerance: 1.01,
+            max_cells: 40_000,
+            time_limit: Duration::from_secs(3),
+            max_unbounded_depth: 7,
+        }
+    }
+}
+
+/// The automatic bound over a box.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bound {
+    /// `Some(L)` with `L >= sup |grad f|`, or `None` when unbounded.
+    pub value: Option<f64>,
+    /// For an unbounded bound, the op responsible and its source span.
+    pub culprit: Option<(usize, Span)>,
+    /// The largest |grad f| sampled at cell centres (a lower bound of the truth).
+    pub sampled: f64,
+    /// Cells evaluated.
+    pub cells: usize,
+    /// True when the tolerance was reached (not the cell or time budget).
+    pub converged: bool,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Cell {
+    upper: f64,
+    lo: [f64; 3],
+    hi: [f64; 3],
+    depth: u32,
+    culprit: Option<usize>,
+}
+
+impl PartialEq for Cell {
+    fn eq(&self, o: &Self) -> bool {
+        self.upper.total_cmp(&o.upper) == Ordering::Equal
+    }
+}
+impl Eq for Cell {}
+impl PartialOrd for Cell {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Cell {
+    fn cmp(&self, o: &Self) -> Ordering {
+        self.upper.total_cmp(&o.upper)
+    }
+}
+
+/// Which axes f depends on (an axis it ignores is never split).
+fn used_axes(tape: &Tape) -> [bool; 3] {
+    let mut used = [false; 3];
+    for op in tape.ops() {
+        if let Op::Input { axis, .. } = op {
+            used[*axis as usize] = true;
+        }
+    }
+    used
+}
+
+/// Splits a cell in two along each used axis.
+fn children(c: &Cell, axes: [bool; 3]) -> Vec<([f64; 3], [f64; 3])> {
+    let mut out = vec![(c.lo, c.hi)];
+    for a in 0..3 {
+        if !axes[a] {
+            continue;
+        }
+        let mut next = Vec::with_capacity(out.len() * 2);
+        for (lo, hi) in out {
+            let mid = 0.5 * (lo[a] + hi[a]);
+            let mut h1 = hi;
+            h1[a] = mid;
+            let mut l2 = lo;
+            l2[a] = mid;
+            next.push((lo, h1));
+            next.push((l2, hi));
+        }
+        out = next;
+    }
+    out
+}
+
+/// Evaluates cells in parallel: their jet bound and the gradient at their centre.
+fn evaluate(tape: &Tape, boxes: &[([f64; 3], [f64; 3], u32)]) -> Vec<(Cell, f64)> {
+    boxes
+        .par_iter()
+        .map_init(
+            || (JetEval::new(tape), GradEval::new(tape)),
+            |(jets, grads), &(lo, hi, depth)| {
+                let b = jets.eval(lo, hi);
+                let centre = [0, 1, 2].map(|i| 0.5 * (lo[i] + hi[i]));
+                let g = grads.eval(centre).norm();
+                let upper = if b.jet.k.is_nan() { f64::INFINITY } else { b.jet.k };
+                let cell = Cell {
+                    upper,
+                    lo,
+                    hi,
+                    depth,
+                    culprit: b.culprit,
+                };
+                (cell, if g.is_finite() { g } else { 0.0 })
+            },
+        )
+        .collect()
+}
+
+/// The automatic Lipschitz bound of f over `[lo, hi]`.
+pub fn global_bound(tape: &Tape, lo: [f64; 3], hi: [f64; 3], opts: SearchOptions) -> Bound {
+    let start = Instant::now();
+    let axes = used_axes(tape);
+    let mut heap = BinaryHeap::new();
+    let mut sampled: f64 = 0.0;
+    let mut cells = 0;
+    let root = Cell {
+        upper: f64::INFINITY,
+        lo,
+        hi,
+        depth: 0,
+        culprit: None,
+    };
+    // Start from a few levels of subdivision so the first batch is parallel.
+    let mut first = vec![(lo, hi)];
+    for _ in 0..2 {
+        first = first
+            .iter()
+            .flat_map(|&(l, h)| children(&Cell { lo: l, hi: h, ..root }, axes))
+            .collect();
+    }
+    let first: Vec<_> = first.into_iter().map(|(l, h)| (l, h, 2)).collect();
+    for (c, g) in evaluate(tape, &first) {
+        sampled = sampled.max(g);
+        heap.push(c);
+        cells += 1;
+    }
+    let batch = rayon::current_num_threads().max(1) * 4;
+    while let Some(top) = heap.peek().copied() {
+        let done = top.upper <= sampled * opts.tolerance;
+        let unbounded = !top.upper.is_finite() && top.depth >= opts.max_unbounded_depth;
+        // A cell too small to split in floating point cannot be improved.
+        let too_small = (0..3).any(|i| axes[i] && top.hi[i] - top.lo[i] <= 1e-9 * (hi[i] - lo[i]));
+        let out_of_budget = too_small || cells >= opts.max_cells || start.elapsed() >= opts.time_limit;
+        if done || unbounded || out_of_budget {
+            let value = top.upper.is_finite().then_some(top.upper.max(sampled));
+            let culprit = match value {
+                Some(_) => None,
+                None => top.culprit.map(|i| (i, tape.span(i))),
+            };
+            return Bound {
+                value,
+                culprit,
+                sampled,
+                cells,
+                converged: done,
+            };
+        }
+        // Split the worst few cells at once, evaluating their children in parallel.
+        let mut boxes = Vec::new();
+        while boxes.len() < batch {
+            match heap.peek() {
+                Some(c) if c.upper > sampled * opts.tolerance => {
+                    let c = heap.pop().expect("peeked");
+                    boxes.extend(children(&c, axes).into_iter().map(|(l, h)| (l, h, c.depth + 1)));
+                }
+                _ => break,
+            }
+        }
+        for (c, g) in evaluate(tape, &boxes) {
+            sampled = sampled.max(g);
+            heap.push(c);
+            cells += 1;
+        }
+    }
+    // A constant function: no cells at all cannot happen (the first level
+    // always has cells), but keep the answer sound regardless.
+    Bound {
+        value: Some(sampled),
+        culprit: None,
+        sampled,
+        cells,
+        converged: true,
+    }
+}

@@ -1,0 +1,5 @@
+//! The `imp` command; everything lives in the library's `cli` module.
+
+fn main() -> std::process::ExitCode {
+    imp::cli::main()
+}

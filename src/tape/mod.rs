@@ -1,0 +1,109 @@
+//! The flat bytecode tape that every evaluator runs.
+//!
+//! A tape is a list of [`Op`]s in evaluation order over a small register
+//! file; the last op writes the output register. It is built by
+//! [`crate::compile`] and owns the data that its noise and blob ops refer to.
+
+mod op;
+
+pub use op::{BinaryOp, BlendOp, Op, Reg, UnaryOp};
+
+use crate::blobs::BlobSet;
+use crate::lang::Span;
+use crate::noise::Noise;
+use std::fmt::Write as _;
+
+/// A compiled function of (x, y, z).
+#[derive(Clone, Debug)]
+pub struct Tape {
+    ops: Vec<Op>,
+    spans: Vec<Span>,
+    registers: usize,
+    output: Reg,
+    noises: Vec<Noise>,
+    blob_sets: Vec<BlobSet>,
+}
+
+impl Tape {
+    /// Assembles a tape; `spans[i]` is the source text op `i` came from.
+    /// The last op's register is the output. Callers (the scheduler) ensure
+    /// every register is written before it is read.
+    pub(crate) fn new(
+        ops: Vec<Op>,
+        spans: Vec<Span>,
+        registers: usize,
+        noises: Vec<Noise>,
+        blob_sets: Vec<BlobSet>,
+    ) -> Tape {
+        assert!(!ops.is_empty(), "a tape has at least one op");
+        assert_eq!(ops.len(), spans.len());
+        let output = ops[ops.len() - 1].out();
+        Tape {
+            ops,
+            spans,
+            registers,
+            output,
+            noises,
+            blob_sets,
+        }
+    }
+
+    /// The ops in evaluation order.
+    pub fn ops(&self) -> &[Op] {
+        &self.ops
+    }
+
+    /// The source span op `i` was compiled from.
+    pub fn span(&self, i: usize) -> Span {
+        self.spans[i]
+    }
+
+    /// Number of registers the evaluators must provide.
+    pub fn registers(&self) -> usize {
+        self.registers
+    }
+
+    /// The register holding f after the last op.
+    pub fn output(&self) -> Reg {
+        self.output
+    }
+
+    /// Number of ops.
+    pub fn len(&self) -> usize {
+        self.ops.len()
+    }
+
+    /// Always false: a tape has at least one op.
+    pub fn is_empty(&self) -> bool {
+        self.ops.is_empty()
+    }
+
+    /// The noise functions that `Op::Noise` indexes.
+    pub fn noises(&self) -> &[Noise] {
+        &self.noises
+    }
+
+    /// The blob sets that `Op::Blobs` indexes.
+    pub fn blob_sets(&self) -> &[BlobSet] {
+        &self.blob_sets
+    }
+
+    /// A readable listing: one op a line, then the op and register counts.
+    pub fn disassemble(&self) -> String {
+        let mut s = String::new();
+        for (i, op) in self.ops.iter().enumerate() {
+            let _ = writeln!(s, "{i:>6}  {op}");
+        }
+        for (i, b) in self.blob_sets.iter().enumerate() {
+            let _ = writeln!(s, "# blobs#{i}: {} {} blobs", b.len(), b.kernel().name());
+        }
+        let _ = writeln!(
+            s,
+            "# {} ops, {} registers, output r{}",
+            self.ops.len(),
+            self.registers,
+            self.output
+        );
+        s
+    }
+}

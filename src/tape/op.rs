@@ -1,0 +1,322 @@
+//! The operations of the bytecode tape.
+
+use std::fmt;
+
+/// A register index. A tape needs at most 65 536 registers.
+pub type Reg = u16;
+
+/// One-argument operations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum UnaryOp {
+    /// `-a`
+    Neg,
+    /// `|a|`
+    Abs,
+    /// `sqrt(a)` (NaN below 0)
+    Sqrt,
+    /// `a * a`
+    Square,
+    /// `e^a`
+    Exp,
+    /// `sin(a)` (radians)
+    Sin,
+    /// `cos(a)` (radians)
+    Cos,
+}
+
+/// Two-argument operations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum BinaryOp {
+    /// `a + b`
+    Add,
+    /// `a - b`
+    Sub,
+    /// `a * b`
+    Mul,
+    /// `a / b`
+    Div,
+    /// `min(a, b)`
+    Min,
+    /// `max(a, b)`
+    Max,
+    /// `sqrt(a^2 + b^2)`, 1-Lipschitz in (a, b): the Euclidean norm that
+    /// `length`, `hypot` and sums of squares under a square root lower to.
+    Hypot,
+}
+
+/// Polynomial smooth minimum and maximum with a constant blend width.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum BlendOp {
+    /// `min(a, b) - max(k - |a - b|, 0)^2 / (4k)`
+    SMin,
+    /// `-smin(-a, -b, k)`
+    SMax,
+}
+
+/// One instruction of the tape. Every instruction writes one register, `out`,
+/// which never aliases any of its inputs (the register allocator ensures it).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Op {
+    /// `out = value`
+    Const {
+        /// Destination.
+        out: Reg,
+        /// The constant.
+        value: f64,
+    },
+    /// `out = x`, `y` or `z` (axis 0, 1, 2).
+    Input {
+        /// Destination.
+        out: Reg,
+        /// 0 for x, 1 for y, 2 for z.
+        axis: u8,
+    },
+    /// `out = op(a)`
+    Unary {
+        /// The operation.
+        op: UnaryOp,
+        /// Destination.
+        out: Reg,
+        /// Operand.
+        a: Reg,
+    },
+    /// `out = op(a, b)`
+    Binary {
+        /// The operation.
+        op: BinaryOp,
+        /// Destination.
+        out: Reg,
+        /// Left operand.
+        a: Reg,
+        /// Right operand.
+        b: Reg,
+    },
+    /// `out = op(a, imm)`, or `op(imm, a)` when `imm_left`.
+    BinaryImm {
+        /// The operation.
+        op: BinaryOp,
+        /// True when the constant is the left operand.
+        imm_left: bool,
+        /// Destination.
+        out: Reg,
+        /// The register operand.
+        a: Reg,
+        /// The constant operand.
+        imm: f64,
+    },
+    /// `out = op(a, b, k)` with a constant blend width `k > 0`.
+    Blend {
+        /// The operation.
+        op: BlendOp,
+        /// Destination.
+        out: Reg,
+        /// Left operand.
+        a: Reg,
+        /// Right operand.
+        b: Reg,
+        /// Blend width.
+        k: f64,
+    },
+    /// `out = noise([x, y, z])` with the tape's noise number `index`.
+    Noise {
+        /// Destination.
+        out: Reg,
+        /// Point, x.
+        x: Reg,
+        /// Point, y.
+        y: Reg,
+        /// Point, z.
+        z: Reg,
+        /// Which of the tape's noises.
+        index: u16,
+    },
+    /// `out = blobs([x, y, z])`: the sum of the tape's blob set `index`.
+    Blobs {
+        /// Destination.
+        out: Reg,
+        /// Point, x.
+        x: Reg,
+        /// Point, y.
+        y: Reg,
+        /// Point, z.
+        z: Reg,
+        /// Which of the tape's blob sets.
+        index: u16,
+    },
+}
+
+impl Op {
+    /// The register the op writes.
+    pub fn out(&self) -> Reg {
+        match *self {
+            Op::Const { out, .. }
+            | Op::Input { out, .. }
+            | Op::Unary { out, .. }
+            | Op::Binary { out, .. }
+            | Op::BinaryImm { out, .. }
+            | Op::Blend { out, .. }
+            | Op::Noise { out, .. }
+            | Op::Blobs { out, .. } => out,
+        }
+    }
+}
+
+impl UnaryOp {
+    /// The operation on one number; every evaluator and the constant folder
+    /// share this definition.
+    #[inline(always)]
+    pub fn apply(self, a: f64) -> f64 {
+        match self {
+            UnaryOp::Neg => -a,
+            UnaryOp::Abs => a.abs(),
+            UnaryOp::Sqrt => a.sqrt(),
+            UnaryOp::Square => a * a,
+            UnaryOp::Exp => a.exp(),
+            UnaryOp::Sin => a.sin(),
+            UnaryOp::Cos => a.cos(),
+        }
+    }
+
+    /// Lower-case name used by the disassembler.
+    pub fn name(self) -> &'static str {
+        match self {
+            UnaryOp::Neg => "neg",
+            UnaryOp::Abs => "abs",
+            UnaryOp::Sqrt => "sqrt",
+            UnaryOp::Square => "square",
+            UnaryOp::Exp => "exp",
+            UnaryOp::Sin => "sin",
+            UnaryOp::Cos => "cos",
+        }
+    }
+}
+
+impl BinaryOp {
+    /// The operation on two numbers (shared by every evaluator).
+    #[inline(always)]
+    pub fn apply(self, a: f64, b: f64) -> f64 {
+        match self {
+            BinaryOp::Add => a + b,
+            BinaryOp::Sub => a - b,
+            BinaryOp::Mul => a * b,
+            BinaryOp::Div => a / b,
+            BinaryOp::Min => a.min(b),
+            BinaryOp::Max => a.max(b),
+            BinaryOp::Hypot => (a * a + b * b).sqrt(),
+        }
+    }
+
+    /// True when `op(a, b) == op(b, a)`.
+    pub fn commutes(self) -> bool {
+        !matches!(self, BinaryOp::Sub | BinaryOp::Div)
+    }
+
+    /// Lower-case name used by the disassembler.
+    pub fn name(self) -> &'static str {
+        match self {
+            BinaryOp::Add => "add",
+            BinaryOp::Sub => "sub",
+            BinaryOp::Mul => "mul",
+            BinaryOp::Div => "div",
+            BinaryOp::Min => "min",
+            BinaryOp::Max => "max",
+            BinaryOp::Hypot => "hypot",
+        }
+    }
+}
+
+impl BlendOp {
+    /// The operation on two numbers with blend width `k > 0`.
+    #[inline(always)]
+    pub fn apply(self, a: f64, b: f64, k: f64) -> f64 {
+        match self {
+            BlendOp::SMin => smin(a, b, k),
+            BlendOp::SMax => -smin(-a, -b, k),
+        }
+    }
+
+    /// The weight `s` of the first operand in the gradient: the gradient of
+    /// the blend is `s grad a + (1 - s) grad b`, with `s` in [0, 1].
+    #[inline(always)]
+    pub fn weight(self, a: f64, b: f64, k: f64) -> f64 {
+        let d = match self {
+            BlendOp::SMin => b - a,
+            BlendOp::SMax => a - b,
+        };
+        (0.5 + d / (2.0 * k)).clamp(0.0, 1.0)
+    }
+
+    /// Lower-case name used by the disassembler.
+    pub fn name(self) -> &'static str {
+        match self {
+            BlendOp::SMin => "smin",
+            BlendOp::SMax => "smax",
+        }
+    }
+}
+
+/// `min(a, b) - max(k - |a - b|, 0)^2 / (4k)` (LANGUAGE.md).
+#[inline(always)]
+fn smin(a: f64, b: f64, k: f64) -> f64 {
+    let h = (k - (a - b).abs()).max(0.0);
+    a.min(b) - h * h * (0.25 / k)
+}
+
+impl fmt::Display for Op {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Op::Const { out, value } => write!(f, "r{out} = const {value}"),
+            Op::Input { out, axis } => write!(f, "r{out} = {}", ["x", "y", "z"][axis as usize]),
+            Op::Unary { op, out, a } => write!(f, "r{out} = {} r{a}", op.name()),
+            Op::Binary { op, out, a, b } => write!(f, "r{out} = {} r{a} r{b}", op.name()),
+            Op::BinaryImm {
+                op,
+                imm_left: true,
+                out,
+                a,
+                imm,
+            } => {
+                write!(f, "r{out} = {} {imm} r{a}", op.name())
+            }
+            Op::BinaryImm { op, out, a, imm, .. } => write!(f, "r{out} = {} r{a} {imm}", op.name()),
+            Op::Blend { op, out, a, b, k } => write!(f, "r{out} = {} r{a} r{b} k={k}", op.name()),
+            Op::Noise { out, x, y, z, index } => {
+                write!(f, "r{out} = noise#{index} r{x} r{y} r{z}")
+            }
+            Op::Blobs { out, x, y, z, index } => {
+                write!(f, "r{out} = blobs#{index} r{x} r{y} r{z}")
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn op_is_sixteen_bytes() {
+        assert_eq!(std::mem::size_of::<Op>(), 16);
+    }
+
+    #[test]
+    fn blend_weight_matches_finite_differences() {
+        for op in [BlendOp::SMin, BlendOp::SMax] {
+            for &(a, b) in &[(0.1, 0.3), (0.5, -0.2), (2.0, 0.0), (0.0, 0.05)] {
+                let k = 0.5;
+                let h = 1e-6;
+                let da = (op.apply(a + h, b, k) - op.apply(a - h, b, k)) / (2.0 * h);
+                let db = (op.apply(a, b + h, k) - op.apply(a, b - h, k)) / (2.0 * h);
+                let s = op.weight(a, b, k);
+                assert!((da - s).abs() < 1e-6 && (db - (1.0 - s)).abs() < 1e-6, "{op:?} {a} {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn smin_matches_the_contract() {
+        assert_eq!(BlendOp::SMin.apply(1.0, 3.0, 0.5), 1.0);
+        assert!((BlendOp::SMin.apply(1.0, 1.0, 0.5) - (1.0 - 0.125)).abs() < 1e-15);
+        assert!((BlendOp::SMax.apply(1.0, 1.0, 0.5) - (1.0 + 0.125)).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,258 @@
+//! The `imp` command's contract: subcommands, flags, JSON keys, exit codes.
+
+use std::io::Write;
+use std::process::{Command, Output, Stdio};
+
+fn imp(args: &[&str], stdin: &str) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_imp"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("imp runs");
+    let mut input = child.stdin.take().expect("stdin");
+    let text = stdin.to_string();
+    let writer = std::thread::spawn(move || {
+        let _ = input.write_all(text.as_bytes());
+    });
+    let out = child.wait_with_output().expect("imp finishes");
+    writer.join().expect("stdin written");
+    out
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A temporary file with `text`, removed on drop.
+struct TempFile(std::path::PathBuf);
+
+impl TempFile {
+    fn new(name: &str, text: &str) -> TempFile {
+        let dir = std::env::temp_dir().join(format!("imp-cli-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        TempFile(path)
+    }
+    fn path(&self) -> &str {
+        self.0.to_str().unwrap()
+    }
+}
+
+impl Drop for TempFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+/// The number after `"key": ` in a JSON text (enough for flat numeric keys).
+fn json_number(json: &str, key: &str) -> Option<f64> {
+    let at = json.find(&format!("\"{key}\": "))? + key.len() + 4;
+    let rest = &json[at..];
+    let end = rest.find([',', '}']).unwrap_or(rest.len());
+    rest[..end].trim().parse().ok()
+}
+
+#[test]
+fn check_json_reports_a_sound_bound() {
+    let f = TempFile::new("sphere.imp", "surface x^2 + y^2 + z^2 - 1;\n");
+    let o = imp(&["check", f.path(), "--json", "--samples", "2000"], "");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let j = stdout(&o);
+    for key in [
+        "lipschitz",
+        "lipschitz_declared",
+        "empirical_max_gradient",
+        "ratio",
+        "sound",
+        "tape_ops",
+        "registers",
+        "bounds",
+    ] {
+        assert!(j.contains(&format!("\"{key}\": ")), "missing {key} in {j}");
+    }
+    let l = json_number(&j, "lipschitz").unwrap();
+    let e = json_number(&j, "empirical_max_gradient").unwrap();
+    // sup |grad| of x^2+y^2+z^2 over [-2,2]^3 is 2*sqrt(12) = 6.93.
+    assert!(l >= 2.0 * 12f64.sqrt() && l <= 1.05 * 2.0 * 12f64.sqrt(), "{j}");
+    assert!(e <= l && e > 6.0, "{j}");
+    assert!(
+        j.contains("\"sound\": true") && j.contains("\"lipschitz_declared\": null"),
+        "{j}"
+    );
+}
+
+#[test]
+fn check_text_output_and_bounds_override() {
+    let f = TempFile::new("plane.imp", "surface 3 * x;\n");
+    let o = imp(&["check", f.path(), "--bounds", "-1,-1,-1,1,1,1", "--json"], "");
+    assert_eq!(o.status.code(), Some(0));
+    assert!(
+        stdout(&o).contains("\"bounds\": {\"lo\": [-1, -1, -1], \"hi\": [1, 1, 1]}"),
+        "{}",
+        stdout(&o)
+    );
+    let t = imp(&["check", f.path()], "");
+    assert!(stdout(&t).contains("sound       yes"), "{}", stdout(&t));
+}
+
+#[test]
+fn check_unbounded_names_the_culprit() {
+    let f = TempFile::new("root.imp", "let a = x + 2;\nsurface sqrt(a) - 1;\n");
+    let o = imp(&["check", f.path(), "--json"], "");
+    assert_eq!(o.status.code(), Some(1));
+    let j = stdout(&o);
+    assert!(
+        j.contains("\"lipschitz\": null") && j.contains("\"unbounded\": true"),
+        "{j}"
+    );
+    assert!(j.contains("\"unbounded_at\": {\"line\": 2, \"column\": 9"), "{j}");
+    let t = imp(&["check", f.path()], "");
+    let text = stdout(&t);
+    assert!(
+        text.contains("automatic   unbounded") && text.contains("root.imp:2:9"),
+        "{text}"
+    );
+}
+
+#[test]
+fn check_declared_bound_too_low_exits_1() {
+    let f = TempFile::new("low.imp", "lipschitz 0.5;\nsurface 3 * x - y;\n");
+    let o = imp(&["check", f.path(), "--json"], "");
+    assert_eq!(o.status.code(), Some(1));
+    let j = stdout(&o);
+    assert!(
+        j.contains("\"sound\": false") && json_number(&j, "lipschitz_declared") == Some(0.5),
+        "{j}"
+    );
+    let ok = TempFile::new("high.imp", "lipschitz 4;\nsurface 3 * x - y;\n");
+    assert_eq!(imp(&["check", ok.path()], "").status.code(), Some(0));
+}
+
+#[test]
+fn syntax_errors_point_at_the_culprit() {
+    let f = TempFile::new("bad.imp", "let a = 1;\nsurface a + * 2;\n");
+    let o = imp(&["check", f.path()], "");
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(e.contains("bad.imp:2:13: error:"), "{e}");
+    assert!(e.contains("  | surface a + * 2;\n  |             ^"), "{e}");
+}
+
+#[test]
+fn missing_files_are_clear_errors() {
+    let o = imp(&["check", "/nonexistent/x.imp"], "");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("/nonexistent/x.imp"), "{}", stderr(&o));
+}
+
+#[test]
+fn deep_nesting_is_an_error_not_a_crash() {
+    let src = format!("surface {}x{};\n", "(".repeat(100_000), ")".repeat(100_000));
+    let f = TempFile::new("deep.imp", &src);
+    let o = imp(&["check", f.path()], "");
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("nesting"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_ten_megabyte_file_compiles_or_fails_cleanly() {
+    let mut src = String::with_capacity(10 << 20);
+    src.push_str("surface x");
+    while src.len() < 10 << 20 {
+        src.push_str(" + 0.001 * y");
+    }
+    src.push_str(";\n");
+    let f = TempFile::new("big.imp", &src);
+    let o = imp(&["tape", f.path()], "");
+    assert!(
+        o.status.code() == Some(0) || o.status.code() == Some(2),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn eval_prints_values_and_gradients() {
+    let f = TempFile::new("e.imp", "surface x^2 + 2 * y - z;\n");
+    let o = imp(&["eval", f.path()], "1 2 3\n\n0.5 0 0\n");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(stdout(&o), "2\n0.25\n");
+    let g = imp(&["eval", f.path(), "--grad"], "1 2 3\n");
+    assert_eq!(stdout(&g), "2 2 2 -1\n");
+}
+
+#[test]
+fn eval_prints_full_precision() {
+    let f = TempFile::new("p.imp", "surface x / 3;\n");
+    let o = imp(&["eval", f.path()], "1 0 0\n");
+    assert_eq!(stdout(&o).trim().parse::<f64>().unwrap(), 1.0 / 3.0);
+}
+
+#[test]
+fn eval_reads_the_surface_from_stdin() {
+    let o = imp(&["eval", "-"], "surface x + y;\n1 2 0\n3 4 0\n");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(stdout(&o), "3\n7\n");
+}
+
+#[test]
+fn eval_rejects_malformed_points() {
+    let f = TempFile::new("m.imp", "surface x;\n");
+    let o = imp(&["eval", f.path()], "1 2\n");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("point line 1"), "{}", stderr(&o));
+}
+
+#[test]
+fn vm_files_are_accepted_everywhere() {
+    let vm = "# circle\nx var-x\ny var-y\nx2 square x\ny2 square y\nr2 add x2 y2\nr sqrt r2\nhalf const 0.5\nout sub r half\n";
+    let f = TempFile::new("c.vm", vm);
+    let o = imp(&["eval", f.path()], "0.5 0 0\n");
+    assert_eq!(stdout(&o), "0\n");
+    let c = imp(&["check", f.path(), "--json"], "");
+    assert_eq!(c.status.code(), Some(0), "{}", stderr(&c));
+    let j = stdout(&c);
+    assert!(
+        j.contains("\"bounds\": {\"lo\": [-1, -1, -1], \"hi\": [1, 1, 1]}"),
+        "{j}"
+    );
+    let l = json_number(&j, "lipschitz").unwrap();
+    assert!((1.0..1.01).contains(&l), "a norm is 1-Lipschitz: {j}");
+    let bad = TempFile::new("bad.vm", "x var-x\nf floor x\n");
+    let b = imp(&["check", bad.path()], "");
+    assert_eq!(b.status.code(), Some(2));
+    assert!(
+        stderr(&b).contains("bad.vm:2:3") && stderr(&b).contains("floor"),
+        "{}",
+        stderr(&b)
+    );
+}
+
+#[test]
+fn tape_prints_a_disassembly_with_counts() {
+    let f = TempFile::new("t.imp", "surface min(x, y) + 1;\n");
+    let o = imp(&["tape", f.path()], "");
+    let t = stdout(&o);
+    assert!(
+        t.contains("min r") && t.contains("# 4 ops,") && t.contains("registers"),
+        "{t}"
+    );
+}
+
+#[test]
+fn bench_json_reports_costs() {
+    let f = TempFile::new("b.imp", "surface x * y - z;\n");
+    let o = imp(&["bench", f.path(), "--points", "4096", "--threads", "1", "--json"], "");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let j = stdout(&o);
+    for key in ["ns_per_op_point", "points_per_s", "tape_ops"] {
+        assert!(json_number(&j, key).is_some_and(|v| v > 0.0), "{key} in {j}");
+    }
+}
