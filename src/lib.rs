@@ -15,4 +15,5 @@ pub mod interval;
 pub mod lang;
 pub mod lipschitz;
 pub mod noise;
+pub mod render;
 pub mod tape;

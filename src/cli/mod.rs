@@ -5,6 +5,7 @@ mod check;
 mod eval;
 mod input;
 mod json;
+mod render;
 
 use crate::compile::Bounds;
 use crate::lang::SourceError;
@@ -43,6 +44,8 @@ enum Command {
     Tape(TapeArgs),
     /// Time batch evaluation of the tape.
     Bench(bench::BenchArgs),
+    /// Render the surface to a PNG (progressive refinement or ray casting).
+    Render(render::RenderArgs),
 }
 
 /// Options shared by every command that reads a surface.
@@ -94,5 +97,6 @@ fn run(cli: Cli) -> Result<u8, CliError> {
             Ok(0)
         }
         Command::Bench(a) => bench::run(a),
+        Command::Render(a) => render::run(a),
     }
 }

@@ -27,21 +27,31 @@ impl<'a> BatchEval<'a> {
 
     /// `out[i] = f(xs[i], ys[i], zs[i])`. All slices must have one length.
     pub fn eval(&mut self, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]) {
-        assert!(xs.len() == ys.len() && ys.len() == zs.len() && zs.len() == out.len());
-        let mut start = 0;
-        while start < out.len() {
-            let end = (start + BATCH).min(out.len());
-            self.eval_chunk(&xs[start..end], &ys[start..end], &zs[start..end]);
-            let o = self.tape.output() as usize * BATCH;
-            out[start..end].copy_from_slice(&self.regs[o..o + end - start]);
-            start = end;
-        }
+        eval_with_registers(self.tape, &mut self.regs, xs, ys, zs, out);
     }
+}
 
-    fn eval_chunk(&mut self, xs: &[f64], ys: &[f64], zs: &[f64]) {
+/// [`BatchEval::eval`] with a caller-owned register file (grown as needed),
+/// for callers that keep one buffer per thread across tapes.
+pub fn eval_with_registers(tape: &Tape, regs: &mut Vec<f64>, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]) {
+    assert!(xs.len() == ys.len() && ys.len() == zs.len() && zs.len() == out.len());
+    if regs.len() < tape.registers() * BATCH {
+        regs.resize(tape.registers() * BATCH, 0.0);
+    }
+    let mut start = 0;
+    while start < out.len() {
+        let end = (start + BATCH).min(out.len());
+        eval_chunk(tape, regs, &xs[start..end], &ys[start..end], &zs[start..end]);
+        let o = tape.output() as usize * BATCH;
+        out[start..end].copy_from_slice(&regs[o..o + end - start]);
+        start = end;
+    }
+}
+
+fn eval_chunk(tape: &Tape, regs: &mut [f64], xs: &[f64], ys: &[f64], zs: &[f64]) {
+    {
         let n = xs.len();
-        let regs = &mut self.regs;
-        for op in self.tape.ops() {
+        for op in tape.ops() {
             match *op {
                 Op::Const { out, value } => reg_mut(regs, out as usize, n).fill(value),
                 Op::Input { out, axis } => {
@@ -74,11 +84,11 @@ impl<'a> BatchEval<'a> {
                 }
                 Op::Noise { out, x, y, z, index } => {
                     let (o, [x, y, z]) = split3(regs, out as usize, [x, y, z], n);
-                    self.tape.noises()[index as usize].eval_batch(x, y, z, o);
+                    tape.noises()[index as usize].eval_batch(x, y, z, o);
                 }
                 Op::Blobs { out, x, y, z, index } => {
                     let (o, [x, y, z]) = split3(regs, out as usize, [x, y, z], n);
-                    self.tape.blob_sets()[index as usize].eval_batch(x, y, z, o);
+                    tape.blob_sets()[index as usize].eval_batch(x, y, z, o);
                 }
             }
         }

@@ -135,38 +135,7 @@ impl<'a> GradEval<'a> {
 
     /// f and its gradient at `p`.
     pub fn eval(&mut self, p: [f64; 3]) -> Grad {
-        let r = &mut self.regs;
-        for op in self.tape.ops() {
-            let g = match *op {
-                Op::Const { value, .. } => Grad::constant(value),
-                Op::Input { axis, .. } => Grad::input(p[axis as usize], axis as usize),
-                Op::Unary { op, a, .. } => r[a as usize].unary(op),
-                Op::Binary { op, a, b, .. } => r[a as usize].binary(op, r[b as usize]),
-                Op::BinaryImm {
-                    op, imm_left, a, imm, ..
-                } => {
-                    let c = Grad::constant(imm);
-                    if imm_left {
-                        c.binary(op, r[a as usize])
-                    } else {
-                        r[a as usize].binary(op, c)
-                    }
-                }
-                Op::Blend { op, a, b, k, .. } => r[a as usize].blend(op, r[b as usize], k),
-                Op::Noise { x, y, z, index, .. } => {
-                    let args = [r[x as usize], r[y as usize], r[z as usize]];
-                    let (v, dg) = self.tape.noises()[index as usize].value_grad(args.map(|g| g.v));
-                    Grad::vector(v, dg, args)
-                }
-                Op::Blobs { x, y, z, index, .. } => {
-                    let args = [r[x as usize], r[y as usize], r[z as usize]];
-                    let (v, dg) = self.tape.blob_sets()[index as usize].value_grad(args.map(|g| g.v));
-                    Grad::vector(v, dg, args)
-                }
-            };
-            r[op.out() as usize] = g;
-        }
-        r[self.tape.output() as usize]
+        eval_grad_with_registers(self.tape, &mut self.regs, p)
     }
 
     /// `out[i]` = f and gradient at `(xs[i], ys[i], zs[i])`.
@@ -176,4 +145,42 @@ impl<'a> GradEval<'a> {
             *o = self.eval([xs[i], ys[i], zs[i]]);
         }
     }
+}
+
+/// [`GradEval::eval`] with a caller-owned register file (grown as needed).
+pub fn eval_grad_with_registers(tape: &Tape, r: &mut Vec<Grad>, p: [f64; 3]) -> Grad {
+    if r.len() < tape.registers() {
+        r.resize(tape.registers(), Grad::default());
+    }
+    for op in tape.ops() {
+        let g = match *op {
+            Op::Const { value, .. } => Grad::constant(value),
+            Op::Input { axis, .. } => Grad::input(p[axis as usize], axis as usize),
+            Op::Unary { op, a, .. } => r[a as usize].unary(op),
+            Op::Binary { op, a, b, .. } => r[a as usize].binary(op, r[b as usize]),
+            Op::BinaryImm {
+                op, imm_left, a, imm, ..
+            } => {
+                let c = Grad::constant(imm);
+                if imm_left {
+                    c.binary(op, r[a as usize])
+                } else {
+                    r[a as usize].binary(op, c)
+                }
+            }
+            Op::Blend { op, a, b, k, .. } => r[a as usize].blend(op, r[b as usize], k),
+            Op::Noise { x, y, z, index, .. } => {
+                let args = [r[x as usize], r[y as usize], r[z as usize]];
+                let (v, dg) = tape.noises()[index as usize].value_grad(args.map(|g| g.v));
+                Grad::vector(v, dg, args)
+            }
+            Op::Blobs { x, y, z, index, .. } => {
+                let args = [r[x as usize], r[y as usize], r[z as usize]];
+                let (v, dg) = tape.blob_sets()[index as usize].value_grad(args.map(|g| g.v));
+                Grad::vector(v, dg, args)
+            }
+        };
+        r[op.out() as usize] = g;
+    }
+    r[tape.output() as usize]
 }

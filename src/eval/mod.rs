@@ -18,7 +18,7 @@ mod point;
 #[cfg(test)]
 mod suite;
 
-pub use batch::{BatchEval, BATCH};
-pub use grad::{Grad, GradEval};
+pub use batch::{eval_with_registers, BatchEval, BATCH};
+pub use grad::{eval_grad_with_registers, Grad, GradEval};
 pub use interval::IntervalEval;
 pub use point::PointEval;

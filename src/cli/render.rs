@@ -1,0 +1,241 @@
+//! `imp render`: a surface file to a PNG, progressively or by ray casting.
+
+use super::input::load;
+use super::json::Json;
+use super::{CliError, SurfaceArgs};
+use crate::lipschitz::{global_bound, SearchOptions};
+use crate::render::{
+    render, scene_of, write_depth_png, write_frame, write_png, Frame, Method, Rect, RenderOptions, TapeField,
+};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Arguments of `imp render`.
+#[derive(clap::Args, Debug)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    surface: SurfaceArgs,
+    /// Output PNG.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Image size, WxH.
+    #[arg(long, default_value = "640x480", value_parser = parse_size)]
+    size: (u32, u32),
+    /// progressive (the default) or raycast (the per-pixel baseline).
+    #[arg(long, default_value = "progressive", value_parser = parse_method)]
+    method: Method,
+    /// Use this Lipschitz bound instead of the file's or the automatic one.
+    #[arg(long)]
+    lipschitz: Option<f64>,
+    /// Stop refining after this many seconds and write the image so far.
+    #[arg(long)]
+    time_limit: Option<f64>,
+    /// An active region x0,y0,x1,y1 in pixels (repeatable): refined first.
+    #[arg(long, value_parser = parse_region)]
+    region: Vec<Rect>,
+    /// Anti-aliasing: up to N x N sub-samples on silhouette pixels (1 = off).
+    #[arg(long, default_value_t = 1)]
+    aa: u32,
+    /// Hard shadows.
+    #[arg(long)]
+    shadows: bool,
+    /// Write one PNG per pass into this directory (a flip-book of the refinement).
+    #[arg(long)]
+    frames: Option<PathBuf>,
+    /// Write a 16-bit depth PNG (near is bright, misses are black).
+    #[arg(long)]
+    depth: Option<PathBuf>,
+    /// Write the render statistics as JSON.
+    #[arg(long)]
+    stats: Option<PathBuf>,
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("size must be WxH, e.g. 640x480, found `{s}`"))?;
+    let n = |t: &str| {
+        t.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("size must be WxH with whole numbers, found `{s}`"))
+    };
+    Ok((n(w)?, n(h)?))
+}
+
+fn parse_method(s: &str) -> Result<Method, String> {
+    s.parse::<Method>().map_err(|e| e.to_string())
+}
+
+fn parse_region(s: &str) -> Result<Rect, String> {
+    let v: Vec<u32> = s
+        .split(',')
+        .map(|t| t.trim().parse::<u32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("a region is x0,y0,x1,y1 in whole pixels, found `{s}`"))?;
+    match v[..] {
+        [x0, y0, x1, y1] if x1 > x0 && y1 > y0 => Ok(Rect::new(x0, y0, x1 - x0, y1 - y0)),
+        _ => Err(format!("a region is x0,y0,x1,y1 with x1 > x0 and y1 > y0, found `{s}`")),
+    }
+}
+
+/// Chooses the bound: `--lipschitz`, else the file's, else the automatic one.
+/// Returns the bound, where it came from, and the seconds spent computing it.
+fn choose_bound(a: &RenderArgs, loaded: &super::input::Loaded) -> Result<(f64, &'static str, f64), CliError> {
+    let s = &loaded.surface;
+    let t = Instant::now();
+    let auto = || {
+        let opts = SearchOptions {
+            tolerance: 1.02,
+            max_cells: 20_000,
+            time_limit: Duration::from_millis(1500),
+            ..SearchOptions::default()
+        };
+        global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts)
+    };
+    if let Some(l) = a.lipschitz {
+        if !(l.is_finite() && l > 0.0) {
+            return Err(CliError::Usage(format!(
+                "--lipschitz must be a positive number, found {l}"
+            )));
+        }
+        let b = auto();
+        if b.value.is_none_or(|v| l < v) {
+            eprintln!(
+                "warning: --lipschitz {l} is below the automatic bound ({}): a bound below the true one may leave holes",
+                b.value.map_or("unbounded".to_string(), |v| format!("{v:.6}"))
+            );
+        }
+        return Ok((l, "flag", t.elapsed().as_secs_f64()));
+    }
+    if let Some(l) = s.lipschitz {
+        return Ok((l, "declared", 0.0));
+    }
+    let b = auto();
+    match b.value {
+        Some(v) => Ok((v, "automatic", t.elapsed().as_secs_f64())),
+        None => {
+            let text = std::fs::read_to_string(&loaded.name).unwrap_or_default();
+            let at = b.culprit.map_or(String::new(), |(_, span)| {
+                format!(
+                    "\n{}",
+                    crate::lang::Diagnostic::new(span, "the automatic Lipschitz bound is unbounded here")
+                        .locate(&loaded.name, &text)
+                )
+            });
+            Err(CliError::Usage(format!(
+                "the automatic Lipschitz bound of {} is unbounded: add a `lipschitz` statement or pass --lipschitz{at}",
+                loaded.name
+            )))
+        }
+    }
+}
+
+/// Renders and writes the outputs; exit 0, or 2 on errors.
+pub fn run(a: RenderArgs) -> Result<u8, CliError> {
+    let loaded = load(&a.surface.file, a.surface.bounds)?;
+    let (lipschitz, source, bound_s) = choose_bound(&a, &loaded)?;
+    let (w, h) = a.size;
+    let surface = &loaded.surface;
+    let field = TapeField::new(surface);
+    let scene = scene_of(surface, w, h);
+    let cancel = Arc::new(AtomicBool::new(false));
+    {
+        let c = cancel.clone();
+        // Ctrl-C stops refining; the image so far is still written.
+        let _ = ctrlc::set_handler(move || c.store(true, Ordering::SeqCst));
+    }
+    let mut opts = RenderOptions::new(w, h, lipschitz);
+    opts.method = a.method;
+    opts.time_limit = match a.time_limit {
+        Some(t) if !(t.is_finite() && t >= 0.0) => {
+            return Err(CliError::Usage(format!(
+                "--time-limit must be a non-negative number of seconds, found {t}"
+            )))
+        }
+        Some(t) => Some(Duration::from_secs_f64(t)),
+        None => None,
+    };
+    opts.regions = a.region.clone();
+    opts.aa = a.aa.max(1);
+    opts.shadows = a.shadows;
+    opts.cancel = Some(cancel);
+    if a.frames.is_some() {
+        opts.frame_interval = Duration::ZERO;
+    }
+    opts.validate().map_err(|e| CliError::Usage(e.to_string()))?;
+    if let Some(dir) = &a.frames {
+        std::fs::create_dir_all(dir).map_err(|e| CliError::Io(format!("{}: {e}", dir.display())))?;
+    }
+    let progress = std::io::stderr().is_terminal();
+    let mut frame_error: Option<CliError> = None;
+    let mut on_frame = |f: &Frame| {
+        if let Some(dir) = &a.frames {
+            if let Err(e) = write_frame(dir, f) {
+                frame_error.get_or_insert(CliError::Io(e.to_string()));
+            }
+        }
+        if progress {
+            eprint!(
+                "\r  pass {:>5}  {:>7.2} s{}",
+                f.pass,
+                f.elapsed_s,
+                if f.complete { "  done\n" } else { "" }
+            );
+        }
+    };
+    let want_frames = a.frames.is_some() || progress;
+    let out = render(
+        &field,
+        &scene,
+        &opts,
+        if want_frames { Some(&mut on_frame) } else { None },
+    )
+    .map_err(|e| CliError::Usage(e.to_string()))?;
+    if let Some(e) = frame_error {
+        return Err(e);
+    }
+    write_png(&a.output, &out.image).map_err(|e| CliError::Io(e.to_string()))?;
+    if let Some(d) = &a.depth {
+        write_depth_png(d, &out.depth, w, h).map_err(|e| CliError::Io(e.to_string()))?;
+    }
+    if let Some(p) = &a.stats {
+        let s = &out.stats;
+        let hits = out.hit.iter().filter(|&&h| h).count();
+        let j = Json::obj([
+            ("file", Json::Str(loaded.name.clone())),
+            ("method", Json::Str(s.method.name().to_string())),
+            ("width", Json::Num(f64::from(s.width))),
+            ("height", Json::Num(f64::from(s.height))),
+            ("lipschitz", Json::Num(s.lipschitz)),
+            ("lipschitz_source", Json::Str(source.to_string())),
+            ("bound_s", Json::Num(bound_s)),
+            ("evaluations", Json::Num(s.evaluations as f64)),
+            ("evaluations_per_pixel", Json::Num(s.evaluations_per_pixel())),
+            ("passes", Json::Num(s.passes as f64)),
+            ("first_frame_s", Json::Num(s.first_frame_s)),
+            ("total_s", Json::Num(s.total_s)),
+            ("complete", Json::Bool(s.complete)),
+            ("hit_pixels", Json::Num(hits as f64)),
+            ("tape_ops", Json::Num(surface.tape.len() as f64)),
+        ]);
+        write_text_atomic(p, &format!("{j}\n"))?;
+    }
+    if !out.stats.complete {
+        eprintln!("stopped early: wrote the image so far to {}", a.output.display());
+    }
+    Ok(0)
+}
+
+/// Writes a text file through a temporary file and a rename.
+fn write_text_atomic(path: &Path, text: &str) -> Result<(), CliError> {
+    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
+    std::fs::write(&tmp, text)
+        .and_then(|_| std::fs::rename(&tmp, path))
+        .map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            CliError::Io(format!("{}: {e}", path.display()))
+        })
+}

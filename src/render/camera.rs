@@ -1,0 +1,199 @@
+//! The pinhole camera and the mapping from image coordinates to rays.
+
+use glam::DVec3;
+
+/// Smallest and largest vertical field of view accepted, in degrees; others are clamped.
+const FOV_RANGE: (f64, f64) = (0.01, 179.0);
+
+/// A pinhole camera: vertical field of view, up is +y, right-handed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    /// Position of the eye.
+    pub eye: DVec3,
+    /// Point the camera looks at.
+    pub target: DVec3,
+    /// Vertical field of view in degrees (clamped to 0.01..=179).
+    pub fov_deg: f64,
+}
+
+impl Camera {
+    /// Default vertical field of view of [`Camera::framing`], in degrees.
+    pub const DEFAULT_FOV: f64 = 35.0;
+
+    /// A camera at `eye` looking at `target`.
+    pub fn new(eye: DVec3, target: DVec3, fov_deg: f64) -> Self {
+        Self { eye, target, fov_deg }
+    }
+
+    /// A 3/4 view from above-front (+z is front, +x right, +y up) of the box
+    /// `lo..hi`, with [`Camera::DEFAULT_FOV`], from the nearest distance at which
+    /// all eight corners fall inside the central 92% of an image of the given
+    /// aspect (width / height).
+    pub fn framing(lo: DVec3, hi: DVec3, aspect: f64) -> Self {
+        let centre = (lo + hi) * 0.5;
+        let aspect = if aspect.is_finite() && aspect > 0.0 {
+            aspect
+        } else {
+            1.0
+        };
+        let from = DVec3::new(0.55, 0.45, 0.85).normalize();
+        let (forward, right, up) = Self::new(from, DVec3::ZERO, Self::DEFAULT_FOV).basis();
+        let tan_v = 0.92 * (Self::DEFAULT_FOV * 0.5).to_radians().tan();
+        let tan_h = tan_v * aspect;
+        // Corner c (relative to the centre) at eye distance D: depth D + c.forward,
+        // which must be at least |c.right| / tan_h and |c.up| / tan_v.
+        let dist = (0..8)
+            .map(|i| {
+                let c = DVec3::new(
+                    if i & 1 == 0 { lo.x } else { hi.x },
+                    if i & 2 == 0 { lo.y } else { hi.y },
+                    if i & 4 == 0 { lo.z } else { hi.z },
+                ) - centre;
+                (c.dot(right).abs() / tan_h).max(c.dot(up).abs() / tan_v) - c.dot(forward)
+            })
+            .fold(0.0, f64::max);
+        let dist = if dist.is_finite() && dist > 0.0 { dist } else { 1.0 };
+        Self::new(centre + from * dist, centre, Self::DEFAULT_FOV)
+    }
+
+    /// The field of view actually used, in degrees.
+    pub fn fov_clamped(&self) -> f64 {
+        if self.fov_deg.is_finite() {
+            self.fov_deg.clamp(FOV_RANGE.0, FOV_RANGE.1)
+        } else {
+            Self::DEFAULT_FOV
+        }
+    }
+
+    /// Orthonormal `(forward, right, up)`. Degenerate cameras never give NaN: with
+    /// `eye == target` the camera looks along -z; looking straight up or down, the
+    /// image's up is -z (looking down) or +z (looking up), so right stays +x.
+    pub fn basis(&self) -> (DVec3, DVec3, DVec3) {
+        let forward = (self.target - self.eye).try_normalize().unwrap_or(DVec3::NEG_Z);
+        let mut right = forward.cross(DVec3::Y);
+        if right.length() < 1e-9 {
+            let up = if forward.y < 0.0 { DVec3::NEG_Z } else { DVec3::Z };
+            right = forward.cross(up);
+        }
+        let right = right.normalize();
+        let up = right.cross(forward).normalize();
+        (forward, right, up)
+    }
+}
+
+/// A camera bound to an image size: turns image coordinates into rays.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct View {
+    /// Ray origin.
+    pub eye: DVec3,
+    forward: DVec3,
+    right: DVec3,
+    up: DVec3,
+    tan_half: f64,
+    aspect: f64,
+    width: f64,
+    height: f64,
+}
+
+impl View {
+    /// Binds `camera` to a `width` x `height` image (both at least 1).
+    pub fn new(camera: &Camera, width: u32, height: u32) -> Self {
+        let (forward, right, up) = camera.basis();
+        let (width, height) = (f64::from(width.max(1)), f64::from(height.max(1)));
+        Self {
+            eye: camera.eye,
+            forward,
+            right,
+            up,
+            tan_half: (camera.fov_clamped() * 0.5).to_radians().tan(),
+            aspect: width / height,
+            width,
+            height,
+        }
+    }
+
+    /// Unit direction through image point `(sx, sy)`; pixel `(i, j)` spans
+    /// `[i, i+1] x [j, j+1]`, y grows downwards.
+    pub fn dir(&self, sx: f64, sy: f64) -> DVec3 {
+        let u = (2.0 * sx / self.width - 1.0) * self.tan_half * self.aspect;
+        let v = (1.0 - 2.0 * sy / self.height) * self.tan_half;
+        (self.forward + self.right * u + self.up * v).normalize()
+    }
+
+    /// Unit direction through the centre of pixel `(px, py)`.
+    pub fn pixel_dir(&self, px: u32, py: u32) -> DVec3 {
+        self.dir(f64::from(px) + 0.5, f64::from(py) + 0.5)
+    }
+
+    /// Width of one pixel at unit distance on the axis (the footprint grows as `t` times this).
+    pub fn pixel_angle(&self) -> f64 {
+        2.0 * self.tan_half / self.height
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn finite(v: DVec3) -> bool {
+        v.is_finite() && (v.length() - 1.0).abs() < 1e-12
+    }
+
+    #[test]
+    fn basis_is_right_handed_and_finite_for_degenerate_cameras() {
+        let cases = [
+            Camera::new(DVec3::new(0.0, 0.0, 5.0), DVec3::ZERO, 35.0),
+            Camera::new(DVec3::ONE, DVec3::ONE, 35.0),
+            Camera::new(DVec3::new(0.0, 3.0, 0.0), DVec3::ZERO, 35.0),
+            Camera::new(DVec3::new(0.0, -3.0, 0.0), DVec3::ZERO, 35.0),
+            Camera::new(DVec3::new(1e-12, 3.0, 0.0), DVec3::ZERO, f64::NAN),
+        ];
+        for cam in cases {
+            let (f, r, u) = cam.basis();
+            assert!(finite(f) && finite(r) && finite(u), "{cam:?}");
+            assert!(f.dot(r).abs() < 1e-9 && f.dot(u).abs() < 1e-9 && r.dot(u).abs() < 1e-9);
+            assert!((r.cross(u) - (-f)).length() < 1e-9, "right x up must point back");
+            let view = View::new(&cam, 64, 48);
+            assert!(finite(view.dir(0.0, 0.0)) && finite(view.pixel_dir(63, 47)));
+        }
+        let (_, r, u) = cases[0].basis();
+        assert!((r - DVec3::X).length() < 1e-12 && (u - DVec3::Y).length() < 1e-12);
+        let (f, r, u) = cases[2].basis();
+        assert!((f + DVec3::Y).length() < 1e-12 && (r - DVec3::X).length() < 1e-12);
+        assert!((u + DVec3::Z).length() < 1e-12);
+    }
+
+    #[test]
+    fn framing_keeps_every_box_corner_in_view() {
+        let (lo, hi) = (DVec3::new(-2.0, -1.0, -3.0), DVec3::new(2.0, 1.0, 3.0));
+        for aspect in [0.5, 1.0, 4.0 / 3.0, 2.5] {
+            let cam = Camera::framing(lo, hi, aspect);
+            let (f, r, u) = cam.basis();
+            let t = (cam.fov_clamped() * 0.5).to_radians().tan();
+            assert!(cam.eye.y > cam.target.y && cam.eye.z > cam.target.z && cam.eye.x > 0.0);
+            for i in 0..8 {
+                let c = DVec3::new(
+                    if i & 1 == 0 { lo.x } else { hi.x },
+                    if i & 2 == 0 { lo.y } else { hi.y },
+                    if i & 4 == 0 { lo.z } else { hi.z },
+                );
+                let v = c - cam.eye;
+                let depth = v.dot(f);
+                assert!(depth > 0.0);
+                assert!((v.dot(r) / depth).abs() <= t * aspect);
+                assert!((v.dot(u) / depth).abs() <= t);
+            }
+        }
+    }
+
+    #[test]
+    fn pixel_directions_span_the_field_of_view() {
+        let cam = Camera::new(DVec3::new(0.0, 0.0, 5.0), DVec3::ZERO, 90.0);
+        let view = View::new(&cam, 100, 50);
+        let top = view.dir(50.0, 0.0);
+        assert!((top.y - top.z.abs()).abs() < 1e-12, "45 degrees up at the top edge");
+        let right = view.dir(100.0, 25.0);
+        assert!((right.x / -right.z - 2.0).abs() < 1e-12, "aspect 2 horizontally");
+        assert!((view.pixel_angle() - 2.0 / 50.0).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,112 @@
+//! Everything one render needs, validated once: counted field, view, marching
+//! parameters, lighting, options and clock.
+
+use super::camera::View;
+use super::error::RenderError;
+use super::field::{CountingField, Field};
+use super::march::{Footprint, MarchParams, RaySpec};
+use super::options::{Method, RenderOptions};
+use super::scene::Scene;
+use super::shade::Lighting;
+use super::stats::Stats;
+use super::stop::Stop;
+
+/// The validated setting of one render.
+pub(crate) struct Ctx<'f> {
+    /// The field, counting every evaluation.
+    pub field: CountingField<'f>,
+    /// Camera bound to the image.
+    pub view: View,
+    /// Marching parameters.
+    pub mp: MarchParams,
+    /// Lights and colours.
+    pub lighting: Lighting,
+    /// Footprint of a camera pixel ray.
+    pub footprint: Footprint,
+    /// The options as given.
+    pub opts: RenderOptions,
+    /// Clock and stop conditions.
+    pub stop: Stop,
+}
+
+impl<'f> Ctx<'f> {
+    /// Validates everything and starts the clock.
+    pub fn new(field: &'f dyn Field, scene: &Scene, opts: &RenderOptions) -> Result<Self, RenderError> {
+        opts.validate()?;
+        scene.validate()?;
+        let (lo, hi) = field.bounds();
+        if !(lo.is_finite() && hi.is_finite() && lo.cmple(hi).all()) {
+            return Err(RenderError::BadBounds {
+                lo: lo.to_array(),
+                hi: hi.to_array(),
+            });
+        }
+        let view = View::new(&scene.camera, opts.width, opts.height);
+        let scale = lo.distance(hi).max(scene.camera.eye.distance(lo)).max(1.0);
+        Ok(Self {
+            field: CountingField::new(field),
+            view,
+            mp: MarchParams::new(opts.lipschitz, (lo, hi), view.eye, opts.max_steps),
+            lighting: Lighting::new(scene, lo, hi),
+            footprint: Footprint {
+                per_unit: view.pixel_angle(),
+                min: 1e-9 * scale,
+            },
+            opts: opts.clone(),
+            stop: Stop::new(opts.time_limit, opts.cancel.clone()),
+        })
+    }
+
+    /// Number of pixels.
+    pub fn len(&self) -> usize {
+        self.opts.width as usize * self.opts.height as usize
+    }
+
+    /// Column and row of pixel index `i`.
+    pub fn pixel(&self, i: usize) -> (u32, u32) {
+        let w = self.opts.width as usize;
+        ((i % w) as u32, (i / w) as u32)
+    }
+
+    /// The camera ray through the centre of pixel `i`, known empty up to `t_start`.
+    pub fn camera_ray(&self, i: usize, t_start: f64, steps: u32) -> RaySpec {
+        let (x, y) = self.pixel(i);
+        RaySpec {
+            origin: self.view.eye,
+            dir: self.view.pixel_dir(x, y),
+            t_start,
+            t_end: f64::INFINITY,
+            footprint: self.footprint,
+            steps,
+        }
+    }
+
+    /// Stats of this render so far; without a first frame, `first_frame_s` is the total time.
+    pub fn stats(&self, method: Method, passes: u64, first_frame_s: Option<f64>, complete: bool) -> Stats {
+        let total_s = self.stop.elapsed_s();
+        Stats {
+            method,
+            width: self.opts.width,
+            height: self.opts.height,
+            lipschitz: self.opts.lipschitz,
+            evaluations: self.field.count(),
+            passes,
+            first_frame_s: first_frame_s.unwrap_or(total_s),
+            total_s,
+            complete,
+        }
+    }
+
+    /// A vector of `n` copies of `value`, or an error instead of an abort when it
+    /// cannot be allocated.
+    pub fn try_filled<T: Clone>(&self, n: usize, value: T) -> Result<Vec<T>, RenderError> {
+        let mut v = Vec::new();
+        v.try_reserve_exact(n).map_err(|e| RenderError::TooLarge {
+            width: self.opts.width,
+            height: self.opts.height,
+            reason: format!("cannot allocate buffers: {e}"),
+        })?;
+        v.resize(n, value);
+        Ok(v)
+    }
+}

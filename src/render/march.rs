@@ -1,0 +1,518 @@
+//! Per-ray Lipschitz stepping and the hit rule, shared by the ray caster, the
+//! progressive tracer's pixel stage, anti-aliasing sub-samples and shadow rays.
+//!
+//! A ray steps `t += |f|/L` (sound: never across the surface). Once the empty
+//! radius is below the footprint `w(t)`, it probes `f` one footprint ahead; a sign
+//! change between two evaluated points inside the box is a hit, refined by
+//! bisection and a final secant. An empty radius below [`GRAZE_FRACTION`] of the
+//! footprint is also a hit (a graze that would otherwise crawl). `|f|/L` below a
+//! tolerance is never, by itself, a hit.
+
+use super::field::{eval_round, Field, Probe};
+use super::stop::Stop;
+use glam::DVec3;
+
+/// Below this fraction of the footprint the empty radius alone makes a hit.
+pub(crate) const GRAZE_FRACTION: f64 = 1e-3;
+/// Bisection stops once the bracket is this fraction of the footprint.
+const BISECT_FRACTION: f64 = 1.0 / 16.0;
+/// Cap on bisection steps (only reached when L is far below the true bound).
+const MAX_BISECT: u32 = 64;
+
+/// Data every marcher of a render shares.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct MarchParams {
+    /// 1 / L.
+    pub inv_l: f64,
+    /// Bounds box, low corner.
+    pub lo: DVec3,
+    /// Bounds box, high corner.
+    pub hi: DVec3,
+    /// Camera position (apex of every sample cone).
+    pub eye: DVec3,
+    /// Distance from the eye to the farthest box corner.
+    pub r_far: f64,
+    /// Cap on evaluations per ray.
+    pub max_steps: u32,
+}
+
+impl MarchParams {
+    /// Parameters for bound `lipschitz` over `lo..hi` seen from `eye`.
+    pub fn new(lipschitz: f64, (lo, hi): (DVec3, DVec3), eye: DVec3, max_steps: u32) -> Self {
+        let r_far = (0..8)
+            .map(|i| {
+                let corner = DVec3::new(
+                    if i & 1 == 0 { lo.x } else { hi.x },
+                    if i & 2 == 0 { lo.y } else { hi.y },
+                    if i & 4 == 0 { lo.z } else { hi.z },
+                );
+                eye.distance(corner)
+            })
+            .fold(0.0, f64::max);
+        Self {
+            inv_l: 1.0 / lipschitz,
+            lo,
+            hi,
+            eye,
+            r_far,
+            max_steps,
+        }
+    }
+
+    /// Nearest point of the box.
+    pub fn clamp(&self, p: DVec3) -> DVec3 {
+        p.clamp(self.lo, self.hi)
+    }
+
+    /// The parameter interval where the ray `o + t d` is inside the box, if any.
+    pub fn box_span(&self, o: DVec3, d: DVec3) -> Option<(f64, f64)> {
+        let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
+        for axis in 0..3 {
+            let (o, d, lo, hi) = (o[axis], d[axis], self.lo[axis], self.hi[axis]);
+            if d == 0.0 {
+                if o < lo || o > hi {
+                    return None;
+                }
+            } else {
+                let (a, b) = ((lo - o) / d, (hi - o) / d);
+                t0 = t0.max(a.min(b));
+                t1 = t1.min(a.max(b));
+            }
+        }
+        (t0 <= t1).then_some((t0, t1))
+    }
+}
+
+/// How wide a ray's pixel (or sub-pixel) is at distance `t`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Footprint {
+    /// Growth per unit of distance (the pixel angle).
+    pub per_unit: f64,
+    /// Lower limit (keeps probes finite near the origin; the width for shadow rays).
+    pub min: f64,
+}
+
+impl Footprint {
+    /// Footprint at distance `t`.
+    pub fn at(&self, t: f64) -> f64 {
+        (self.per_unit * t).max(self.min)
+    }
+}
+
+/// How a ray ended.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Outcome {
+    /// Surface at this distance along the ray.
+    Hit(f64),
+    /// No surface (left the box, non-finite f, or step cap).
+    Miss,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Phase {
+    Step,
+    Probe {
+        tp: f64,
+        d: f64,
+    },
+    Bisect {
+        lo: f64,
+        f_lo: f64,
+        hi: f64,
+        f_hi: f64,
+        n: u32,
+    },
+    Done(Outcome),
+}
+
+/// Where and how a ray starts.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct RaySpec {
+    /// Origin.
+    pub origin: DVec3,
+    /// Unit direction.
+    pub dir: DVec3,
+    /// Distance up to which the ray is already known to be empty.
+    pub t_start: f64,
+    /// Distance beyond which nothing matters (a light), or infinity.
+    pub t_end: f64,
+    /// Footprint along the ray.
+    pub footprint: Footprint,
+    /// Steps already spent (by the cone this ray continues).
+    pub steps: u32,
+}
+
+/// One ray's march state.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct RayMarch {
+    /// Caller's tag (pixel index, sub-sample index...).
+    pub id: usize,
+    origin: DVec3,
+    dir: DVec3,
+    footprint: Footprint,
+    t: f64,
+    t_exit: f64,
+    last_t: f64,
+    last_f: f64,
+    phase: Phase,
+    steps: u32,
+}
+
+impl RayMarch {
+    /// A ray starting where `spec.t_start` and the box allow.
+    pub fn new(id: usize, spec: RaySpec, mp: &MarchParams) -> Self {
+        let mut ray = Self {
+            id,
+            origin: spec.origin,
+            dir: spec.dir,
+            footprint: spec.footprint,
+            t: spec.t_start.max(0.0),
+            t_exit: 0.0,
+            last_t: 0.0,
+            last_f: f64::NAN,
+            phase: Phase::Step,
+            steps: spec.steps,
+        };
+        match mp.box_span(spec.origin, spec.dir) {
+            Some((t0, t1)) if spec.steps < mp.max_steps => {
+                ray.t = ray.t.max(t0);
+                ray.t_exit = t1.min(spec.t_end);
+                if ray.t.is_nan() || ray.t > ray.t_exit {
+                    ray.phase = Phase::Done(Outcome::Miss);
+                }
+            }
+            _ => ray.phase = Phase::Done(Outcome::Miss),
+        }
+        ray
+    }
+
+    /// The result, once the ray is done.
+    pub fn outcome(&self) -> Option<Outcome> {
+        match self.phase {
+            Phase::Done(o) => Some(o),
+            _ => None,
+        }
+    }
+
+    /// The current front: everything before it along the ray is known empty.
+    pub fn point(&self) -> DVec3 {
+        self.origin + self.dir * self.t
+    }
+
+    /// The unit direction.
+    pub fn dir(&self) -> DVec3 {
+        self.dir
+    }
+
+    fn finish(&mut self, outcome: Outcome) {
+        self.phase = Phase::Done(outcome);
+    }
+
+    /// Handles `f` evaluated at `t` (the new front).
+    fn decide(&mut self, t: f64, f: f64, mp: &MarchParams) {
+        self.t = t;
+        if !f.is_finite() {
+            return self.finish(Outcome::Miss);
+        }
+        if f == 0.0 {
+            return self.finish(Outcome::Hit(t));
+        }
+        if self.last_f.is_finite() && (f > 0.0) != (self.last_f > 0.0) {
+            return self.bracket(self.last_t, self.last_f, t, f);
+        }
+        self.last_t = t;
+        self.last_f = f;
+        let d = f.abs() * mp.inv_l;
+        let w = self.footprint.at(t);
+        if d < GRAZE_FRACTION * w {
+            return self.finish(Outcome::Hit(t));
+        }
+        if d < w {
+            let tp = (t + w).min(self.t_exit);
+            if tp <= t {
+                return self.finish(Outcome::Miss);
+            }
+            self.phase = Phase::Probe { tp, d };
+        } else {
+            self.step_by(d);
+        }
+    }
+
+    /// A sound step of the empty radius `d` from the front.
+    fn step_by(&mut self, d: f64) {
+        let t = self.t + d;
+        if t >= self.t_exit {
+            return self.finish(Outcome::Miss);
+        }
+        self.t = t;
+        self.phase = Phase::Step;
+    }
+
+    /// A sign change between `lo` and `hi`: bisect unless already narrow.
+    fn bracket(&mut self, lo: f64, f_lo: f64, hi: f64, f_hi: f64) {
+        if hi - lo <= BISECT_FRACTION * self.footprint.at(lo) {
+            return self.finish(Outcome::Hit(secant(lo, f_lo, hi, f_hi)));
+        }
+        self.phase = Phase::Bisect {
+            lo,
+            f_lo,
+            hi,
+            f_hi,
+            n: 0,
+        };
+    }
+
+    fn query_t(&self) -> f64 {
+        match self.phase {
+            Phase::Probe { tp, .. } => tp,
+            Phase::Bisect { lo, hi, .. } => 0.5 * (lo + hi),
+            Phase::Step | Phase::Done(_) => self.t,
+        }
+    }
+}
+
+/// The root of the line through `(lo, f_lo)` and `(hi, f_hi)`, kept inside `[lo, hi]`.
+fn secant(lo: f64, f_lo: f64, hi: f64, f_hi: f64) -> f64 {
+    let t = lo + (hi - lo) * (f_lo / (f_lo - f_hi));
+    if t.is_finite() {
+        t.clamp(lo, hi)
+    } else {
+        0.5 * (lo + hi)
+    }
+}
+
+impl Probe for RayMarch {
+    type Shared = MarchParams;
+
+    fn query(&self, mp: &MarchParams) -> DVec3 {
+        mp.clamp(self.origin + self.dir * self.query_t())
+    }
+
+    fn advance(&mut self, f: f64, mp: &MarchParams) {
+        self.steps = self.steps.saturating_add(1);
+        self.consume(f, mp);
+        self.cap(mp);
+    }
+}
+
+impl RayMarch {
+    /// The cap counts every evaluation but lets a found bracket be refined.
+    fn cap(&mut self, mp: &MarchParams) {
+        if matches!(self.phase, Phase::Step | Phase::Probe { .. }) && self.steps >= mp.max_steps {
+            self.finish(Outcome::Miss);
+        }
+    }
+
+    /// Handles f at the point [`Probe::query`] gave.
+    fn consume(&mut self, f: f64, mp: &MarchParams) {
+        match self.phase {
+            Phase::Step => self.decide(self.t, f, mp),
+            Phase::Probe { tp, d } => {
+                if !f.is_finite() {
+                    return self.step_by(d);
+                }
+                if f == 0.0 {
+                    return self.finish(Outcome::Hit(tp));
+                }
+                if (f > 0.0) != (self.last_f > 0.0) {
+                    return self.bracket(self.t, self.last_f, tp, f);
+                }
+                // Both empty balls together cover [t, tp + dp]: jump to the probe.
+                if tp - f.abs() * mp.inv_l <= self.t + d {
+                    self.decide(tp, f, mp);
+                } else {
+                    self.step_by(d);
+                }
+            }
+            Phase::Bisect {
+                mut lo,
+                mut f_lo,
+                mut hi,
+                mut f_hi,
+                n,
+            } => {
+                let mid = 0.5 * (lo + hi);
+                if !f.is_finite() {
+                    return self.finish(Outcome::Hit(secant(lo, f_lo, hi, f_hi)));
+                }
+                if f == 0.0 {
+                    return self.finish(Outcome::Hit(mid));
+                }
+                if (f > 0.0) == (f_lo > 0.0) {
+                    (lo, f_lo) = (mid, f);
+                } else {
+                    (hi, f_hi) = (mid, f);
+                }
+                if hi - lo <= BISECT_FRACTION * self.footprint.at(lo) || n + 1 >= MAX_BISECT {
+                    self.finish(Outcome::Hit(secant(lo, f_lo, hi, f_hi)));
+                } else {
+                    self.phase = Phase::Bisect {
+                        lo,
+                        f_lo,
+                        hi,
+                        f_hi,
+                        n: n + 1,
+                    };
+                }
+            }
+            Phase::Done(_) => {}
+        }
+    }
+}
+
+/// Marches `rays` as a wavefront (one batched round per step of all live rays)
+/// until all are done or `stop` says so. Reports each finished ray through
+/// `on_done(id, outcome)`; returns the rounds run and whether all finished.
+pub(crate) fn run_rays(
+    field: &dyn Field,
+    mut rays: Vec<RayMarch>,
+    mp: &MarchParams,
+    stop: &Stop,
+    mut on_done: impl FnMut(usize, Outcome),
+) -> (u64, bool) {
+    let mut rounds = 0;
+    loop {
+        rays.retain(|r| match r.outcome() {
+            Some(o) => {
+                on_done(r.id, o);
+                false
+            }
+            None => true,
+        });
+        if rays.is_empty() {
+            return (rounds, true);
+        }
+        if stop.should_stop() {
+            return (rounds, false);
+        }
+        eval_round(field, &mut rays, mp);
+        rounds += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::testutil::{sdf_sphere, FnField};
+
+    fn params(l: f64, max_steps: u32) -> MarchParams {
+        let b = (DVec3::splat(-2.0), DVec3::splat(2.0));
+        MarchParams::new(l, b, DVec3::new(0.0, 0.0, 5.0), max_steps)
+    }
+
+    fn march(field: &FnField, l: f64, origin: DVec3, dir: DVec3) -> (Outcome, u64) {
+        march_capped(field, l, origin, dir, 10_000)
+    }
+
+    fn march_capped(field: &FnField, l: f64, origin: DVec3, dir: DVec3, cap: u32) -> (Outcome, u64) {
+        let mp = params(l, cap);
+        let spec = RaySpec {
+            origin,
+            dir: dir.normalize(),
+            t_start: 0.0,
+            t_end: f64::INFINITY,
+            footprint: Footprint {
+                per_unit: 0.01,
+                min: 1e-6,
+            },
+            steps: 0,
+        };
+        let mut out = Outcome::Miss;
+        let (rounds, done) = run_rays(
+            field,
+            vec![RayMarch::new(0, spec, &mp)],
+            &mp,
+            &Stop::new(None, None),
+            |_, o| out = o,
+        );
+        assert!(done);
+        (out, rounds)
+    }
+
+    #[test]
+    fn box_span_handles_axis_parallel_rays() {
+        let mp = params(1.0, 100);
+        let o = DVec3::new(0.0, 0.0, 5.0);
+        assert_eq!(mp.box_span(o, DVec3::NEG_Z), Some((3.0, 7.0)));
+        assert_eq!(mp.box_span(DVec3::new(3.0, 0.0, 5.0), DVec3::NEG_Z), None);
+        assert_eq!(mp.box_span(DVec3::new(2.0, 0.0, 5.0), DVec3::NEG_Z), Some((3.0, 7.0)));
+        assert_eq!(mp.box_span(o, DVec3::Z), Some((-7.0, -3.0)));
+        assert!((mp.r_far - 57f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn hits_are_exact_crossings_even_with_a_loose_bound() {
+        let sphere = sdf_sphere(DVec3::ZERO, 1.0);
+        for l in [1.0, 3.0, 30.0] {
+            let (o, _) = march(&sphere, l, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z);
+            let Outcome::Hit(t) = o else { panic!("miss with L={l}") };
+            assert!((t - 4.0).abs() < 1e-6, "t={t} L={l}");
+            // Passing 0.01 beside the sphere (a footprint there is ~0.04) is a miss.
+            let (o, _) = march(&sphere, l, DVec3::new(1.01, 0.0, 5.0), DVec3::NEG_Z);
+            assert_eq!(o, Outcome::Miss, "L={l}");
+        }
+    }
+
+    #[test]
+    fn too_small_bound_still_finds_the_crossing() {
+        let sphere = sdf_sphere(DVec3::ZERO, 1.0);
+        // The first step (2.5) jumps into the sphere: the sign change is still a hit.
+        let (o, _) = march(&sphere, 0.8, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z);
+        let Outcome::Hit(t) = o else { panic!("miss") };
+        assert!((t - 4.0).abs() < 1e-6, "t={t}");
+    }
+
+    #[test]
+    fn non_finite_values_and_caps_end_rays() {
+        let nan = FnField::new(|_| f64::NAN, DVec3::splat(-2.0), DVec3::splat(2.0));
+        let (o, rounds) = march(&nan, 1.0, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z);
+        assert_eq!((o, rounds), (Outcome::Miss, 1));
+        // L 1000x too large: the ray crawls (no graze: d stays above 1e-3 footprints)
+        // until the cap makes it a miss.
+        let sphere = sdf_sphere(DVec3::ZERO, 1.0);
+        let (o, rounds) = march_capped(&sphere, 1e3, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z, 50);
+        assert_eq!((o, rounds), (Outcome::Miss, 50));
+        // L so large that the empty radius is below 1e-3 footprints at once: the
+        // graze rule ends the ray on its first evaluation.
+        let (o, rounds) = march(&sphere, 1e12, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z);
+        assert_eq!((o, rounds), (Outcome::Hit(3.0), 1));
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+        /// Any ray against any sphere, with any L at or above the true one: a hit
+        /// exactly when the analytic ray hits (away from tangency), at the right depth.
+        #[test]
+        fn rays_match_the_analytic_sphere(
+            cx in -0.5f64..0.5, cy in -0.5f64..0.5, r in 0.2f64..1.2,
+            ox in -4.0f64..4.0, oy in -4.0f64..4.0, oz in 2.5f64..6.0,
+            tx in -1.5f64..1.5, ty in -1.5f64..1.5, l in 1.0f64..6.0,
+        ) {
+            let c = DVec3::new(cx, cy, 0.0);
+            let origin = DVec3::new(ox, oy, oz);
+            let dir = (DVec3::new(tx, ty, 0.0) - origin).normalize();
+            let (hit, margin) = crate::render::testutil::sphere_reference(origin, dir, c, r);
+            let (o, _) = march(&sdf_sphere(c, r), l, origin, dir);
+            let footprint = 0.01 * origin.distance(c);
+            if margin > 0.01 * footprint {
+                match o {
+                    Outcome::Hit(t) => {
+                        proptest::prop_assert!(hit, "false hit, margin {margin}");
+                        let along = (c - origin).dot(dir);
+                        let exact = along - (r * r - (margin - r).powi(2)).max(0.0).sqrt();
+                        proptest::prop_assert!((t - exact).abs() < 0.1 * footprint, "t {t} exact {exact}");
+                    }
+                    Outcome::Miss => proptest::prop_assert!(!hit, "missed, margin {margin}"),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn rays_missing_the_box_cost_nothing() {
+        let sphere = sdf_sphere(DVec3::ZERO, 1.0);
+        let (o, rounds) = march(&sphere, 1.0, DVec3::new(0.0, 0.0, 5.0), DVec3::Z);
+        assert_eq!((o, rounds), (Outcome::Miss, 0));
+        assert_eq!(sphere.calls(), 0);
+    }
+}

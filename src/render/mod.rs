@@ -1,0 +1,101 @@
+//! The renderer: the progressive refinement tracer of Gamito & Maddock (2007) and
+//! the conventional per-pixel Lipschitz ray caster, over any [`Field`].
+//!
+//! Both tracers share one per-ray stepping and hit rule: a hit is a sign
+//! change of f between two evaluated points inside the bounds box (refined by
+//! bisection), or an empty radius below 1e-3 of the pixel footprint; never "|f|/L
+//! below a tolerance". f returning NaN or infinity means "no surface here".
+//!
+//! ```no_run
+//! # use imp::render::*;
+//! # fn demo(field: &dyn Field) -> Result<(), RenderError> {
+//! let (lo, hi) = field.bounds();
+//! let scene = Scene::framing(lo, hi, 320, 240);
+//! let opts = RenderOptions::new(320, 240, 4.5);
+//! let out = render(field, &scene, &opts, None)?;
+//! write_png(std::path::Path::new("out.png"), &out.image)?;
+//! println!("{}", out.stats.to_json());
+//! # Ok(()) }
+//! ```
+
+mod aa;
+mod camera;
+mod cone;
+mod context;
+mod error;
+mod field;
+mod finish;
+mod frame;
+mod march;
+mod options;
+mod output;
+mod progressive;
+mod raycast;
+mod scene;
+mod shade;
+mod shadow;
+mod stats;
+mod stop;
+mod surface;
+#[cfg(test)]
+mod tests;
+#[cfg(test)]
+mod testutil;
+
+pub use camera::Camera;
+pub use error::RenderError;
+pub use field::{CountingField, Field};
+pub use frame::{Frame, RenderOutput};
+pub use options::{Method, Rect, RenderOptions, MAX_AA, MAX_DIMENSION, MAX_PIXELS};
+pub use output::{depth_to_gray16, write_depth_png, write_frame, write_png};
+pub use progressive::{ProgressiveRender, SETTLE_STEPS};
+pub use scene::{Light, Scene};
+pub use stats::Stats;
+pub use surface::{scene_of, TapeField};
+
+/// Renders `field` with the method in `opts`. With `on_frame`, the progressive
+/// tracer reports the first full preview, then a preview after a pass at most
+/// every `opts.frame_interval`, and the final image (the ray caster only the
+/// final image). A time limit or cancel returns the best image so far
+/// with `stats.complete == false`.
+pub fn render(
+    field: &dyn Field,
+    scene: &Scene,
+    opts: &RenderOptions,
+    mut on_frame: Option<&mut dyn FnMut(&Frame)>,
+) -> Result<RenderOutput, RenderError> {
+    match opts.method {
+        Method::Raycast => {
+            let out = raycast::render(field, scene, opts)?;
+            if let Some(cb) = on_frame {
+                cb(&Frame {
+                    image: out.image.clone(),
+                    pass: out.stats.passes,
+                    complete: out.stats.complete,
+                    elapsed_s: out.stats.total_s,
+                });
+            }
+            Ok(out)
+        }
+        Method::Progressive => {
+            let mut pr = ProgressiveRender::new(field, scene, opts)?;
+            let mut last_frame: Option<std::time::Instant> = None;
+            let mut ready = false;
+            while pr.step() {
+                let Some(cb) = on_frame.as_deref_mut() else {
+                    continue;
+                };
+                let first = !ready && pr.preview_ready();
+                ready |= first;
+                if first || last_frame.is_none_or(|t| t.elapsed() >= opts.frame_interval) {
+                    cb(&pr.frame());
+                    last_frame = Some(std::time::Instant::now());
+                }
+            }
+            if let Some(cb) = on_frame {
+                cb(&pr.frame());
+            }
+            Ok(pr.into_output())
+        }
+    }
+}

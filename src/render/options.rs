@@ -1,0 +1,234 @@
+//! What a render is asked to do.
+
+use super::error::RenderError;
+use std::fmt;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Which tracer renders the image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// Gamito & Maddock progressive refinement (cone quadtree, then per-pixel rays).
+    Progressive,
+    /// Conventional per-pixel Lipschitz ray casting (the baseline).
+    Raycast,
+}
+
+impl Method {
+    /// Lower-case name, as used in stats and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Progressive => "progressive",
+            Method::Raycast => "raycast",
+        }
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = RenderError;
+
+    /// Parses `progressive` or `raycast`.
+    fn from_str(s: &str) -> Result<Self, RenderError> {
+        match s {
+            "progressive" => Ok(Method::Progressive),
+            "raycast" => Ok(Method::Raycast),
+            _ => Err(RenderError::BadOption(format!(
+                "unknown method {s:?} (expected progressive or raycast)"
+            ))),
+        }
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A rectangle of pixels: columns `x..x+w`, rows `y..y+h` (y grows downwards).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Rect {
+    /// Left column.
+    pub x: u32,
+    /// Top row.
+    pub y: u32,
+    /// Width in pixels.
+    pub w: u32,
+    /// Height in pixels.
+    pub h: u32,
+}
+
+impl Rect {
+    /// The rectangle `x..x+w` by `y..y+h`.
+    pub fn new(x: u32, y: u32, w: u32, h: u32) -> Self {
+        Self { x, y, w, h }
+    }
+
+    /// Whether it contains pixel `(px, py)`.
+    pub fn contains(&self, px: u32, py: u32) -> bool {
+        px >= self.x
+            && py >= self.y
+            && u64::from(px) < u64::from(self.x) + u64::from(self.w)
+            && u64::from(py) < u64::from(self.y) + u64::from(self.h)
+    }
+
+    /// Whether it shares at least one pixel with `other`.
+    pub fn intersects(&self, other: &Rect) -> bool {
+        let end = |a: u32, len: u32| u64::from(a) + u64::from(len);
+        u64::from(self.x) < end(other.x, other.w)
+            && u64::from(other.x) < end(self.x, self.w)
+            && u64::from(self.y) < end(other.y, other.h)
+            && u64::from(other.y) < end(self.y, self.h)
+    }
+}
+
+/// Largest accepted width or height.
+pub const MAX_DIMENSION: u32 = 1 << 16;
+/// Largest accepted pixel count (width times height), e.g. 8192 x 8192: about
+/// 200 bytes of state per pixel must fit in memory.
+pub const MAX_PIXELS: u64 = 1 << 26;
+/// Largest anti-aliasing factor.
+pub const MAX_AA: u32 = 16;
+
+/// Options of one render. Build with [`RenderOptions::new`] and adjust fields.
+#[derive(Clone, Debug)]
+pub struct RenderOptions {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Which tracer.
+    pub method: Method,
+    /// Global Lipschitz bound L of f over the bounds box (finite, > 0).
+    pub lipschitz: f64,
+    /// Stop refining after this long and return the best image so far.
+    pub time_limit: Option<Duration>,
+    /// Active regions (progressive only): samples touching them refine first.
+    pub regions: Vec<Rect>,
+    /// Anti-aliasing: up to `aa x aa` sub-samples on silhouette / depth-jump pixels (0 or 1: off).
+    pub aa: u32,
+    /// Hard shadows toward every light.
+    pub shadows: bool,
+    /// Set to true (from any thread) to stop the render.
+    pub cancel: Option<Arc<AtomicBool>>,
+    /// Cap on evaluations per ray (cone steps included); a capped ray is a miss.
+    pub max_steps: u32,
+    /// Side of the first progressive samples, in pixels.
+    pub initial_size: u32,
+    /// Marching rounds per progressive pass (each live sample or ray takes one step per round).
+    pub steps_per_pass: u32,
+    /// [`render`](super::render) calls `on_frame` at most this often (plus the first
+    /// full preview and the final image); zero: after every pass.
+    pub frame_interval: Duration,
+}
+
+impl RenderOptions {
+    /// Defaults: progressive, no limits, no regions, no AA, no shadows,
+    /// 10 000 steps per ray, 16-pixel first samples, 4 rounds per pass, frames
+    /// at most every 100 ms.
+    pub fn new(width: u32, height: u32, lipschitz: f64) -> Self {
+        Self {
+            width,
+            height,
+            method: Method::Progressive,
+            lipschitz,
+            time_limit: None,
+            regions: Vec::new(),
+            aa: 1,
+            shadows: false,
+            cancel: None,
+            max_steps: 10_000,
+            initial_size: 16,
+            steps_per_pass: 4,
+            frame_interval: Duration::from_millis(100),
+        }
+    }
+
+    /// Checks sizes and numbers (buffers are checked again when allocated).
+    pub fn validate(&self) -> Result<(), RenderError> {
+        let (width, height) = (self.width, self.height);
+        if width == 0 || height == 0 {
+            return Err(RenderError::EmptySize { width, height });
+        }
+        let too_large = |reason: String| Err(RenderError::TooLarge { width, height, reason });
+        if width > MAX_DIMENSION || height > MAX_DIMENSION {
+            return too_large(format!("each side must be at most {MAX_DIMENSION}"));
+        }
+        if u64::from(width) * u64::from(height) > MAX_PIXELS {
+            return too_large(format!("at most {MAX_PIXELS} pixels"));
+        }
+        if !(self.lipschitz.is_finite() && self.lipschitz > 0.0) {
+            return Err(RenderError::BadLipschitz(self.lipschitz));
+        }
+        if self.aa > MAX_AA {
+            return Err(RenderError::BadOption(format!(
+                "aa {} is above the maximum {MAX_AA}",
+                self.aa
+            )));
+        }
+        for (name, value) in [
+            ("max_steps", self.max_steps),
+            ("initial_size", self.initial_size),
+            ("steps_per_pass", self.steps_per_pass),
+        ] {
+            if value == 0 {
+                return Err(RenderError::BadOption(format!("{name} must be at least 1")));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn method_names_round_trip() {
+        for m in [Method::Progressive, Method::Raycast] {
+            assert_eq!(m.name().parse::<Method>().unwrap(), m);
+        }
+        assert!("fast".parse::<Method>().is_err());
+    }
+
+    #[test]
+    fn rect_geometry() {
+        let r = Rect::new(2, 3, 4, 5);
+        assert!(r.contains(2, 3) && r.contains(5, 7) && !r.contains(6, 3) && !r.contains(2, 8));
+        assert!(r.intersects(&Rect::new(5, 7, 10, 10)));
+        assert!(!r.intersects(&Rect::new(6, 0, 10, 10)));
+        assert!(!r.intersects(&Rect::new(0, 0, 0, 0)));
+        let huge = Rect::new(u32::MAX - 1, u32::MAX - 1, u32::MAX, u32::MAX);
+        assert!(huge.contains(u32::MAX, u32::MAX) && !huge.contains(0, 0));
+    }
+
+    #[test]
+    fn invalid_options_are_errors() {
+        let ok = RenderOptions::new(64, 48, 1.0);
+        assert!(ok.validate().is_ok());
+        let with = |f: &dyn Fn(&mut RenderOptions)| {
+            let mut o = ok.clone();
+            f(&mut o);
+            o.validate()
+        };
+        assert!(matches!(with(&|o| o.width = 0), Err(RenderError::EmptySize { .. })));
+        assert!(matches!(with(&|o| o.height = 0), Err(RenderError::EmptySize { .. })));
+        assert!(matches!(
+            with(&|o| o.width = u32::MAX),
+            Err(RenderError::TooLarge { .. })
+        ));
+        assert!(matches!(
+            with(&|o| {
+                o.width = 60_000;
+                o.height = 60_000;
+            }),
+            Err(RenderError::TooLarge { .. })
+        ));
+        for l in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(matches!(with(&|o| o.lipschitz = l), Err(RenderError::BadLipschitz(_))));
+        }
+        assert!(matches!(with(&|o| o.aa = 17), Err(RenderError::BadOption(_))));
+        assert!(matches!(with(&|o| o.max_steps = 0), Err(RenderError::BadOption(_))));
+    }
+}

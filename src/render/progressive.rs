@@ -1,0 +1,474 @@
+//! The progressive refinement tracer (Gamito & Maddock 2007), driven pass by pass.
+
+use super::cone::{Cone, ConeState};
+use super::context::Ctx;
+use super::error::RenderError;
+use super::field::{eval_round, gradients, Field};
+use super::finish::{ensure_normals, hit_point, shade_final, Pixels};
+use super::frame::{to_image, Frame, RenderOutput};
+use super::march::{Outcome, RayMarch};
+use super::options::{Method, Rect, RenderOptions};
+use super::scene::Scene;
+use super::shade::{facing_normal, srgb8, ShadePoint};
+use super::stats::Stats;
+use glam::DVec3;
+use image::RgbImage;
+use rayon::prelude::*;
+
+/// A new cone is skipped (its children spawned instead) when its parent's empty
+/// radius is below this fraction of the cone's split radius.
+const SKIP_LEVEL: f64 = 0.5;
+
+/// Steps after which a first (coarsest) sample counts as settled for the preview.
+pub const SETTLE_STEPS: u32 = 8;
+
+/// The finished image, once the shading pass ran.
+struct Finished {
+    image: RgbImage,
+    complete: bool,
+    total_s: f64,
+}
+
+/// A progressive render that a caller (e.g. a viewer's worker thread) drives:
+/// [`step`](Self::step) runs one pass, [`frame`](Self::frame) shades the current
+/// preview, [`set_regions`](Self::set_regions) steers refinement between passes.
+///
+/// The image starts as a grid of square samples (`initial_size` pixels). Each
+/// sample marches its cone from the eye; where the surface may touch the cone it
+/// splits into 4 children that carry on from the same distance. A one-pixel
+/// sample hands over to the pixel's own ray, which finishes with the shared hit
+/// rule. Each pass runs `steps_per_pass` rounds; in a round every active sample
+/// and ray takes one step, all points evaluated in parallel batches. After the
+/// last pixel, one more pass shades (normals, shadows, anti-aliasing).
+pub struct ProgressiveRender<'f> {
+    ctx: Ctx<'f>,
+    regions: Vec<Rect>,
+    /// True when no live sample touches the regions (everything refines).
+    regions_done: bool,
+    cones: Vec<Cone>,
+    held_cones: Vec<Cone>,
+    rays: Vec<RayMarch>,
+    held_rays: Vec<RayMarch>,
+    px: Pixels,
+    passes: u64,
+    first_frame_s: Option<f64>,
+    stopped: bool,
+    finished: Option<Finished>,
+}
+
+impl<'f> ProgressiveRender<'f> {
+    /// Validates the setting and lays out the first grid of samples (no evaluation yet).
+    pub fn new(field: &'f dyn Field, scene: &Scene, opts: &RenderOptions) -> Result<Self, RenderError> {
+        let ctx = Ctx::new(field, scene, opts)?;
+        let px = Pixels::new(&ctx)?;
+        let (w, h, s) = (opts.width, opts.height, opts.initial_size);
+        let count = w.div_ceil(s) as usize * h.div_ceil(s) as usize;
+        let mut cones = Vec::new();
+        cones.try_reserve_exact(count).map_err(|e| RenderError::TooLarge {
+            width: w,
+            height: h,
+            reason: format!("cannot allocate samples: {e}"),
+        })?;
+        let mut render = Self {
+            regions: opts.regions.clone(),
+            regions_done: opts.regions.is_empty(),
+            cones,
+            held_cones: Vec::new(),
+            rays: Vec::new(),
+            held_rays: Vec::new(),
+            px,
+            passes: 0,
+            first_frame_s: None,
+            stopped: false,
+            finished: None,
+            ctx,
+        };
+        for y in (0..h).step_by(s as usize) {
+            for x in (0..w).step_by(s as usize) {
+                let rect = Rect::new(x, y, s.min(w - x), s.min(h - y));
+                render.spawn(rect, 0.0, 0, true, f64::INFINITY);
+            }
+        }
+        Ok(render)
+    }
+
+    /// Runs one pass. Returns true while work remains (false once finished or stopped).
+    pub fn step(&mut self) -> bool {
+        if self.finished.is_some() || self.stopped {
+            return false;
+        }
+        if self.ctx.stop.should_stop() {
+            self.stopped = true;
+            return false;
+        }
+        self.passes += 1;
+        if self.live() == 0 {
+            self.shading_pass();
+            return false;
+        }
+        self.activate();
+        for _ in 0..self.ctx.opts.steps_per_pass {
+            if self.cones.is_empty() && self.rays.is_empty() {
+                if self.held_cones.is_empty() && self.held_rays.is_empty() {
+                    break;
+                }
+                self.release_held();
+            }
+            if self.ctx.stop.should_stop() {
+                self.stopped = true;
+                return false;
+            }
+            self.round();
+        }
+        if self.first_frame_s.is_none() && self.preview_ready() {
+            self.first_frame_s = Some(self.ctx.stop.elapsed_s());
+        }
+        true
+    }
+
+    /// Sets the active regions (takes effect at the next pass); empty: the whole image.
+    pub fn set_regions(&mut self, regions: Vec<Rect>) {
+        self.regions = regions;
+    }
+
+    /// True once every pixel is finished and shaded (with shadows and AA as asked).
+    pub fn is_complete(&self) -> bool {
+        self.finished.as_ref().is_some_and(|f| f.complete)
+    }
+
+    /// True once a time limit or cancel stopped the render.
+    pub fn is_stopped(&self) -> bool {
+        self.stopped
+    }
+
+    /// True once a pass has run and every first (coarsest) sample has split,
+    /// finished, or taken [`SETTLE_STEPS`] steps: from then on a preview frame
+    /// shows the whole surface (inflated, at sample resolution).
+    pub fn preview_ready(&self) -> bool {
+        self.finished.is_some()
+            || self.passes > 0
+                && !self
+                    .cones
+                    .iter()
+                    .chain(&self.held_cones)
+                    .any(|c| c.coarse && c.steps < SETTLE_STEPS)
+    }
+
+    /// Pixels finished so far.
+    pub fn pixels_done(&self) -> usize {
+        self.px.done.iter().filter(|&&d| d).count()
+    }
+
+    /// The current image: finished pixels shaded at their hits (shadows only in the
+    /// final image), each live sample shaded at the front point of its march.
+    pub fn frame(&mut self) -> Frame {
+        let image = match &self.finished {
+            Some(f) => f.image.clone(),
+            None => self.preview(),
+        };
+        Frame {
+            image,
+            pass: self.passes,
+            complete: self.is_complete(),
+            elapsed_s: self.ctx.stop.elapsed_s(),
+        }
+    }
+
+    /// Stats so far. `first_frame_s` is the end of the first pass after which
+    /// [`preview_ready`](Self::preview_ready) held (the total time if none did);
+    /// shading a frame at that moment costs extra.
+    pub fn stats(&self) -> Stats {
+        let mut stats = self
+            .ctx
+            .stats(Method::Progressive, self.passes, self.first_frame_s, self.is_complete());
+        if let Some(f) = &self.finished {
+            stats.total_s = f.total_s;
+            stats.first_frame_s = self.first_frame_s.unwrap_or(f.total_s);
+        }
+        stats
+    }
+
+    /// The final image if finished, else the best so far (`complete: false`).
+    pub fn into_output(mut self) -> RenderOutput {
+        let image = match self.finished.as_mut() {
+            Some(f) => std::mem::replace(&mut f.image, RgbImage::new(0, 0)),
+            None => self.preview(),
+        };
+        let stats = self.stats();
+        RenderOutput::new(image, std::mem::take(&mut self.px.hit_t), stats)
+    }
+
+    fn live(&self) -> usize {
+        self.cones.len() + self.held_cones.len() + self.rays.len() + self.held_rays.len()
+    }
+
+    fn wanted(&self, rect: &Rect) -> bool {
+        self.regions_done || self.regions.iter().any(|r| r.intersects(rect))
+    }
+
+    /// Splits live samples and rays into active (touching a region) and held.
+    fn activate(&mut self) {
+        if self.regions.is_empty() && self.regions_done {
+            self.release_held();
+            return;
+        }
+        self.regions_done = self.regions.is_empty();
+        let cones: Vec<Cone> = self.cones.drain(..).chain(self.held_cones.drain(..)).collect();
+        let rays: Vec<RayMarch> = self.rays.drain(..).chain(self.held_rays.drain(..)).collect();
+        for cone in cones {
+            self.push_cone(cone);
+        }
+        for ray in rays {
+            self.push_ray(ray);
+        }
+        if self.cones.is_empty() && self.rays.is_empty() {
+            self.release_held();
+        }
+    }
+
+    /// All region samples are done: everything else refines.
+    fn release_held(&mut self) {
+        self.regions_done = true;
+        self.cones.append(&mut self.held_cones);
+        self.rays.append(&mut self.held_rays);
+    }
+
+    fn push_cone(&mut self, cone: Cone) {
+        if self.wanted(&cone.rect) {
+            self.cones.push(cone);
+        } else {
+            self.held_cones.push(cone);
+        }
+    }
+
+    fn push_ray(&mut self, ray: RayMarch) {
+        let (x, y) = self.ctx.pixel(ray.id);
+        if self.wanted(&Rect::new(x, y, 1, 1)) {
+            self.rays.push(ray);
+        } else {
+            self.held_rays.push(ray);
+        }
+    }
+
+    /// One step of every active sample and ray.
+    fn round(&mut self) {
+        let (field, mp) = (&self.ctx.field, &self.ctx.mp);
+        match (self.cones.is_empty(), self.rays.is_empty()) {
+            (false, false) => {
+                let (cones, rays) = (&mut self.cones, &mut self.rays);
+                rayon::join(|| eval_round(field, cones, mp), || eval_round(field, rays, mp));
+            }
+            (false, true) => eval_round(field, &mut self.cones, mp),
+            (true, false) => eval_round(field, &mut self.rays, mp),
+            (true, true) => {}
+        }
+        let moved: Vec<Cone> = self.cones.extract_if(.., |c| c.state != ConeState::March).collect();
+        for cone in moved {
+            match cone.state {
+                ConeState::Background => self.background(&cone),
+                _ => self.split(cone),
+            }
+        }
+        let done: Vec<(usize, Outcome)> = self
+            .rays
+            .extract_if(.., |r| r.outcome().is_some())
+            .filter_map(|r| Some((r.id, r.outcome()?)))
+            .collect();
+        for (i, o) in done {
+            self.px.finish(i, o);
+        }
+    }
+
+    /// Takes a new cone: background at birth, or live (active or held).
+    fn add_cone(&mut self, cone: Cone) {
+        if cone.state == ConeState::Background {
+            self.background(&cone);
+        } else {
+            self.push_cone(cone);
+        }
+    }
+
+    fn split(&mut self, cone: Cone) {
+        for rect in cone.children() {
+            self.spawn(rect, cone.r, cone.steps, false, cone.d);
+        }
+    }
+
+    /// A new sample of `rect`, empty up to `r` after `steps` evaluations: at pixel
+    /// size the pixel's own ray, else a cone. A cone whose split radius is far above
+    /// `d_hint` (the empty radius its parent just found) would most likely split
+    /// at once: its children are spawned instead, saving that evaluation.
+    fn spawn(&mut self, rect: Rect, r: f64, steps: u32, coarse: bool, d_hint: f64) {
+        if rect.w == 1 && rect.h == 1 {
+            let i = self.index(rect.x, rect.y);
+            self.px.ray_start[i] = r;
+            let ray = RayMarch::new(i, self.ctx.camera_ray(i, r, steps), &self.ctx.mp);
+            match ray.outcome() {
+                Some(o) => self.px.finish(i, o),
+                None => self.push_ray(ray),
+            }
+            return;
+        }
+        let cone = Cone::new(rect, r, steps, coarse, &self.ctx.view, &self.ctx.mp);
+        if cone.state == ConeState::March && d_hint < SKIP_LEVEL * cone.split_radius() {
+            for child in cone.children() {
+                self.spawn(child, r, steps, false, d_hint);
+            }
+        } else {
+            self.add_cone(cone);
+        }
+    }
+
+    fn background(&mut self, cone: &Cone) {
+        let Rect { x, y, w, h } = cone.rect;
+        for py in y..y + h {
+            for px in x..x + w {
+                let i = self.index(px, py);
+                self.px.ray_start[i] = cone.r;
+                self.px.finish(i, Outcome::Miss);
+            }
+        }
+    }
+
+    fn index(&self, x: u32, y: u32) -> usize {
+        y as usize * self.ctx.opts.width as usize + x as usize
+    }
+
+    fn shading_pass(&mut self) {
+        let (colours, complete) = shade_final(&self.ctx, &mut self.px, true);
+        let image = to_image(self.ctx.opts.width, self.ctx.opts.height, &colours);
+        self.stopped = !complete;
+        self.finished = Some(Finished {
+            image,
+            complete,
+            total_s: self.ctx.stop.elapsed_s(),
+        });
+    }
+
+    /// Shades the current state (no shadows).
+    fn preview(&mut self) -> RgbImage {
+        ensure_normals(&self.ctx, &mut self.px);
+        let ctx = &self.ctx;
+        let bg = srgb8(ctx.lighting.background());
+        let Pixels {
+            hit_t,
+            done,
+            normals,
+            preview,
+            ..
+        } = &mut self.px;
+        preview.par_iter_mut().enumerate().for_each(|(i, c)| {
+            if c.is_none() && done[i] {
+                *c = Some(match hit_t[i].is_finite() {
+                    true => srgb8(ctx.lighting.shade(&hit_point(ctx, i, hit_t[i], normals[i]), |_| 1.0)),
+                    false => bg,
+                });
+            }
+        });
+        let mut raw: Vec<u8> = preview.iter().flat_map(|c| c.unwrap_or(bg)).collect();
+        // Live samples and rays, at the front of their march when inside the box.
+        let mp = &ctx.mp;
+        let live: Vec<(Rect, DVec3, DVec3)> = self
+            .cones
+            .iter()
+            .chain(&self.held_cones)
+            .map(|c| (c.rect, c.point(mp.eye), c.axis))
+            .chain(self.rays.iter().chain(&self.held_rays).map(|r| {
+                let (x, y) = ctx.pixel(r.id);
+                (Rect::new(x, y, 1, 1), r.point(), r.dir())
+            }))
+            .filter(|&(_, p, _)| mp.clamp(p) == p)
+            .collect();
+        let points: Vec<DVec3> = live.iter().map(|l| l.1).collect();
+        let grads = gradients(&ctx.field, &points);
+        let width = ctx.opts.width as usize;
+        for (&(rect, p, dir), g) in live.iter().zip(grads) {
+            let pt = ShadePoint {
+                p,
+                dir,
+                w: 0.0,
+                n: facing_normal(g, dir),
+            };
+            let c = srgb8(ctx.lighting.shade(&pt, |_| 1.0));
+            for y in rect.y..rect.y + rect.h {
+                let row = 3 * (y as usize * width + rect.x as usize);
+                for px in raw[row..row + 3 * rect.w as usize].chunks_exact_mut(3) {
+                    px.copy_from_slice(&c);
+                }
+            }
+        }
+        RgbImage::from_raw(ctx.opts.width, ctx.opts.height, raw)
+            .unwrap_or_else(|| RgbImage::new(ctx.opts.width, ctx.opts.height))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::camera::Camera;
+    use crate::render::testutil::sdf_sphere;
+
+    #[test]
+    fn a_render_can_move_to_a_worker_thread() {
+        fn send<T: Send>(_: &T) {}
+        let field = sdf_sphere(DVec3::ZERO, 1.0);
+        let scene = Scene::new(Camera::new(DVec3::new(0.0, 0.3, 3.5), DVec3::ZERO, 40.0));
+        let pr = ProgressiveRender::new(&field, &scene, &RenderOptions::new(16, 16, 1.0)).unwrap();
+        send(&pr);
+        let out = std::thread::scope(|s| {
+            s.spawn(move || {
+                let mut pr = pr;
+                while pr.step() {}
+                pr.into_output()
+            })
+            .join()
+            .unwrap()
+        });
+        assert!(out.stats.complete && out.hit.iter().any(|&h| h));
+    }
+
+    #[test]
+    fn regions_refine_first_and_the_rest_waits() {
+        let field = sdf_sphere(DVec3::ZERO, 1.0);
+        let scene = Scene::new(Camera::new(DVec3::new(0.0, 0.3, 3.5), DVec3::ZERO, 40.0));
+        let mut opts = RenderOptions::new(96, 72, 2.0);
+        opts.steps_per_pass = 1;
+        let region = Rect::new(32, 16, 32, 32);
+        let mut pr = ProgressiveRender::new(&field, &scene, &opts).unwrap();
+        pr.step(); // a first pass over the whole image, then steer
+        pr.set_regions(vec![region]);
+        let outside_before: Vec<(Rect, f64, u32)> = pr
+            .cones
+            .iter()
+            .filter(|c| !c.rect.intersects(&region))
+            .map(|c| (c.rect, c.r, c.steps))
+            .collect();
+        let inside = |pr: &ProgressiveRender| {
+            (region.y..region.y + region.h).all(|y| (region.x..region.x + region.w).all(|x| pr.px.done[pr.index(x, y)]))
+        };
+        let mut passes = 0;
+        while !inside(&pr) {
+            assert!(pr.step());
+            passes += 1;
+            // Everything outside the region is still exactly as it was.
+            let mut outside: Vec<(Rect, f64, u32)> = pr
+                .cones
+                .iter()
+                .chain(&pr.held_cones)
+                .filter(|c| !c.rect.intersects(&region))
+                .map(|c| (c.rect, c.r, c.steps))
+                .collect();
+            outside.sort_by_key(|o| (o.0.y, o.0.x));
+            let mut before = outside_before.clone();
+            before.sort_by_key(|o| (o.0.y, o.0.x));
+            assert_eq!(outside, before, "pass {passes}");
+        }
+        assert!(passes > 3 && !outside_before.is_empty());
+        while pr.step() {}
+        assert!(pr.is_complete());
+        let steered = pr.into_output();
+        let plain = crate::render::render(&field, &scene, &opts, None).unwrap();
+        assert_eq!(steered.hit, plain.hit);
+        assert_eq!(steered.image, plain.image);
+    }
+}

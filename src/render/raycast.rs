@@ -1,0 +1,35 @@
+//! The baseline: conventional per-pixel Lipschitz ray casting, as a wavefront.
+
+use super::context::Ctx;
+use super::error::RenderError;
+use super::field::Field;
+use super::finish::{shade_final, Pixels};
+use super::frame::{to_image, RenderOutput};
+use super::march::{run_rays, RayMarch};
+use super::options::{Method, RenderOptions};
+use super::scene::Scene;
+use rayon::prelude::*;
+
+/// Renders with one ray per pixel from where it enters the bounds box, all live
+/// rays stepped together (one batched round per step) with the shared hit rule.
+/// A stop leaves unfinished pixels as background and `complete: false`.
+pub(crate) fn render(field: &dyn Field, scene: &Scene, opts: &RenderOptions) -> Result<RenderOutput, RenderError> {
+    let ctx = Ctx::new(field, scene, opts)?;
+    let mut px = Pixels::new(&ctx)?;
+    let mut rays = Vec::new();
+    rays.try_reserve_exact(ctx.len()).map_err(|e| RenderError::TooLarge {
+        width: opts.width,
+        height: opts.height,
+        reason: format!("cannot allocate rays: {e}"),
+    })?;
+    rays.par_extend(
+        (0..ctx.len())
+            .into_par_iter()
+            .map(|i| RayMarch::new(i, ctx.camera_ray(i, 0.0, 0), &ctx.mp)),
+    );
+    let (rounds, finished) = run_rays(&ctx.field, rays, &ctx.mp, &ctx.stop, |i, o| px.finish(i, o));
+    let (colours, extras_done) = shade_final(&ctx, &mut px, finished);
+    let image = to_image(opts.width, opts.height, &colours);
+    let stats = ctx.stats(Method::Raycast, rounds, None, finished && extras_done);
+    Ok(RenderOutput::new(image, px.hit_t, stats))
+}

@@ -1,0 +1,160 @@
+//! Lambert + Blinn-Phong shading in linear light, sRGB encoding.
+
+use super::scene::{Light, Scene};
+use glam::DVec3;
+
+/// Ambient term, as a fraction of the surface colour.
+const AMBIENT: f64 = 0.06;
+/// Strength of the (white) highlight.
+const SPECULAR: f64 = 0.25;
+/// Blinn-Phong exponent.
+const SHININESS: i32 = 48;
+
+/// A surface point to shade.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct ShadePoint {
+    /// Position.
+    pub p: DVec3,
+    /// Direction of the viewing ray (unit, from the eye).
+    pub dir: DVec3,
+    /// Pixel footprint at `p` (offset scale for shadow rays).
+    pub w: f64,
+    /// Unit normal facing the viewer.
+    pub n: DVec3,
+}
+
+/// The shading normal: the normalized gradient turned toward the viewer, or the
+/// reversed view direction when the gradient is zero or not finite.
+pub(crate) fn facing_normal(grad: DVec3, dir: DVec3) -> DVec3 {
+    match grad.try_normalize() {
+        Some(n) if n.dot(dir) > 0.0 => -n,
+        Some(n) => n,
+        None => -dir,
+    }
+}
+
+/// sRGB (display) component to linear light.
+pub(crate) fn srgb_to_linear(c: f64) -> f64 {
+    let c = c.clamp(0.0, 1.0);
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Linear light to an 8-bit sRGB component.
+fn linear_to_srgb8(c: f64) -> u8 {
+    let c = if c.is_finite() { c.clamp(0.0, 1.0) } else { 0.0 };
+    let s = if c <= 0.003_130_8 {
+        12.92 * c
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    };
+    (s * 255.0).round() as u8
+}
+
+/// Linear RGB to 8-bit sRGB.
+pub(crate) fn srgb8(c: DVec3) -> [u8; 3] {
+    [linear_to_srgb8(c.x), linear_to_srgb8(c.y), linear_to_srgb8(c.z)]
+}
+
+/// Lights and colours, ready for shading.
+#[derive(Clone, Debug)]
+pub(crate) struct Lighting {
+    lights: Vec<Light>,
+    albedo: DVec3,
+    background: DVec3,
+}
+
+impl Lighting {
+    /// From the scene (default lights when it has none) for the box `lo..hi`.
+    pub fn new(scene: &Scene, lo: DVec3, hi: DVec3) -> Self {
+        let lin = |c: DVec3| DVec3::new(srgb_to_linear(c.x), srgb_to_linear(c.y), srgb_to_linear(c.z));
+        Self {
+            lights: scene.effective_lights(lo, hi),
+            albedo: lin(scene.color),
+            background: lin(scene.background),
+        }
+    }
+
+    /// The lights.
+    pub fn lights(&self) -> &[Light] {
+        &self.lights
+    }
+
+    /// Background in linear light.
+    pub fn background(&self) -> DVec3 {
+        self.background
+    }
+
+    /// Unit direction from `p` to light `i` and whether the surface faces it.
+    pub fn toward(&self, i: usize, pt: &ShadePoint) -> (DVec3, bool) {
+        let l = (self.lights[i].position - pt.p).normalize_or_zero();
+        (l, pt.n.dot(l) > 0.0)
+    }
+
+    /// Linear colour at `pt`; `visible(i)` in 0..=1 scales light `i` (shadows).
+    pub fn shade(&self, pt: &ShadePoint, visible: impl Fn(usize) -> f64) -> DVec3 {
+        let view = -pt.dir;
+        let (mut diffuse, mut specular) = (0.0, 0.0);
+        for (i, light) in self.lights.iter().enumerate() {
+            let l = (light.position - pt.p).normalize_or_zero();
+            let ndl = pt.n.dot(l);
+            if ndl <= 0.0 {
+                continue;
+            }
+            let k = light.intensity * visible(i);
+            diffuse += k * ndl;
+            let h = (l + view).normalize_or_zero();
+            specular += k * pt.n.dot(h).max(0.0).powi(SHININESS);
+        }
+        self.albedo * (AMBIENT + diffuse) + DVec3::splat(SPECULAR * specular)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::camera::Camera;
+
+    #[test]
+    fn srgb_round_trip_and_gamma() {
+        for v in [0u8, 1, 10, 50, 128, 200, 255] {
+            let lin = srgb_to_linear(f64::from(v) / 255.0);
+            assert_eq!(linear_to_srgb8(lin), v);
+        }
+        assert_eq!(linear_to_srgb8(0.5), 188, "linear 0.5 is sRGB 188, not 128");
+        assert_eq!(srgb8(DVec3::new(f64::NAN, 2.0, -1.0)), [0, 255, 0]);
+    }
+
+    #[test]
+    fn normals_face_the_viewer_and_fall_back() {
+        let dir = DVec3::NEG_Z;
+        assert_eq!(facing_normal(DVec3::new(0.0, 0.0, 2.0), dir), DVec3::Z);
+        assert_eq!(facing_normal(DVec3::new(0.0, 0.0, -2.0), dir), DVec3::Z);
+        assert_eq!(facing_normal(DVec3::ZERO, dir), DVec3::Z);
+        assert_eq!(facing_normal(DVec3::splat(f64::NAN), dir), DVec3::Z);
+    }
+
+    #[test]
+    fn lit_side_is_brighter_and_shadow_darkens() {
+        let mut scene = Scene::new(Camera::new(DVec3::Z * 5.0, DVec3::ZERO, 35.0));
+        scene.lights = vec![Light {
+            position: DVec3::new(0.0, 10.0, 0.0),
+            intensity: 1.0,
+        }];
+        let lighting = Lighting::new(&scene, DVec3::splat(-1.0), DVec3::splat(1.0));
+        let pt = |n: DVec3| ShadePoint {
+            p: DVec3::ZERO,
+            dir: DVec3::NEG_Z,
+            w: 0.01,
+            n,
+        };
+        let top = lighting.shade(&pt(DVec3::new(0.0, 1.0, 1.0).normalize()), |_| 1.0);
+        let bottom = lighting.shade(&pt(DVec3::new(0.0, -1.0, 1.0).normalize()), |_| 1.0);
+        let shadowed = lighting.shade(&pt(DVec3::new(0.0, 1.0, 1.0).normalize()), |_| 0.0);
+        assert!(top.x > bottom.x && top.x > shadowed.x);
+        assert!((shadowed - bottom).length() < 1e-12, "both ambient only");
+    }
+}

@@ -1,0 +1,89 @@
+//! Measurements of one render.
+
+use super::options::Method;
+use std::fmt::Write;
+
+/// What a render cost and whether it finished.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stats {
+    /// Tracer used.
+    pub method: Method,
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// Lipschitz bound used.
+    pub lipschitz: f64,
+    /// Points evaluated: every point passed to `eval_batch` and `eval_grad`.
+    pub evaluations: u64,
+    /// Passes run (progressive: marching passes plus the final shading pass;
+    /// raycast: wavefront rounds, one step of every live ray each).
+    pub passes: u64,
+    /// Seconds until a full-image preview existed (raycast: the finished image).
+    pub first_frame_s: f64,
+    /// Seconds for the whole render.
+    pub total_s: f64,
+    /// False if a time limit or cancel stopped the render early.
+    pub complete: bool,
+}
+
+impl Stats {
+    /// Evaluations per pixel.
+    pub fn evaluations_per_pixel(&self) -> f64 {
+        self.evaluations as f64 / (f64::from(self.width) * f64::from(self.height)).max(1.0)
+    }
+
+    /// One-line JSON object with exactly the keys `method, width, height, lipschitz,
+    /// evaluations, passes, first_frame_s, total_s, complete` (non-finite numbers as null).
+    pub fn to_json(&self) -> String {
+        let num = |v: f64| {
+            if v.is_finite() {
+                format!("{v}")
+            } else {
+                "null".to_owned()
+            }
+        };
+        let mut s = String::with_capacity(200);
+        let _ = write!(
+            s,
+            "{{\"method\":\"{}\",\"width\":{},\"height\":{},\"lipschitz\":{},\"evaluations\":{},\
+             \"passes\":{},\"first_frame_s\":{},\"total_s\":{},\"complete\":{}}}",
+            self.method,
+            self.width,
+            self.height,
+            num(self.lipschitz),
+            self.evaluations,
+            self.passes,
+            num(self.first_frame_s),
+            num(self.total_s),
+            self.complete
+        );
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn json_has_exactly_the_keys() {
+        let s = Stats {
+            method: Method::Raycast,
+            width: 4,
+            height: 2,
+            lipschitz: 1.5,
+            evaluations: 80,
+            passes: 3,
+            first_frame_s: 0.25,
+            total_s: f64::NAN,
+            complete: true,
+        };
+        assert_eq!(
+            s.to_json(),
+            "{\"method\":\"raycast\",\"width\":4,\"height\":2,\"lipschitz\":1.5,\"evaluations\":80,\
+             \"passes\":3,\"first_frame_s\":0.25,\"total_s\":null,\"complete\":true}"
+        );
+        assert_eq!(s.evaluations_per_pixel(), 10.0);
+    }
+}

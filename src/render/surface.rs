@@ -1,0 +1,75 @@
+//! A compiled [`Surface`] as a [`Field`], and its scene settings as a [`Scene`].
+
+use super::{Camera, Field, Light, Scene};
+use crate::compile::Surface;
+use crate::eval::{eval_grad_with_registers, eval_with_registers, Grad};
+use crate::tape::Tape;
+use glam::DVec3;
+use std::cell::RefCell;
+
+thread_local! {
+    /// One batch register file per thread, reused across calls and tapes.
+    static BATCH_REGS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
+    /// One gradient register file per thread.
+    static GRAD_REGS: RefCell<Vec<Grad>> = const { RefCell::new(Vec::new()) };
+}
+
+/// The tape of a surface over its bounds box, for the tracers.
+pub struct TapeField<'a> {
+    tape: &'a Tape,
+    lo: DVec3,
+    hi: DVec3,
+}
+
+impl<'a> TapeField<'a> {
+    /// The field of `surface` over its bounds box.
+    pub fn new(surface: &'a Surface) -> Self {
+        TapeField {
+            tape: &surface.tape,
+            lo: DVec3::from(surface.bounds.lo),
+            hi: DVec3::from(surface.bounds.hi),
+        }
+    }
+}
+
+impl Field for TapeField<'_> {
+    fn bounds(&self) -> (DVec3, DVec3) {
+        (self.lo, self.hi)
+    }
+
+    fn eval_batch(&self, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]) {
+        BATCH_REGS.with(|r| eval_with_registers(self.tape, &mut r.borrow_mut(), xs, ys, zs, out));
+    }
+
+    fn eval_grad(&self, p: DVec3) -> (f64, DVec3) {
+        let g = GRAD_REGS.with(|r| eval_grad_with_registers(self.tape, &mut r.borrow_mut(), p.to_array()));
+        (g.v, DVec3::from(g.d))
+    }
+}
+
+/// The scene a surface file describes, with defaults for what it leaves out:
+/// a camera framing the bounds box, key and fill lights, default colours.
+pub fn scene_of(surface: &Surface, width: u32, height: u32) -> Scene {
+    let lo = DVec3::from(surface.bounds.lo);
+    let hi = DVec3::from(surface.bounds.hi);
+    let mut scene = Scene::framing(lo, hi, width, height);
+    if let Some(c) = surface.camera {
+        let target = c.target.map_or((lo + hi) * 0.5, DVec3::from);
+        scene.camera = Camera::new(DVec3::from(c.eye), target, c.fov.unwrap_or(Camera::DEFAULT_FOV));
+    }
+    scene.lights = surface
+        .lights
+        .iter()
+        .map(|l| Light {
+            position: DVec3::from(l.position),
+            intensity: l.intensity,
+        })
+        .collect();
+    if let Some(c) = surface.color {
+        scene.color = DVec3::from(c);
+    }
+    if let Some(b) = surface.background {
+        scene.background = DVec3::from(b);
+    }
+    scene
+}
