@@ -28,10 +28,10 @@ pub struct RenderArgs {
     #[arg(long, default_value = "progressive", value_parser = parse_method)]
     method: Method,
     /// Use this Lipschitz bound instead of the file's or the automatic one.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     lipschitz: Option<f64>,
     /// Stop refining after this many seconds and write the image so far.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     time_limit: Option<f64>,
     /// An active region x0,y0,x1,y1 in pixels (repeatable): refined first.
     #[arg(long, value_parser = parse_region)]

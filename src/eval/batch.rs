@@ -38,16 +38,50 @@ pub fn eval_with_registers(tape: &Tape, regs: &mut Vec<f64>, xs: &[f64], ys: &[f
     if regs.len() < tape.registers() * BATCH {
         regs.resize(tape.registers() * BATCH, 0.0);
     }
+    let wide = has_avx2();
     let mut start = 0;
     while start < out.len() {
         let end = (start + BATCH).min(out.len());
-        eval_chunk(tape, regs, &xs[start..end], &ys[start..end], &zs[start..end]);
+        let (x, y, z) = (&xs[start..end], &ys[start..end], &zs[start..end]);
+        if wide {
+            // SAFETY: `eval_chunk_avx2` only differs from `eval_chunk` in
+            // being compiled for AVX2, and `has_avx2` checked that this CPU
+            // has it. Measured gain: see BENCHMARKS.md (batch evaluation).
+            #[cfg(target_arch = "x86_64")]
+            unsafe {
+                eval_chunk_avx2(tape, regs, x, y, z)
+            };
+        } else {
+            eval_chunk(tape, regs, x, y, z);
+        }
         let o = tape.output() as usize * BATCH;
         out[start..end].copy_from_slice(&regs[o..o + end - start]);
         start = end;
     }
 }
 
+/// True when the CPU runs AVX2 (cached by the standard library after the first call).
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// [`eval_chunk`] compiled with 4-wide f64 vectors. Rust never contracts
+/// `a * b + c` into a fused multiply-add, so results are bit-identical to the
+/// baseline build: only the vector width changes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn eval_chunk_avx2(tape: &Tape, regs: &mut [f64], xs: &[f64], ys: &[f64], zs: &[f64]) {
+    eval_chunk(tape, regs, xs, ys, zs)
+}
+
+#[inline(always)]
 fn eval_chunk(tape: &Tape, regs: &mut [f64], xs: &[f64], ys: &[f64], zs: &[f64]) {
     {
         let n = xs.len();
@@ -96,6 +130,7 @@ fn eval_chunk(tape: &Tape, regs: &mut [f64], xs: &[f64], ys: &[f64], zs: &[f64])
 }
 
 /// Dispatches on the op outside the loop so each loop is monomorphic.
+#[inline(always)]
 fn binary(op: BinaryOp, o: &mut [f64], a: &[f64], b: &[f64]) {
     match op {
         BinaryOp::Add => map2(o, a, b, |x, y| x + y),
@@ -108,6 +143,7 @@ fn binary(op: BinaryOp, o: &mut [f64], a: &[f64], b: &[f64]) {
     }
 }
 
+#[inline(always)]
 fn binary_imm(op: BinaryOp, imm_left: bool, o: &mut [f64], a: &[f64], c: f64) {
     match (op, imm_left) {
         (BinaryOp::Add, _) => map1(o, a, |x| x + c),

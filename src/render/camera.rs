@@ -83,7 +83,7 @@ impl Camera {
 
 /// A camera bound to an image size: turns image coordinates into rays.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct View {
+pub struct View {
     /// Ray origin.
     pub eye: DVec3,
     forward: DVec3,

@@ -42,7 +42,7 @@ mod tests;
 #[cfg(test)]
 mod testutil;
 
-pub use camera::Camera;
+pub use camera::{Camera, View};
 pub use error::RenderError;
 pub use field::{CountingField, Field};
 pub use frame::{Frame, RenderOutput};

@@ -1,0 +1,266 @@
+//! Whole renders of compiled surfaces: the progressive tracer against the
+//! ray caster on every example, and both against exact references.
+
+use glam::DVec3;
+use imp::compile::{compile_source, Surface};
+use imp::lipschitz::{global_bound, SearchOptions};
+use imp::render::{render, scene_of, Camera, Method, RenderOptions, RenderOutput, Scene, TapeField};
+use std::process::Command;
+
+fn bound(s: &Surface) -> f64 {
+    let opts = SearchOptions {
+        max_cells: 4000,
+        ..SearchOptions::default()
+    };
+    global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts)
+        .value
+        .or(s.lipschitz)
+        .expect("a finite bound")
+}
+
+fn draw(s: &Surface, scene: &Scene, w: u32, h: u32, l: f64, method: Method) -> RenderOutput {
+    let mut opts = RenderOptions::new(w, h, l);
+    opts.method = method;
+    render(&TapeField::new(s), scene, &opts, None).expect("render")
+}
+
+/// Pixels whose 3x3 neighbourhood mixes hits and misses in either mask.
+fn on_silhouette(a: &[bool], b: &[bool], w: usize, h: usize, i: usize) -> bool {
+    let (x, y) = (i % w, i / w);
+    let mut seen = [false; 2];
+    for dy in -1i64..=1 {
+        for dx in -1i64..=1 {
+            let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+            if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
+                continue;
+            }
+            let j = ny as usize * w + nx as usize;
+            seen[a[j] as usize] = true;
+            seen[b[j] as usize] = true;
+        }
+    }
+    seen[0] && seen[1]
+}
+
+#[test]
+fn progressive_and_raycast_agree_on_every_example() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "imp"))
+        .collect();
+    files.sort();
+    assert!(!files.is_empty());
+    let (w, h) = (64u32, 48u32);
+    for path in files {
+        let src = std::fs::read_to_string(&path).unwrap();
+        let s = compile_source(&src).unwrap_or_else(|e| panic!("{}", e.locate(&path.display().to_string(), &src)));
+        let l = bound(&s);
+        let scene = scene_of(&s, w, h);
+        let p = draw(&s, &scene, w, h, l, Method::Progressive);
+        let r = draw(&s, &scene, w, h, l, Method::Raycast);
+        assert!(p.stats.complete && r.stats.complete, "{}", path.display());
+        let n = (w * h) as usize;
+        let (mut off, mut same) = (0, 0);
+        for i in 0..n {
+            if !on_silhouette(&p.hit, &r.hit, w as usize, h as usize, i) {
+                off += 1;
+                same += usize::from(p.hit[i] == r.hit[i]);
+            }
+        }
+        let agreement = same as f64 / off.max(1) as f64;
+        assert!(
+            agreement >= 0.995,
+            "{}: {agreement} of {off} pixels agree",
+            path.display()
+        );
+    }
+}
+
+/// Does the ray `eye + t d` hit the sphere |p| = r? (Exact reference.)
+fn ray_hits_sphere(eye: DVec3, d: DVec3, r: f64) -> Option<f64> {
+    let b = eye.dot(d);
+    let c = eye.length_squared() - r * r;
+    let disc = b * b - c;
+    (disc >= 0.0).then(|| -b - disc.sqrt())
+}
+
+#[test]
+fn a_polynomial_sphere_is_right_to_the_pixel_with_a_loose_bound() {
+    // f = |p|^2 - 1 has |grad f| = 2 at the surface but up to 2*sqrt(3)*1.5
+    // over the box: an |f|/L tolerance test would swell it by whole pixels.
+    let s = compile_source("bounds [-1.5, -1.5, -1.5] .. [1.5, 1.5, 1.5]; surface x^2 + y^2 + z^2 - 1;").unwrap();
+    let (w, h) = (96u32, 72u32);
+    let eye = DVec3::new(0.3, 0.8, 3.2);
+    let scene = Scene::new(Camera::new(eye, DVec3::ZERO, 45.0));
+    let l = bound(&s) * 3.0;
+    for method in [Method::Progressive, Method::Raycast] {
+        let out = draw(&s, &scene, w, h, l, method);
+        let rays = imp::render::View::new(&scene.camera, w, h);
+        let mut wrong = 0;
+        for py in 0..h {
+            for px in 0..w {
+                let d = rays.pixel_dir(px, py);
+                let exact = ray_hits_sphere(eye, d, 1.0);
+                // Pixels whose centre ray grazes the sphere within 1e-4 are ambiguous.
+                let b = eye.dot(d);
+                let grazing = (b * b - (eye.length_squared() - 1.0)).abs() < 1e-4;
+                let i = (py * w + px) as usize;
+                if !grazing && exact.is_some() != out.hit[i] {
+                    wrong += 1;
+                }
+                if let (Some(t), true) = (exact, out.hit[i]) {
+                    assert!(
+                        (out.depth[i] - t).abs() < 1e-3,
+                        "{method:?} depth {} vs {t}",
+                        out.depth[i]
+                    );
+                }
+            }
+        }
+        assert_eq!(wrong, 0, "{method:?}: {wrong} pixels differ from the exact silhouette");
+    }
+}
+
+fn imp(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_imp"))
+        .args(args)
+        .output()
+        .expect("imp runs")
+}
+
+fn temp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("imp-render-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+#[test]
+fn render_writes_png_depth_stats_and_frames() {
+    let src = temp("torus.imp");
+    std::fs::write(&src, "surface torus(p, 1, 0.3);\n").unwrap();
+    let (png, depth, stats, frames) = (temp("t.png"), temp("t_depth.png"), temp("t.json"), temp("frames"));
+    let o = imp(&[
+        "render",
+        src.to_str().unwrap(),
+        "-o",
+        png.to_str().unwrap(),
+        "--size",
+        "80x60",
+        "--depth",
+        depth.to_str().unwrap(),
+        "--stats",
+        stats.to_str().unwrap(),
+        "--frames",
+        frames.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let img = image::open(&png).unwrap();
+    assert_eq!((img.width(), img.height()), (80, 60));
+    let d = image::open(&depth).unwrap();
+    assert!(matches!(d, image::DynamicImage::ImageLuma16(_)));
+    let j = std::fs::read_to_string(&stats).unwrap();
+    for key in [
+        "method",
+        "width",
+        "height",
+        "lipschitz",
+        "evaluations",
+        "passes",
+        "first_frame_s",
+        "total_s",
+        "complete",
+    ] {
+        assert!(j.contains(&format!("\"{key}\": ")), "{key} missing in {j}");
+    }
+    assert!(
+        j.contains("\"complete\": true") && j.contains("\"method\": \"progressive\""),
+        "{j}"
+    );
+    let n = std::fs::read_dir(&frames).unwrap().count();
+    assert!(n >= 2, "{n} frames");
+}
+
+#[test]
+fn a_time_limited_render_writes_a_valid_partial_image() {
+    let src = temp("barthish.imp");
+    std::fs::write(
+        &src,
+        "surface 4 * (x^2 - y^2) * (y^2 - z^2) * (z^2 - x^2) - (x^2 + y^2 + z^2 - 1)^2;\n",
+    )
+    .unwrap();
+    let (png, stats) = (temp("partial.png"), temp("partial.json"));
+    let o = imp(&[
+        "render",
+        src.to_str().unwrap(),
+        "-o",
+        png.to_str().unwrap(),
+        "--size",
+        "320x240",
+        "--time-limit",
+        "0",
+        "--stats",
+        stats.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(image::open(&png).unwrap().width(), 320);
+    assert!(std::fs::read_to_string(&stats).unwrap().contains("\"complete\": false"));
+}
+
+#[test]
+fn bad_render_requests_are_clear_errors() {
+    let src = temp("s.imp");
+    std::fs::write(&src, "surface length(p) - 1;\n").unwrap();
+    let s = src.to_str().unwrap();
+    let out = temp("never.png");
+    for (args, want) in [
+        (vec!["--size", "0x10"], "size"),
+        (vec!["--size", "100000x100000"], "at most"),
+        (vec!["--size", "ten"], "WxH"),
+        (vec!["--lipschitz", "-1"], "positive"),
+        (vec!["--region", "5,5,1,1"], "x1 > x0"),
+        (vec!["--method", "fast"], "progressive or raycast"),
+    ] {
+        let mut a = vec!["render", s, "-o", out.to_str().unwrap()];
+        a.extend(args.iter());
+        let o = imp(&a);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert!(e.contains(want), "{args:?}: {e}");
+        assert!(!out.exists(), "no image is written on an error");
+    }
+    let missing_dir = temp("no/such/dir/x.png");
+    let o = imp(&["render", s, "-o", missing_dir.to_str().unwrap(), "--size", "16x16"]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn an_unbounded_surface_needs_a_bound_and_then_renders() {
+    let src = temp("root.imp");
+    std::fs::write(&src, "surface sqrt(abs(x)) + y * y + z * z - 0.8;\n").unwrap();
+    let png = temp("root.png");
+    let o = imp(&[
+        "render",
+        src.to_str().unwrap(),
+        "-o",
+        png.to_str().unwrap(),
+        "--size",
+        "32x24",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("unbounded") && e.contains("root.imp:1:9"), "{e}");
+    let o = imp(&[
+        "render",
+        src.to_str().unwrap(),
+        "-o",
+        png.to_str().unwrap(),
+        "--size",
+        "32x24",
+        "--lipschitz",
+        "50",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("may leave holes"));
+}
