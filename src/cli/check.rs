@@ -28,7 +28,9 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
     let sampled = empirical_max_gradient(&s.tape, lo, hi, a.samples, 1).max(bound.sampled);
     let in_force = s.lipschitz.or(bound.value);
     let ratio = in_force.map(|l| if sampled > 0.0 { l / sampled } else { f64::INFINITY });
-    let sound = in_force.is_some_and(|l| l >= sampled);
+    // Sampled gradients carry float rounding: a bound equal to the true
+    // maximum may sit an ulp or two below a sample.
+    let sound = in_force.is_some_and(|l| l >= sampled * (1.0 - 1e-9));
     let text = std::fs::read_to_string(&l.name).unwrap_or_default();
     let culprit = bound.culprit.map(|(_, span)| {
         crate::lang::Diagnostic::new(span, "the automatic bound is unbounded here").locate(&l.name, &text)

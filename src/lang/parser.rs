@@ -1,16 +1,22 @@
 //! Source text to [`ast::Program`]: the pest grammar `grammar/imp.pest`, a
 //! bracket-depth prescan, a tree builder and readable syntax errors.
 //!
-//! Nothing here recurses deeper than the bracket nesting of the input: the
-//! grammar writes operator chains as repetitions (so pest produces them as
-//! flat sequences of operands), the builder turns each chain into the flat
-//! [`ExprKind`] nodes with loops, and [`parse`] rejects nesting deeper than
-//! [`ast::MAX_NESTING`] before pest starts.
+//! Depth. [`parse`] rejects brackets nested deeper than [`ast::MAX_NESTING`]
+//! before pest starts, so pest's recursion (one level per bracket) stays
+//! small; pest's own stack guard turns a too small native stack into an
+//! error instead of a crash. The grammar writes operator chains as
+//! repetitions, so pest hands them over as flat sequences of operands, and
+//! the builder does not recurse at all: it keeps one frame per open bracket
+//! on an explicit stack and folds each chain into the flat [`ExprKind`]
+//! nodes as operands arrive. Each bracket level adds at most 7 levels to
+//! the tree (Sum, Product, Neg, Pow, Neg of an exponent, Component, then a
+//! Call or Vector), so code that walks the tree recursively needs at most
+//! about `7 * (MAX_NESTING + 1)` levels.
 //!
-//! Binary operators are silent in the grammar, to keep pest's memory at one
-//! pair per operand: the builder reads each operator from the source text
-//! between two operands, where only whitespace, comments and the operator
-//! can be.
+//! Memory. Binary operators are silent in the grammar, to keep pest's queue
+//! at one pair per operand: the builder reads each operator from the source
+//! text between two operands, where only whitespace, comments and the
+//! operator can be.
 
 use std::iter::Peekable;
 
@@ -309,66 +315,113 @@ impl<'s> Builder<'s> {
         parts.next().map(|p| self.expr(p)).transpose()
     }
 
-    /// An `expr` or `paren` pair: a flat chain of operands.
+    /// An `expr` pair, built without recursion: one [`Open`] bracket per
+    /// level on an explicit stack.
     fn expr(&self, pair: P<'s>) -> Result<Expr, Diagnostic> {
+        let whole = span_of(&pair);
+        let mut stack = vec![Open::of(pair).ok_or_else(|| internal(whole))?];
+        loop {
+            let next = match stack.last_mut() {
+                Some(top) => top.children.next(),
+                None => return Err(internal(whole)),
+            };
+            match next {
+                Some(child) => match Open::of(child.clone()) {
+                    Some(open) => stack.push(open),
+                    None => self.leaf(child, &mut stack)?,
+                },
+                None => {
+                    let open = stack.pop().ok_or_else(|| internal(whole))?;
+                    let e = open.frame.finish(open.rule, open.end)?;
+                    if let Some(done) = deliver(&mut stack, open.rule, e, self.src)? {
+                        return Ok(done);
+                    }
+                }
+            }
+        }
+    }
+
+    /// A pair without children: number, name, minus sign or component.
+    fn leaf(&self, pair: P<'s>, stack: &mut [Open<'s>]) -> Result<(), Diagnostic> {
+        let span = span_of(&pair);
+        let leaf_expr = |kind| Expr { kind, span };
+        let e = match pair.as_rule() {
+            Rule::number => leaf_expr(ExprKind::Num(number(pair.as_str(), span)?)),
+            Rule::ident => {
+                let name = pair.as_str().to_string();
+                if let Some(Open {
+                    frame: Frame::Call { name: slot @ None, .. },
+                    ..
+                }) = stack.last_mut()
+                {
+                    *slot = Some(Ident { name, span });
+                    return Ok(());
+                }
+                leaf_expr(ExprKind::Name(name))
+            }
+            Rule::neg => return chain_of(stack, span)?.neg(span, self.src),
+            Rule::component => {
+                let name = pair.as_str().trim_start_matches('.').to_string();
+                let ident = Ident {
+                    name,
+                    span: Span::new(span.start + 1, span.end),
+                };
+                return chain_of(stack, span)?.component(ident, span);
+            }
+            _ => return Err(internal(span)),
+        };
+        chain_of(stack, span)?.operand(e, self.src)
+    }
+}
+
+/// A bracket (or the whole expression) whose children are being read.
+struct Open<'s> {
+    /// What is being built.
+    frame: Frame,
+    /// The rule of the pair.
+    rule: Rule,
+    /// Where the pair ends.
+    end: usize,
+    /// The children not yet read.
+    children: Pairs<'s, Rule>,
+}
+
+impl<'s> Open<'s> {
+    /// Opens `pair` if it is an expression or a bracket.
+    fn of(pair: P<'s>) -> Option<Open<'s>> {
         let span = span_of(&pair);
         let rule = pair.as_rule();
-        if rule != Rule::expr && rule != Rule::paren {
-            return Err(internal(span));
-        }
-        let mut chain = Chain {
-            builder: self,
-            tokens: pair.into_inner().peekable(),
-            last_end: span.start,
-            span,
-        };
-        let mut e = chain.sum()?;
-        if chain.tokens.peek().is_some() {
-            return Err(internal(span));
-        }
-        if rule == Rule::paren {
-            // The parentheses belong to the operand they enclose.
-            e.span = span;
-        }
-        Ok(e)
+        Some(Open {
+            frame: Frame::open(rule, span.start)?,
+            rule,
+            end: span.end,
+            children: pair.into_inner(),
+        })
     }
+}
 
-    /// A primary operand: number, name, call, vector or parenthesised chain.
-    fn primary(&self, pair: P<'s>) -> Result<Expr, Diagnostic> {
-        let span = span_of(&pair);
-        let kind = match pair.as_rule() {
-            Rule::number => ExprKind::Num(number(&pair)?),
-            Rule::ident => ExprKind::Name(pair.as_str().to_string()),
-            Rule::call => self.call(pair)?,
-            Rule::vector => self.vector(pair)?,
-            Rule::paren => return self.expr(pair),
-            _ => return Err(internal(span)),
-        };
-        Ok(Expr { kind, span })
+/// Gives a finished operand or argument to the frame below it; returns it
+/// instead when there is no such frame (the whole expression is done).
+fn deliver(stack: &mut [Open<'_>], rule: Rule, e: Expr, src: &str) -> Result<Option<Expr>, Diagnostic> {
+    match (stack.last_mut().map(|open| &mut open.frame), rule) {
+        (None, Rule::expr) => Ok(Some(e)),
+        (Some(Frame::Call { args: items, .. }), Rule::expr) | (Some(Frame::Vector { items, .. }), Rule::expr) => {
+            items.push(e);
+            Ok(None)
+        }
+        (Some(Frame::Chain(chain)), r) if r != Rule::expr => {
+            chain.operand(e, src)?;
+            Ok(None)
+        }
+        _ => Err(internal(e.span)),
     }
+}
 
-    /// `name(args...)`
-    fn call(&self, pair: P<'s>) -> Result<ExprKind, Diagnostic> {
-        let span = span_of(&pair);
-        let mut inner = pair.into_inner();
-        let name = match inner.next() {
-            Some(p) if p.as_rule() == Rule::ident => ident(p),
-            _ => return Err(internal(span)),
-        };
-        let args = inner.map(|p| self.expr(p)).collect::<Result<_, _>>()?;
-        Ok(ExprKind::Call { name, args })
-    }
-
-    /// `[a, b, c]`: exactly three components.
-    fn vector(&self, pair: P<'s>) -> Result<ExprKind, Diagnostic> {
-        let span = span_of(&pair);
-        let items: Vec<Expr> = pair.into_inner().map(|p| self.expr(p)).collect::<Result<_, _>>()?;
-        let n = items.len();
-        let three: Box<[Expr; 3]> = items
-            .into_boxed_slice()
-            .try_into()
-            .map_err(|_| Diagnostic::new(span, format!("a vector has 3 components, this one has {n}")))?;
-        Ok(ExprKind::Vector(three))
+/// The chain on top of the stack, which must be one.
+fn chain_of<'a>(stack: &'a mut [Open<'_>], at: Span) -> Result<&'a mut Chain, Diagnostic> {
+    match stack.last_mut().map(|open| &mut open.frame) {
+        Some(Frame::Chain(chain)) => Ok(chain),
+        _ => Err(internal(at)),
     }
 }
 
@@ -381,153 +434,350 @@ fn ident(pair: P<'_>) -> Ident {
 }
 
 /// The value of a number literal; rejects literals that overflow `f64`.
-fn number(pair: &P<'_>) -> Result<f64, Diagnostic> {
-    let text = pair.as_str();
+fn number(text: &str, span: Span) -> Result<f64, Diagnostic> {
     match text.parse::<f64>() {
         Ok(v) if v.is_finite() => Ok(v),
-        Ok(_) => Err(Diagnostic::new(span_of(pair), format!("number `{text}` is too large"))),
-        Err(_) => Err(internal(span_of(pair))),
+        Ok(_) => Err(Diagnostic::new(span, format!("number `{text}` is too large"))),
+        Err(_) => Err(internal(span)),
     }
 }
 
-/// Wraps `operand` in `count` minus signs, the first of which starts at `start`.
-fn negate(count: usize, start: usize, operand: Expr) -> Expr {
-    if count == 0 {
-        return operand;
+// -------------------------------------------------------------- expressions
+//
+// pest hands over an expression as a stream of start and end tokens. The
+// builder keeps one `Frame` per open bracket on an explicit stack, so that
+// nothing recurses, whatever the depth; within a frame the operator chain
+// is folded level by level as operands arrive.
+
+/// One open bracket (or the whole expression) while an expression is built.
+enum Frame {
+    /// An `expr` or `paren` pair: a chain of operands and operators.
+    Chain(Box<Chain>),
+    /// A `call` pair: its name once seen, and the arguments so far.
+    Call {
+        /// Where the call starts.
+        start: usize,
+        /// The function's name.
+        name: Option<Ident>,
+        /// The arguments so far.
+        args: Vec<Expr>,
+    },
+    /// A `vector` pair: the components so far.
+    Vector {
+        /// Where the `[` is.
+        start: usize,
+        /// The components so far.
+        items: Vec<Expr>,
+    },
+}
+
+impl Frame {
+    /// The frame for a pair of rule `rule` starting at `start`, if it is a
+    /// bracket or an expression.
+    fn open(rule: Rule, start: usize) -> Option<Frame> {
+        match rule {
+            Rule::expr | Rule::paren => Some(Frame::Chain(Box::new(Chain::new(start)))),
+            Rule::call => Some(Frame::Call {
+                start,
+                name: None,
+                args: Vec::new(),
+            }),
+            Rule::vector => Some(Frame::Vector {
+                start,
+                items: Vec::new(),
+            }),
+            _ => None,
+        }
     }
-    let span = Span::new(start, operand.span.end);
-    Expr {
-        kind: ExprKind::Neg {
-            count,
-            operand: Box::new(operand),
-        },
-        span,
+
+    /// The expression of a frame whose pair, of rule `rule`, ends at `end`.
+    ///
+    /// The parentheses of a `paren` belong to the span of the operand they
+    /// enclose. An `expr` pair may end after trailing whitespace (pest skips
+    /// it before trying a repetition that then fails), so its span is the
+    /// one of its contents.
+    fn finish(self, rule: Rule, end: usize) -> Result<Expr, Diagnostic> {
+        match self {
+            Frame::Chain(chain) => {
+                let start = chain.start;
+                let mut e = chain.finish(end)?;
+                if rule == Rule::paren {
+                    e.span = Span::new(start, end);
+                }
+                Ok(e)
+            }
+            Frame::Call { start, name, args } => {
+                let span = Span::new(start, end);
+                let name = name.ok_or_else(|| internal(span))?;
+                Ok(Expr {
+                    kind: ExprKind::Call { name, args },
+                    span,
+                })
+            }
+            Frame::Vector { start, items } => {
+                let span = Span::new(start, end);
+                let n = items.len();
+                let three: Box<[Expr; 3]> = items
+                    .into_boxed_slice()
+                    .try_into()
+                    .map_err(|_| Diagnostic::new(span, format!("a vector has 3 components, this one has {n}")))?;
+                Ok(Expr {
+                    kind: ExprKind::Vector(three),
+                    span,
+                })
+            }
+        }
     }
 }
 
-/// The operands of one chain (the children of an `expr` or `paren` pair), read
-/// by precedence level with loops: sum, product, unary, power, postfix.
-struct Chain<'s, 'b> {
-    /// For primaries and the source text.
-    builder: &'b Builder<'s>,
-    /// Operands, minus signs and components, in order.
-    tokens: Peekable<Pairs<'s, Rule>>,
-    /// End of the last token taken.
+/// `count` minus signs, the first starting at `start`.
+#[derive(Clone, Copy, Default)]
+struct Signs {
+    /// How many.
+    count: usize,
+    /// Where the first one starts.
+    start: usize,
+}
+
+impl Signs {
+    /// Counts one more sign, at `at`.
+    fn add(&mut self, at: Span) {
+        if self.count == 0 {
+            self.start = at.start;
+        }
+        self.count += 1;
+    }
+
+    /// Wraps `operand` in these signs (none: `operand` itself).
+    fn apply(self, operand: Expr) -> Expr {
+        if self.count == 0 {
+            return operand;
+        }
+        let span = Span::new(self.start, operand.span.end);
+        Expr {
+            kind: ExprKind::Neg {
+                count: self.count,
+                operand: Box::new(operand),
+            },
+            span,
+        }
+    }
+}
+
+/// One level of a left-to-right chain (`+ -` or `* /`) being built.
+struct Level<Op> {
+    /// The first operand.
+    first: Option<Expr>,
+    /// The others, with the operator before each.
+    rest: Vec<(Op, Expr)>,
+    /// The operator seen after the last operand.
+    pending: Option<Op>,
+}
+
+impl<Op> Level<Op> {
+    /// An empty level.
+    fn new() -> Self {
+        Level {
+            first: None,
+            rest: Vec::new(),
+            pending: None,
+        }
+    }
+
+    /// Adds an operand, after the pending operator if there is a first one.
+    fn push(&mut self, e: Expr) -> Result<(), Diagnostic> {
+        if self.first.is_none() {
+            self.first = Some(e);
+            return Ok(());
+        }
+        match self.pending.take() {
+            Some(op) => {
+                self.rest.push((op, e));
+                Ok(())
+            }
+            None => Err(internal(e.span)),
+        }
+    }
+
+    /// The chain so far as one expression, leaving the level empty.
+    fn take(&mut self, wrap: fn(Box<Expr>, Vec<(Op, Expr)>) -> ExprKind) -> Option<Expr> {
+        let first = self.first.take()?;
+        let rest = std::mem::take(&mut self.rest);
+        Some(match rest.last() {
+            None => first,
+            Some((_, last)) => Expr {
+                span: first.span.to(last.span),
+                kind: wrap(Box::new(first), rest),
+            },
+        })
+    }
+}
+
+/// An operator chain being built. Its grammar is flat:
+/// `neg* postfix ("^" neg* postfix)*` makes a unary, unaries joined by
+/// `* /` make a product, products joined by `+ -` make the sum.
+struct Chain {
+    /// Where the chain (or its `(`) starts.
+    start: usize,
+    /// End of the last token seen, to find the next operator.
     last_end: usize,
-    /// The whole chain, for internal errors.
-    span: Span,
+    /// Finished products.
+    sum: Level<AddOp>,
+    /// Finished unaries of the current product.
+    product: Level<MulOp>,
+    /// Minus signs of the current unary.
+    signs: Signs,
+    /// The base of the current power, once its postfix is finished.
+    base: Option<Expr>,
+    /// Finished exponents of the current power.
+    exps: Vec<Expr>,
+    /// Whether the current postfix is an exponent (it followed a `^`).
+    in_exponent: bool,
+    /// Minus signs of the current exponent.
+    exp_signs: Signs,
+    /// The primary of the current postfix.
+    operand: Option<Expr>,
+    /// Its components.
+    components: Vec<Ident>,
 }
 
-impl<'s> Chain<'s, '_> {
-    /// The binary operator before the next token, if there is a next token.
-    fn peek_op(&mut self) -> Result<Option<u8>, Diagnostic> {
-        let Some(next) = self.tokens.peek() else {
-            return Ok(None);
-        };
-        let start = next.as_span().start();
-        let gap = self.builder.src.get(self.last_end..start).unwrap_or("");
-        match first_code_byte(gap) {
-            Some(op @ (b'+' | b'-' | b'*' | b'/' | b'^')) => Ok(Some(op)),
-            _ => Err(internal(self.span)),
+impl Chain {
+    /// An empty chain starting at `start`.
+    fn new(start: usize) -> Self {
+        Chain {
+            start,
+            last_end: start,
+            sum: Level::new(),
+            product: Level::new(),
+            signs: Signs::default(),
+            base: None,
+            exps: Vec::new(),
+            in_exponent: false,
+            exp_signs: Signs::default(),
+            operand: None,
+            components: Vec::new(),
         }
     }
 
-    /// `product (("+" | "-") product)*`
-    fn sum(&mut self) -> Result<Expr, Diagnostic> {
-        let first = self.product()?;
-        let mut rest = Vec::new();
-        while let Some(op @ (b'+' | b'-')) = self.peek_op()? {
-            let op = if op == b'+' { AddOp::Add } else { AddOp::Sub };
-            rest.push((op, self.product()?));
+    /// A `-` sign at `at`.
+    fn neg(&mut self, at: Span, src: &str) -> Result<(), Diagnostic> {
+        self.operator_before(at.start, src)?;
+        if self.in_exponent {
+            self.exp_signs.add(at);
+        } else {
+            self.signs.add(at);
         }
-        Ok(match rest.last() {
-            None => first,
-            Some((_, last)) => Expr {
-                span: first.span.to(last.span),
-                kind: ExprKind::Sum(Box::new(first), rest),
-            },
-        })
+        self.last_end = at.end;
+        Ok(())
     }
 
-    /// `unary (("*" | "/") unary)*`
-    fn product(&mut self) -> Result<Expr, Diagnostic> {
-        let first = self.unary()?;
-        let mut rest = Vec::new();
-        while let Some(op @ (b'*' | b'/')) = self.peek_op()? {
-            let op = if op == b'*' { MulOp::Mul } else { MulOp::Div };
-            rest.push((op, self.unary()?));
-        }
-        Ok(match rest.last() {
-            None => first,
-            Some((_, last)) => Expr {
-                span: first.span.to(last.span),
-                kind: ExprKind::Product(Box::new(first), rest),
-            },
-        })
+    /// A finished primary: number, name, call, vector or parenthesised chain.
+    fn operand(&mut self, e: Expr, src: &str) -> Result<(), Diagnostic> {
+        self.operator_before(e.span.start, src)?;
+        self.last_end = e.span.end;
+        self.operand = Some(e);
+        Ok(())
     }
 
-    /// `"-"* power`
-    fn unary(&mut self) -> Result<Expr, Diagnostic> {
-        let (count, start) = self.minus_signs();
-        let operand = self.power()?;
-        Ok(negate(count, start, operand))
+    /// A `.x`-style component of the current primary; `at` is the `.x`.
+    fn component(&mut self, name: Ident, at: Span) -> Result<(), Diagnostic> {
+        if self.operand.is_none() {
+            return Err(internal(at));
+        }
+        self.components.push(name);
+        self.last_end = at.end;
+        Ok(())
     }
 
-    /// `postfix ("^" "-"* postfix)*`
-    fn power(&mut self) -> Result<Expr, Diagnostic> {
-        let base = self.postfix()?;
-        let mut exps = Vec::new();
-        while let Some(b'^') = self.peek_op()? {
-            let (count, start) = self.minus_signs();
-            let e = self.postfix()?;
-            exps.push(negate(count, start, e));
+    /// Before a token at `at`: if a postfix is finished, the text since it
+    /// holds a binary operator; fold the levels it closes.
+    fn operator_before(&mut self, at: usize, src: &str) -> Result<(), Diagnostic> {
+        if self.operand.is_none() {
+            return Ok(());
         }
-        Ok(match exps.last() {
-            None => base,
-            Some(last) => Expr {
-                span: base.span.to(last.span),
-                kind: ExprKind::Pow(Box::new(base), exps),
-            },
-        })
+        let gap = src.get(self.last_end..at).unwrap_or("");
+        let op = first_code_byte(gap);
+        self.close_postfix(at)?;
+        match op {
+            Some(b'^') => self.in_exponent = true,
+            Some(op @ (b'*' | b'/')) => {
+                self.close_unary(at)?;
+                self.product.pending = Some(if op == b'*' { MulOp::Mul } else { MulOp::Div });
+            }
+            Some(op @ (b'+' | b'-')) => {
+                self.close_unary(at)?;
+                self.close_product(at)?;
+                self.sum.pending = Some(if op == b'+' { AddOp::Add } else { AddOp::Sub });
+            }
+            _ => return Err(internal(Span::new(self.last_end, at))),
+        }
+        Ok(())
     }
 
-    /// `primary component*`
-    fn postfix(&mut self) -> Result<Expr, Diagnostic> {
-        let atom = self.tokens.next().ok_or_else(|| internal(self.span))?;
-        self.last_end = atom.as_span().end();
-        let base = self.builder.primary(atom)?;
-        let mut names = Vec::new();
-        while let Some(c) = self.tokens.next_if(|p| p.as_rule() == Rule::component) {
-            let s = c.as_span();
-            self.last_end = s.end();
-            names.push(Ident {
-                name: c.as_str().trim_start_matches('.').to_string(),
-                span: Span::new(s.start() + 1, s.end()),
-            });
-        }
-        Ok(match names.last() {
+    /// Moves the finished postfix into the current power, as its base or as
+    /// an exponent.
+    fn close_postfix(&mut self, at: usize) -> Result<(), Diagnostic> {
+        let base = self.operand.take().ok_or_else(|| internal(Span::new(at, at)))?;
+        let names = std::mem::take(&mut self.components);
+        let e = match names.last() {
             None => base,
             Some(last) => Expr {
                 span: base.span.to(last.span),
                 kind: ExprKind::Component(Box::new(base), names),
             },
-        })
+        };
+        if self.in_exponent {
+            self.exps.push(std::mem::take(&mut self.exp_signs).apply(e));
+            self.in_exponent = false;
+        } else if self.base.is_none() {
+            self.base = Some(e);
+        } else {
+            return Err(internal(e.span));
+        }
+        Ok(())
     }
 
-    /// Counts the `-` signs that come next; returns the count and where the
-    /// first one starts.
-    fn minus_signs(&mut self) -> (usize, usize) {
-        let mut count = 0;
-        let mut start = 0;
-        while let Some(n) = self.tokens.next_if(|p| p.as_rule() == Rule::neg) {
-            if count == 0 {
-                start = n.as_span().start();
-            }
-            count += 1;
-            self.last_end = n.as_span().end();
-        }
-        (count, start)
+    /// Moves the finished power, with its minus signs, into the product.
+    fn close_unary(&mut self, at: usize) -> Result<(), Diagnostic> {
+        let base = self.base.take().ok_or_else(|| internal(Span::new(at, at)))?;
+        let exps = std::mem::take(&mut self.exps);
+        let power = match exps.last() {
+            None => base,
+            Some(last) => Expr {
+                span: base.span.to(last.span),
+                kind: ExprKind::Pow(Box::new(base), exps),
+            },
+        };
+        self.product.push(std::mem::take(&mut self.signs).apply(power))
     }
+
+    /// Moves the finished product into the sum.
+    fn close_product(&mut self, at: usize) -> Result<(), Diagnostic> {
+        let product = self
+            .product
+            .take(ExprKind::Product)
+            .ok_or_else(|| internal(Span::new(at, at)))?;
+        self.sum.push(product)
+    }
+
+    /// The whole chain, which ends at `end`.
+    fn finish(mut self, end: usize) -> Result<Expr, Diagnostic> {
+        self.close_postfix(end)?;
+        if self.in_exponent {
+            return Err(internal(Span::new(end, end)));
+        }
+        self.close_unary(end)?;
+        self.close_product(end)?;
+        self.sum
+            .take(ExprKind::Sum)
+            .ok_or_else(|| internal(Span::new(end, end)))
+    }
+}
+
+/// Whether `b` is whitespace for the grammar: space, or tab to carriage
+/// return (tab, line feed, vertical tab, form feed, carriage return).
+fn is_layout_space(b: u8) -> bool {
+    b == b' ' || (b'\t'..=b'\r').contains(&b)
 }
 
 /// The first byte of `text` that is not whitespace or part of a comment.
@@ -536,7 +786,7 @@ fn first_code_byte(text: &str) -> Option<u8> {
     let mut i = 0;
     while i < bytes.len() {
         match bytes[i] {
-            b' ' | b'\t' | b'\r' | b'\n' => i += 1,
+            b if is_layout_space(b) => i += 1,
             b'#' => match bytes[i..].iter().position(|&b| b == b'\n') {
                 Some(n) => i += n,
                 None => return None,
@@ -638,8 +888,10 @@ fn wanted_set(positives: &[Rule], found: &str) -> Vec<Wanted> {
     if wanted.contains(&Wanted::Expression) {
         wanted.retain(|w| *w != Wanted::Name);
     }
-    let looks_like_component =
-        found.starts_with("`.") && found[2..].starts_with(|c: char| c.is_ascii_alphabetic() || c == '_');
+    let looks_like_component = found.starts_with("`.")
+        && found
+            .get(2..)
+            .is_some_and(|rest| rest.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_'));
     if looks_like_component && wanted.contains(&Wanted::Component) {
         wanted = vec![Wanted::Component];
     } else if wanted.len() > 1 {
@@ -667,7 +919,11 @@ fn syntax_error(src: &str, err: &pest::error::Error<Rule>) -> Diagnostic {
     match &err.variant {
         ErrorVariant::ParsingError { positives, .. } => expected_error(src, pos, positives),
         ErrorVariant::CustomError { message } => {
-            Diagnostic::new(Span::new(pos, pos), format!("cannot parse this file: {message}"))
+            // pest's own guards: native stack or call budget exhausted.
+            Diagnostic::new(
+                Span::new(pos, pos),
+                format!("input too deeply nested for the parser ({message})"),
+            )
         }
     }
 }
@@ -752,7 +1008,7 @@ fn previous_token_end(src: &str, pos: usize) -> usize {
         let line_start = src[..end].rfind('\n').map_or(0, |i| i + 1);
         let line = &src[line_start..end];
         let code = line.split('#').next().unwrap_or("");
-        let code = code.trim_end_matches([' ', '\t', '\r']);
+        let code = code.trim_end_matches(|c: char| c.is_ascii() && is_layout_space(c as u8));
         if !code.is_empty() || line_start == 0 {
             return line_start + code.len();
         }
@@ -1152,6 +1408,16 @@ mod tests {
             (sx(&position), intensity.map(|e| sx(&e))),
             ("pos".into(), Some("k".into()))
         );
+        // Documented pitfalls of juxtaposition: a leading `-` subtracts and a
+        // parenthesis after a name calls.
+        let StmtKind::Light { position, intensity } = one("light [1, 2, 3] -1;").kind else {
+            panic!()
+        };
+        assert_eq!((sx(&position), intensity), ("(sum [1 2 3] - 1)".into(), None));
+        let StmtKind::Light { position, intensity } = one("light pos (0.5);").kind else {
+            panic!()
+        };
+        assert_eq!((sx(&position), intensity), ("(call pos 0.5)".into(), None));
     }
 
     #[test]
@@ -1209,12 +1475,41 @@ mod tests {
     }
 
     #[test]
+    fn vertical_tab_and_form_feed_are_whitespace() {
+        assert_eq!(sxs("a\x0b-\x0cb"), "(sum a - b)");
+        fails(
+            "surface x\x0c\n",
+            1,
+            10,
+            "expected `;`, found end of file",
+            "  | surface x\x0c\n  |          ^",
+        );
+    }
+
+    #[test]
     fn comments_and_whitespace_are_free() {
         let src = "# header\nsurface#c\n  x # tail ( [ \n\t+\r\n1 ;# end";
         let s = one(src);
         let StmtKind::Surface(e) = s.kind else { panic!() };
         assert_eq!(sx(&e), "(sum x + 1)");
         assert_eq!(&src[s.span.start..s.span.end], "surface#c\n  x # tail ( [ \n\t+\r\n1 ;");
+    }
+
+    #[test]
+    fn expression_spans_exclude_trailing_layout() {
+        let src = "surface x + 1  # c ( \n ;\nlight p  # q\n 2 # r\n;";
+        let p = ok(src);
+        let StmtKind::Surface(e) = &p.stmts[0].kind else {
+            panic!()
+        };
+        assert_eq!(&src[e.span.start..e.span.end], "x + 1");
+        let StmtKind::Light { position, intensity } = &p.stmts[1].kind else {
+            panic!()
+        };
+        assert_eq!(&src[position.span.start..position.span.end], "p");
+        let i = intensity.as_ref().unwrap();
+        assert_eq!(&src[i.span.start..i.span.end], "2");
+        check_spans(src, &p);
     }
 
     // -------------------------------------------------------- expressions
@@ -1377,6 +1672,7 @@ mod tests {
         assert_eq!(sxs("a - -b"), "(sum a - (neg1 b))");
         assert_eq!(sxs("--x"), "(neg2 x)");
         assert_eq!(sxs("- - -p.x"), "(neg3 (comp p x))");
+        assert_eq!(sxs("-p.x ^ 2"), "(neg1 (pow (comp p x) 2))");
         let e = surf("- -x");
         assert_eq!(e.span, sp(8, 12));
     }
@@ -1675,6 +1971,9 @@ mod tests {
 
     // --------------------------------------------------------- big inputs
 
+    /// About 4.5 s with the project's `[profile.test] opt-level = 2` on a
+    /// busy 2-core machine, 1.6 GB peak... see the report for numbers; at
+    /// opt-level 0 pest alone takes about 35 s.
     #[test]
     fn ten_megabytes_of_sums_parse_flat() {
         let terms = 5_000_000;
@@ -1886,6 +2185,8 @@ mod tests {
             spaced.push_str(&seps[tokens.len() % seps.len()]);
             let mut a = parse(&plain).map_err(|e| e.locate("plain", &plain).to_string()).unwrap();
             let mut b = parse(&spaced).map_err(|e| e.locate("spaced", &spaced).to_string()).unwrap();
+            check_spans(&plain, &a);
+            check_spans(&spaced, &b);
             strip(&mut a);
             strip(&mut b);
             prop_assert_eq!(a, b);
@@ -1935,6 +2236,92 @@ mod tests {
         }
     }
 
+    /// Checks that every span of the tree covers exactly its construct:
+    /// names and numbers spell themselves, nothing starts or ends with
+    /// layout, children lie inside their parents.
+    fn check_spans(src: &str, p: &Program) {
+        fn text(src: &str, span: Span) -> &str {
+            let t = &src[span.start..span.end];
+            assert!(!t.is_empty(), "empty span {span:?}");
+            assert_eq!(t, t.trim(), "layout at the edge of {span:?}");
+            assert!(!t.ends_with('#'), "{t:?}");
+            t
+        }
+        fn expr(src: &str, e: &Expr, parent: Span) {
+            assert!(
+                parent.start <= e.span.start && e.span.end <= parent.end,
+                "{e:?} outside {parent:?}"
+            );
+            let t = text(src, e.span);
+            let ident = |i: &Ident| assert_eq!(text(src, i.span), i.name);
+            match &e.kind {
+                // A parenthesised operand spans its parentheses.
+                ExprKind::Num(_) | ExprKind::Name(_) if t.starts_with('(') => {
+                    assert!(t.ends_with(')'), "{t}")
+                }
+                ExprKind::Num(v) => assert_eq!(t.parse::<f64>().ok(), Some(*v), "{t}"),
+                ExprKind::Name(n) => assert_eq!(t, n),
+                ExprKind::Vector(v) => v.iter().for_each(|c| expr(src, c, e.span)),
+                ExprKind::Sum(first, rest) => {
+                    expr(src, first, e.span);
+                    rest.iter().for_each(|(_, t)| expr(src, t, e.span));
+                }
+                ExprKind::Product(first, rest) => {
+                    expr(src, first, e.span);
+                    rest.iter().for_each(|(_, t)| expr(src, t, e.span));
+                }
+                ExprKind::Neg { operand, .. } => expr(src, operand, e.span),
+                ExprKind::Pow(base, exps) => {
+                    expr(src, base, e.span);
+                    exps.iter().for_each(|x| expr(src, x, e.span));
+                }
+                ExprKind::Component(base, names) => {
+                    expr(src, base, e.span);
+                    names.iter().for_each(ident);
+                }
+                ExprKind::Call { name, args } => {
+                    ident(name);
+                    args.iter().for_each(|a| expr(src, a, e.span));
+                }
+            }
+        }
+        for s in &p.stmts {
+            let t = text(src, s.span);
+            assert!(t.ends_with(';') || t.ends_with('}'), "{t}");
+            let mut exprs: Vec<&Expr> = Vec::new();
+            match &s.kind {
+                StmtKind::Bounds { lo, hi } => exprs.extend([lo, hi]),
+                StmtKind::Let { name, value } => {
+                    assert_eq!(text(src, name.span), name.name);
+                    exprs.push(value);
+                }
+                StmtKind::Fn { name, params, body } => {
+                    assert_eq!(text(src, name.span), name.name);
+                    params.iter().for_each(|p| assert_eq!(text(src, p.span), p.name));
+                    exprs.push(body);
+                }
+                StmtKind::Blobs { blobs, .. } => {
+                    for b in blobs {
+                        assert!(text(src, b.span).starts_with("blob"));
+                        exprs.extend([&b.center, &b.radius]);
+                        exprs.extend(b.strength.as_ref());
+                    }
+                }
+                StmtKind::Surface(e)
+                | StmtKind::Lipschitz(e)
+                | StmtKind::Color(e)
+                | StmtKind::Background(e)
+                | StmtKind::Seed(e) => exprs.push(e),
+                StmtKind::Camera { eye, target, fov } => exprs.extend([eye, target, fov].into_iter().flatten()),
+                StmtKind::Light { position, intensity } => {
+                    exprs.push(position);
+                    exprs.extend(intensity.as_ref());
+                }
+            }
+            exprs.into_iter().for_each(|e| expr(src, e, s.span));
+        }
+    }
+
     /// Parses and renders any error, which must point inside the source.
     fn check_no_panic(src: &str) {
         if let Err(d) = parse(src) {
@@ -1942,33 +2329,5 @@ mod tests {
             assert!(!d.message.contains("internal"), "{src:?}: {d:?}");
             let _ = d.locate("t.imp", src).to_string();
         }
-    }
-}
-#[cfg(test)]
-mod timing_probe {
-    use super::*;
-    #[test]
-    fn probe() {
-        let terms = 5_000_000;
-        let src = format!("surface {}1;", "1+".repeat(terms));
-        let t = std::time::Instant::now();
-        check_nesting(&src).unwrap();
-        eprintln!("prescan {:?}", t.elapsed());
-        let t = std::time::Instant::now();
-        let mut pairs = ImpParser::parse(Rule::program, &src).unwrap();
-        eprintln!("pest {:?}", t.elapsed());
-        let t = std::time::Instant::now();
-        let p = Builder { src: &src }.program(pairs.next().unwrap()).unwrap();
-        eprintln!("build {:?}", t.elapsed());
-        let t = std::time::Instant::now();
-        drop(p);
-        drop(pairs);
-        eprintln!("drop {:?}", t.elapsed());
-        eprintln!(
-            "sizes Expr {} ExprKind {} Stmt {}",
-            std::mem::size_of::<Expr>(),
-            std::mem::size_of::<ExprKind>(),
-            std::mem::size_of::<Stmt>()
-        );
     }
 }

@@ -202,10 +202,16 @@ impl Jet {
                 }
                 // The gradient is J^T u with |u| <= 1 for the 2-row Jacobian J of (a, b).
                 let sigma = jacobian_norm(&[a, b]);
+                // |a grad a + b grad b|^2 <= (a^2 + b^2) (max(ka, kb)^2 + |grad a . grad b|)
+                // since 2|ab| <= a^2 + b^2: nested norms of orthogonal
+                // arguments (length(p) = hypot(hypot(x, y), z)) stay 1-Lipschitz.
+                let dot = (0..3).fold(Interval::point(0.0), |acc, i| acc.add(a.g[i].mul(b.g[i])));
+                let kmax = a.k.max(b.k);
+                let ortho = up((kmax * kmax + dot.mag()).sqrt());
                 Jet {
                     v,
                     g,
-                    k: up((a.k * a.k + b.k * b.k).sqrt()).min(sigma),
+                    k: up((a.k * a.k + b.k * b.k).sqrt()).min(sigma).min(ortho),
                 }
             }
         }
