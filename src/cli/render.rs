@@ -89,7 +89,7 @@ fn choose_bound(a: &RenderArgs, loaded: &super::input::Loaded) -> Result<(f64, &
     let auto = || {
         let opts = SearchOptions {
             tolerance: 1.02,
-            max_cells: 20_000,
+            max_cells: 200_000,
             time_limit: Duration::from_millis(1500),
             ..SearchOptions::default()
         };

@@ -26,7 +26,7 @@ impl Default for SearchOptions {
     fn default() -> Self {
         SearchOptions {
             tolerance: 1.01,
-            max_cells: 40_000,
+            max_cells: 400_000,
             time_limit: Duration::from_secs(3),
             max_unbounded_depth: 7,
         }
