@@ -1,6 +1,9 @@
 //! Forward-mode automatic differentiation: values with their gradients.
 
-use crate::tape::{BinaryOp, BlendOp, Op, Tape, UnaryOp};
+use super::value::{run, TapeValue};
+use crate::blobs::BlobSet;
+use crate::noise::Noise;
+use crate::tape::{BinaryOp, BlendOp, Tape, UnaryOp};
 
 /// A value and its gradient with respect to (x, y, z).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -118,6 +121,33 @@ impl Grad {
     }
 }
 
+impl TapeValue for Grad {
+    type Input = f64;
+    fn constant(v: f64) -> Grad {
+        Grad::constant(v)
+    }
+    fn input(v: f64, axis: usize) -> Grad {
+        Grad::input(v, axis)
+    }
+    fn unary(self, op: UnaryOp) -> Grad {
+        Grad::unary(self, op)
+    }
+    fn binary(self, op: BinaryOp, b: Grad) -> Grad {
+        Grad::binary(self, op, b)
+    }
+    fn blend(self, op: BlendOp, b: Grad, k: f64) -> Grad {
+        Grad::blend(self, op, b, k)
+    }
+    fn noise(noise: &Noise, args: [Grad; 3]) -> Grad {
+        let (v, dg) = noise.value_grad(args.map(|g| g.v));
+        Grad::vector(v, dg, args)
+    }
+    fn blobs(set: &BlobSet, args: [Grad; 3]) -> Grad {
+        let (v, dg) = set.value_grad(args.map(|g| g.v));
+        Grad::vector(v, dg, args)
+    }
+}
+
 /// Evaluates f and its gradient, at one point or over slices.
 pub struct GradEval<'a> {
     tape: &'a Tape,
@@ -127,10 +157,7 @@ pub struct GradEval<'a> {
 impl<'a> GradEval<'a> {
     /// An evaluator for `tape`.
     pub fn new(tape: &'a Tape) -> Self {
-        GradEval {
-            tape,
-            regs: vec![Grad::default(); tape.registers()],
-        }
+        GradEval { tape, regs: Vec::new() }
     }
 
     /// f and its gradient at `p`.
@@ -148,39 +175,6 @@ impl<'a> GradEval<'a> {
 }
 
 /// [`GradEval::eval`] with a caller-owned register file (grown as needed).
-pub fn eval_grad_with_registers(tape: &Tape, r: &mut Vec<Grad>, p: [f64; 3]) -> Grad {
-    if r.len() < tape.registers() {
-        r.resize(tape.registers(), Grad::default());
-    }
-    for op in tape.ops() {
-        let g = match *op {
-            Op::Const { value, .. } => Grad::constant(value),
-            Op::Input { axis, .. } => Grad::input(p[axis as usize], axis as usize),
-            Op::Unary { op, a, .. } => r[a as usize].unary(op),
-            Op::Binary { op, a, b, .. } => r[a as usize].binary(op, r[b as usize]),
-            Op::BinaryImm {
-                op, imm_left, a, imm, ..
-            } => {
-                let c = Grad::constant(imm);
-                if imm_left {
-                    c.binary(op, r[a as usize])
-                } else {
-                    r[a as usize].binary(op, c)
-                }
-            }
-            Op::Blend { op, a, b, k, .. } => r[a as usize].blend(op, r[b as usize], k),
-            Op::Noise { x, y, z, index, .. } => {
-                let args = [r[x as usize], r[y as usize], r[z as usize]];
-                let (v, dg) = tape.noises()[index as usize].value_grad(args.map(|g| g.v));
-                Grad::vector(v, dg, args)
-            }
-            Op::Blobs { x, y, z, index, .. } => {
-                let args = [r[x as usize], r[y as usize], r[z as usize]];
-                let (v, dg) = tape.blob_sets()[index as usize].value_grad(args.map(|g| g.v));
-                Grad::vector(v, dg, args)
-            }
-        };
-        r[op.out() as usize] = g;
-    }
-    r[tape.output() as usize]
+pub fn eval_grad_with_registers(tape: &Tape, regs: &mut Vec<Grad>, p: [f64; 3]) -> Grad {
+    run(tape, regs, p, |_, _| {})
 }

@@ -1,7 +1,10 @@
 //! Evaluation over a box with interval arithmetic: a sound enclosure of f.
 
+use super::value::{run, TapeValue};
+use crate::blobs::BlobSet;
 use crate::interval::Interval;
-use crate::tape::{BinaryOp, BlendOp, Op, Tape, UnaryOp};
+use crate::noise::Noise;
+use crate::tape::{BinaryOp, BlendOp, Tape, UnaryOp};
 
 /// Evaluates a tape over axis-aligned boxes.
 pub struct IntervalEval<'a> {
@@ -59,47 +62,43 @@ impl BlendOp {
     }
 }
 
+impl TapeValue for Interval {
+    type Input = Interval;
+    fn constant(v: f64) -> Interval {
+        Interval::point(v)
+    }
+    fn input(v: Interval, _axis: usize) -> Interval {
+        v
+    }
+    fn unary(self, op: UnaryOp) -> Interval {
+        op.apply_interval(self)
+    }
+    fn binary(self, op: BinaryOp, b: Interval) -> Interval {
+        op.apply_interval(self, b)
+    }
+    fn blend(self, op: BlendOp, b: Interval, k: f64) -> Interval {
+        op.apply_interval(self, b, k)
+    }
+    fn noise(noise: &Noise, args: [Interval; 3]) -> Interval {
+        let (l, h) = corners(args);
+        noise.range(l, h)
+    }
+    fn blobs(set: &BlobSet, args: [Interval; 3]) -> Interval {
+        let (l, h) = corners(args);
+        set.range(l, h)
+    }
+}
+
 impl<'a> IntervalEval<'a> {
     /// An evaluator for `tape`.
     pub fn new(tape: &'a Tape) -> Self {
-        IntervalEval {
-            tape,
-            regs: vec![Interval::point(0.0); tape.registers()],
-        }
+        IntervalEval { tape, regs: Vec::new() }
     }
 
     /// An interval holding f at every point of the box `[lo, hi]`.
     pub fn eval(&mut self, lo: [f64; 3], hi: [f64; 3]) -> Interval {
-        let r = &mut self.regs;
-        for op in self.tape.ops() {
-            let v = match *op {
-                Op::Const { value, .. } => Interval::point(value),
-                Op::Input { axis, .. } => Interval::new(lo[axis as usize], hi[axis as usize]),
-                Op::Unary { op, a, .. } => op.apply_interval(r[a as usize]),
-                Op::Binary { op, a, b, .. } => op.apply_interval(r[a as usize], r[b as usize]),
-                Op::BinaryImm {
-                    op, imm_left, a, imm, ..
-                } => {
-                    let c = Interval::point(imm);
-                    if imm_left {
-                        op.apply_interval(c, r[a as usize])
-                    } else {
-                        op.apply_interval(r[a as usize], c)
-                    }
-                }
-                Op::Blend { op, a, b, k, .. } => op.apply_interval(r[a as usize], r[b as usize], k),
-                Op::Noise { x, y, z, index, .. } => {
-                    let (l, h) = corners([r[x as usize], r[y as usize], r[z as usize]]);
-                    self.tape.noises()[index as usize].range(l, h)
-                }
-                Op::Blobs { x, y, z, index, .. } => {
-                    let (l, h) = corners([r[x as usize], r[y as usize], r[z as usize]]);
-                    self.tape.blob_sets()[index as usize].range(l, h)
-                }
-            };
-            r[op.out() as usize] = v;
-        }
-        r[self.tape.output() as usize]
+        let inputs = [0, 1, 2].map(|i| Interval::new(lo[i], hi[i]));
+        run(self.tape, &mut self.regs, inputs, |_, _| {})
     }
 }
 

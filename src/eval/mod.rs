@@ -17,8 +17,10 @@ mod interval;
 mod point;
 #[cfg(test)]
 mod suite;
+mod value;
 
 pub use batch::{eval_with_registers, BatchEval, BATCH};
 pub use grad::{eval_grad_with_registers, Grad, GradEval};
 pub use interval::IntervalEval;
 pub use point::PointEval;
+pub use value::{run, TapeValue};

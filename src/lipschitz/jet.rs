@@ -17,9 +17,12 @@
 //! infinite where an op's slope is (sqrt or division reaching 0): the first
 //! such op of the tape is reported as the culprit.
 
+use crate::blobs::BlobSet;
+use crate::eval::{run, TapeValue};
 use crate::interval::Interval;
+use crate::noise::Noise;
 use crate::noise::NOISE_LIPSCHITZ;
-use crate::tape::{BinaryOp, BlendOp, Op, Tape, UnaryOp};
+use crate::tape::{BinaryOp, BlendOp, Tape, UnaryOp};
 
 /// Relative margin applied to every composed bound, covering the rounding
 /// of the few float operations that compute it.
@@ -341,61 +344,49 @@ pub struct BoxBound {
     pub culprit: Option<usize>,
 }
 
+impl TapeValue for Jet {
+    type Input = Interval;
+    fn constant(v: f64) -> Jet {
+        Jet::constant(v)
+    }
+    fn input(v: Interval, axis: usize) -> Jet {
+        Jet::input(v, axis)
+    }
+    fn unary(self, op: UnaryOp) -> Jet {
+        Jet::unary(self, op)
+    }
+    fn binary(self, op: BinaryOp, b: Jet) -> Jet {
+        Jet::binary(self, op, b)
+    }
+    fn blend(self, op: BlendOp, b: Jet, k: f64) -> Jet {
+        Jet::blend(self, op, b, k)
+    }
+    fn noise(noise: &Noise, args: [Jet; 3]) -> Jet {
+        let (l, h) = (args.map(|a| a.v.lo), args.map(|a| a.v.hi));
+        Jet::vector(noise.range(l, h), noise.grad_range(l, h), NOISE_LIPSCHITZ, args)
+    }
+    fn blobs(set: &BlobSet, args: [Jet; 3]) -> Jet {
+        let (l, h) = (args.map(|a| a.v.lo), args.map(|a| a.v.hi));
+        Jet::vector(set.range(l, h), set.grad_range(l, h), set.lipschitz(l, h), args)
+    }
+}
+
 impl<'a> JetEval<'a> {
     /// An evaluator for `tape`.
     pub fn new(tape: &'a Tape) -> Self {
-        JetEval {
-            tape,
-            regs: vec![Jet::constant(0.0); tape.registers()],
-        }
+        JetEval { tape, regs: Vec::new() }
     }
 
     /// The jet of f over the box `[lo, hi]`.
     pub fn eval(&mut self, lo: [f64; 3], hi: [f64; 3]) -> BoxBound {
-        let r = &mut self.regs;
         let mut culprit = None;
-        for (i, op) in self.tape.ops().iter().enumerate() {
-            let j = match *op {
-                Op::Const { value, .. } => Jet::constant(value),
-                Op::Input { axis, .. } => {
-                    let a = axis as usize;
-                    Jet::input(Interval::new(lo[a], hi[a]), a)
-                }
-                Op::Unary { op, a, .. } => r[a as usize].unary(op),
-                Op::Binary { op, a, b, .. } => r[a as usize].binary(op, r[b as usize]),
-                Op::BinaryImm {
-                    op, imm_left, a, imm, ..
-                } => {
-                    let c = Jet::constant(imm);
-                    if imm_left {
-                        c.binary(op, r[a as usize])
-                    } else {
-                        r[a as usize].binary(op, c)
-                    }
-                }
-                Op::Blend { op, a, b, k, .. } => r[a as usize].blend(op, r[b as usize], k),
-                Op::Noise { x, y, z, index, .. } => {
-                    let args = [r[x as usize], r[y as usize], r[z as usize]];
-                    let (l, h) = (args.map(|a| a.v.lo), args.map(|a| a.v.hi));
-                    let n = &self.tape.noises()[index as usize];
-                    Jet::vector(n.range(l, h), n.grad_range(l, h), NOISE_LIPSCHITZ, args)
-                }
-                Op::Blobs { x, y, z, index, .. } => {
-                    let args = [r[x as usize], r[y as usize], r[z as usize]];
-                    let (l, h) = (args.map(|a| a.v.lo), args.map(|a| a.v.hi));
-                    let b = &self.tape.blob_sets()[index as usize];
-                    Jet::vector(b.range(l, h), b.grad_range(l, h), b.lipschitz(l, h), args)
-                }
-            };
+        let inputs = [0, 1, 2].map(|i| Interval::new(lo[i], hi[i]));
+        let jet = run(self.tape, &mut self.regs, inputs, |i, j: &Jet| {
             if culprit.is_none() && !j.k.is_finite() {
                 culprit = Some(i);
             }
-            r[op.out() as usize] = j;
-        }
-        BoxBound {
-            jet: r[self.tape.output() as usize],
-            culprit,
-        }
+        });
+        BoxBound { jet, culprit }
     }
 }
 
