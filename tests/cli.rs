@@ -256,3 +256,45 @@ fn bench_json_reports_costs() {
         assert!(json_number(&j, key).is_some_and(|v| v > 0.0), "{key} in {j}");
     }
 }
+
+#[test]
+fn render_bound_flag_and_stats() {
+    let f = TempFile::new(
+        "torus4.imp",
+        "bounds [-1.6, -1.6, -1.6] .. [1.6, 1.6, 1.6];\nsurface (x^2 + y^2 + z^2 + 0.84)^2 - 4 * (x^2 + z^2);\n",
+    );
+    let dir = std::path::Path::new(f.path()).parent().unwrap();
+    let png = dir.join("torus4.png");
+    let mut evals = Vec::new();
+    for bound in ["global", "local"] {
+        let stats = dir.join(format!("torus4_{bound}.json"));
+        let args = [
+            "render",
+            f.path(),
+            "-o",
+            png.to_str().unwrap(),
+            "--size",
+            "64x48",
+            "--bound",
+            bound,
+            "--stats",
+            stats.to_str().unwrap(),
+        ];
+        let o = imp(&args, "");
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let j = std::fs::read_to_string(&stats).unwrap();
+        assert!(j.contains(&format!("\"bound\": \"{bound}\"")), "{j}");
+        let build = json_number(&j, "bound_build_s").expect("bound_build_s");
+        assert!(if bound == "local" { build > 0.0 } else { build == 0.0 }, "{j}");
+        evals.push(json_number(&j, "evaluations").unwrap());
+        let _ = std::fs::remove_file(&stats);
+    }
+    assert!(evals[1] < 0.5 * evals[0], "{evals:?}");
+    let o = imp(
+        &["render", f.path(), "-o", png.to_str().unwrap(), "--bound", "tight"],
+        "",
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("global or local"), "{}", stderr(&o));
+    let _ = std::fs::remove_file(&png);
+}

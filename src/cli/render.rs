@@ -5,7 +5,7 @@ use super::json::Json;
 use super::{CliError, SurfaceArgs};
 use crate::lipschitz::{global_bound, SearchOptions};
 use crate::render::{
-    render, scene_of, write_depth_png, write_frame, write_png, Frame, Method, Rect, RenderOptions, TapeField,
+    render, scene_of, write_depth_png, write_frame, write_png, BoundMode, Frame, Method, Rect, RenderOptions, TapeField,
 };
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -27,6 +27,10 @@ pub struct RenderArgs {
     /// progressive (the default) or raycast (the per-pixel baseline).
     #[arg(long, default_value = "progressive", value_parser = parse_method)]
     method: Method,
+    /// local (the default: per-cell bounds on a grid over the box, each capped
+    /// by the global one) or global (one bound everywhere).
+    #[arg(long, default_value = "local", value_parser = parse_bound)]
+    bound: BoundMode,
     /// Use this Lipschitz bound instead of the file's or the automatic one.
     #[arg(long)]
     lipschitz: Option<f64>,
@@ -67,6 +71,10 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
 
 fn parse_method(s: &str) -> Result<Method, String> {
     s.parse::<Method>().map_err(|e| e.to_string())
+}
+
+fn parse_bound(s: &str) -> Result<BoundMode, String> {
+    s.parse::<BoundMode>().map_err(|e| e.to_string())
 }
 
 fn parse_region(s: &str) -> Result<Rect, String> {
@@ -149,6 +157,7 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     }
     let mut opts = RenderOptions::new(w, h, lipschitz);
     opts.method = a.method;
+    opts.bound = a.bound;
     opts.time_limit = match a.time_limit {
         Some(t) if !(t.is_finite() && t >= 0.0) => {
             return Err(CliError::Usage(format!(
@@ -212,6 +221,8 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
             ("lipschitz", Json::Num(s.lipschitz)),
             ("lipschitz_source", Json::Str(source.to_string())),
             ("bound_s", Json::Num(bound_s)),
+            ("bound", Json::Str(s.bound.name().to_string())),
+            ("bound_build_s", Json::Num(s.bound_build_s)),
             ("evaluations", Json::Num(s.evaluations as f64)),
             ("evaluations_per_pixel", Json::Num(s.evaluations_per_pixel())),
             ("passes", Json::Num(s.passes as f64)),

@@ -142,8 +142,9 @@ impl Probe for Cone {
         mp.clamp(self.point(mp.eye))
     }
 
-    /// With `c` the front point, `q` its nearest box point and `e = |c - q|`, the ball
-    /// of radius `d = sqrt(e^2 + (|f(q)|/L)^2)` about `c` is empty; the shell up to
+    /// With `c` the front point, `q` its nearest box point, `e = |c - q|` and `d_q`
+    /// an empty radius about `q` (`|f(q)|/L` or a local one), the ball of radius
+    /// `d = sqrt(e^2 + d_q^2)` about `c` holds no surface of the box; the shell up to
     /// `r' = r cos a + sqrt(d^2 - r^2 sin^2 a)` lies in it when `d > 2 r sin(a/2)`.
     fn advance(&mut self, f: f64, mp: &MarchParams) {
         self.steps = self.steps.saturating_add(1);
@@ -153,8 +154,8 @@ impl Probe for Cone {
             return;
         }
         let c = self.point(mp.eye);
-        let e = c.distance(mp.clamp(c));
-        let d = e.hypot(f.abs() * mp.inv_l) * (1.0 - SAFETY);
+        let q = mp.clamp(c);
+        let d = c.distance(q).hypot(mp.empty_radius(q, f)) * (1.0 - SAFETY);
         self.d = d;
         if d <= self.split_radius() * (1.0 + SAFETY) {
             self.state = ConeState::Split;

@@ -4,8 +4,9 @@
 use super::camera::View;
 use super::error::RenderError;
 use super::field::{CountingField, Field};
+use super::local::LocalBounds;
 use super::march::{Footprint, MarchParams, RaySpec};
-use super::options::{Method, RenderOptions};
+use super::options::{BoundMode, Method, RenderOptions};
 use super::scene::Scene;
 use super::shade::Lighting;
 use super::stats::Stats;
@@ -19,6 +20,10 @@ pub(crate) struct Ctx<'f> {
     pub view: View,
     /// Marching parameters.
     pub mp: MarchParams,
+    /// Seconds spent building local bounds (part of the render's time).
+    pub bound_build_s: f64,
+    /// The bounds in use (global when the field offers no local ones).
+    pub bound: BoundMode,
     /// Lights and colours.
     pub lighting: Lighting,
     /// Footprint of a camera pixel ray.
@@ -43,17 +48,28 @@ impl<'f> Ctx<'f> {
         }
         let view = View::new(&scene.camera, opts.width, opts.height);
         let scale = lo.distance(hi).max(scene.camera.eye.distance(lo)).max(1.0);
+        let stop = Stop::new(opts.time_limit, opts.cancel.clone());
+        let mut mp = MarchParams::new(opts.lipschitz, (lo, hi), view.eye, opts.max_steps);
+        let (mut bound, mut bound_build_s) = (BoundMode::Global, 0.0);
+        if opts.bound == BoundMode::Local {
+            if let Some(local) = LocalBounds::build(field, opts.lipschitz, opts.local_cells) {
+                mp = mp.with_local(local);
+                (bound, bound_build_s) = (BoundMode::Local, stop.elapsed_s());
+            }
+        }
         Ok(Self {
             field: CountingField::new(field),
             view,
-            mp: MarchParams::new(opts.lipschitz, (lo, hi), view.eye, opts.max_steps),
+            bound_build_s,
+            bound,
+            mp,
             lighting: Lighting::new(scene, lo, hi),
             footprint: Footprint {
                 per_unit: view.pixel_angle(),
                 min: 1e-9 * scale,
             },
             opts: opts.clone(),
-            stop: Stop::new(opts.time_limit, opts.cancel.clone()),
+            stop,
         })
     }
 
@@ -89,6 +105,8 @@ impl<'f> Ctx<'f> {
             width: self.opts.width,
             height: self.opts.height,
             lipschitz: self.opts.lipschitz,
+            bound: self.bound,
+            bound_build_s: self.bound_build_s,
             evaluations: self.field.count(),
             passes,
             first_frame_s: first_frame_s.unwrap_or(total_s),

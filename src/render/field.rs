@@ -12,6 +12,15 @@ pub trait Field: Sync {
     fn eval_batch(&self, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]);
     /// f and its gradient at p (for shading normals).
     fn eval_grad(&self, p: glam::DVec3) -> (f64, glam::DVec3);
+    /// Local Lipschitz bounds: `out[i] >= sup |grad f|` over the box
+    /// `boxes[i] = [lo, hi]` (infinite or NaN where unknown), as cheap sound
+    /// bounds for [`LocalBounds`](super::LocalBounds). Returns false, leaving
+    /// `out` alone, when the field has none (the default): the tracers then use
+    /// the global bound everywhere.
+    fn local_lipschitz(&self, boxes: &[[DVec3; 2]], out: &mut [f64]) -> bool {
+        let _ = (boxes, out);
+        false
+    }
 }
 
 /// A [`Field`] wrapper that counts every point passed to `eval_batch` and `eval_grad`.
@@ -48,6 +57,11 @@ impl Field for CountingField<'_> {
     fn eval_grad(&self, p: DVec3) -> (f64, DVec3) {
         self.count.fetch_add(1, Ordering::Relaxed);
         self.inner.eval_grad(p)
+    }
+
+    /// Not counted: bounds over boxes are not point evaluations.
+    fn local_lipschitz(&self, boxes: &[[DVec3; 2]], out: &mut [f64]) -> bool {
+        self.inner.local_lipschitz(boxes, out)
     }
 }
 

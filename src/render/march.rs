@@ -9,8 +9,10 @@
 //! tolerance is never, by itself, a hit.
 
 use super::field::{eval_round, Field, Probe};
+use super::local::LocalBounds;
 use super::stop::Stop;
 use glam::DVec3;
+use std::sync::Arc;
 
 /// Below this fraction of the footprint the empty radius alone makes a hit.
 pub(crate) const GRAZE_FRACTION: f64 = 1e-3;
@@ -20,10 +22,12 @@ const BISECT_FRACTION: f64 = 1.0 / 16.0;
 const MAX_BISECT: u32 = 64;
 
 /// Data every marcher of a render shares.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub(crate) struct MarchParams {
     /// 1 / L.
-    pub inv_l: f64,
+    inv_l: f64,
+    /// Local bounds, if the render uses them.
+    local: Option<Arc<LocalBounds>>,
     /// Bounds box, low corner.
     pub lo: DVec3,
     /// Bounds box, high corner.
@@ -51,11 +55,27 @@ impl MarchParams {
             .fold(0.0, f64::max);
         Self {
             inv_l: 1.0 / lipschitz,
+            local: None,
             lo,
             hi,
             eye,
             r_far,
             max_steps,
+        }
+    }
+
+    /// The same parameters with local bounds.
+    pub fn with_local(mut self, local: LocalBounds) -> Self {
+        self.local = Some(Arc::new(local));
+        self
+    }
+
+    /// A radius about `p` (a point of the box) holding no surface of the box,
+    /// given `f = f(p)`: `|f| / L`, or more from the local bounds.
+    pub fn empty_radius(&self, p: DVec3, f: f64) -> f64 {
+        match &self.local {
+            Some(local) => local.empty_radius(p, f.abs()),
+            None => f.abs() * self.inv_l,
         }
     }
 
@@ -222,7 +242,7 @@ impl RayMarch {
         }
         self.last_t = t;
         self.last_f = f;
-        let d = f.abs() * mp.inv_l;
+        let d = mp.empty_radius(mp.clamp(self.origin + self.dir * t), f);
         let w = self.footprint.at(t);
         if d < GRAZE_FRACTION * w {
             return self.finish(Outcome::Hit(t));
@@ -318,7 +338,7 @@ impl RayMarch {
                     return self.bracket(self.t, self.last_f, tp, f);
                 }
                 // Both empty balls together cover [t, tp + dp]: jump to the probe.
-                if tp - f.abs() * mp.inv_l <= self.t + d {
+                if tp - mp.empty_radius(mp.clamp(self.origin + self.dir * tp), f) <= self.t + d {
                     self.decide(tp, f, mp);
                 } else {
                     self.step_by(d);

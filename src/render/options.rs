@@ -1,6 +1,7 @@
 //! What a render is asked to do.
 
 use super::error::RenderError;
+use super::local::DEFAULT_CELLS;
 use std::fmt;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -41,6 +42,47 @@ impl std::str::FromStr for Method {
 }
 
 impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Which Lipschitz bounds the steps use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BoundMode {
+    /// One global bound L over the whole box.
+    Global,
+    /// Per-region bounds from the field ([`Field::local_lipschitz`](super::Field::local_lipschitz)),
+    /// each capped by L; the global bound for fields without them.
+    Local,
+}
+
+impl BoundMode {
+    /// Lower-case name, as used in stats and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            BoundMode::Global => "global",
+            BoundMode::Local => "local",
+        }
+    }
+}
+
+impl std::str::FromStr for BoundMode {
+    type Err = RenderError;
+
+    /// Parses `global` or `local`.
+    fn from_str(s: &str) -> Result<Self, RenderError> {
+        match s {
+            "global" => Ok(BoundMode::Global),
+            "local" => Ok(BoundMode::Local),
+            _ => Err(RenderError::BadOption(format!(
+                "unknown bound {s:?} (expected global or local)"
+            ))),
+        }
+    }
+}
+
+impl fmt::Display for BoundMode {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())
     }
@@ -88,6 +130,8 @@ pub const MAX_DIMENSION: u32 = 1 << 16;
 /// Largest accepted pixel count (width times height), e.g. 8192 x 8192: about
 /// 200 bytes of state per pixel must fit in memory.
 pub const MAX_PIXELS: u64 = 1 << 26;
+/// Largest grid of local bounds, in cells per axis.
+pub const MAX_LOCAL_CELLS: u32 = 256;
 /// Largest anti-aliasing factor.
 pub const MAX_AA: u32 = 16;
 
@@ -102,6 +146,10 @@ pub struct RenderOptions {
     pub method: Method,
     /// Global Lipschitz bound L of f over the bounds box (finite, > 0).
     pub lipschitz: f64,
+    /// Global or local bounds for the steps.
+    pub bound: BoundMode,
+    /// Local bounds: cells per axis of the grid over the bounds box (1 to [`MAX_LOCAL_CELLS`]).
+    pub local_cells: u32,
     /// Stop refining after this long and return the best image so far.
     pub time_limit: Option<Duration>,
     /// Active regions (progressive only): samples touching them refine first.
@@ -124,7 +172,7 @@ pub struct RenderOptions {
 }
 
 impl RenderOptions {
-    /// Defaults: progressive, no limits, no regions, no AA, no shadows,
+    /// Defaults: progressive, local bounds on a 32^3 grid, no limits, no regions, no AA, no shadows,
     /// 10 000 steps per ray, 16-pixel first samples, 4 rounds per pass, frames
     /// at most every 100 ms.
     pub fn new(width: u32, height: u32, lipschitz: f64) -> Self {
@@ -133,6 +181,8 @@ impl RenderOptions {
             height,
             method: Method::Progressive,
             lipschitz,
+            bound: BoundMode::Local,
+            local_cells: DEFAULT_CELLS,
             time_limit: None,
             regions: Vec::new(),
             aa: 1,
@@ -167,7 +217,14 @@ impl RenderOptions {
                 self.aa
             )));
         }
+        if self.local_cells > MAX_LOCAL_CELLS {
+            return Err(RenderError::BadOption(format!(
+                "local_cells {} is above the maximum {MAX_LOCAL_CELLS}",
+                self.local_cells
+            )));
+        }
         for (name, value) in [
+            ("local_cells", self.local_cells),
             ("max_steps", self.max_steps),
             ("initial_size", self.initial_size),
             ("steps_per_pass", self.steps_per_pass),
@@ -190,6 +247,10 @@ mod tests {
             assert_eq!(m.name().parse::<Method>().unwrap(), m);
         }
         assert!("fast".parse::<Method>().is_err());
+        for b in [BoundMode::Global, BoundMode::Local] {
+            assert_eq!(b.name().parse::<BoundMode>().unwrap(), b);
+        }
+        assert!("tight".parse::<BoundMode>().is_err());
     }
 
     #[test]
@@ -230,5 +291,7 @@ mod tests {
         }
         assert!(matches!(with(&|o| o.aa = 17), Err(RenderError::BadOption(_))));
         assert!(matches!(with(&|o| o.max_steps = 0), Err(RenderError::BadOption(_))));
+        assert!(matches!(with(&|o| o.local_cells = 0), Err(RenderError::BadOption(_))));
+        assert!(matches!(with(&|o| o.local_cells = 257), Err(RenderError::BadOption(_))));
     }
 }

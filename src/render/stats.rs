@@ -1,6 +1,6 @@
 //! Measurements of one render.
 
-use super::options::Method;
+use super::options::{BoundMode, Method};
 use std::fmt::Write;
 
 /// What a render cost and whether it finished.
@@ -12,8 +12,12 @@ pub struct Stats {
     pub width: u32,
     /// Image height.
     pub height: u32,
-    /// Lipschitz bound used.
+    /// Global Lipschitz bound used.
     pub lipschitz: f64,
+    /// The bounds the steps used (local only when asked and the field has them).
+    pub bound: BoundMode,
+    /// Seconds spent building local bounds (included in `total_s`).
+    pub bound_build_s: f64,
     /// Points evaluated: every point passed to `eval_batch` and `eval_grad`.
     pub evaluations: u64,
     /// Passes run (progressive: marching passes plus the final shading pass;
@@ -34,7 +38,8 @@ impl Stats {
     }
 
     /// One-line JSON object with exactly the keys `method, width, height, lipschitz,
-    /// evaluations, passes, first_frame_s, total_s, complete` (non-finite numbers as null).
+    /// bound, bound_build_s, evaluations, passes, first_frame_s, total_s, complete`
+    /// (non-finite numbers as null).
     pub fn to_json(&self) -> String {
         let num = |v: f64| {
             if v.is_finite() {
@@ -46,12 +51,15 @@ impl Stats {
         let mut s = String::with_capacity(200);
         let _ = write!(
             s,
-            "{{\"method\":\"{}\",\"width\":{},\"height\":{},\"lipschitz\":{},\"evaluations\":{},\
-             \"passes\":{},\"first_frame_s\":{},\"total_s\":{},\"complete\":{}}}",
+            "{{\"method\":\"{}\",\"width\":{},\"height\":{},\"lipschitz\":{},\"bound\":\"{}\",\
+             \"bound_build_s\":{},\"evaluations\":{},\"passes\":{},\"first_frame_s\":{},\"total_s\":{},\
+             \"complete\":{}}}",
             self.method,
             self.width,
             self.height,
             num(self.lipschitz),
+            self.bound,
+            num(self.bound_build_s),
             self.evaluations,
             self.passes,
             num(self.first_frame_s),
@@ -73,6 +81,8 @@ mod tests {
             width: 4,
             height: 2,
             lipschitz: 1.5,
+            bound: BoundMode::Local,
+            bound_build_s: 0.5,
             evaluations: 80,
             passes: 3,
             first_frame_s: 0.25,
@@ -81,8 +91,9 @@ mod tests {
         };
         assert_eq!(
             s.to_json(),
-            "{\"method\":\"raycast\",\"width\":4,\"height\":2,\"lipschitz\":1.5,\"evaluations\":80,\
-             \"passes\":3,\"first_frame_s\":0.25,\"total_s\":null,\"complete\":true}"
+            "{\"method\":\"raycast\",\"width\":4,\"height\":2,\"lipschitz\":1.5,\"bound\":\"local\",\
+             \"bound_build_s\":0.5,\"evaluations\":80,\"passes\":3,\"first_frame_s\":0.25,\"total_s\":null,\
+             \"complete\":true}"
         );
         assert_eq!(s.evaluations_per_pixel(), 10.0);
     }

@@ -3,6 +3,7 @@
 use super::{Camera, Field, Light, Scene};
 use crate::compile::Surface;
 use crate::eval::{eval_grad_with_registers, eval_with_registers, Grad};
+use crate::lipschitz::JetEval;
 use crate::tape::Tape;
 use glam::DVec3;
 use std::cell::RefCell;
@@ -44,6 +45,15 @@ impl Field for TapeField<'_> {
     fn eval_grad(&self, p: DVec3) -> (f64, DVec3) {
         let g = GRAD_REGS.with(|r| eval_grad_with_registers(self.tape, &mut r.borrow_mut(), p.to_array()));
         (g.v, DVec3::from(g.d))
+    }
+
+    /// Interval jets ([`JetEval`]) over each box: sound bounds of |grad f|.
+    fn local_lipschitz(&self, boxes: &[[DVec3; 2]], out: &mut [f64]) -> bool {
+        let mut jets = JetEval::new(self.tape);
+        for (o, [lo, hi]) in out.iter_mut().zip(boxes) {
+            *o = jets.eval(lo.to_array(), hi.to_array()).jet.k;
+        }
+        true
     }
 }
 

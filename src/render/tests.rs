@@ -23,7 +23,7 @@ const METHODS: [Method; 2] = [Method::Progressive, Method::Raycast];
 /// Compares a render's hit mask with an analytic reference `(hit, margin)` per
 /// pixel-centre ray. Returns (mismatches, mismatches farther than `band`
 /// footprints from tangency); the footprint is taken at distance `scale` from the eye.
-fn against_reference(
+pub(super) fn against_reference(
     out: &RenderOutput,
     camera: &Camera,
     scale: f64,
@@ -99,7 +99,7 @@ fn torus_along_its_axis_is_exact_to_the_pixel() {
 
 /// Fraction of pixels off silhouettes (3x3 neighbourhood uniform in `b`) where
 /// the two hit masks agree, and the largest depth difference in footprints.
-fn agreement(a: &RenderOutput, b: &RenderOutput, per_unit: f64) -> (f64, f64) {
+pub(super) fn agreement(a: &RenderOutput, b: &RenderOutput, per_unit: f64) -> (f64, f64) {
     let (w, h) = a.image.dimensions();
     let (w, h) = (w as i64, h as i64);
     let at = |x: i64, y: i64| (y * w + x) as usize;

@@ -1,0 +1,216 @@
+//! Local bounds on compiled surfaces: sound cells and radii, the same images
+//! as the global bound (and as exact references), far fewer evaluations.
+
+use super::camera::View;
+use super::tests::{against_reference, agreement};
+use super::testutil::{sphere_reference, torus_axis_reference};
+use super::*;
+use crate::compile::{compile_source, Surface};
+use crate::eval::{GradEval, PointEval};
+use crate::lipschitz::{global_bound, Rng, SearchOptions};
+use glam::DVec3;
+
+const TORUS: &str = "bounds [-1.6, -1.6, -1.6] .. [1.6, 1.6, 1.6];
+    surface (x^2 + y^2 + z^2 + 1 - 0.16)^2 - 4 * (x^2 + z^2);";
+const BARTH: &str = "bounds [-1.6, -1.6, -1.6] .. [1.6, 1.6, 1.6];
+    let phi = (1 + sqrt(5)) / 2;
+    surface 4 * (phi^2 * x^2 - y^2) * (phi^2 * y^2 - z^2) * (phi^2 * z^2 - x^2)
+        - (1 + 2 * phi) * (x^2 + y^2 + z^2 - 1)^2;";
+const BLOBS: &str = "bounds [-2, -2, -2] .. [2, 2, 2];
+    blobs b { kernel wyvill; blob [-0.6, 0, 0] radius 1; blob [0.5, 0.2, 0.1] radius 0.8;
+        blob [0, -0.5, 0.4] radius 0.7; blob [0.1, 0.7, -0.3] radius 0.6; blob [0.9, -0.6, -0.5] radius 0.5; }
+    surface 0.3 - b(p);";
+const CSG: &str = "bounds [-2, -2, -2] .. [2, 2, 2];
+    surface max(min(sphere(p - [-0.5, 0.2, 0], 0.9), box(p - [0.6, -0.3, 0.1], [0.7, 0.5, 0.6])),
+        0.35 - hypot(x, y));";
+const TANGLE: &str = "bounds [-2.5, -2.5, -2.5] .. [2.5, 2.5, 2.5];
+    surface x^4 - 5*x^2 + y^4 - 5*y^2 + z^4 - 5*z^2 + 11.8;";
+
+fn surface(src: &str) -> Surface {
+    compile_source(src).expect("compiles")
+}
+
+/// The automatic global bound, as `imp render` computes it.
+fn global(s: &Surface) -> f64 {
+    let opts = SearchOptions {
+        tolerance: 1.02,
+        max_cells: 20_000,
+        ..SearchOptions::default()
+    };
+    global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts)
+        .value
+        .expect("bounded")
+}
+
+fn render_with(s: &Surface, scene: &Scene, (w, h): (u32, u32), method: Method, bound: BoundMode) -> RenderOutput {
+    let mut opts = RenderOptions::new(w, h, global(s));
+    opts.method = method;
+    opts.bound = bound;
+    let out = render(&TapeField::new(s), scene, &opts, None).expect("render");
+    assert!(out.stats.complete);
+    assert_eq!(out.stats.bound, bound);
+    out
+}
+
+const METHODS: [Method; 2] = [Method::Progressive, Method::Raycast];
+
+/// Fraction of the pixels hit in both renders whose depths agree within half a
+/// footprint, or where `local` is deeper and f keeps one sign from the global
+/// hit to just before the local one: with a loose global bound, a ray passing
+/// close to the surface without crossing it can end as a graze (1e-3 footprints
+/// of empty radius), where the local bound lets it pass on to the real crossing.
+fn same_depth(s: &Surface, view: &View, local: &RenderOutput, global: &RenderOutput) -> f64 {
+    let mut f = PointEval::new(&s.tape);
+    let (w, _) = local.image.dimensions();
+    let both: Vec<usize> = (0..local.hit.len())
+        .filter(|&i| local.hit[i] && global.hit[i])
+        .collect();
+    let same = both
+        .iter()
+        .filter(|&&i| {
+            let (tl, tg) = (local.depth[i], global.depth[i]);
+            let fp = view.pixel_angle() * tg;
+            if (tl - tg).abs() <= 0.5 * fp {
+                return true;
+            }
+            let dir = view.pixel_dir(i as u32 % w, i as u32 / w);
+            let mut at = |t: f64| f.eval((view.eye + dir * t).to_array());
+            let sign = at(tg) > 0.0;
+            let steps = (4.0 * (tl - tg) / fp).ceil() as usize;
+            tl > tg && (0..=steps).all(|k| (at(tg + (tl - 0.5 * fp - tg) * k as f64 / steps as f64) > 0.0) == sign)
+        })
+        .count();
+    same as f64 / both.len().max(1) as f64
+}
+
+#[test]
+fn local_and_global_renders_agree_and_local_is_cheaper() {
+    let (w, h) = (96, 72);
+    for (name, src, algebraic) in [
+        ("quartic torus", TORUS, true),
+        ("barth sextic", BARTH, true),
+        ("tanglecube", TANGLE, true),
+        ("blobs", BLOBS, false),
+        ("csg", CSG, false),
+    ] {
+        let s = surface(src);
+        let scene = scene_of(&s, w, h);
+        let view = View::new(&scene.camera, w, h);
+        for method in METHODS {
+            let g = render_with(&s, &scene, (w, h), method, BoundMode::Global);
+            let l = render_with(&s, &scene, (w, h), method, BoundMode::Local);
+            let (frac, worst) = agreement(&l, &g, view.pixel_angle());
+            let depth = same_depth(&s, &view, &l, &g);
+            let ratio = l.stats.evaluations as f64 / g.stats.evaluations as f64;
+            eprintln!(
+                "{name} {method}: agreement {frac:.4}, same depth {depth:.4}, worst {worst:.3} footprints, evals/px global {:.1} local {:.1} (ratio {ratio:.3}), build {:.3}s",
+                g.stats.evaluations_per_pixel(),
+                l.stats.evaluations_per_pixel(),
+                l.stats.bound_build_s
+            );
+            assert!(frac >= 0.995, "{name} {method}: agreement {frac}");
+            assert!(depth >= 0.995, "{name} {method}: same depth on {depth}");
+            assert!(ratio <= 1.0, "{name} {method}: local costs more ({ratio})");
+            if algebraic {
+                assert!(ratio < 0.5, "{name} {method}: local/global evaluations {ratio}");
+            }
+        }
+    }
+}
+
+#[test]
+fn local_renders_are_exact_against_references() {
+    // The unit sphere as a polynomial (not a distance: local bounds matter).
+    let s = surface("bounds [-1.5, -1.5, -1.5] .. [1.5, 1.5, 1.5]; surface x^2 + y^2 + z^2 - 1;");
+    let camera = Camera::new(DVec3::new(0.3, 0.4, 4.0), DVec3::ZERO, 40.0);
+    for method in METHODS {
+        let out = render_with(&s, &Scene::new(camera), (96, 72), method, BoundMode::Local);
+        let (all, outside) = against_reference(&out, &camera, 4.0, 0.01, |e, d| {
+            sphere_reference(e, d, DVec3::ZERO, 1.0)
+        });
+        eprintln!("polynomial sphere {method}: {all} mismatches");
+        assert_eq!(outside, 0, "sphere {method}");
+    }
+    // The quartic torus seen down its axis.
+    let s = surface(TORUS);
+    let camera = Camera::new(DVec3::new(0.0, 3.2, 0.0), DVec3::ZERO, 55.0);
+    for method in METHODS {
+        let out = render_with(&s, &Scene::new(camera), (80, 80), method, BoundMode::Local);
+        let (all, outside) = against_reference(&out, &camera, 3.2, 0.01, |e, d| torus_axis_reference(e, d, 1.0, 0.4));
+        eprintln!("quartic torus {method}: {all} mismatches");
+        assert_eq!(outside, 0, "torus {method}");
+    }
+}
+
+/// `x^4` terms of random weights, a cross term and an offset: gradients that
+/// vary strongly and differently along each axis.
+fn random_source(a: f64, b: f64, c: f64, d: f64) -> String {
+    format!(
+        "bounds [-1.5, -1, -2] .. [1, 2, 1.5];
+        surface {a} * x^4 + {b} * y^3 * z - {c} * (x - z)^2 + sin({d} * y) * x - 0.3;"
+    )
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+    /// Every cell bound is at least |grad f| sampled anywhere in the cell.
+    #[test]
+    fn cell_bounds_cover_the_sampled_gradient(
+        a in 0.1f64..3.0, b in -2.0f64..2.0, c in 0.0f64..2.0, d in 0.5f64..6.0,
+        cells in 1u32..10, seed in 0u64..1000,
+    ) {
+        let s = surface(&random_source(a, b, c, d));
+        let l = global(&s);
+        let local = LocalBounds::build(&TapeField::new(&s), l, cells).expect("tape fields have local bounds");
+        let mut grads = GradEval::new(&s.tape);
+        let mut rng = Rng::new(seed);
+        let n = local.cells();
+        proptest::prop_assert_eq!(n, cells as usize);
+        for i in 0..n * n * n {
+            let (x, y, z) = (i % n, (i / n) % n, i / (n * n));
+            let (lo, hi) = local.cell_box(x, y, z);
+            let k = local.cell_bound(x, y, z);
+            proptest::prop_assert!(k <= l);
+            for _ in 0..8 {
+                let p = rng.point(lo.to_array(), hi.to_array());
+                let g = grads.eval(p).norm();
+                proptest::prop_assert!(g <= k, "cell {:?}: |grad f({:?})| = {} > {}", (x, y, z), p, g, k);
+            }
+        }
+    }
+
+    /// The empty radius about any point holds no sign change of f.
+    #[test]
+    fn empty_radii_hold_no_surface(
+        a in 0.1f64..3.0, b in -2.0f64..2.0, c in 0.0f64..2.0, d in 0.5f64..6.0,
+        cells in 1u32..40, seed in 0u64..1000,
+    ) {
+        let s = surface(&random_source(a, b, c, d));
+        let l = global(&s);
+        let local = LocalBounds::build(&TapeField::new(&s), l, cells).expect("local bounds");
+        let (lo, hi) = (DVec3::from(s.bounds.lo), DVec3::from(s.bounds.hi));
+        let mut f = PointEval::new(&s.tape);
+        let mut rng = Rng::new(seed);
+        for _ in 0..20 {
+            let p = DVec3::from(rng.point(s.bounds.lo, s.bounds.hi));
+            let fp = f.eval(p.to_array());
+            let r = local.empty_radius(p, fp.abs());
+            proptest::prop_assert!(r >= fp.abs() / l * (1.0 - 1e-12), "below the global radius");
+            for _ in 0..50 {
+                let v = DVec3::from(rng.point([-1.0; 3], [1.0; 3]));
+                let q = (p + v.normalize_or_zero() * r * rng.unit().cbrt()).clamp(lo, hi);
+                let fq = f.eval(q.to_array());
+                proptest::prop_assert!(fq * fp > 0.0, "f({:?}) = {} vs f({:?}) = {}, r {}", q, fq, p, fp, r);
+            }
+        }
+    }
+}
+
+#[test]
+fn fields_without_local_bounds_render_with_the_global_one() {
+    let field = super::testutil::sdf_sphere(DVec3::ZERO, 1.0);
+    assert!(LocalBounds::build(&field, 1.0, 8).is_none());
+    let scene = Scene::new(Camera::new(DVec3::new(0.0, 0.0, 4.0), DVec3::ZERO, 40.0));
+    let out = render(&field, &scene, &RenderOptions::new(16, 12, 1.0), None).unwrap();
+    assert_eq!(out.stats.bound, BoundMode::Global);
+}
