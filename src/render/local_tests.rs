@@ -142,12 +142,15 @@ fn local_renders_are_exact_against_references() {
     }
 }
 
-/// `x^4` terms of random weights, a cross term and an offset: gradients that
-/// vary strongly and differently along each axis.
+/// Polynomial and trigonometric terms of random weights, and two steep ramps
+/// (above a plane of y, below a plane of x): gradients that vary strongly,
+/// and differently along each axis and direction.
 fn random_source(a: f64, b: f64, c: f64, d: f64) -> String {
     format!(
         "bounds [-1.5, -1, -2] .. [1, 2, 1.5];
-        surface {a} * x^4 + {b} * y^3 * z - {c} * (x - z)^2 + sin({d} * y) * x - 0.3;"
+        surface {a} * x^4 + {b} * y^3 * z - {c} * (x - z)^2 + sin({d} * y) * x - 0.3
+            + {e} * max(y - {c}, 0) + {e} * max({b} / 2 - x, 0);",
+        e = 3.0 * d
     )
 }
 
@@ -179,7 +182,9 @@ proptest::proptest! {
         }
     }
 
-    /// The empty radius about any point holds no sign change of f.
+    /// The empty radius `r` about any point `p` holds no sign change of f, and
+    /// is covered by the bound it relied on: `r |grad f(q)| <= |f(p)|` at every
+    /// sampled `q` of the ball within the box.
     #[test]
     fn empty_radii_hold_no_surface(
         a in 0.1f64..3.0, b in -2.0f64..2.0, c in 0.0f64..2.0, d in 0.5f64..6.0,
@@ -189,18 +194,22 @@ proptest::proptest! {
         let l = global(&s);
         let local = LocalBounds::build(&TapeField::new(&s), l, cells).expect("local bounds");
         let (lo, hi) = (DVec3::from(s.bounds.lo), DVec3::from(s.bounds.hi));
-        let mut f = PointEval::new(&s.tape);
+        let mut grads = GradEval::new(&s.tape);
         let mut rng = Rng::new(seed);
-        for _ in 0..20 {
+        for _ in 0..40 {
             let p = DVec3::from(rng.point(s.bounds.lo, s.bounds.hi));
-            let fp = f.eval(p.to_array());
+            let fp = grads.eval(p.to_array()).v;
             let r = local.empty_radius(p, fp.abs());
             proptest::prop_assert!(r >= fp.abs() / l * (1.0 - 1e-12), "below the global radius");
             for _ in 0..50 {
                 let v = DVec3::from(rng.point([-1.0; 3], [1.0; 3]));
                 let q = (p + v.normalize_or_zero() * r * rng.unit().cbrt()).clamp(lo, hi);
-                let fq = f.eval(q.to_array());
-                proptest::prop_assert!(fq * fp > 0.0, "f({:?}) = {} vs f({:?}) = {}, r {}", q, fq, p, fp, r);
+                let g = grads.eval(q.to_array());
+                proptest::prop_assert!(g.v * fp > 0.0, "f({:?}) = {} vs f({:?}) = {}, r {}", q, g.v, p, fp, r);
+                proptest::prop_assert!(
+                    r * g.norm() <= fp.abs() * (1.0 + 1e-9),
+                    "r {} |grad f({:?})| {} |f({:?})| {}", r, q, g.norm(), p, fp
+                );
             }
         }
     }

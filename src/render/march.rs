@@ -228,8 +228,13 @@ impl RayMarch {
         self.phase = Phase::Done(outcome);
     }
 
-    /// Handles `f` evaluated at `t` (the new front).
-    fn decide(&mut self, t: f64, f: f64, mp: &MarchParams) {
+    /// The empty radius about the point at `t`, where f is `f`.
+    fn radius_at(&self, t: f64, f: f64, mp: &MarchParams) -> f64 {
+        mp.empty_radius(mp.clamp(self.origin + self.dir * t), f)
+    }
+
+    /// Handles `f` evaluated at `t` (the new front), with `d` its empty radius.
+    fn decide(&mut self, t: f64, f: f64, d: f64) {
         self.t = t;
         if !f.is_finite() {
             return self.finish(Outcome::Miss);
@@ -242,7 +247,6 @@ impl RayMarch {
         }
         self.last_t = t;
         self.last_f = f;
-        let d = mp.empty_radius(mp.clamp(self.origin + self.dir * t), f);
         let w = self.footprint.at(t);
         if d < GRAZE_FRACTION * w {
             return self.finish(Outcome::Hit(t));
@@ -326,7 +330,7 @@ impl RayMarch {
     /// Handles f at the point [`Probe::query`] gave.
     fn consume(&mut self, f: f64, mp: &MarchParams) {
         match self.phase {
-            Phase::Step => self.decide(self.t, f, mp),
+            Phase::Step => self.decide(self.t, f, self.radius_at(self.t, f, mp)),
             Phase::Probe { tp, d } => {
                 if !f.is_finite() {
                     return self.step_by(d);
@@ -338,8 +342,9 @@ impl RayMarch {
                     return self.bracket(self.t, self.last_f, tp, f);
                 }
                 // Both empty balls together cover [t, tp + dp]: jump to the probe.
-                if tp - mp.empty_radius(mp.clamp(self.origin + self.dir * tp), f) <= self.t + d {
-                    self.decide(tp, f, mp);
+                let dp = self.radius_at(tp, f, mp);
+                if tp - dp <= self.t + d {
+                    self.decide(tp, f, dp);
                 } else {
                     self.step_by(d);
                 }
