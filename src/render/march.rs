@@ -9,8 +9,10 @@
 //! tolerance is never, by itself, a hit.
 
 use super::field::{eval_round, Field, Probe};
+use super::local::LocalBounds;
 use super::stop::Stop;
 use glam::DVec3;
+use std::sync::Arc;
 
 /// Below this fraction of the footprint the empty radius alone makes a hit.
 pub(crate) const GRAZE_FRACTION: f64 = 1e-3;
@@ -20,10 +22,12 @@ const BISECT_FRACTION: f64 = 1.0 / 16.0;
 const MAX_BISECT: u32 = 64;
 
 /// Data every marcher of a render shares.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub(crate) struct MarchParams {
     /// 1 / L.
-    pub inv_l: f64,
+    inv_l: f64,
+    /// Local bounds, if the render uses them.
+    local: Option<Arc<LocalBounds>>,
     /// Bounds box, low corner.
     pub lo: DVec3,
     /// Bounds box, high corner.
@@ -51,11 +55,27 @@ impl MarchParams {
             .fold(0.0, f64::max);
         Self {
             inv_l: 1.0 / lipschitz,
+            local: None,
             lo,
             hi,
             eye,
             r_far,
             max_steps,
+        }
+    }
+
+    /// The same parameters with local bounds.
+    pub fn with_local(mut self, local: LocalBounds) -> Self {
+        self.local = Some(Arc::new(local));
+        self
+    }
+
+    /// A radius about `p` (a point of the box) holding no surface of the box,
+    /// given `f = f(p)`: `|f| / L`, or more from the local bounds.
+    pub fn empty_radius(&self, p: DVec3, f: f64) -> f64 {
+        match &self.local {
+            Some(local) => local.empty_radius(p, f.abs()),
+            None => f.abs() * self.inv_l,
         }
     }
 
@@ -208,8 +228,13 @@ impl RayMarch {
         self.phase = Phase::Done(outcome);
     }
 
-    /// Handles `f` evaluated at `t` (the new front).
-    fn decide(&mut self, t: f64, f: f64, mp: &MarchParams) {
+    /// The empty radius about the point at `t`, where f is `f`.
+    fn radius_at(&self, t: f64, f: f64, mp: &MarchParams) -> f64 {
+        mp.empty_radius(mp.clamp(self.origin + self.dir * t), f)
+    }
+
+    /// Handles `f` evaluated at `t` (the new front), with `d` its empty radius.
+    fn decide(&mut self, t: f64, f: f64, d: f64) {
         self.t = t;
         if !f.is_finite() {
             return self.finish(Outcome::Miss);
@@ -222,7 +247,6 @@ impl RayMarch {
         }
         self.last_t = t;
         self.last_f = f;
-        let d = f.abs() * mp.inv_l;
         let w = self.footprint.at(t);
         if d < GRAZE_FRACTION * w {
             return self.finish(Outcome::Hit(t));
@@ -306,7 +330,7 @@ impl RayMarch {
     /// Handles f at the point [`Probe::query`] gave.
     fn consume(&mut self, f: f64, mp: &MarchParams) {
         match self.phase {
-            Phase::Step => self.decide(self.t, f, mp),
+            Phase::Step => self.decide(self.t, f, self.radius_at(self.t, f, mp)),
             Phase::Probe { tp, d } => {
                 if !f.is_finite() {
                     return self.step_by(d);
@@ -318,8 +342,9 @@ impl RayMarch {
                     return self.bracket(self.t, self.last_f, tp, f);
                 }
                 // Both empty balls together cover [t, tp + dp]: jump to the probe.
-                if tp - f.abs() * mp.inv_l <= self.t + d {
-                    self.decide(tp, f, mp);
+                let dp = self.radius_at(tp, f, mp);
+                if tp - dp <= self.t + d {
+                    self.decide(tp, f, dp);
                 } else {
                     self.step_by(d);
                 }
