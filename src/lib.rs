@@ -3,7 +3,8 @@
 //! The pipeline, one module a stage: [`lang`] (grammar, syntax tree, errors
 //! with spans) -> [`compile`] (graph, folding, sharing, registers) -> [`tape`]
 //! (the bytecode) -> [`eval`] (point, batch, interval and gradient
-//! evaluators) -> [`lipschitz`] (sound bounds of |grad f|) -> [`render`].
+//! evaluators) -> [`lipschitz`] (sound bounds of |grad f|) -> [`render`], and [`view`], the
+//! live preview window.
 
 #![warn(missing_docs)]
 
@@ -17,3 +18,4 @@ pub mod lipschitz;
 pub mod noise;
 pub mod render;
 pub mod tape;
+pub mod view;

@@ -6,6 +6,7 @@ mod eval;
 mod input;
 mod json;
 mod render;
+mod view;
 
 use crate::compile::Bounds;
 use crate::lang::SourceError;
@@ -24,6 +25,9 @@ pub enum CliError {
     /// Bad arguments or input data.
     #[error("error: {0}")]
     Usage(String),
+    /// A message printed as it is.
+    #[error("{0}")]
+    Message(String),
 }
 
 /// imp: implicit surfaces with automatic Lipschitz bounds and a progressive tracer.
@@ -46,6 +50,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Render the surface to a PNG (progressive refinement or ray casting).
     Render(render::RenderArgs),
+    /// Open a window showing the progressive render; follows the file as it is saved.
+    View(view::ViewArgs),
 }
 
 /// Options shared by every command that reads a surface.
@@ -98,5 +104,6 @@ fn run(cli: Cli) -> Result<u8, CliError> {
         }
         Command::Bench(a) => bench::run(a),
         Command::Render(a) => render::run(a),
+        Command::View(a) => view::run(a),
     }
 }

@@ -53,7 +53,8 @@ pub struct RenderArgs {
     stats: Option<PathBuf>,
 }
 
-fn parse_size(s: &str) -> Result<(u32, u32), String> {
+/// Parses `WxH`.
+pub(super) fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s
         .split_once(['x', 'X'])
         .ok_or_else(|| format!("size must be WxH, e.g. 640x480, found `{s}`"))?;

@@ -1,0 +1,54 @@
+//! `imp view`: a live, progressive preview window that follows the file.
+
+use super::render::parse_size;
+use super::{CliError, SurfaceArgs};
+use crate::view::{ViewError, ViewOptions};
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Arguments of `imp view`.
+#[derive(clap::Args, Debug)]
+pub struct ViewArgs {
+    #[command(flatten)]
+    surface: SurfaceArgs,
+    /// Window size, WxH.
+    #[arg(long, default_value = "640x480", value_parser = parse_size)]
+    size: (u32, u32),
+    /// Close the window after this many seconds (for scripted demos and tests).
+    #[arg(long)]
+    quit_after: Option<f64>,
+    /// Print the save-to-preview latency of each reload, the latency of camera
+    /// moves and the frame rate to stderr.
+    #[arg(long)]
+    timings: bool,
+}
+
+/// Runs the viewer; exit 0 when the window closes, 2 on errors.
+pub fn run(a: ViewArgs) -> Result<u8, CliError> {
+    if a.surface.file == "-" {
+        return Err(CliError::Usage(
+            "imp view follows a file as it is edited: give a file name, not `-`".into(),
+        ));
+    }
+    let quit_after = match a.quit_after {
+        Some(t) if !(t.is_finite() && t >= 0.0) => {
+            return Err(CliError::Usage(format!(
+                "--quit-after must be a non-negative number of seconds, found {t}"
+            )))
+        }
+        t => t.map(Duration::from_secs_f64),
+    };
+    let opts = ViewOptions {
+        path: PathBuf::from(&a.surface.file),
+        bounds: a.surface.bounds,
+        width: a.size.0,
+        height: a.size.1,
+        quit_after,
+        timings: a.timings,
+    };
+    crate::view::run(opts).map_err(|e| match e {
+        ViewError::Load(m) => CliError::Message(m),
+        e => CliError::Message(e.to_string()),
+    })?;
+    Ok(0)
+}

@@ -1,0 +1,443 @@
+//! The window loop: shows the latest frame, follows the file, handles input.
+
+use super::load::{load_file, Loaded};
+use super::orbit::{Orbit, DRAG_DEG_PER_PIXEL, KEY_STEP_DEG};
+use super::regions::Regions;
+use super::reload::{Loader, Watcher};
+use super::worker::{Setup, Shown, Worker};
+use super::{ViewError, ViewOptions, KEYS};
+use crate::render::{scene_of, write_png, RenderOptions, Scene};
+use image::RgbImage;
+use minifb::{Key, KeyRepeat, MouseButton, MouseMode, Window, WindowOptions};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant, SystemTime};
+
+/// Window updates per second asked of minifb.
+const TARGET_FPS: usize = 60;
+/// Anti-aliasing factor A switches on.
+const AA_ON: u32 = 3;
+/// Colour of the window before the first frame (0RGB).
+const EMPTY: u32 = 0x0010_1012;
+
+/// What started the render whose first frame is awaited, for `--timings`.
+#[derive(Clone, Copy)]
+enum Cause {
+    Reload { saved: SystemTime, load_s: f64 },
+    Camera { at: Instant },
+}
+
+/// Frame-rate counters while refining, for `--timings`.
+#[derive(Default)]
+struct Rate {
+    updates: u64,
+    images: u64,
+    seconds: f64,
+}
+
+/// The viewer's state besides the window.
+struct Viewer {
+    opts: ViewOptions,
+    name: String,
+    loaded: Arc<Loaded>,
+    /// The scene as the file gives it (R goes back to its camera).
+    file_scene: Scene,
+    orbit: Orbit,
+    aa: u32,
+    regions: Regions,
+    worker: Worker,
+    next_id: u64,
+    /// The render of the latest request and what caused it.
+    awaited: Option<(u64, Cause)>,
+    shown: Option<Shown>,
+    error: Option<String>,
+    /// Orbit drag in progress: the last mouse position.
+    orbit_from: Option<(f32, f32)>,
+    left_was_down: bool,
+    right_was_down: bool,
+    quit: bool,
+    rate: Rate,
+}
+
+/// Opens the window and runs until it is closed (or `quit_after` passes).
+pub fn run(opts: ViewOptions) -> Result<(), ViewError> {
+    let loaded = load_file(&opts.path, opts.bounds).map_err(|e| ViewError::Load(e.message))?;
+    RenderOptions::new(opts.width, opts.height, loaded.lipschitz)
+        .validate()
+        .map_err(|e| ViewError::Usage(e.to_string()))?;
+    check_display()?;
+    let name = opts
+        .path
+        .file_name()
+        .map_or_else(|| opts.path.display().to_string(), |n| n.to_string_lossy().into_owned());
+    let (w, h) = (opts.width as usize, opts.height as usize);
+    let mut window = Window::new(&format!("imp view: {name}"), w, h, WindowOptions::default())
+        .map_err(|e| ViewError::NoDisplay(format!("cannot open a window: {e}")))?;
+    window.set_target_fps(TARGET_FPS);
+    let spawn_error = |e: std::io::Error| ViewError::Window(format!("cannot start a thread: {e}"));
+    let worker = Worker::spawn().map_err(spawn_error)?;
+    let loader = Loader::spawn(&opts.path, opts.bounds).map_err(spawn_error)?;
+    let mut watcher = Watcher::new(&opts.path);
+    let file_scene = scene_of(&loaded.surface, opts.width, opts.height);
+    let mut v = Viewer {
+        orbit: Orbit::new(&file_scene.camera),
+        file_scene,
+        loaded: Arc::new(loaded),
+        name,
+        aa: 1,
+        regions: Regions::default(),
+        worker,
+        next_id: 0,
+        awaited: None,
+        shown: None,
+        error: None,
+        orbit_from: None,
+        left_was_down: false,
+        right_was_down: false,
+        quit: false,
+        rate: Rate::default(),
+        opts,
+    };
+    v.restart(None);
+    let start = Instant::now();
+    let mut buffer = vec![EMPTY; w * h];
+    let mut title = String::new();
+    let mut last_update = Instant::now();
+    while window.is_open() && !v.quit && v.opts.quit_after.is_none_or(|q| start.elapsed() < q) {
+        if let Some(saved) = watcher.poll() {
+            loader.request(saved);
+        }
+        if let Some(r) = loader.try_result() {
+            match r.result {
+                Ok(l) => v.reloaded(l, r.saved),
+                Err(e) => {
+                    eprintln!("{}", e.message.trim_end());
+                    v.error = Some(e.line);
+                }
+            }
+        }
+        if let Some(e) = v.worker.take_error() {
+            eprintln!("error: {e}");
+            v.error = Some(e);
+        }
+        if !v.worker.alive() {
+            return Err(ViewError::Window("the render thread stopped".into()));
+        }
+        v.input(&window);
+        let refining = v.shown.as_ref().is_none_or(|s| !s.complete);
+        if let Some(f) = v.worker.take_frame() {
+            v.new_frame(f, refining);
+        }
+        if let Some(s) = &v.shown {
+            buffer.copy_from_slice(&s.pixels);
+        }
+        v.regions.draw(&mut buffer, v.opts.width, v.opts.height);
+        let t = v.title();
+        if t != title {
+            window.set_title(&t);
+            title = t;
+        }
+        window
+            .update_with_buffer(&buffer, w, h)
+            .map_err(|e| ViewError::Window(e.to_string()))?;
+        let dt = last_update.elapsed().as_secs_f64();
+        last_update = Instant::now();
+        if refining {
+            v.rate.updates += 1;
+            v.rate.seconds += dt;
+        }
+    }
+    if v.opts.timings && v.rate.seconds > 0.0 {
+        let r = &v.rate;
+        eprintln!(
+            "timings: while refining, {} window updates in {:.2} s ({:.1} fps), {} new images ({:.1} per s)",
+            r.updates,
+            r.seconds,
+            r.updates as f64 / r.seconds,
+            r.images,
+            r.images as f64 / r.seconds
+        );
+    }
+    Ok(())
+}
+
+/// Fails early, with a clear message, where X11 has no display to talk to.
+fn check_display() -> Result<(), ViewError> {
+    if cfg!(all(unix, not(target_os = "macos"))) && std::env::var_os("DISPLAY").is_none_or(|d| d.is_empty()) {
+        return Err(ViewError::NoDisplay(
+            "no display: DISPLAY is not set; `imp view` needs an X11 display (for example, run it under xvfb-run)"
+                .into(),
+        ));
+    }
+    Ok(())
+}
+
+impl Viewer {
+    /// Starts a new render of the current surface, camera, regions and AA.
+    fn restart(&mut self, cause: Option<Cause>) {
+        self.next_id += 1;
+        let mut scene = self.file_scene.clone();
+        scene.camera = self.orbit.camera();
+        self.worker.render(Setup {
+            loaded: self.loaded.clone(),
+            scene,
+            width: self.opts.width,
+            height: self.opts.height,
+            aa: self.aa,
+            regions: self.regions.rects().to_vec(),
+            id: self.next_id,
+        });
+        self.awaited = cause.map(|c| (self.next_id, c));
+    }
+
+    /// Takes a new version of the file. The user's camera stays unless the
+    /// file's camera changed.
+    fn reloaded(&mut self, loaded: Loaded, saved: SystemTime) {
+        let load_s = loaded.compile_s + loaded.bound_s;
+        let scene = scene_of(&loaded.surface, self.opts.width, self.opts.height);
+        if scene.camera != self.file_scene.camera {
+            self.orbit = Orbit::new(&scene.camera);
+        }
+        self.file_scene = scene;
+        self.loaded = Arc::new(loaded);
+        self.error = None;
+        self.restart(Some(Cause::Reload { saved, load_s }));
+    }
+
+    fn new_frame(&mut self, f: Shown, refining: bool) {
+        if refining {
+            self.rate.images += 1;
+        }
+        if let Some((id, cause)) = self.awaited {
+            if f.id == id {
+                self.awaited = None;
+                if self.opts.timings {
+                    report(cause);
+                }
+            }
+        }
+        self.shown = Some(f);
+    }
+
+    fn move_camera(&mut self) {
+        self.restart(Some(Cause::Camera { at: Instant::now() }));
+    }
+
+    fn input(&mut self, window: &Window) {
+        let (w, h) = (self.opts.width, self.opts.height);
+        let mut moved = false;
+        for key in window.get_keys_pressed(KeyRepeat::Yes) {
+            match key {
+                Key::Left => self.orbit.turn(-KEY_STEP_DEG, 0.0),
+                Key::Right => self.orbit.turn(KEY_STEP_DEG, 0.0),
+                Key::Up => self.orbit.turn(0.0, KEY_STEP_DEG),
+                Key::Down => self.orbit.turn(0.0, -KEY_STEP_DEG),
+                Key::Equal | Key::NumPadPlus => self.orbit.zoom(1.0),
+                Key::Minus | Key::NumPadMinus => self.orbit.zoom(-1.0),
+                _ => continue,
+            }
+            moved = true;
+        }
+        for key in window.get_keys_pressed(KeyRepeat::No) {
+            match key {
+                Key::Escape => self.clear_regions(),
+                Key::R => {
+                    self.orbit = Orbit::new(&self.file_scene.camera);
+                    moved = true;
+                }
+                Key::A => {
+                    self.aa = if self.aa > 1 { 1 } else { AA_ON };
+                    self.restart(None);
+                }
+                Key::S => self.save(),
+                Key::H => println!("{KEYS}"),
+                Key::Q => self.quit = true,
+                _ => {}
+            }
+        }
+        if let Some((_, dy)) = window.get_scroll_wheel() {
+            if dy != 0.0 {
+                self.orbit.zoom(f64::from(dy.signum()));
+                moved = true;
+            }
+        }
+        let pos = window.get_mouse_pos(MouseMode::Clamp);
+        let left = window.get_mouse_down(MouseButton::Left);
+        let modifier = [Key::LeftShift, Key::RightShift, Key::LeftCtrl, Key::RightCtrl]
+            .iter()
+            .any(|&k| window.is_key_down(k));
+        match (self.left_was_down, left, pos) {
+            (false, true, Some(p)) if modifier => self.orbit_from = Some(p),
+            (false, true, Some(p)) => self.regions.press(p),
+            (true, true, Some(p)) => {
+                if let Some(from) = self.orbit_from {
+                    let (dx, dy) = (f64::from(p.0 - from.0), f64::from(p.1 - from.1));
+                    if dx != 0.0 || dy != 0.0 {
+                        self.orbit.turn(-dx * DRAG_DEG_PER_PIXEL, dy * DRAG_DEG_PER_PIXEL);
+                        self.orbit_from = Some(p);
+                        moved = true;
+                    }
+                } else {
+                    self.regions.drag(p);
+                }
+            }
+            (true, false, _) => {
+                let orbiting = self.orbit_from.take().is_some();
+                if !orbiting {
+                    if let Some(p) = pos {
+                        self.regions.drag(p);
+                    }
+                    if self.regions.release(w, h) {
+                        self.worker.set_regions(self.regions.rects().to_vec());
+                    }
+                }
+            }
+            _ => {}
+        }
+        self.left_was_down = left;
+        let right = window.get_mouse_down(MouseButton::Right);
+        if right && !self.right_was_down {
+            self.clear_regions();
+        }
+        self.right_was_down = right;
+        if moved {
+            self.move_camera();
+        }
+    }
+
+    fn clear_regions(&mut self) {
+        if self.regions.clear() {
+            self.worker.set_regions(Vec::new());
+        }
+    }
+
+    /// Saves the latest frame (without region outlines) beside the file.
+    fn save(&self) {
+        let Some(s) = &self.shown else {
+            eprintln!("nothing to save yet");
+            return;
+        };
+        let raw: Vec<u8> = s
+            .pixels
+            .iter()
+            .flat_map(|&p| [(p >> 16) as u8, (p >> 8) as u8, p as u8])
+            .collect();
+        let Some(image) = RgbImage::from_raw(self.opts.width, self.opts.height, raw) else {
+            return;
+        };
+        let path = save_path(&self.opts.path);
+        match write_png(&path, &image) {
+            Ok(()) => eprintln!("saved {}", path.display()),
+            Err(e) => eprintln!("error: {e}"),
+        }
+    }
+
+    fn title(&self) -> String {
+        title(
+            &self.name,
+            self.shown.as_ref(),
+            self.error.as_deref(),
+            self.aa,
+            self.regions.rects().len(),
+        )
+    }
+}
+
+/// Prints how long the render took to show its first preview.
+fn report(cause: Cause) {
+    match cause {
+        Cause::Reload { saved, load_s } => {
+            let ms = SystemTime::now()
+                .duration_since(saved)
+                .unwrap_or(Duration::ZERO)
+                .as_secs_f64()
+                * 1e3;
+            eprintln!(
+                "timings: reload: first preview {ms:.1} ms after the save (load {:.1} ms)",
+                load_s * 1e3
+            );
+        }
+        Cause::Camera { at } => {
+            eprintln!(
+                "timings: camera: first preview {:.1} ms after the move",
+                at.elapsed().as_secs_f64() * 1e3
+            );
+        }
+    }
+}
+
+/// `DIR/STEM-N.png` beside `file`, with the first N not taken.
+fn save_path(file: &Path) -> PathBuf {
+    let stem = file
+        .file_stem()
+        .map_or("imp".into(), |s| s.to_string_lossy().into_owned());
+    let dir = file.parent().unwrap_or(Path::new(""));
+    (1u32..)
+        .map(|n| dir.join(format!("{stem}-{n}.png")))
+        .find(|p| !p.exists())
+        .unwrap_or_else(|| dir.join(format!("{stem}.png")))
+}
+
+/// The window title: file, pass, % converged, time; or the latest error.
+fn title(name: &str, shown: Option<&Shown>, error: Option<&str>, aa: u32, regions: usize) -> String {
+    if let Some(e) = error {
+        return format!("imp view: {name} | error: {}", e.lines().next().unwrap_or(""));
+    }
+    let Some(s) = shown else {
+        return format!("imp view: {name} | starting");
+    };
+    let mut t = format!(
+        "imp view: {name} | pass {} | {:.0}% converged | {:.1} s",
+        s.pass,
+        100.0 * s.converged,
+        s.elapsed_s
+    );
+    if s.complete {
+        t.push_str(" | done");
+    }
+    if aa > 1 {
+        t.push_str(&format!(" | AA {aa}x{aa}"));
+    }
+    if regions > 0 {
+        t.push_str(&format!(" | {regions} region{}", if regions == 1 { "" } else { "s" }));
+    }
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn titles_show_progress_or_the_error() {
+        let s = Shown {
+            pixels: Vec::new(),
+            id: 1,
+            pass: 7,
+            converged: 0.426,
+            elapsed_s: 1.25,
+            complete: false,
+        };
+        assert_eq!(
+            title("a.imp", Some(&s), None, 1, 0),
+            "imp view: a.imp | pass 7 | 43% converged | 1.2 s"
+        );
+        let done = Shown { complete: true, ..s };
+        let t = title("a.imp", Some(&done), None, 3, 2);
+        assert!(t.ends_with("| done | AA 3x3 | 2 regions"), "{t}");
+        let t = title("a.imp", Some(&done), Some("a.imp:2:5: expected `;`\nmore"), 1, 0);
+        assert_eq!(t, "imp view: a.imp | error: a.imp:2:5: expected `;`");
+        assert!(title("a.imp", None, None, 1, 0).ends_with("starting"));
+    }
+
+    #[test]
+    fn saves_go_beside_the_file_without_overwriting() {
+        let dir = std::env::temp_dir().join(format!("imp-view-save-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("shape.imp");
+        assert_eq!(save_path(&file), dir.join("shape-1.png"));
+        std::fs::write(dir.join("shape-1.png"), b"x").unwrap();
+        assert_eq!(save_path(&file), dir.join("shape-2.png"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
