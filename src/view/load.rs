@@ -49,16 +49,25 @@ impl LoadError {
     }
 }
 
+/// The automatic bound of the last surface loaded: an edit that leaves the
+/// function and its box alone (colour, camera, lights, comments) reuses it.
+#[derive(Default)]
+pub struct BoundCache {
+    /// The tape (every op, constant, noise table and blob) and the box, as text.
+    key: String,
+    lipschitz: f64,
+}
+
 /// Reads `path` and loads it with [`load_text`].
-pub fn load_file(path: &Path, bounds: Option<Bounds>) -> Result<Loaded, LoadError> {
+pub fn load_file(path: &Path, bounds: Option<Bounds>, cache: &mut BoundCache) -> Result<Loaded, LoadError> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| LoadError::plain(format!("{name}: {e}")))?;
-    load_text(&name, &text, bounds)
+    load_text(&name, &text, bounds, cache)
 }
 
 /// Compiles `text` (the `.vm` format when `name` ends in `.vm`, else the `.imp`
 /// language), applies the `bounds` override and chooses the bound.
-pub fn load_text(name: &str, text: &str, bounds: Option<Bounds>) -> Result<Loaded, LoadError> {
+pub fn load_text(name: &str, text: &str, bounds: Option<Bounds>, cache: &mut BoundCache) -> Result<Loaded, LoadError> {
     let start = Instant::now();
     let compiled = if name.ends_with(".vm") {
         compile_vm(text)
@@ -79,6 +88,15 @@ pub fn load_text(name: &str, text: &str, bounds: Option<Bounds>) -> Result<Loade
         });
     }
     let start = Instant::now();
+    let key = format!("{:?} {:?}", surface.tape, surface.bounds);
+    if key == cache.key {
+        return Ok(Loaded {
+            surface,
+            lipschitz: cache.lipschitz,
+            compile_s,
+            bound_s: start.elapsed().as_secs_f64(),
+        });
+    }
     let opts = SearchOptions {
         tolerance: 1.05,
         max_cells: 20_000,
@@ -87,12 +105,15 @@ pub fn load_text(name: &str, text: &str, bounds: Option<Bounds>) -> Result<Loade
     };
     let b = global_bound(&surface.tape, surface.bounds.lo, surface.bounds.hi, opts);
     match b.value {
-        Some(l) => Ok(Loaded {
-            surface,
-            lipschitz: l,
-            compile_s,
-            bound_s: start.elapsed().as_secs_f64(),
-        }),
+        Some(l) => {
+            *cache = BoundCache { key, lipschitz: l };
+            Ok(Loaded {
+                surface,
+                lipschitz: l,
+                compile_s,
+                bound_s: start.elapsed().as_secs_f64(),
+            })
+        }
         None => {
             let what = "the automatic Lipschitz bound is unbounded here: add a `lipschitz` statement";
             Err(match b.culprit {
@@ -111,19 +132,42 @@ mod tests {
 
     #[test]
     fn a_good_file_loads_with_a_bound() {
-        let l = load_text("s.imp", "surface x^2 + y^2 + z^2 - 1;", None).unwrap();
+        let mut cache = BoundCache::default();
+        let l = load_text("s.imp", "surface x^2 + y^2 + z^2 - 1;", None, &mut cache).unwrap();
         assert!(l.lipschitz.is_finite() && l.lipschitz >= 2.0 * 3f64.sqrt() * 2.0 * 0.99);
-        let l = load_text("s.imp", "surface length(p) - 1; lipschitz 1;", None).unwrap();
+        let l = load_text("s.imp", "surface length(p) - 1; lipschitz 1;", None, &mut cache).unwrap();
         assert_eq!(l.lipschitz, 1.0);
     }
 
     #[test]
+    fn the_bound_is_reused_only_for_the_same_function_and_box() {
+        let mut cache = BoundCache::default();
+        let sphere = "surface x^2 + y^2 + z^2 - 1;";
+        let first = load_text("s.imp", sphere, None, &mut cache).unwrap().lipschitz;
+        assert_eq!(cache.lipschitz, first);
+        cache.lipschitz = 123.0;
+        let mut load = |text: &str, b: Option<Bounds>| load_text("s.imp", text, b, &mut cache).unwrap().lipschitz;
+        assert_eq!(load(&format!("{sphere} color [1, 0, 0]; # new colour"), None), 123.0);
+        let wider = Bounds {
+            lo: [-4.0; 3],
+            hi: [4.0; 3],
+        };
+        assert!(load(sphere, Some(wider)) > 1.8 * first, "a larger box: a new bound");
+        let steeper = load("surface 3 * (x^2 + y^2 + z^2) - 1;", None);
+        assert!(steeper > 2.5 * first && steeper != 123.0, "{first} -> {steeper}");
+    }
+
+    #[test]
     fn errors_point_at_the_source() {
-        let e = load_text("bad.imp", "surface x +;\n", None).err().unwrap();
+        let e = load_text("bad.imp", "surface x +;\n", None, &mut BoundCache::default())
+            .err()
+            .unwrap();
         assert!(e.message.starts_with("bad.imp:1:"), "{}", e.message);
         assert!(e.message.contains('^'), "{}", e.message);
         assert!(e.line.starts_with("bad.imp:1:") && !e.line.contains('\n'), "{}", e.line);
-        let e = load_file(Path::new("/nonexistent/x.imp"), None).err().unwrap();
+        let e = load_file(Path::new("/nonexistent/x.imp"), None, &mut BoundCache::default())
+            .err()
+            .unwrap();
         assert!(e.line.contains("/nonexistent/x.imp"));
     }
 }

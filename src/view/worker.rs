@@ -9,9 +9,12 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-/// Frames are published at most this often while refining (plus the first full
-/// preview and the final image).
+/// Frames are published this often while refining (measured from the start of
+/// one publication to the next; plus the first full preview and the final image).
 const PUBLISH_INTERVAL: Duration = Duration::from_millis(30);
+/// The first frame waits for the full preview at most this long: with active
+/// regions the samples outside them are held, so the full preview may come late.
+const FIRST_FRAME_WAIT: Duration = Duration::from_millis(100);
 
 /// Everything one render needs.
 pub struct Setup {
@@ -189,6 +192,7 @@ fn render(setup: &Setup, cancel: Arc<AtomicBool>, rx: &Receiver<Cmd>, latest: &M
         }
     };
     let pixels = f64::from(setup.width) * f64::from(setup.height);
+    let start = Instant::now();
     let mut last: Option<Instant> = None;
     let mut ready = false;
     loop {
@@ -204,9 +208,10 @@ fn render(setup: &Setup, cancel: Arc<AtomicBool>, rx: &Receiver<Cmd>, latest: &M
         if pr.is_stopped() {
             return End::Finished;
         }
-        let first = !ready && pr.preview_ready();
+        let first = !ready && (pr.preview_ready() || start.elapsed() >= FIRST_FRAME_WAIT);
         ready |= first;
         if !more || first || ready && last.is_none_or(|t| t.elapsed() >= PUBLISH_INTERVAL) {
+            last = Some(Instant::now());
             let converged = pr.pixels_done() as f64 / pixels;
             let f = pr.frame();
             let shown = Shown {
@@ -222,7 +227,6 @@ fn render(setup: &Setup, cancel: Arc<AtomicBool>, rx: &Receiver<Cmd>, latest: &M
                 complete: f.complete,
             };
             lock(latest).frame = Some(shown);
-            last = Some(Instant::now());
         }
         if !more {
             return End::Finished;
