@@ -20,6 +20,9 @@ use rayon::prelude::*;
 pub const DEFAULT_CELLS: u32 = 32;
 /// Cell boxes per `local_lipschitz` call while building.
 const BUILD_CHUNK: usize = 64;
+/// Wall-clock budget for building the grid: the first preview waits for it,
+/// so a field whose cells are expensive (noise) gets a coarser grid.
+const BUILD_BUDGET: std::time::Duration = std::time::Duration::from_millis(100);
 /// Relative slack, in cells, taken off every distance to a neighbourhood's wall
 /// (covers the rounding of the point's cell coordinates).
 const WALL_SLACK: f64 = 1e-9;
@@ -34,6 +37,38 @@ fn max_filter(k: &[f64], n: usize, r: usize, axis: usize) -> Vec<f64> {
             (a..=b).map(|j| k[c - i * stride + j * stride]).fold(0.0, f64::max)
         })
         .collect()
+}
+
+/// The largest grid resolution, `cells` halved as often as needed (down to
+/// 4), whose estimated build time fits [`BUILD_BUDGET`], estimated by timing
+/// one chunk of cells; `None` if the field offers no local bounds.
+fn affordable_cells(field: &dyn Field, cells: usize) -> Option<usize> {
+    let (lo, hi) = field.bounds();
+    let size = (hi - lo) / cells as f64;
+    let probe: Vec<[DVec3; 2]> = (0..BUILD_CHUNK.min(cells * cells * cells))
+        .map(|i| {
+            let c = DVec3::new(
+                (i % cells) as f64,
+                ((i / cells) % cells) as f64,
+                (i / (cells * cells)) as f64,
+            );
+            [lo + size * c, lo + size * (c + DVec3::ONE)]
+        })
+        .collect();
+    let mut out = vec![0.0; probe.len()];
+    if !field.local_lipschitz(&probe, &mut out) {
+        return None;
+    }
+    // Timed a second time, warm (allocations and caches of the first call).
+    let start = std::time::Instant::now();
+    field.local_lipschitz(&probe, &mut out);
+    let per_cell = start.elapsed().as_secs_f64() / probe.len() as f64;
+    let threads = rayon::current_num_threads().max(1) as f64;
+    let mut n = cells;
+    while n > 4 && per_cell * (n * n * n) as f64 / threads > BUILD_BUDGET.as_secs_f64() {
+        n /= 2;
+    }
+    Some(n)
 }
 
 /// Per-cell bounds of |grad f| over a grid on the bounds box, and for every
@@ -57,12 +92,14 @@ pub struct LocalBounds {
 }
 
 impl LocalBounds {
-    /// The bounds of `field` on `cells^3` cells of its box, each capped by the
-    /// global bound `lipschitz`; `None` if the field offers no local bounds
-    /// (see [`Field::local_lipschitz`]). Cells are evaluated in parallel.
+    /// The bounds of `field` on at most `cells^3` cells of its box, each
+    /// capped by the global bound `lipschitz`; `None` if the field offers no
+    /// local bounds (see [`Field::local_lipschitz`]). Cells are evaluated in
+    /// parallel; the grid is halved until its estimated build time fits
+    /// [`BUILD_BUDGET`].
     pub fn build(field: &dyn Field, lipschitz: f64, cells: u32) -> Option<LocalBounds> {
         let (lo, hi) = field.bounds();
-        let n = cells.max(1) as usize;
+        let n = affordable_cells(field, cells.max(1) as usize)?;
         let size = (hi - lo) / n as f64;
         let edge = |axis: usize, i: usize| {
             if i == n {
