@@ -233,8 +233,10 @@ impl<'f> ProgressiveRender<'f> {
         self.rays.append(&mut self.held_rays);
     }
 
+    /// A coarse sample still settling is never held: the first full preview
+    /// covers the whole image, regions or not, and is cheap.
     fn push_cone(&mut self, cone: Cone) {
-        if self.wanted(&cone.rect) {
+        if self.wanted(&cone.rect) || (cone.coarse && cone.steps < SETTLE_STEPS) {
             self.cones.push(cone);
         } else {
             self.held_cones.push(cone);
@@ -435,7 +437,9 @@ mod tests {
         opts.steps_per_pass = 1;
         let region = Rect::new(32, 16, 32, 32);
         let mut pr = ProgressiveRender::new(&field, &scene, &opts).unwrap();
-        pr.step(); // a first pass over the whole image, then steer
+        while !pr.preview_ready() {
+            pr.step(); // the first full preview over the whole image, then steer
+        }
         pr.set_regions(vec![region]);
         let outside_before: Vec<(Rect, f64, u32)> = pr
             .cones
