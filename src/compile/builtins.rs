@@ -179,6 +179,16 @@ pub fn call(l: &mut Lowerer, name: &Ident, args: Args, span: Span) -> Result<Val
                 Value::Vector(h) => h,
                 Value::Scalar(h) => [h; 3],
             };
+            // Constant extents: one op with its exact 1-Lipschitz rule (the
+            // spelled-out formula bounds at 2 where its two terms meet).
+            let constant = h.map(|n| l.graph.constant(n));
+            if let [Some(a), Some(b), Some(c3)] = constant {
+                if l.boxes.len() < u16::MAX as usize {
+                    l.boxes.push([a, b, c3]);
+                    let index = (l.boxes.len() - 1) as u16;
+                    return Ok(Value::Scalar(l.graph.box_sdf(c, index, span)));
+                }
+            }
             Ok(Value::Scalar(box_sdf(l, c, h, span)))
         }
         "torus" => {

@@ -44,6 +44,8 @@ pub enum Node {
     Noise(NodeId, NodeId, NodeId, u16),
     /// Blob set number `index` at (x, y, z).
     Blobs(NodeId, NodeId, NodeId, u16),
+    /// Distance to box number `index` at (x, y, z).
+    Box(NodeId, NodeId, NodeId, u16),
 }
 
 impl Node {
@@ -53,7 +55,7 @@ impl Node {
             Node::Const(_) | Node::Input(_) => (0, [0; 3]),
             Node::Unary(_, a) => (1, [a, 0, 0]),
             Node::Binary(_, a, b) | Node::Blend(_, a, b, _) => (2, [a, b, 0]),
-            Node::Noise(x, y, z, _) | Node::Blobs(x, y, z, _) => (3, [x, y, z]),
+            Node::Noise(x, y, z, _) | Node::Blobs(x, y, z, _) | Node::Box(x, y, z, _) => (3, [x, y, z]),
         };
         a.into_iter().take(n)
     }
@@ -216,6 +218,11 @@ impl Graph {
     /// Blob set number `index` at (x, y, z).
     pub fn blobs(&mut self, xyz: [NodeId; 3], index: u16, span: Span) -> NodeId {
         self.intern(Node::Blobs(xyz[0], xyz[1], xyz[2], index), span)
+    }
+
+    /// Distance to box number `index` at (x, y, z).
+    pub fn box_sdf(&mut self, xyz: [NodeId; 3], index: u16, span: Span) -> NodeId {
+        self.intern(Node::Box(xyz[0], xyz[1], xyz[2], index), span)
     }
 
     /// When `a` is a sum of squares and non-negative constants, the node

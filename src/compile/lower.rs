@@ -59,6 +59,8 @@ pub struct Lowerer<'a> {
     pub globals: HashMap<&'a str, Global<'a>>,
     /// Blob sets defined so far.
     pub blob_sets: Vec<BlobSet>,
+    /// Half extents of the constant boxes used so far.
+    pub boxes: Vec<[f64; 3]>,
     /// Noise functions used so far (one per seed; index 0 is the file's seed).
     pub noises: Vec<Noise>,
     /// The file's noise seed.
@@ -81,6 +83,7 @@ impl<'a> Lowerer<'a> {
             globals: HashMap::new(),
             blob_sets: Vec::new(),
             noises: Vec::new(),
+            boxes: Vec::new(),
             seed,
             declared: Default::default(),
             depth: 0,

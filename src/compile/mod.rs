@@ -145,7 +145,7 @@ pub fn compile(program: &Program) -> Result<Surface, Diagnostic> {
             "missing `surface` statement (a file has exactly one)",
         ));
     };
-    let tape = schedule::schedule(&l.graph, out, l.noises, l.blob_sets)?;
+    let tape = schedule::schedule(&l.graph, out, l.noises, l.blob_sets, l.boxes)?;
     let bounds = settings.bounds.unwrap_or(Bounds {
         lo: DEFAULT_BOUNDS.0,
         hi: DEFAULT_BOUNDS.1,

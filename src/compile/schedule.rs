@@ -18,6 +18,7 @@ pub fn schedule(
     output: NodeId,
     noises: Vec<Noise>,
     blob_sets: Vec<BlobSet>,
+    boxes: Vec<[f64; 3]>,
 ) -> Result<Tape, Diagnostic> {
     let n = graph.nodes().len();
     let live = liveness(graph, output);
@@ -96,6 +97,13 @@ pub fn schedule(
                 z: r(z),
                 index,
             },
+            Node::Box(x, y, z, index) => Op::Box {
+                out,
+                x: r(x),
+                y: r(y),
+                z: r(z),
+                index,
+            },
             Node::Blobs(x, y, z, index) => Op::Blobs {
                 out,
                 x: r(x),
@@ -120,7 +128,7 @@ pub fn schedule(
     }
     // The output must be the last op: it is, since it is the highest live id.
     debug_assert_eq!(ops.last().map(|o| o.out()), reg_of[output as usize]);
-    Ok(Tape::new(ops, spans, next.max(1), noises, blob_sets))
+    Ok(Tape::new(ops, spans, next.max(1), noises, blob_sets, boxes))
 }
 
 /// The inputs of `node` that are read from registers (constants of binary

@@ -4,7 +4,7 @@
 //! and then runs a tight loop over the batch that the compiler vectorises.
 //! That pays the interpreter's dispatch cost once per op per `BATCH` points.
 
-use crate::tape::{BinaryOp, Op, Tape};
+use crate::tape::{box_distance, BinaryOp, Op, Tape};
 
 /// Points per batch. 256 f64 registers of 2 KiB each keep the register file
 /// of typical tapes in L1/L2 while amortising dispatch.
@@ -119,6 +119,13 @@ fn eval_chunk(tape: &Tape, regs: &mut [f64], xs: &[f64], ys: &[f64], zs: &[f64])
                 Op::Noise { out, x, y, z, index } => {
                     let (o, [x, y, z]) = split3(regs, out as usize, [x, y, z], n);
                     tape.noises()[index as usize].eval_batch(x, y, z, o);
+                }
+                Op::Box { out, x, y, z, index } => {
+                    let h = tape.boxes()[index as usize];
+                    let (o, [x, y, z]) = split3(regs, out as usize, [x, y, z], n);
+                    for (i, o) in o.iter_mut().enumerate() {
+                        *o = box_distance([x[i], y[i], z[i]], h);
+                    }
                 }
                 Op::Blobs { out, x, y, z, index } => {
                     let (o, [x, y, z]) = split3(regs, out as usize, [x, y, z], n);

@@ -3,7 +3,7 @@
 use super::value::{run, TapeValue};
 use crate::blobs::BlobSet;
 use crate::noise::Noise;
-use crate::tape::{BinaryOp, BlendOp, Tape, UnaryOp};
+use crate::tape::{box_distance, box_gradient, BinaryOp, BlendOp, Tape, UnaryOp};
 
 /// A value and its gradient with respect to (x, y, z).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -145,6 +145,10 @@ impl TapeValue for Grad {
     fn blobs(set: &BlobSet, args: [Grad; 3]) -> Grad {
         let (v, dg) = set.value_grad(args.map(|g| g.v));
         Grad::vector(v, dg, args)
+    }
+    fn box_sdf(h: [f64; 3], args: [Grad; 3]) -> Grad {
+        let p = args.map(|g| g.v);
+        Grad::vector(box_distance(p, h), box_gradient(p, h), args)
     }
 }
 

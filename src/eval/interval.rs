@@ -87,6 +87,9 @@ impl TapeValue for Interval {
         let (l, h) = corners(args);
         set.range(l, h)
     }
+    fn box_sdf(h: [f64; 3], args: [Interval; 3]) -> Interval {
+        box_interval(h, args)
+    }
 }
 
 impl<'a> IntervalEval<'a> {
@@ -100,6 +103,15 @@ impl<'a> IntervalEval<'a> {
         let inputs = [0, 1, 2].map(|i| Interval::new(lo[i], hi[i]));
         run(self.tape, &mut self.regs, inputs, |_, _| {})
     }
+}
+
+/// The box distance over intervals, from its formula (sound).
+pub(crate) fn box_interval(h: [f64; 3], v: [Interval; 3]) -> Interval {
+    let zero = Interval::point(0.0);
+    let q = [0, 1, 2].map(|i| v[i].abs().sub(Interval::point(h[i])));
+    let o = q.map(|c| c.max(zero).square());
+    let len = o[0].add(o[1]).add(o[2]).sqrt();
+    len.add(q[0].max(q[1]).max(q[2]).min(zero))
 }
 
 /// The box spanned by three intervals.

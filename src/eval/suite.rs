@@ -201,6 +201,7 @@ fn expr() -> impl Strategy<Value = String> {
             inner.clone().prop_map(|a| format!("sqrt(1 + {a} ^ 2)")),
             inner.clone().prop_map(|a| format!("({a}) ^ 3")),
             inner.clone().prop_map(|a| format!("-{a}")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("box([{a}, {b}, z], [0.4, 0.6, 0.8])")),
         ]
     })
 }

@@ -8,7 +8,7 @@
 
 use crate::blobs::BlobSet;
 use crate::noise::Noise;
-use crate::tape::{BinaryOp, BlendOp, Op, Tape, UnaryOp};
+use crate::tape::{box_distance, BinaryOp, BlendOp, Op, Tape, UnaryOp};
 
 /// A number type the tape can be evaluated in.
 pub trait TapeValue: Copy {
@@ -28,6 +28,8 @@ pub trait TapeValue: Copy {
     fn noise(noise: &Noise, args: [Self; 3]) -> Self;
     /// `blobs(args)`.
     fn blobs(set: &BlobSet, args: [Self; 3]) -> Self;
+    /// The distance to the box of half extents `h` at `args`.
+    fn box_sdf(h: [f64; 3], args: [Self; 3]) -> Self;
 }
 
 /// Runs `tape` on `inputs` in the register file `regs` (grown as needed),
@@ -63,6 +65,10 @@ pub fn run<T: TapeValue>(
                 &tape.noises()[index as usize],
                 [r[x as usize], r[y as usize], r[z as usize]],
             ),
+            Op::Box { x, y, z, index, .. } => T::box_sdf(
+                tape.boxes()[index as usize],
+                [r[x as usize], r[y as usize], r[z as usize]],
+            ),
             Op::Blobs { x, y, z, index, .. } => T::blobs(
                 &tape.blob_sets()[index as usize],
                 [r[x as usize], r[y as usize], r[z as usize]],
@@ -96,5 +102,8 @@ impl TapeValue for f64 {
     }
     fn blobs(set: &BlobSet, args: [f64; 3]) -> f64 {
         set.value(args)
+    }
+    fn box_sdf(h: [f64; 3], args: [f64; 3]) -> f64 {
+        box_distance(args, h)
     }
 }

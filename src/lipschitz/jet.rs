@@ -369,6 +369,25 @@ impl TapeValue for Jet {
         let (l, h) = (args.map(|a| a.v.lo), args.map(|a| a.v.hi));
         Jet::vector(set.range(l, h), set.grad_range(l, h), set.lipschitz(l, h), args)
     }
+    /// The box distance is 1-Lipschitz. Its partial along axis i has the
+    /// sign of `v_i` and lies in [0, 1] in magnitude; it is 0 where the point
+    /// is surely outside the box but inside the slab |v_i| < h_i.
+    fn box_sdf(h: [f64; 3], args: [Jet; 3]) -> Jet {
+        let v = args.map(|a| a.v);
+        let q = [0, 1, 2].map(|i| v[i].abs().sub(Interval::point(h[i])));
+        let outside = q.iter().any(|c| c.lo > 0.0);
+        let gh = [0, 1, 2].map(|i| {
+            let m = if outside && q[i].hi < 0.0 { 0.0 } else { 1.0 };
+            if v[i].lo >= 0.0 {
+                Interval::new(0.0, m)
+            } else if v[i].hi <= 0.0 {
+                Interval::new(-m, 0.0)
+            } else {
+                Interval::new(-m, m)
+            }
+        });
+        Jet::vector(crate::eval::box_interval(h, v), gh, 1.0, args)
+    }
 }
 
 impl<'a> JetEval<'a> {

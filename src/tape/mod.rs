@@ -6,7 +6,7 @@
 
 mod op;
 
-pub use op::{BinaryOp, BlendOp, Op, Reg, UnaryOp};
+pub use op::{box_distance, box_gradient, BinaryOp, BlendOp, Op, Reg, UnaryOp};
 
 use crate::blobs::BlobSet;
 use crate::lang::Span;
@@ -22,6 +22,7 @@ pub struct Tape {
     output: Reg,
     noises: Vec<Noise>,
     blob_sets: Vec<BlobSet>,
+    boxes: Vec<[f64; 3]>,
 }
 
 impl Tape {
@@ -34,6 +35,7 @@ impl Tape {
         registers: usize,
         noises: Vec<Noise>,
         blob_sets: Vec<BlobSet>,
+        boxes: Vec<[f64; 3]>,
     ) -> Tape {
         assert!(!ops.is_empty(), "a tape has at least one op");
         assert_eq!(ops.len(), spans.len());
@@ -45,6 +47,7 @@ impl Tape {
             output,
             noises,
             blob_sets,
+            boxes,
         }
     }
 
@@ -88,11 +91,19 @@ impl Tape {
         &self.blob_sets
     }
 
+    /// The half extents that `Op::Box` indexes.
+    pub fn boxes(&self) -> &[[f64; 3]] {
+        &self.boxes
+    }
+
     /// A readable listing: one op a line, then the op and register counts.
     pub fn disassemble(&self) -> String {
         let mut s = String::new();
         for (i, op) in self.ops.iter().enumerate() {
             let _ = writeln!(s, "{i:>6}  {op}");
+        }
+        for (i, h) in self.boxes.iter().enumerate() {
+            let _ = writeln!(s, "# box#{i}: half extents {h:?}");
         }
         for (i, b) in self.blob_sets.iter().enumerate() {
             let _ = writeln!(s, "# blobs#{i}: {} {} blobs", b.len(), b.kernel().name());

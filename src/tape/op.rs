@@ -130,6 +130,20 @@ pub enum Op {
         /// Which of the tape's noises.
         index: u16,
     },
+    /// `out = box([x, y, z], h)`: the exact distance to the box of half
+    /// extents `h` = the tape's box number `index`.
+    Box {
+        /// Destination.
+        out: Reg,
+        /// Point, x.
+        x: Reg,
+        /// Point, y.
+        y: Reg,
+        /// Point, z.
+        z: Reg,
+        /// Which of the tape's box extents.
+        index: u16,
+    },
     /// `out = blobs([x, y, z])`: the sum of the tape's blob set `index`.
     Blobs {
         /// Destination.
@@ -156,6 +170,7 @@ impl Op {
             | Op::BinaryImm { out, .. }
             | Op::Blend { out, .. }
             | Op::Noise { out, .. }
+            | Op::Box { out, .. }
             | Op::Blobs { out, .. } => out,
         }
     }
@@ -255,6 +270,37 @@ impl BlendOp {
     }
 }
 
+/// The exact distance from `v` to the box `[-h, h]` (LANGUAGE.md):
+/// `length(max(q, 0)) + min(max(q.x, q.y, q.z), 0)` with `q = |v| - h`.
+#[inline(always)]
+pub fn box_distance(v: [f64; 3], h: [f64; 3]) -> f64 {
+    let q = [0, 1, 2].map(|i| v[i].abs() - h[i]);
+    let o = q.map(|c| c.max(0.0));
+    (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt() + q[0].max(q[1]).max(q[2]).min(0.0)
+}
+
+/// The gradient of [`box_distance`] (a unit vector; at ties and on the
+/// box's medial planes, one of the one-sided gradients).
+pub fn box_gradient(v: [f64; 3], h: [f64; 3]) -> [f64; 3] {
+    let q = [0, 1, 2].map(|i| v[i].abs() - h[i]);
+    let sign = v.map(|c| if c < 0.0 { -1.0 } else { 1.0 });
+    let o = q.map(|c| c.max(0.0));
+    let len = (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt();
+    if len > 0.0 {
+        return [0, 1, 2].map(|i| sign[i] * o[i] / len);
+    }
+    let i = if q[0] >= q[1] && q[0] >= q[2] {
+        0
+    } else if q[1] >= q[2] {
+        1
+    } else {
+        2
+    };
+    let mut g = [0.0; 3];
+    g[i] = sign[i];
+    g
+}
+
 /// `min(a, b) - max(k - |a - b|, 0)^2 / (4k)` (LANGUAGE.md).
 #[inline(always)]
 fn smin(a: f64, b: f64, k: f64) -> f64 {
@@ -286,6 +332,7 @@ impl fmt::Display for Op {
             Op::Blobs { out, x, y, z, index } => {
                 write!(f, "r{out} = blobs#{index} r{x} r{y} r{z}")
             }
+            Op::Box { out, x, y, z, index } => write!(f, "r{out} = box#{index} r{x} r{y} r{z}"),
         }
     }
 }
