@@ -31,9 +31,8 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
     // Sampled gradients carry float rounding: a bound equal to the true
     // maximum may sit an ulp or two below a sample.
     let sound = in_force.is_some_and(|l| l >= sampled * (1.0 - 1e-9));
-    let text = std::fs::read_to_string(&l.name).unwrap_or_default();
     let culprit = bound.culprit.map(|(_, span)| {
-        crate::lang::Diagnostic::new(span, "the automatic bound is unbounded here").locate(&l.name, &text)
+        crate::lang::Diagnostic::new(span, "the automatic bound is unbounded here").locate(&l.name, &l.text)
     });
     if a.json {
         let j = Json::obj([

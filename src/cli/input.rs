@@ -10,6 +10,8 @@ pub struct Loaded {
     pub surface: Surface,
     /// File name as given (`-` for stdin).
     pub name: String,
+    /// The source text (for locating spans in messages).
+    pub text: String,
 }
 
 /// Reads `path` (`-` for stdin) as text.
@@ -40,6 +42,7 @@ pub fn compile_text(name: &str, text: &str, bounds: Option<Bounds>) -> Result<Lo
     Ok(Loaded {
         surface,
         name: name.to_string(),
+        text: text.to_string(),
     })
 }
 

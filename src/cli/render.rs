@@ -126,12 +126,11 @@ fn choose_bound(a: &RenderArgs, loaded: &super::input::Loaded) -> Result<(f64, &
     match b.value {
         Some(v) => Ok((v, "automatic", t.elapsed().as_secs_f64())),
         None => {
-            let text = std::fs::read_to_string(&loaded.name).unwrap_or_default();
             let at = b.culprit.map_or(String::new(), |(_, span)| {
                 format!(
                     "\n{}",
                     crate::lang::Diagnostic::new(span, "the automatic Lipschitz bound is unbounded here")
-                        .locate(&loaded.name, &text)
+                        .locate(&loaded.name, &loaded.text)
                 )
             });
             Err(CliError::Usage(format!(
