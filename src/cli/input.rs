@@ -1,7 +1,7 @@
 //! Loading a surface from a `.imp` or `.vm` file, or from stdin.
 
 use super::CliError;
-use crate::compile::{compile_source, compile_vm, Bounds, Surface};
+use crate::compile::{compile_named, Bounds, Surface};
 use std::io::Read;
 
 /// A loaded surface with the name and text it came from.
@@ -30,12 +30,7 @@ pub fn read_text(path: &str) -> Result<String, CliError> {
 /// Compiles `text`, read from `name`: the `.vm` format when the name ends in
 /// `.vm`, else the `.imp` language. `bounds` overrides the file's bounds.
 pub fn compile_text(name: &str, text: &str, bounds: Option<Bounds>) -> Result<Loaded, CliError> {
-    let result = if name.ends_with(".vm") {
-        compile_vm(text)
-    } else {
-        compile_source(text)
-    };
-    let mut surface = result.map_err(|d| CliError::Source(Box::new(d.locate(name, text))))?;
+    let mut surface = compile_named(name, text).map_err(|d| CliError::Source(Box::new(d.locate(name, text))))?;
     if let Some(b) = bounds {
         surface.bounds = b;
     }

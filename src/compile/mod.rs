@@ -79,6 +79,16 @@ pub struct Surface {
     pub seed: u64,
 }
 
+/// Compiles a source text read from the file `name`: the `.vm` tape format
+/// when the name ends in `.vm`, else the `.imp` language.
+pub fn compile_named(name: &str, text: &str) -> Result<Surface, Diagnostic> {
+    if name.ends_with(".vm") {
+        compile_vm(text)
+    } else {
+        compile_source(text)
+    }
+}
+
 /// Parses and compiles a `.imp` source text.
 pub fn compile_source(source: &str) -> Result<Surface, Diagnostic> {
     let program = lang::parse(source)?;

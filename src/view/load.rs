@@ -1,6 +1,6 @@
 //! Reading and compiling the viewed file, and choosing its Lipschitz bound.
 
-use crate::compile::{compile_source, compile_vm, Bounds, Surface};
+use crate::compile::{compile_named, Bounds, Surface};
 use crate::lang::Diagnostic;
 use crate::lipschitz::{global_bound, SearchOptions};
 use std::path::Path;
@@ -69,12 +69,7 @@ pub fn load_file(path: &Path, bounds: Option<Bounds>, cache: &mut BoundCache) ->
 /// language), applies the `bounds` override and chooses the bound.
 pub fn load_text(name: &str, text: &str, bounds: Option<Bounds>, cache: &mut BoundCache) -> Result<Loaded, LoadError> {
     let start = Instant::now();
-    let compiled = if name.ends_with(".vm") {
-        compile_vm(text)
-    } else {
-        compile_source(text)
-    };
-    let mut surface = compiled.map_err(|d| LoadError::at(name, text, &d))?;
+    let mut surface = compile_named(name, text).map_err(|d| LoadError::at(name, text, &d))?;
     if let Some(b) = bounds {
         surface.bounds = b;
     }
