@@ -231,6 +231,8 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
             ("complete", Json::Bool(s.complete)),
             ("hit_pixels", Json::Num(hits as f64)),
             ("tape_ops", Json::Num(surface.tape.len() as f64)),
+            // No tape pruning yet: every evaluation runs the whole tape.
+            ("mean_tape_len", Json::Num(surface.tape.len() as f64)),
         ]);
         write_text_atomic(p, &format!("{j}\n"))?;
     }
