@@ -2,6 +2,17 @@
 
 use glam::DVec3;
 
+/// The eight corners of the box `lo..hi`.
+pub(crate) fn box_corners(lo: DVec3, hi: DVec3) -> [DVec3; 8] {
+    std::array::from_fn(|i| {
+        DVec3::new(
+            if i & 1 == 0 { lo.x } else { hi.x },
+            if i & 2 == 0 { lo.y } else { hi.y },
+            if i & 4 == 0 { lo.z } else { hi.z },
+        )
+    })
+}
+
 /// Smallest and largest vertical field of view accepted, in degrees; others are clamped.
 const FOV_RANGE: (f64, f64) = (0.01, 179.0);
 
@@ -42,13 +53,10 @@ impl Camera {
         let tan_h = tan_v * aspect;
         // Corner c (relative to the centre) at eye distance D: depth D + c.forward,
         // which must be at least |c.right| / tan_h and |c.up| / tan_v.
-        let dist = (0..8)
-            .map(|i| {
-                let c = DVec3::new(
-                    if i & 1 == 0 { lo.x } else { hi.x },
-                    if i & 2 == 0 { lo.y } else { hi.y },
-                    if i & 4 == 0 { lo.z } else { hi.z },
-                ) - centre;
+        let dist = box_corners(lo, hi)
+            .into_iter()
+            .map(|corner| {
+                let c = corner - centre;
                 (c.dot(right).abs() / tan_h).max(c.dot(up).abs() / tan_v) - c.dot(forward)
             })
             .fold(0.0, f64::max);
@@ -171,12 +179,7 @@ mod tests {
             let (f, r, u) = cam.basis();
             let t = (cam.fov_clamped() * 0.5).to_radians().tan();
             assert!(cam.eye.y > cam.target.y && cam.eye.z > cam.target.z && cam.eye.x > 0.0);
-            for i in 0..8 {
-                let c = DVec3::new(
-                    if i & 1 == 0 { lo.x } else { hi.x },
-                    if i & 2 == 0 { lo.y } else { hi.y },
-                    if i & 4 == 0 { lo.z } else { hi.z },
-                );
+            for c in box_corners(lo, hi) {
                 let v = c - cam.eye;
                 let depth = v.dot(f);
                 assert!(depth > 0.0);

@@ -8,6 +8,7 @@
 //! footprint is also a hit (a graze that would otherwise crawl). `|f|/L` below a
 //! tolerance is never, by itself, a hit.
 
+use super::camera::box_corners;
 use super::field::{eval_round, Field, Probe};
 use super::local::LocalBounds;
 use super::stop::Stop;
@@ -43,15 +44,9 @@ pub(crate) struct MarchParams {
 impl MarchParams {
     /// Parameters for bound `lipschitz` over `lo..hi` seen from `eye`.
     pub fn new(lipschitz: f64, (lo, hi): (DVec3, DVec3), eye: DVec3, max_steps: u32) -> Self {
-        let r_far = (0..8)
-            .map(|i| {
-                let corner = DVec3::new(
-                    if i & 1 == 0 { lo.x } else { hi.x },
-                    if i & 2 == 0 { lo.y } else { hi.y },
-                    if i & 4 == 0 { lo.z } else { hi.z },
-                );
-                eye.distance(corner)
-            })
+        let r_far = box_corners(lo, hi)
+            .into_iter()
+            .map(|corner| eye.distance(corner))
             .fold(0.0, f64::max);
         Self {
             inv_l: 1.0 / lipschitz,
