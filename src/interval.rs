@@ -158,11 +158,6 @@ impl Interval {
         Interval::new(down(lo, 1), up(hi, 1))
     }
 
-    /// Reciprocal; the whole line when the interval contains 0.
-    pub fn recip(self) -> Interval {
-        Interval::point(1.0).div(self)
-    }
-
     /// Square (tight: never negative).
     pub fn square(self) -> Interval {
         let m = self.mag();

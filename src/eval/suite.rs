@@ -123,6 +123,15 @@ fn check_grad(tape: &Tape, rng: &mut Rng, tolerance: f64) {
         }
     }
     assert!(checked > 0);
+    // The slice form gives what the point form gives.
+    let pts: Vec<[f64; 3]> = (0..50).map(|_| rng.point([-1.9; 3], [1.9; 3])).collect();
+    let [xs, ys, zs] = [0, 1, 2].map(|i| pts.iter().map(|p| p[i]).collect::<Vec<_>>());
+    let mut out = vec![super::Grad::default(); pts.len()];
+    g.eval_slice(&xs, &ys, &zs, &mut out);
+    for (p, o) in pts.iter().zip(&out) {
+        let r = g.eval(*p);
+        assert!(r.v.to_bits() == o.v.to_bits() || (r.v.is_nan() && o.v.is_nan()));
+    }
 }
 
 fn check_interval_and_jet(tape: &Tape, rng: &mut Rng) {

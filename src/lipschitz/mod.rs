@@ -23,3 +23,21 @@ use crate::tape::Tape;
 pub fn bound_over(tape: &Tape, lo: [f64; 3], hi: [f64; 3]) -> f64 {
     JetEval::new(tape).eval(lo, hi).jet.k
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compile::compile_source;
+
+    #[test]
+    fn a_sub_box_bound_is_sound_and_tighter_than_the_whole_box() {
+        let tape = compile_source("surface x^2 + y^2 + z^2 - 1;").unwrap().tape;
+        let small = bound_over(&tape, [0.0; 3], [0.1; 3]);
+        let whole = bound_over(&tape, [-2.0; 3], [2.0; 3]);
+        // |grad| = 2|p| <= 2 sqrt(3) 0.1 on the small box, 2 sqrt(12) on the whole.
+        assert!(small >= 0.2 * 3f64.sqrt() && small < 0.5, "{small}");
+        assert!(whole >= 4.0 * 3f64.sqrt() && small < whole);
+        let root = compile_source("surface sqrt(x + 2);").unwrap().tape;
+        assert!(bound_over(&root, [-2.0; 3], [2.0; 3]).is_infinite());
+    }
+}
