@@ -3,7 +3,7 @@
 //! The pipeline, one module a stage: [`lang`] (grammar, syntax tree, errors
 //! with spans) -> [`compile`] (graph, folding, sharing, registers) -> [`tape`]
 //! (the bytecode) -> [`eval`] (point, batch, interval and gradient
-//! evaluators) -> [`lipschitz`] (sound bounds of |grad f|) -> [`render`], and [`view`], the
+//! evaluators) -> [`prune`] (shorter tapes over boxes) -> [`lipschitz`] (sound bounds of |grad f|) -> [`render`], and [`view`], the
 //! live preview window.
 
 #![warn(missing_docs)]
@@ -16,6 +16,7 @@ pub mod interval;
 pub mod lang;
 pub mod lipschitz;
 pub mod noise;
+pub mod prune;
 pub mod render;
 pub mod tape;
 pub mod view;

@@ -1,16 +1,13 @@
 //! From graph to tape: dead-node removal, constant operands as immediates,
-//! and register allocation.
+//! and register allocation (`tape::Registers`).
 //!
-//! Nodes are emitted in graph order (a topological order). A register is
-//! taken for a node's result before the registers of inputs at their last use
-//! are released, so an op's output never aliases its inputs: the batch
-//! evaluator relies on that to borrow its slices without copying.
+//! Nodes are emitted in graph order (a topological order).
 
 use super::graph::{Bits, Graph, Node, NodeId};
 use crate::blobs::BlobSet;
 use crate::lang::Diagnostic;
 use crate::noise::Noise;
-use crate::tape::{Op, Reg, Tape};
+use crate::tape::{Op, Registers, Tape};
 
 /// Builds the tape computing `output`.
 pub fn schedule(
@@ -22,41 +19,30 @@ pub fn schedule(
 ) -> Result<Tape, Diagnostic> {
     let n = graph.nodes().len();
     let live = liveness(graph, output);
-    // How many times each node is read from a register (immediates excluded).
-    let mut last_use = vec![usize::MAX; n];
+    let mut last_use = vec![u32::MAX; n];
     let mut needs_reg = vec![false; n];
     needs_reg[output as usize] = true;
     for id in (0..n).filter(|&i| live[i]) {
         let node = graph.nodes()[id];
         for input in register_inputs(graph, node) {
             needs_reg[input as usize] = true;
-            last_use[input as usize] = id;
+            last_use[input as usize] = id as u32;
         }
     }
-    let mut reg_of: Vec<Option<Reg>> = vec![None; n];
-    let mut free: Vec<Reg> = Vec::new();
-    let mut next: usize = 0;
+    let mut regs = Registers::new(last_use);
     let mut ops = Vec::new();
     let mut spans = Vec::new();
     for id in 0..n {
         if !live[id] || !needs_reg[id] {
             continue;
         }
-        let out = match free.pop() {
-            Some(r) => r,
-            None => {
-                if next > Reg::MAX as usize {
-                    return Err(Diagnostic::new(
-                        graph.span(id as NodeId),
-                        "the surface needs more than 65 536 registers",
-                    ));
-                }
-                next += 1;
-                (next - 1) as Reg
-            }
+        let Some(out) = regs.take(id) else {
+            return Err(Diagnostic::new(
+                graph.span(id as NodeId),
+                "the surface needs more than 65 536 registers",
+            ));
         };
-        reg_of[id] = Some(out);
-        let r = |i: NodeId| reg_of[i as usize].expect("inputs are scheduled first");
+        let r = |i: NodeId| regs.of(i as usize);
         let op = match graph.nodes()[id] {
             Node::Const(Bits(value)) => Op::Const { out, value },
             Node::Input(axis) => Op::Input { out, axis },
@@ -114,21 +100,10 @@ pub fn schedule(
         };
         ops.push(op);
         spans.push(graph.span(id as NodeId));
-        let mut inputs: Vec<NodeId> = register_inputs(graph, graph.nodes()[id]).collect();
-        inputs.dedup();
-        for input in inputs {
-            if last_use[input as usize] == id {
-                if let Some(reg) = reg_of[input as usize] {
-                    if !free.contains(&reg) {
-                        free.push(reg);
-                    }
-                }
-            }
-        }
+        regs.release(id, register_inputs(graph, graph.nodes()[id]).map(|i| i as usize));
     }
     // The output must be the last op: it is, since it is the highest live id.
-    debug_assert_eq!(ops.last().map(|o| o.out()), reg_of[output as usize]);
-    Ok(Tape::new(ops, spans, next.max(1), noises, blob_sets, boxes))
+    Ok(Tape::new(ops, spans, regs.count(), noises, blob_sets, boxes))
 }
 
 /// The inputs of `node` that are read from registers (constants of binary

@@ -16,7 +16,7 @@ mod grad;
 mod interval;
 mod point;
 #[cfg(test)]
-mod suite;
+pub(crate) mod suite;
 mod value;
 
 pub use batch::{eval_with_registers, BatchEval, BATCH};

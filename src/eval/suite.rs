@@ -185,7 +185,7 @@ fn intervals_and_jets_contain_samples() {
 }
 
 /// Random expressions of x, y, z over every op the language lowers to.
-fn expr() -> impl Strategy<Value = String> {
+pub(crate) fn expr() -> impl Strategy<Value = String> {
     let leaf = prop_oneof![
         Just("x".to_string()),
         Just("y".to_string()),

@@ -5,13 +5,16 @@
 //! [`crate::compile`] and owns the data that its noise and blob ops refer to.
 
 mod op;
+mod regalloc;
 
 pub use op::{box_distance, box_gradient, BinaryOp, BlendOp, Op, Reg, UnaryOp};
+pub(crate) use regalloc::Registers;
 
 use crate::blobs::BlobSet;
 use crate::lang::Span;
 use crate::noise::Noise;
 use std::fmt::Write as _;
+use std::sync::Arc;
 
 /// A compiled function of (x, y, z).
 #[derive(Clone, Debug)]
@@ -20,9 +23,10 @@ pub struct Tape {
     spans: Vec<Span>,
     registers: usize,
     output: Reg,
-    noises: Vec<Noise>,
-    blob_sets: Vec<BlobSet>,
-    boxes: Vec<[f64; 3]>,
+    /// Shared with the tapes pruned from this one.
+    noises: Arc<[Noise]>,
+    blob_sets: Arc<[BlobSet]>,
+    boxes: Arc<[[f64; 3]]>,
 }
 
 impl Tape {
@@ -45,9 +49,25 @@ impl Tape {
             spans,
             registers,
             output,
-            noises,
-            blob_sets,
-            boxes,
+            noises: noises.into(),
+            blob_sets: blob_sets.into(),
+            boxes: boxes.into(),
+        }
+    }
+
+    /// Another tape over the same noises, blob sets and boxes (shared, not
+    /// copied): what pruning builds. Same contract as [`Tape::new`].
+    pub(crate) fn with_ops(&self, ops: Vec<Op>, spans: Vec<Span>, registers: usize) -> Tape {
+        assert!(!ops.is_empty(), "a tape has at least one op");
+        assert_eq!(ops.len(), spans.len());
+        Tape {
+            output: ops[ops.len() - 1].out(),
+            ops,
+            spans,
+            registers,
+            noises: Arc::clone(&self.noises),
+            blob_sets: Arc::clone(&self.blob_sets),
+            boxes: Arc::clone(&self.boxes),
         }
     }
 

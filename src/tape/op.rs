@@ -176,6 +176,66 @@ impl Op {
     }
 }
 
+impl Op {
+    /// The registers the op reads, in order (immediates excluded).
+    pub fn inputs(&self) -> impl Iterator<Item = Reg> {
+        let (n, r) = match *self {
+            Op::Const { .. } | Op::Input { .. } => (0, [0; 3]),
+            Op::Unary { a, .. } | Op::BinaryImm { a, .. } => (1, [a, 0, 0]),
+            Op::Binary { a, b, .. } | Op::Blend { a, b, .. } => (2, [a, b, 0]),
+            Op::Noise { x, y, z, .. } | Op::Box { x, y, z, .. } | Op::Blobs { x, y, z, .. } => (3, [x, y, z]),
+        };
+        r.into_iter().take(n)
+    }
+
+    /// The same op writing `out` and reading `inputs[k]` where it read its
+    /// `k`-th input register (see [`Op::inputs`]).
+    pub fn with_registers(&self, out: Reg, inputs: [Reg; 3]) -> Op {
+        let [i, j, k] = inputs;
+        match *self {
+            Op::Const { value, .. } => Op::Const { out, value },
+            Op::Input { axis, .. } => Op::Input { out, axis },
+            Op::Unary { op, .. } => Op::Unary { op, out, a: i },
+            Op::Binary { op, .. } => Op::Binary { op, out, a: i, b: j },
+            Op::BinaryImm { op, imm_left, imm, .. } => Op::BinaryImm {
+                op,
+                imm_left,
+                out,
+                a: i,
+                imm,
+            },
+            Op::Blend { op, k: w, .. } => Op::Blend {
+                op,
+                out,
+                a: i,
+                b: j,
+                k: w,
+            },
+            Op::Noise { index, .. } => Op::Noise {
+                out,
+                x: i,
+                y: j,
+                z: k,
+                index,
+            },
+            Op::Box { index, .. } => Op::Box {
+                out,
+                x: i,
+                y: j,
+                z: k,
+                index,
+            },
+            Op::Blobs { index, .. } => Op::Blobs {
+                out,
+                x: i,
+                y: j,
+                z: k,
+                index,
+            },
+        }
+    }
+}
+
 impl UnaryOp {
     /// The operation on one number; every evaluator and the constant folder
     /// share this definition.
@@ -340,6 +400,51 @@ impl fmt::Display for Op {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn with_registers_keeps_the_op_and_moves_its_registers() {
+        let ops = [
+            Op::Const { out: 1, value: 2.5 },
+            Op::Input { out: 1, axis: 2 },
+            Op::Unary {
+                op: UnaryOp::Sin,
+                out: 1,
+                a: 2,
+            },
+            Op::BinaryImm {
+                op: BinaryOp::Sub,
+                imm_left: true,
+                out: 1,
+                a: 2,
+                imm: 0.5,
+            },
+            Op::Blend {
+                op: BlendOp::SMax,
+                out: 1,
+                a: 2,
+                b: 3,
+                k: 0.25,
+            },
+            Op::Blobs {
+                out: 1,
+                x: 2,
+                y: 3,
+                z: 4,
+                index: 7,
+            },
+        ];
+        for op in ops {
+            let inputs: Vec<Reg> = op.inputs().collect();
+            assert_eq!(inputs, [2, 3, 4][..inputs.len()].to_vec(), "{op}");
+            let moved = op.with_registers(9, [12, 13, 14]);
+            assert_eq!(moved.out(), 9);
+            assert_eq!(
+                moved.inputs().collect::<Vec<_>>(),
+                [12, 13, 14][..inputs.len()].to_vec()
+            );
+            assert_eq!(moved.with_registers(1, [2, 3, 4]), op, "round trip of {op}");
+        }
+    }
 
     #[test]
     fn op_is_sixteen_bytes() {
