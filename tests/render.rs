@@ -264,3 +264,76 @@ fn an_unbounded_surface_needs_a_bound_and_then_renders() {
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains("may leave holes"));
 }
+
+/// A smooth union of `n` small spheres and boxes around a ring, one `let`
+/// a part: a long tape of choices, most of which a small region can drop.
+fn many_parts(n: usize) -> String {
+    let mut src = String::from("bounds [-2, -1, -2] .. [2, 1, 2];\n");
+    let w = 2.5 / n as f64;
+    for i in 0..n {
+        let a = i as f64 * std::f64::consts::TAU / n as f64;
+        let (x, z) = (1.4 * a.cos(), 1.4 * a.sin());
+        let y = 0.3 * (3.0 * a).sin();
+        let part = if i % 2 == 0 {
+            format!("sphere(p - [{x:.5}, {y:.5}, {z:.5}], {w:.5})")
+        } else {
+            format!(
+                "box(rotate_y(p - [{x:.5}, {y:.5}, {z:.5}], {:.1}), [{w:.5}, 0.2, {w:.5}])",
+                17.0 * i as f64
+            )
+        };
+        src += &match i {
+            0 => format!("let u0 = {part};\n"),
+            _ => format!("let u{i} = smin(u{}, {part}, {:.5});\n", i - 1, w / 4.0),
+        };
+    }
+    src + &format!(
+        "surface u{};\ncamera eye [0, 2.5, 3.5] target [0, 0, 0] fov 45;\n",
+        n - 1
+    )
+}
+
+#[test]
+fn pruned_renders_march_exactly_as_unpruned_ones() {
+    let src = many_parts(640);
+    let s = compile_source(&src).unwrap();
+    assert!(
+        s.tape.len() >= 4096,
+        "{} ops: too short to keep pruned tapes",
+        s.tape.len()
+    );
+    let l = bound(&s);
+    let (w, h) = (240u32, 180u32);
+    let scene = scene_of(&s, w, h);
+    let mut opts = RenderOptions::new(w, h, l);
+    let pruned = render(&TapeField::new(&s), &scene, &opts, None).unwrap();
+    opts.prune = false;
+    let plain = render(&TapeField::new(&s), &scene, &opts, None).unwrap();
+    // Pruned tapes are f inside their regions, and only cones without a zero
+    // are finished early: every ray ends at the very same distance.
+    assert_eq!(pruned.hit, plain.hit);
+    let same = pruned
+        .depth
+        .iter()
+        .zip(&plain.depth)
+        .all(|(a, b)| a.to_bits() == b.to_bits());
+    assert!(same, "depths differ");
+    assert!(pruned.hit.iter().filter(|&&x| x).count() > 500);
+    let (ps, us) = (&pruned.stats, &plain.stats);
+    assert!(ps.prunes > 0 && us.prunes == 0);
+    let mean = ps.mean_tape_len.unwrap();
+    // About 0.63 at this size (the near segments shrink with the pixels:
+    // 0.19 for Prospero at 512x384); the whole tape if pruning broke.
+    assert!(
+        mean < 0.75 * s.tape.len() as f64,
+        "mean tape {mean} of {}",
+        s.tape.len()
+    );
+    assert_eq!(us.mean_tape_len, Some(s.tape.len() as f64));
+    assert!(
+        ps.evaluations < us.evaluations,
+        "{} vs {}",
+        ps.evaluations,
+        us.evaluations
+    );
+}

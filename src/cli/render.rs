@@ -46,6 +46,9 @@ pub struct RenderArgs {
     /// Hard shadows.
     #[arg(long)]
     shadows: bool,
+    /// Do not prune the tape per sample (progressive; for comparisons).
+    #[arg(long)]
+    no_prune: bool,
     /// Write one PNG per pass into this directory (a flip-book of the refinement).
     #[arg(long)]
     frames: Option<PathBuf>,
@@ -170,6 +173,7 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     opts.regions = a.region.clone();
     opts.aa = a.aa.max(1);
     opts.shadows = a.shadows;
+    opts.prune = !a.no_prune;
     opts.cancel = Some(cancel);
     if a.frames.is_some() {
         opts.frame_interval = Duration::ZERO;
@@ -231,8 +235,11 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
             ("complete", Json::Bool(s.complete)),
             ("hit_pixels", Json::Num(hits as f64)),
             ("tape_ops", Json::Num(surface.tape.len() as f64)),
-            // No tape pruning yet: every evaluation runs the whole tape.
-            ("mean_tape_len", Json::Num(surface.tape.len() as f64)),
+            (
+                "mean_tape_len",
+                Json::Num(s.mean_tape_len.unwrap_or(surface.tape.len() as f64)),
+            ),
+            ("prunes", Json::Num(s.prunes as f64)),
         ]);
         write_text_atomic(p, &format!("{j}\n"))?;
     }

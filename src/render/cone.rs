@@ -5,6 +5,7 @@ use super::camera::View;
 use super::field::Probe;
 use super::march::MarchParams;
 use super::options::Rect;
+use super::pieces::{PieceId, WHOLE};
 use glam::DVec3;
 
 /// Relative float safety margin on the empty radius and the split test.
@@ -45,6 +46,13 @@ pub(crate) struct Cone {
     pub coarse: bool,
     /// State after the latest step.
     pub state: ConeState,
+    /// The pruned tape it evaluates beyond `near_end`.
+    pub piece: PieceId,
+    /// The tape pruned over the part of the cone near its front, valid up
+    /// to `near_end` (a cheaper one where the surface is).
+    pub near: PieceId,
+    /// Distance up to which `near` holds (-infinity: no near tape).
+    pub near_end: f64,
 }
 
 impl Cone {
@@ -79,7 +87,54 @@ impl Cone {
             steps,
             coarse,
             state,
+            piece: WHOLE,
+            near: WHOLE,
+            near_end: f64::NEG_INFINITY,
         }
+    }
+
+    /// A box holding every point that the cone and its descendants may
+    /// evaluate from now on up to the distance `end` from the eye: the part
+    /// of the cone between `r` and `end` (at most where it leaves the bounds
+    /// box), clamped to the box (query points are clamped to it too). Along
+    /// axis `i` at angle `theta` to the cone's axis, a unit vector of the
+    /// cone has a component in `[cos(min(theta + a, pi)), cos(max(theta - a, 0))]`.
+    pub fn segment(&self, end: f64, mp: &MarchParams) -> (DVec3, DVec3) {
+        let a = self.sin_a.atan2(self.cos_a);
+        let (near, far) = (self.r, end.min(self.r_bg));
+        let (mut lo, mut hi) = (DVec3::ZERO, DVec3::ZERO);
+        for i in 0..3 {
+            let theta = self.axis[i].clamp(-1.0, 1.0).acos();
+            let v_hi = (theta - a).max(0.0).cos();
+            let v_lo = (theta + a).min(std::f64::consts::PI).cos();
+            let ends = [near * v_lo, far * v_lo, near * v_hi, far * v_hi];
+            let (l, h) = ends
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &e| (l.min(e), h.max(e)));
+            // Rounding of the trigonometry and of the marching points.
+            let pad = 1e-9 * (far + mp.eye[i].abs()) + 1e-12;
+            lo[i] = mp.eye[i] + l - pad;
+            hi[i] = mp.eye[i] + h + pad;
+        }
+        (mp.clamp(lo), mp.clamp(hi))
+    }
+
+    /// Where the cone leaves the bounds box (beyond it, background).
+    pub fn far(&self) -> f64 {
+        self.r_bg
+    }
+
+    /// The cone with its exit from the box no farther than `far`, the exit
+    /// of a cone that holds it (beyond which it holds no box point either),
+    /// so that it stays in the region its ancestors pruned over.
+    pub fn within(mut self, far: f64) -> Self {
+        if self.state == ConeState::March {
+            self.r_bg = self.r_bg.min(far);
+            if self.r > self.r_bg {
+                self.state = ConeState::Background;
+            }
+        }
+        self
     }
 
     /// The empty radius at or below which the cone splits at its current `r`.
@@ -98,6 +153,11 @@ impl Cone {
             .into_iter()
             .flat_map(move |(cy, ch)| halves(x, w).into_iter().map(move |(cx, cw)| Rect::new(cx, cy, cw, ch)))
             .filter(|r| r.w > 0 && r.h > 0)
+    }
+
+    /// The width of the cone at its front, `2 r sin a`.
+    pub fn width(&self) -> f64 {
+        2.0 * self.r * self.sin_a
     }
 
     /// The point on the axis at the front of the empty region.
@@ -137,6 +197,14 @@ fn box_range(axis: DVec3, a: f64, mp: &MarchParams) -> Option<(f64, f64)> {
 
 impl Probe for Cone {
     type Shared = MarchParams;
+
+    fn piece(&self) -> PieceId {
+        if self.r <= self.near_end {
+            self.near
+        } else {
+            self.piece
+        }
+    }
 
     fn query(&self, mp: &MarchParams) -> DVec3 {
         mp.clamp(self.point(mp.eye))

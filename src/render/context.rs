@@ -108,6 +108,8 @@ impl<'f> Ctx<'f> {
             bound: self.bound,
             bound_build_s: self.bound_build_s,
             evaluations: self.field.count(),
+            mean_tape_len: self.field.mean_tape_len(),
+            prunes: self.field.prunes(),
             passes,
             first_frame_s: first_frame_s.unwrap_or(total_s),
             total_s,

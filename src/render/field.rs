@@ -1,5 +1,8 @@
 //! The surface interface, exact evaluation counting and batched parallel evaluation.
 
+use super::pieces::{PieceId, Pieces, WHOLE};
+use crate::prune::Pruned;
+use crate::tape::Tape;
 use glam::DVec3;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -21,26 +24,79 @@ pub trait Field: Sync {
         let _ = (boxes, out);
         false
     }
+    /// The field's tape pruned to the box `[lo, hi]` ([`crate::prune`]):
+    /// `within` is a tape this method returned for a box holding this one
+    /// (`None`: the whole field). `None` (the default) when the field is not
+    /// a tape: the tracers then evaluate `eval_batch` everywhere.
+    fn prune(&self, within: Option<&Tape>, lo: DVec3, hi: DVec3) -> Option<Pruned> {
+        let _ = (within, lo, hi);
+        None
+    }
+    /// Ops per point of `eval_batch`, when the field is a tape.
+    fn tape_len(&self) -> Option<usize> {
+        None
+    }
 }
 
-/// A [`Field`] wrapper that counts every point passed to `eval_batch` and `eval_grad`.
+/// A [`Field`] wrapper that counts every point passed to `eval_batch` and
+/// `eval_grad` (and to pruned tapes), the ops those points ran, and the
+/// boxes pruned.
 pub struct CountingField<'f> {
     inner: &'f dyn Field,
     count: AtomicU64,
+    ops: AtomicU64,
+    prunes: AtomicU64,
 }
 
 impl<'f> CountingField<'f> {
-    /// Wraps `inner` with a counter starting at zero.
+    /// Wraps `inner` with counters starting at zero.
     pub fn new(inner: &'f dyn Field) -> Self {
         Self {
             inner,
             count: AtomicU64::new(0),
+            ops: AtomicU64::new(0),
+            prunes: AtomicU64::new(0),
         }
     }
 
     /// Points evaluated so far (batch points plus gradient points).
     pub fn count(&self) -> u64 {
         self.count.load(Ordering::Relaxed)
+    }
+
+    /// Tape ops per evaluated point, on average; `None` if the field is not a
+    /// tape (or nothing was evaluated).
+    pub fn mean_tape_len(&self) -> Option<f64> {
+        self.inner.tape_len()?;
+        let n = self.count();
+        (n > 0).then(|| self.ops.load(Ordering::Relaxed) as f64 / n as f64)
+    }
+
+    /// Boxes pruned so far (one interval evaluation of a tape each).
+    pub fn prunes(&self) -> u64 {
+        self.prunes.load(Ordering::Relaxed)
+    }
+
+    /// Evaluates a tape that [`Field::prune`] returned, counting its points and ops.
+    pub(crate) fn eval_tape(&self, tape: &Tape, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]) {
+        self.count.fetch_add(out.len() as u64, Ordering::Relaxed);
+        self.ops.fetch_add((out.len() * tape.len()) as u64, Ordering::Relaxed);
+        super::surface::eval_tape_batch(tape, xs, ys, zs, out);
+    }
+
+    /// f and its gradient at `p` by a tape that [`Field::prune`] returned
+    /// for a box holding `p`, counted as one point.
+    pub(crate) fn grad_tape(&self, tape: &Tape, p: DVec3) -> DVec3 {
+        self.count.fetch_add(1, Ordering::Relaxed);
+        self.ops.fetch_add(tape.len() as u64, Ordering::Relaxed);
+        super::surface::eval_tape_grad(tape, p).1
+    }
+
+    fn count_whole(&self, points: usize) {
+        self.count.fetch_add(points as u64, Ordering::Relaxed);
+        if let Some(len) = self.inner.tape_len() {
+            self.ops.fetch_add((points * len) as u64, Ordering::Relaxed);
+        }
     }
 }
 
@@ -50,18 +106,29 @@ impl Field for CountingField<'_> {
     }
 
     fn eval_batch(&self, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]) {
-        self.count.fetch_add(out.len() as u64, Ordering::Relaxed);
+        self.count_whole(out.len());
         self.inner.eval_batch(xs, ys, zs, out);
     }
 
     fn eval_grad(&self, p: DVec3) -> (f64, DVec3) {
-        self.count.fetch_add(1, Ordering::Relaxed);
+        self.count_whole(1);
         self.inner.eval_grad(p)
     }
 
     /// Not counted: bounds over boxes are not point evaluations.
     fn local_lipschitz(&self, boxes: &[[DVec3; 2]], out: &mut [f64]) -> bool {
         self.inner.local_lipschitz(boxes, out)
+    }
+
+    /// Counted in [`prunes`](Self::prunes), not as point evaluations.
+    fn prune(&self, within: Option<&Tape>, lo: DVec3, hi: DVec3) -> Option<Pruned> {
+        let p = self.inner.prune(within, lo, hi)?;
+        self.prunes.fetch_add(1, Ordering::Relaxed);
+        Some(p)
+    }
+
+    fn tape_len(&self) -> Option<usize> {
+        self.inner.tape_len()
     }
 }
 
@@ -76,40 +143,75 @@ pub(crate) trait Probe: Send {
     fn query(&self, shared: &Self::Shared) -> DVec3;
     /// Consumes f at the queried point.
     fn advance(&mut self, f: f64, shared: &Self::Shared);
+    /// The pruned tape the probe evaluates ([`WHOLE`]: the field itself).
+    fn piece(&self) -> PieceId {
+        WHOLE
+    }
 }
 
 /// One round: every probe gets f at its query point. Points are gathered into
 /// structure-of-arrays batches of [`CHUNK`] and evaluated in parallel.
 pub(crate) fn eval_round<P: Probe>(field: &dyn Field, probes: &mut [P], shared: &P::Shared) {
+    round_with(probes, shared, &|_, xs, ys, zs, out| field.eval_batch(xs, ys, zs, out));
+}
+
+/// [`eval_round`] where each probe evaluates its own piece of `pieces`
+/// (consecutive probes of one piece share a batch).
+pub(crate) fn eval_round_pieces<P: Probe>(
+    field: &CountingField,
+    pieces: &Pieces,
+    probes: &mut [P],
+    shared: &P::Shared,
+) {
+    round_with(probes, shared, &|piece, xs, ys, zs, out| match pieces.tape(piece) {
+        Some(tape) => field.eval_tape(tape, xs, ys, zs, out),
+        None => field.eval_batch(xs, ys, zs, out),
+    });
+}
+
+/// Evaluates a batch of points of one piece.
+type PieceEval<'a> = dyn Fn(PieceId, &[f64], &[f64], &[f64], &mut [f64]) + Sync + 'a;
+
+fn round_with<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &PieceEval) {
     if probes.len() <= CHUNK {
         // One batch: not worth a trip through the thread pool.
-        eval_chunk(field, probes, shared);
+        eval_chunk(eval, probes, shared);
     } else {
         probes
             .par_chunks_mut(CHUNK)
-            .for_each(|chunk| eval_chunk(field, chunk, shared));
+            .for_each(|chunk| eval_chunk(eval, chunk, shared));
     }
 }
 
-/// Gathers at most [`CHUNK`] query points into arrays, evaluates them in one
-/// `eval_batch` call and hands the values back.
-fn eval_chunk<P: Probe>(field: &dyn Field, chunk: &mut [P], shared: &P::Shared) {
-    {
-        let n = chunk.len();
-        let mut xs = [0.0; CHUNK];
-        let mut ys = [0.0; CHUNK];
-        let mut zs = [0.0; CHUNK];
-        let mut out = [0.0; CHUNK];
-        for (k, probe) in chunk.iter().enumerate() {
-            let p = probe.query(shared);
-            xs[k] = p.x;
-            ys[k] = p.y;
-            zs[k] = p.z;
-        }
-        field.eval_batch(&xs[..n], &ys[..n], &zs[..n], &mut out[..n]);
-        for (probe, &f) in chunk.iter_mut().zip(&out[..n]) {
-            probe.advance(f, shared);
-        }
+/// Gathers at most [`CHUNK`] query points into arrays, evaluates each run of
+/// probes of one piece in one call and hands the values back.
+fn eval_chunk<P: Probe>(eval: &PieceEval, chunk: &mut [P], shared: &P::Shared) {
+    let n = chunk.len();
+    let mut xs = [0.0; CHUNK];
+    let mut ys = [0.0; CHUNK];
+    let mut zs = [0.0; CHUNK];
+    let mut out = [0.0; CHUNK];
+    for (k, probe) in chunk.iter().enumerate() {
+        let p = probe.query(shared);
+        xs[k] = p.x;
+        ys[k] = p.y;
+        zs[k] = p.z;
+    }
+    let mut start = 0;
+    while start < n {
+        let piece = chunk[start].piece();
+        let end = start + chunk[start..].iter().take_while(|p| p.piece() == piece).count();
+        eval(
+            piece,
+            &xs[start..end],
+            &ys[start..end],
+            &zs[start..end],
+            &mut out[start..end],
+        );
+        start = end;
+    }
+    for (probe, &f) in chunk.iter_mut().zip(&out[..n]) {
+        probe.advance(f, shared);
     }
 }
 

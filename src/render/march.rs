@@ -11,6 +11,7 @@
 use super::camera::box_corners;
 use super::field::{eval_round, Field, Probe};
 use super::local::LocalBounds;
+use super::pieces::{PieceId, WHOLE};
 use super::stop::Stop;
 use glam::DVec3;
 use std::sync::Arc;
@@ -57,6 +58,11 @@ impl MarchParams {
             r_far,
             max_steps,
         }
+    }
+
+    /// The global bound L.
+    pub fn lipschitz(&self) -> f64 {
+        1.0 / self.inv_l
     }
 
     /// The same parameters with local bounds.
@@ -171,6 +177,12 @@ pub(crate) struct RayMarch {
     last_f: f64,
     phase: Phase,
     steps: u32,
+    /// The pruned tape it evaluates beyond `near_end` (its cone's).
+    pub piece: PieceId,
+    /// Its cone's tape pruned near the cone's front, valid up to `near_end`.
+    pub near: PieceId,
+    /// Distance up to which `near` holds.
+    pub near_end: f64,
 }
 
 impl RayMarch {
@@ -187,6 +199,9 @@ impl RayMarch {
             last_f: f64::NAN,
             phase: Phase::Step,
             steps: spec.steps,
+            piece: WHOLE,
+            near: WHOLE,
+            near_end: f64::NEG_INFINITY,
         };
         match mp.box_span(spec.origin, spec.dir) {
             Some((t0, t1)) if spec.steps < mp.max_steps => {
@@ -302,6 +317,14 @@ fn secant(lo: f64, f_lo: f64, hi: f64, f_hi: f64) -> f64 {
 
 impl Probe for RayMarch {
     type Shared = MarchParams;
+
+    fn piece(&self) -> PieceId {
+        if self.query_t() <= self.near_end {
+            self.near
+        } else {
+            self.piece
+        }
+    }
 
     fn query(&self, mp: &MarchParams) -> DVec3 {
         mp.clamp(self.origin + self.dir * self.query_t())

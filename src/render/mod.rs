@@ -32,6 +32,7 @@ mod local_tests;
 mod march;
 mod options;
 mod output;
+mod pieces;
 mod progressive;
 mod raycast;
 mod scene;

@@ -166,13 +166,16 @@ pub struct RenderOptions {
     pub initial_size: u32,
     /// Marching rounds per progressive pass (each live sample or ray takes one step per round).
     pub steps_per_pass: u32,
+    /// Progressive: prune each sample's tape over its view volume (when the
+    /// field is a tape), and finish samples where f provably has no zero.
+    pub prune: bool,
     /// [`render`](super::render) calls `on_frame` at most this often (plus the first
     /// full preview and the final image); zero: after every pass.
     pub frame_interval: Duration,
 }
 
 impl RenderOptions {
-    /// Defaults: progressive, local bounds on a 32^3 grid, no limits, no regions, no AA, no shadows,
+    /// Defaults: progressive, local bounds on a 32^3 grid, pruning on, no limits, no regions, no AA, no shadows,
     /// 10 000 steps per ray, 16-pixel first samples, 4 rounds per pass, frames
     /// at most every 100 ms.
     pub fn new(width: u32, height: u32, lipschitz: f64) -> Self {
@@ -191,6 +194,7 @@ impl RenderOptions {
             max_steps: 10_000,
             initial_size: 16,
             steps_per_pass: 4,
+            prune: true,
             frame_interval: Duration::from_millis(100),
         }
     }

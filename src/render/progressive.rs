@@ -3,11 +3,12 @@
 use super::cone::{Cone, ConeState};
 use super::context::Ctx;
 use super::error::RenderError;
-use super::field::{eval_round, gradients, Field};
+use super::field::{eval_round_pieces, gradients, Field};
 use super::finish::{ensure_normals, hit_point, shade_final, Pixels};
 use super::frame::{to_image, Frame, RenderOutput};
-use super::march::{Outcome, RayMarch};
+use super::march::{Outcome, RayMarch, GRAZE_FRACTION};
 use super::options::{Method, Rect, RenderOptions};
+use super::pieces::Pieces;
 use super::scene::Scene;
 use super::shade::{facing_normal, srgb8, ShadePoint};
 use super::stats::Stats;
@@ -21,6 +22,25 @@ const SKIP_LEVEL: f64 = 0.5;
 
 /// Steps after which a first (coarsest) sample counts as settled for the preview.
 pub const SETTLE_STEPS: u32 = 8;
+
+/// A pruned tape is kept only if at most this fraction of its parent's length.
+const PRUNE_KEEP: f64 = 0.95;
+
+/// Cones of at most this many pixels prune over the part of the cone within
+/// [`NEAR_DEPTH`] widths of their front, where they meet the surface. (With
+/// 16 pixels, the batches of one tape get too small to pay for the pruning;
+/// with 256, the tapes stay long: `benches/prune.sh`.)
+const NEAR_AREA: u32 = 64;
+
+/// Depth of the near segment, in cone widths at its front.
+const NEAR_DEPTH: f64 = 8.0;
+
+/// Pruned tapes are kept only for fields of at least this many ops: on
+/// shorter ones an evaluation costs less than the marching around it, and
+/// pruning, sorting samples by tape and smaller batches cannot pay for
+/// themselves (measured: 1.3x-1.7x slower renders of the 32- to 42-op
+/// examples). Coarse samples still prune to find empty cones.
+const MIN_PRUNE_OPS: usize = 4096;
 
 /// The finished image, once the shading pass ran.
 struct Finished {
@@ -47,6 +67,14 @@ pub struct ProgressiveRender<'f> {
     regions_done: bool,
     cones: Vec<Cone>,
     held_cones: Vec<Cone>,
+    /// Cones spawned this round, not yet pruned.
+    newborn: Vec<Cone>,
+    /// The pruned tapes of live samples.
+    pieces: Pieces,
+    /// Whether new samples prune their tapes (the field can, and it was asked).
+    pruning: bool,
+    /// Whether pruned tapes are kept (long tapes that pruning shortens).
+    keep_pieces: bool,
     rays: Vec<RayMarch>,
     held_rays: Vec<RayMarch>,
     px: Pixels,
@@ -74,6 +102,10 @@ impl<'f> ProgressiveRender<'f> {
             regions_done: opts.regions.is_empty(),
             cones,
             held_cones: Vec::new(),
+            newborn: Vec::new(),
+            pieces: Pieces::default(),
+            pruning: opts.prune,
+            keep_pieces: field.tape_len().is_some_and(|n| n >= MIN_PRUNE_OPS),
             rays: Vec::new(),
             held_rays: Vec::new(),
             px,
@@ -86,9 +118,10 @@ impl<'f> ProgressiveRender<'f> {
         for y in (0..h).step_by(s as usize) {
             for x in (0..w).step_by(s as usize) {
                 let rect = Rect::new(x, y, s.min(w - x), s.min(h - y));
-                render.spawn(rect, 0.0, 0, true, f64::INFINITY);
+                render.spawn(rect, None, f64::INFINITY);
             }
         }
+        render.settle();
         Ok(render)
     }
 
@@ -107,6 +140,11 @@ impl<'f> ProgressiveRender<'f> {
             return false;
         }
         self.activate();
+        if !self.pieces.is_empty() {
+            // Samples of one tape next to each other: they share batches.
+            self.cones.sort_unstable_by_key(|c| (c.near, c.piece));
+            self.rays.sort_unstable_by_key(|r| (r.near, r.piece));
+        }
         for _ in 0..self.ctx.opts.steps_per_pass {
             if self.cones.is_empty() && self.rays.is_empty() {
                 if self.held_cones.is_empty() && self.held_rays.is_empty() {
@@ -119,6 +157,15 @@ impl<'f> ProgressiveRender<'f> {
                 return false;
             }
             self.round();
+        }
+        if !self.pieces.is_empty() {
+            let cones = self
+                .cones
+                .iter()
+                .chain(&self.held_cones)
+                .flat_map(|c| [c.piece, c.near]);
+            let rays = self.rays.iter().chain(&self.held_rays).flat_map(|r| [r.piece, r.near]);
+            self.pieces.retain(cones.chain(rays));
         }
         if self.first_frame_s.is_none() && self.preview_ready() {
             self.first_frame_s = Some(self.ctx.stop.elapsed_s());
@@ -254,14 +301,17 @@ impl<'f> ProgressiveRender<'f> {
 
     /// One step of every active sample and ray.
     fn round(&mut self) {
-        let (field, mp) = (&self.ctx.field, &self.ctx.mp);
+        let (field, mp, pieces) = (&self.ctx.field, &self.ctx.mp, &self.pieces);
         match (self.cones.is_empty(), self.rays.is_empty()) {
             (false, false) => {
                 let (cones, rays) = (&mut self.cones, &mut self.rays);
-                rayon::join(|| eval_round(field, cones, mp), || eval_round(field, rays, mp));
+                rayon::join(
+                    || eval_round_pieces(field, pieces, cones, mp),
+                    || eval_round_pieces(field, pieces, rays, mp),
+                );
             }
-            (false, true) => eval_round(field, &mut self.cones, mp),
-            (true, false) => eval_round(field, &mut self.rays, mp),
+            (false, true) => eval_round_pieces(field, pieces, &mut self.cones, mp),
+            (true, false) => eval_round_pieces(field, pieces, &mut self.rays, mp),
             (true, true) => {}
         }
         let moved: Vec<Cone> = self.cones.extract_if(.., |c| c.state != ConeState::March).collect();
@@ -271,13 +321,38 @@ impl<'f> ProgressiveRender<'f> {
                 _ => self.split(cone),
             }
         }
-        let done: Vec<(usize, Outcome)> = self
-            .rays
-            .extract_if(.., |r| r.outcome().is_some())
-            .filter_map(|r| Some((r.id, r.outcome()?)))
+        self.settle();
+        let done: Vec<RayMarch> = self.rays.extract_if(.., |r| r.outcome().is_some()).collect();
+        if !self.pieces.is_empty() {
+            self.normals_by_piece(&done);
+        }
+        for r in done {
+            if let Some(o) = r.outcome() {
+                self.px.finish(r.id, o);
+            }
+        }
+    }
+
+    /// Shading normals of the hits of `rays` that evaluated a pruned tape,
+    /// by that tape (it equals f about the hit), while it is still held:
+    /// gradients of long tapes are the dearest evaluations of a render.
+    fn normals_by_piece(&mut self, rays: &[RayMarch]) {
+        let (field, pieces, eye) = (&self.ctx.field, &self.pieces, self.ctx.view.eye);
+        let normals: Vec<(usize, DVec3)> = rays
+            .par_iter()
+            .with_min_len(16)
+            .filter_map(|r| {
+                let Some(Outcome::Hit(t)) = r.outcome() else {
+                    return None;
+                };
+                let piece = if t <= r.near_end { r.near } else { r.piece };
+                let tape = pieces.tape(piece)?;
+                let g = field.grad_tape(tape, eye + r.dir() * t);
+                Some((r.id, facing_normal(g, r.dir())))
+            })
             .collect();
-        for (i, o) in done {
-            self.px.finish(i, o);
+        for (i, n) in normals {
+            self.px.normals[i] = n;
         }
     }
 
@@ -292,32 +367,115 @@ impl<'f> ProgressiveRender<'f> {
 
     fn split(&mut self, cone: Cone) {
         for rect in cone.children() {
-            self.spawn(rect, cone.r, cone.steps, false, cone.d);
+            self.spawn(rect, Some(&cone), cone.d);
         }
     }
 
-    /// A new sample of `rect`, empty up to `r` after `steps` evaluations: at pixel
-    /// size the pixel's own ray, else a cone. A cone whose split radius is far above
-    /// `d_hint` (the empty radius its parent just found) would most likely split
-    /// at once: its children are spawned instead, saving that evaluation.
-    fn spawn(&mut self, rect: Rect, r: f64, steps: u32, coarse: bool, d_hint: f64) {
+    /// A new sample of `rect` carrying on from `parent` (none: a first, coarse
+    /// sample): at pixel size the pixel's own ray, else a cone (which waits
+    /// in `newborn` for [`settle`](Self::settle)). A cone whose split radius
+    /// is far above `d_hint` (the empty radius its parent just found) would
+    /// most likely split at once: its children are spawned instead, saving
+    /// that evaluation.
+    fn spawn(&mut self, rect: Rect, parent: Option<&Cone>, d_hint: f64) {
+        let (r, steps) = parent.map_or((0.0, 0), |p| (p.r, p.steps));
         if rect.w == 1 && rect.h == 1 {
             let i = self.index(rect.x, rect.y);
             self.px.ray_start[i] = r;
-            let ray = RayMarch::new(i, self.ctx.camera_ray(i, r, steps), &self.ctx.mp);
+            let mut ray = RayMarch::new(i, self.ctx.camera_ray(i, r, steps), &self.ctx.mp);
+            if let Some(p) = parent {
+                (ray.piece, ray.near, ray.near_end) = (p.piece, p.near, p.near_end);
+            }
             match ray.outcome() {
                 Some(o) => self.px.finish(i, o),
                 None => self.push_ray(ray),
             }
             return;
         }
-        let cone = Cone::new(rect, r, steps, coarse, &self.ctx.view, &self.ctx.mp);
+        let mut cone = Cone::new(rect, r, steps, parent.is_none(), &self.ctx.view, &self.ctx.mp);
+        if let Some(p) = parent {
+            cone = cone.within(p.far());
+            cone.piece = p.piece;
+            (cone.near, cone.near_end) = (p.near, p.near_end);
+        }
         if cone.state == ConeState::March && d_hint < SKIP_LEVEL * cone.split_radius() {
             for child in cone.children() {
-                self.spawn(child, r, steps, false, d_hint);
+                self.spawn(child, Some(&cone), d_hint);
             }
         } else {
+            self.newborn.push(cone);
+        }
+    }
+
+    /// Prunes the tapes of the cones just spawned and takes them in. The
+    /// first, coarse cones prune over all of the cone inside the box: one
+    /// over which that proves f has no zero, and keeps it too far from 0 for
+    /// the graze rule, is background at once (every ray through it would
+    /// miss). Small cones then prune over the segment near their front
+    /// ([`NEAR_AREA`]), for their own steps, their children's and their
+    /// rays'. In parallel.
+    fn settle(&mut self) {
+        let mut newborn = std::mem::take(&mut self.newborn);
+        if self.pruning {
+            let jobs = (0..newborn.len()).filter(|&k| newborn[k].coarse && newborn[k].state == ConeState::March);
+            let jobs = jobs.collect();
+            self.prune_cones(&mut newborn, jobs, |c| c.far(), true);
+            if self.passes == 0 {
+                // Coarse pruning shortened no tape: neither will near pruning.
+                self.keep_pieces &= !self.pieces.is_empty();
+            }
+            let near = |c: &Cone| {
+                self.keep_pieces && c.state == ConeState::March && c.rect.w * c.rect.h <= NEAR_AREA && c.near_end < c.r
+            };
+            let jobs = (0..newborn.len()).filter(|&k| near(&newborn[k])).collect();
+            self.prune_cones(&mut newborn, jobs, |c| c.r + NEAR_DEPTH * c.width(), false);
+        }
+        for cone in newborn {
             self.add_cone(cone);
+        }
+    }
+
+    /// Prunes, for the cones numbered in `jobs`, their tape over the cone
+    /// between its front and `end`: the whole rest of it (`whole`, which may
+    /// make the cone background), or the near segment.
+    fn prune_cones(&mut self, cones: &mut [Cone], jobs: Vec<usize>, end: impl Fn(&Cone) -> f64 + Sync, whole: bool) {
+        let (field, pieces, mp) = (&self.ctx.field, &self.pieces, &self.ctx.mp);
+        let results: Vec<_> = jobs
+            .par_iter()
+            .map(|&k| {
+                let c = &cones[k];
+                let (lo, hi) = c.segment(end(c), mp);
+                field.prune(pieces.tape(c.piece), lo, hi)
+            })
+            .collect();
+        for (k, result) in jobs.into_iter().zip(results) {
+            let Some(pruned) = result else {
+                self.pruning = false; // the field cannot prune
+                return;
+            };
+            let cone = &mut cones[k];
+            if whole {
+                let margin = mp.lipschitz() * GRAZE_FRACTION * self.ctx.footprint.at(cone.far());
+                if pruned.range.is_some_and(|r| r.lo > margin || r.hi < -margin) {
+                    cone.state = ConeState::Background;
+                    continue;
+                }
+            }
+            let parent_len = self.pieces.tape(cone.piece).map_or(field.tape_len(), |t| Some(t.len()));
+            // A tape not much shorter than its parent's is not worth holding.
+            let id = pruned
+                .tape
+                .zip(parent_len)
+                .filter(|(tape, len)| self.keep_pieces && tape.len() as f64 <= PRUNE_KEEP * *len as f64)
+                .and_then(|(tape, _)| self.pieces.insert(tape))
+                .unwrap_or(cone.piece);
+            if whole {
+                cone.piece = id;
+            } else {
+                // Also when nothing was gained: children do not try again
+                // before they pass the segment.
+                (cone.near, cone.near_end) = (id, end(cone));
+            }
         }
     }
 

@@ -20,6 +20,11 @@ pub struct Stats {
     pub bound_build_s: f64,
     /// Points evaluated: every point passed to `eval_batch` and `eval_grad`.
     pub evaluations: u64,
+    /// Tape ops per evaluated point, on average (pruned tapes are shorter);
+    /// `None` when the field is not a tape.
+    pub mean_tape_len: Option<f64>,
+    /// Boxes over which the tape was pruned (one interval evaluation each).
+    pub prunes: u64,
     /// Passes run (progressive: marching passes plus the final shading pass;
     /// raycast: wavefront rounds, one step of every live ray each).
     pub passes: u64,
@@ -38,8 +43,8 @@ impl Stats {
     }
 
     /// One-line JSON object with exactly the keys `method, width, height, lipschitz,
-    /// bound, bound_build_s, evaluations, passes, first_frame_s, total_s, complete`
-    /// (non-finite numbers as null).
+    /// bound, bound_build_s, evaluations, mean_tape_len, prunes, passes,
+    /// first_frame_s, total_s, complete` (non-finite or unknown numbers as null).
     pub fn to_json(&self) -> String {
         let num = |v: f64| {
             if v.is_finite() {
@@ -52,7 +57,7 @@ impl Stats {
         let _ = write!(
             s,
             "{{\"method\":\"{}\",\"width\":{},\"height\":{},\"lipschitz\":{},\"bound\":\"{}\",\
-             \"bound_build_s\":{},\"evaluations\":{},\"passes\":{},\"first_frame_s\":{},\"total_s\":{},\
+             \"bound_build_s\":{},\"evaluations\":{},\"mean_tape_len\":{},\"prunes\":{},\"passes\":{},\"first_frame_s\":{},\"total_s\":{},\
              \"complete\":{}}}",
             self.method,
             self.width,
@@ -61,6 +66,8 @@ impl Stats {
             self.bound,
             num(self.bound_build_s),
             self.evaluations,
+            num(self.mean_tape_len.unwrap_or(f64::NAN)),
+            self.prunes,
             self.passes,
             num(self.first_frame_s),
             num(self.total_s),
@@ -84,6 +91,8 @@ mod tests {
             bound: BoundMode::Local,
             bound_build_s: 0.5,
             evaluations: 80,
+            mean_tape_len: Some(12.5),
+            prunes: 7,
             passes: 3,
             first_frame_s: 0.25,
             total_s: f64::NAN,
@@ -92,7 +101,7 @@ mod tests {
         assert_eq!(
             s.to_json(),
             "{\"method\":\"raycast\",\"width\":4,\"height\":2,\"lipschitz\":1.5,\"bound\":\"local\",\
-             \"bound_build_s\":0.5,\"evaluations\":80,\"passes\":3,\"first_frame_s\":0.25,\"total_s\":null,\
+             \"bound_build_s\":0.5,\"evaluations\":80,\"mean_tape_len\":12.5,\"prunes\":7,\"passes\":3,\"first_frame_s\":0.25,\"total_s\":null,\
              \"complete\":true}"
         );
         assert_eq!(s.evaluations_per_pixel(), 10.0);

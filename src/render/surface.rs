@@ -4,6 +4,7 @@ use super::{Camera, Field, Light, Scene};
 use crate::compile::Surface;
 use crate::eval::{eval_grad_with_registers, eval_with_registers, Grad};
 use crate::lipschitz::JetEval;
+use crate::prune::{Pruned, Pruner};
 use crate::tape::Tape;
 use glam::DVec3;
 use std::cell::RefCell;
@@ -13,6 +14,19 @@ thread_local! {
     static BATCH_REGS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
     /// One gradient register file per thread.
     static GRAD_REGS: RefCell<Vec<Grad>> = const { RefCell::new(Vec::new()) };
+    /// One pruner's scratch space per thread.
+    static PRUNER: RefCell<Pruner> = RefCell::new(Pruner::new());
+}
+
+/// f and its gradient at `p` by `tape`, in the calling thread's register file.
+pub(crate) fn eval_tape_grad(tape: &Tape, p: DVec3) -> (f64, DVec3) {
+    let g = GRAD_REGS.with(|r| eval_grad_with_registers(tape, &mut r.borrow_mut(), p.to_array()));
+    (g.v, DVec3::from(g.d))
+}
+
+/// Evaluates `tape` at the points in the calling thread's register file.
+pub(crate) fn eval_tape_batch(tape: &Tape, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]) {
+    BATCH_REGS.with(|r| eval_with_registers(tape, &mut r.borrow_mut(), xs, ys, zs, out));
 }
 
 /// The tape of a surface over its bounds box, for the tracers.
@@ -39,12 +53,11 @@ impl Field for TapeField<'_> {
     }
 
     fn eval_batch(&self, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]) {
-        BATCH_REGS.with(|r| eval_with_registers(self.tape, &mut r.borrow_mut(), xs, ys, zs, out));
+        eval_tape_batch(self.tape, xs, ys, zs, out);
     }
 
     fn eval_grad(&self, p: DVec3) -> (f64, DVec3) {
-        let g = GRAD_REGS.with(|r| eval_grad_with_registers(self.tape, &mut r.borrow_mut(), p.to_array()));
-        (g.v, DVec3::from(g.d))
+        eval_tape_grad(self.tape, p)
     }
 
     /// Interval jets ([`JetEval`]) over each box: sound bounds of |grad f|.
@@ -54,6 +67,15 @@ impl Field for TapeField<'_> {
             *o = jets.eval(lo.to_array(), hi.to_array()).jet.k;
         }
         true
+    }
+
+    fn prune(&self, within: Option<&Tape>, lo: DVec3, hi: DVec3) -> Option<Pruned> {
+        let tape = within.unwrap_or(self.tape);
+        Some(PRUNER.with(|p| p.borrow_mut().prune(tape, lo.to_array(), hi.to_array())))
+    }
+
+    fn tape_len(&self) -> Option<usize> {
+        Some(self.tape.len())
     }
 }
 
