@@ -23,8 +23,12 @@ const SKIP_LEVEL: f64 = 0.5;
 /// Steps after which a first (coarsest) sample counts as settled for the preview.
 pub const SETTLE_STEPS: u32 = 8;
 
-/// A pruned tape is kept only if at most this fraction of its parent's length.
-const PRUNE_KEEP: f64 = 0.95;
+/// A pruned tape is kept only if at most this fraction of its parent's
+/// length: each kept tape splits the batches of the evaluator, whose
+/// per-op overhead then eats what the shorter tape saves (`benches/prune.sh`:
+/// keeping tapes of half their parent's length made a 4 802-op render 1.7x
+/// slower; at a quarter it stays even, and Prospero gains 1.5x).
+const PRUNE_KEEP: f64 = 0.25;
 
 /// Cones of at most this many pixels prune over the part of the cone within
 /// [`NEAR_DEPTH`] widths of their front, where they meet the surface. (With
