@@ -50,6 +50,11 @@ enum Fate {
     Const(f64),
 }
 
+/// The fate of the first choice whose condition holds, else [`Fate::Keep`].
+fn pick(choices: [(bool, Fate); 2]) -> Fate {
+    choices.into_iter().find(|c| c.0).map_or(Fate::Keep, |c| c.1)
+}
+
 /// Reusable scratch space for pruning tapes (one per thread).
 #[derive(Default)]
 pub struct Pruner {
@@ -166,13 +171,7 @@ impl Pruner {
                     BinaryOp::Min => (a.hi <= b.lo, b.hi <= a.lo),
                     _ => (a.lo >= b.hi, b.lo >= a.hi),
                 };
-                if first {
-                    arg(0)
-                } else if second {
-                    arg(1)
-                } else {
-                    Fate::Keep
-                }
+                pick([(first, arg(0)), (second, arg(1))])
             }
             Op::BinaryImm {
                 op: op @ (BinaryOp::Min | BinaryOp::Max),
@@ -184,13 +183,7 @@ impl Pruner {
                     BinaryOp::Min => (a.hi <= imm, a.lo >= imm),
                     _ => (a.lo >= imm, a.hi <= imm),
                 };
-                if operand {
-                    arg(0)
-                } else if constant {
-                    Fate::Const(imm)
-                } else {
-                    Fate::Keep
-                }
+                pick([(operand, arg(0)), (constant, Fate::Const(imm))])
             }
             Op::Blend { op, k, .. } if sound(0) && sound(1) => {
                 // Where |a - b| >= k the blend is exactly min (smin) or max
@@ -203,13 +196,7 @@ impl Pruner {
                     BlendOp::SMin => (apart(a, b), apart(b, a)),
                     BlendOp::SMax => (apart(b, a), apart(a, b)),
                 };
-                if first {
-                    arg(0)
-                } else if second {
-                    arg(1)
-                } else {
-                    Fate::Keep
-                }
+                pick([(first, arg(0)), (second, arg(1))])
             }
             Op::Blobs { index, .. } if (0..3).all(sound) => {
                 let lo = [0, 1, 2].map(|k| self.value(i, k).lo);

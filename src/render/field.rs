@@ -79,22 +79,21 @@ impl<'f> CountingField<'f> {
 
     /// Evaluates a tape that [`Field::prune`] returned, counting its points and ops.
     pub(crate) fn eval_tape(&self, tape: &Tape, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]) {
-        self.count.fetch_add(out.len() as u64, Ordering::Relaxed);
-        self.ops.fetch_add((out.len() * tape.len()) as u64, Ordering::Relaxed);
+        self.record(out.len(), Some(tape.len()));
         super::surface::eval_tape_batch(tape, xs, ys, zs, out);
     }
 
     /// f and its gradient at `p` by a tape that [`Field::prune`] returned
     /// for a box holding `p`, counted as one point.
     pub(crate) fn grad_tape(&self, tape: &Tape, p: DVec3) -> DVec3 {
-        self.count.fetch_add(1, Ordering::Relaxed);
-        self.ops.fetch_add(tape.len() as u64, Ordering::Relaxed);
+        self.record(1, Some(tape.len()));
         super::surface::eval_tape_grad(tape, p).1
     }
 
-    fn count_whole(&self, points: usize) {
+    /// Counts `points` evaluated by a tape of `len` ops (unknown: not a tape).
+    fn record(&self, points: usize, len: Option<usize>) {
         self.count.fetch_add(points as u64, Ordering::Relaxed);
-        if let Some(len) = self.inner.tape_len() {
+        if let Some(len) = len {
             self.ops.fetch_add((points * len) as u64, Ordering::Relaxed);
         }
     }
@@ -106,12 +105,12 @@ impl Field for CountingField<'_> {
     }
 
     fn eval_batch(&self, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]) {
-        self.count_whole(out.len());
+        self.record(out.len(), self.inner.tape_len());
         self.inner.eval_batch(xs, ys, zs, out);
     }
 
     fn eval_grad(&self, p: DVec3) -> (f64, DVec3) {
-        self.count_whole(1);
+        self.record(1, self.inner.tape_len());
         self.inner.eval_grad(p)
     }
 

@@ -234,6 +234,15 @@ impl RayMarch {
         self.dir
     }
 
+    /// The pruned tape that holds f at distance `t` along the ray.
+    pub fn piece_at(&self, t: f64) -> PieceId {
+        if t <= self.near_end {
+            self.near
+        } else {
+            self.piece
+        }
+    }
+
     fn finish(&mut self, outcome: Outcome) {
         self.phase = Phase::Done(outcome);
     }
@@ -319,11 +328,7 @@ impl Probe for RayMarch {
     type Shared = MarchParams;
 
     fn piece(&self) -> PieceId {
-        if self.query_t() <= self.near_end {
-            self.near
-        } else {
-            self.piece
-        }
+        self.piece_at(self.query_t())
     }
 
     fn query(&self, mp: &MarchParams) -> DVec3 {

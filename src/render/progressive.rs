@@ -42,8 +42,10 @@ const NEAR_DEPTH: f64 = 8.0;
 /// Pruned tapes are kept only for fields of at least this many ops: on
 /// shorter ones an evaluation costs less than the marching around it, and
 /// pruning, sorting samples by tape and smaller batches cannot pay for
-/// themselves (measured: 1.3x-1.7x slower renders of the 32- to 42-op
-/// examples). Coarse samples still prune to find empty cones.
+/// themselves (measured with tapes kept down to 95 % of their parent's
+/// length: 1.2x-1.7x slower renders of the 32- to 42-op examples, 1.4x of a
+/// 1 202-op union, while the 5 718-op Prospero gained). Coarse samples still
+/// prune to find empty cones.
 const MIN_PRUNE_OPS: usize = 4096;
 
 /// The finished image, once the shading pass ran.
@@ -126,6 +128,8 @@ impl<'f> ProgressiveRender<'f> {
             }
         }
         render.settle();
+        // Coarse pruning shortened no tape: neither will near pruning.
+        render.keep_pieces &= !render.pieces.is_empty();
         Ok(render)
     }
 
@@ -349,8 +353,7 @@ impl<'f> ProgressiveRender<'f> {
                 let Some(Outcome::Hit(t)) = r.outcome() else {
                     return None;
                 };
-                let piece = if t <= r.near_end { r.near } else { r.piece };
-                let tape = pieces.tape(piece)?;
+                let tape = pieces.tape(r.piece_at(t))?;
                 let g = field.grad_tape(tape, eye + r.dir() * t);
                 Some((r.id, facing_normal(g, r.dir())))
             })
@@ -424,10 +427,6 @@ impl<'f> ProgressiveRender<'f> {
             let jobs = (0..newborn.len()).filter(|&k| newborn[k].coarse && newborn[k].state == ConeState::March);
             let jobs = jobs.collect();
             self.prune_cones(&mut newborn, jobs, |c| c.far(), true);
-            if self.passes == 0 {
-                // Coarse pruning shortened no tape: neither will near pruning.
-                self.keep_pieces &= !self.pieces.is_empty();
-            }
             let near = |c: &Cone| {
                 self.keep_pieces && c.state == ConeState::March && c.rect.w * c.rect.h <= NEAR_AREA && c.near_end < c.r
             };

@@ -41,23 +41,24 @@ impl Tape {
         blob_sets: Vec<BlobSet>,
         boxes: Vec<[f64; 3]>,
     ) -> Tape {
-        assert!(!ops.is_empty(), "a tape has at least one op");
-        assert_eq!(ops.len(), spans.len());
-        let output = ops[ops.len() - 1].out();
-        Tape {
-            ops,
-            spans,
-            registers,
-            output,
-            noises: noises.into(),
-            blob_sets: blob_sets.into(),
-            boxes: boxes.into(),
-        }
+        Tape::assemble(ops, spans, registers, noises.into(), blob_sets.into(), boxes.into())
     }
 
     /// Another tape over the same noises, blob sets and boxes (shared, not
     /// copied): what pruning builds. Same contract as [`Tape::new`].
     pub(crate) fn with_ops(&self, ops: Vec<Op>, spans: Vec<Span>, registers: usize) -> Tape {
+        let (noises, blob_sets, boxes) = (&self.noises, &self.blob_sets, &self.boxes);
+        Tape::assemble(ops, spans, registers, noises.clone(), blob_sets.clone(), boxes.clone())
+    }
+
+    fn assemble(
+        ops: Vec<Op>,
+        spans: Vec<Span>,
+        registers: usize,
+        noises: Arc<[Noise]>,
+        blob_sets: Arc<[BlobSet]>,
+        boxes: Arc<[[f64; 3]]>,
+    ) -> Tape {
         assert!(!ops.is_empty(), "a tape has at least one op");
         assert_eq!(ops.len(), spans.len());
         Tape {
@@ -65,9 +66,9 @@ impl Tape {
             ops,
             spans,
             registers,
-            noises: Arc::clone(&self.noises),
-            blob_sets: Arc::clone(&self.blob_sets),
-            boxes: Arc::clone(&self.boxes),
+            noises,
+            blob_sets,
+            boxes,
         }
     }
 
