@@ -41,6 +41,13 @@ pub struct Jet {
 
 const ZERO: Interval = Interval { lo: 0.0, hi: 0.0 };
 
+/// The jet of the constant 0 (placeholder for buffers).
+impl Default for Jet {
+    fn default() -> Jet {
+        Jet::constant(0.0)
+    }
+}
+
 impl Jet {
     fn constant(v: f64) -> Jet {
         Jet {

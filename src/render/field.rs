@@ -1,6 +1,7 @@
 //! The surface interface, exact evaluation counting and batched parallel evaluation.
 
 use super::pieces::{PieceId, Pieces, WHOLE};
+use crate::lipschitz::Jet;
 use crate::prune::Pruned;
 use crate::tape::Tape;
 use glam::DVec3;
@@ -15,12 +16,12 @@ pub trait Field: Sync {
     fn eval_batch(&self, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]);
     /// f and its gradient at p (for shading normals).
     fn eval_grad(&self, p: glam::DVec3) -> (f64, glam::DVec3);
-    /// Local Lipschitz bounds: `out[i] >= sup |grad f|` over the box
-    /// `boxes[i] = [lo, hi]` (infinite or NaN where unknown), as cheap sound
-    /// bounds for [`LocalBounds`](super::LocalBounds). Returns false, leaving
-    /// `out` alone, when the field has none (the default): the tracers then use
-    /// the global bound everywhere.
-    fn local_lipschitz(&self, boxes: &[[DVec3; 2]], out: &mut [f64]) -> bool {
+    /// Local bounds: `out[i]` encloses f and its partials over the box
+    /// `boxes[i] = [lo, hi]`, and bounds |grad f| there (infinite or NaN where
+    /// unknown), as cheap sound facts for [`LocalBounds`](super::LocalBounds).
+    /// Returns false, leaving `out` alone, when the field has none (the
+    /// default): the tracers then use the global bound everywhere.
+    fn local_jets(&self, boxes: &[[DVec3; 2]], out: &mut [Jet]) -> bool {
         let _ = (boxes, out);
         false
     }
@@ -115,8 +116,8 @@ impl Field for CountingField<'_> {
     }
 
     /// Not counted: bounds over boxes are not point evaluations.
-    fn local_lipschitz(&self, boxes: &[[DVec3; 2]], out: &mut [f64]) -> bool {
-        self.inner.local_lipschitz(boxes, out)
+    fn local_jets(&self, boxes: &[[DVec3; 2]], out: &mut [Jet]) -> bool {
+        self.inner.local_jets(boxes, out)
     }
 
     /// Counted in [`prunes`](Self::prunes), not as point evaluations.

@@ -1,24 +1,34 @@
-//! Local Lipschitz bounds: a grid of per-cell bounds of |grad f| over the
-//! bounds box, the maxima of those bounds over growing neighbourhoods of each
-//! cell, and the empty radius they give.
+//! Local bounds: a grid over the bounds box whose cells each know, from one
+//! interval-jet evaluation, whether f may vanish there, a bound of |grad f|
+//! and an enclosure of each partial derivative; the same facts merged over
+//! growing neighbourhoods of each cell; and the empty distances they give.
 //!
 //! For a point `p` of the box where `|f(p)| = v`, let `N` be a neighbourhood
 //! of `p`'s cell (the cells within `r` of it along each axis), `K` its bound
 //! and `rho` the distance from `p` to the walls of `N` that are inside the
 //! box. Every point `x` of the box within `rho` of `p` is joined to `p` by a
 //! segment inside the box and inside `N`, so `|f(x) - f(p)| <= K |x - p|`: the
-//! ball of radius `min(rho, v / K)` holds no surface of the box. The empty
-//! radius is the best over the neighbourhoods, a handful of lookups. Every
-//! cell bound is also capped by the global bound, so the radius is never
-//! below `v / L`.
+//! ball of radius `min(rho, v / K)` holds no surface of the box, and the
+//! whole ball of radius `rho` holds none when f vanishes nowhere in `N`.
+//!
+//! Along a ray of unit direction `u` the slope of f is `u . grad f`, which the
+//! partials' enclosures bound from below and above over `N` (mean value
+//! theorem for the Clarke gradient, which the enclosures hold): stepping
+//! toward a zero needs the slope's sign, and grazing rays, whose slope is far
+//! below |grad f|, step much further ([`LocalBounds::ray_free`]).
+//!
+//! The radius is the best over the neighbourhoods, a handful of lookups.
+//! Every cell bound is capped by the global bound, so no radius is ever below
+//! `v / L`.
 
 use super::field::Field;
+use crate::lipschitz::Jet;
 use glam::DVec3;
 use rayon::prelude::*;
 
 /// Cells per axis of the finest level, by default.
 pub const DEFAULT_CELLS: u32 = 32;
-/// Cell boxes per `local_lipschitz` call while building.
+/// Cell boxes per `local_jets` call while building.
 const BUILD_CHUNK: usize = 64;
 /// Wall-clock budget for building the grid: the first preview waits for it,
 /// so a field whose cells are expensive (noise) gets a coarser grid.
@@ -26,15 +36,90 @@ const BUILD_BUDGET: std::time::Duration = std::time::Duration::from_millis(100);
 /// Relative slack, in cells, taken off every distance to a neighbourhood's wall
 /// (covers the rounding of the point's cell coordinates).
 const WALL_SLACK: f64 = 1e-9;
+/// Relative slack added to every slope bound (covers the rounding of the
+/// dot product of the direction with the partials' enclosures).
+const SLOPE_SLACK: f64 = 1e-12;
 
-/// The max over `[i - r, i + r]` along `axis` of a field of `n^3` values, x fastest.
-fn max_filter(k: &[f64], n: usize, r: usize, axis: usize) -> Vec<f64> {
+/// What the grid knows of f over one cell, or a neighbourhood of cells.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hood {
+    /// Upper bound of |grad f| (at most the global bound).
+    pub k: f64,
+    /// Lower ends of the enclosures of the partials (at least `-k`).
+    pub g_lo: [f64; 3],
+    /// Upper ends of the enclosures of the partials (at most `k`).
+    pub g_hi: [f64; 3],
+    /// False when f surely keeps one sign (never 0) all over it.
+    pub may_vanish: bool,
+}
+
+impl Hood {
+    /// A cell's facts from its jet, capped by the global bound `lipschitz`.
+    /// Unknown or unbounded parts fall back to the cap; f counts as
+    /// non-vanishing only where its enclosure is finite, excludes 0, and every
+    /// op had a finite slope (so no square root reached a negative argument).
+    fn of_jet(jet: &Jet, lipschitz: f64) -> Hood {
+        let k = if jet.k.is_nan() {
+            lipschitz
+        } else {
+            jet.k.min(lipschitz)
+        };
+        let sure = |lo: f64, hi: f64| !(lo.is_nan() || hi.is_nan());
+        let g_lo = jet.g.map(|g| if sure(g.lo, g.hi) { g.lo.max(-k) } else { -k });
+        let g_hi = jet.g.map(|g| if sure(g.lo, g.hi) { g.hi.min(k) } else { k });
+        let one_sign = jet.v.lo.is_finite() && jet.v.hi.is_finite() && (jet.v.lo > 0.0 || jet.v.hi < 0.0);
+        Hood {
+            k,
+            g_lo,
+            g_hi,
+            may_vanish: !(one_sign && jet.k.is_finite()),
+        }
+    }
+
+    /// What holds over both `self` and `o`.
+    fn merge(self, o: Hood) -> Hood {
+        Hood {
+            k: self.k.max(o.k),
+            g_lo: [0, 1, 2].map(|a| self.g_lo[a].min(o.g_lo[a])),
+            g_hi: [0, 1, 2].map(|a| self.g_hi[a].max(o.g_hi[a])),
+            may_vanish: self.may_vanish || o.may_vanish,
+        }
+    }
+
+    /// Bounds `[lo, hi]` of the slope `u . grad f` along the unit vector `u`.
+    fn slope(&self, u: DVec3) -> (f64, f64) {
+        let (mut lo, mut hi, mut mag) = (0.0, 0.0, 0.0);
+        for a in 0..3 {
+            let (p, q) = (u[a] * self.g_lo[a], u[a] * self.g_hi[a]);
+            lo += p.min(q);
+            hi += p.max(q);
+            mag += p.abs().max(q.abs());
+        }
+        let slack = SLOPE_SLACK * mag;
+        ((lo - slack).max(-self.k), (hi + slack).min(self.k))
+    }
+}
+
+/// The merge of `levels` over `[i - r, i + r]` along `axis`, given the merge
+/// over `[i - r/2, i + r/2]` (`step = r/2`, or 1 from single cells): three
+/// taps per cell, clipped to the grid.
+fn widen(prev: &[Hood], n: usize, step: usize, axis: usize) -> Vec<Hood> {
     let stride = [1, n, n * n][axis];
-    (0..k.len())
+    (0..prev.len())
         .map(|c| {
             let i = (c / stride) % n;
-            let (a, b) = (i.saturating_sub(r), (i + r).min(n - 1));
-            (a..=b).map(|j| k[c - i * stride + j * stride]).fold(0.0, f64::max)
+            let mut h = prev[c];
+            if i >= step {
+                h = h.merge(prev[c - step * stride]);
+            } else if i > 0 {
+                h = h.merge(prev[c - i * stride]);
+            }
+            if i + step < n {
+                h = h.merge(prev[c + step * stride]);
+            } else if i + 1 < n {
+                h = h.merge(prev[c + (n - 1 - i) * stride]);
+            }
+            h
         })
         .collect()
 }
@@ -55,13 +140,13 @@ fn affordable_cells(field: &dyn Field, cells: usize) -> Option<usize> {
             [lo + size * c, lo + size * (c + DVec3::ONE)]
         })
         .collect();
-    let mut out = vec![0.0; probe.len()];
-    if !field.local_lipschitz(&probe, &mut out) {
+    let mut out = vec![Jet::default(); probe.len()];
+    if !field.local_jets(&probe, &mut out) {
         return None;
     }
     // Timed a second time, warm (allocations and caches of the first call).
     let start = std::time::Instant::now();
-    field.local_lipschitz(&probe, &mut out);
+    field.local_jets(&probe, &mut out);
     let per_cell = start.elapsed().as_secs_f64() / probe.len() as f64;
     let threads = rayon::current_num_threads().max(1) as f64;
     let mut n = cells;
@@ -71,8 +156,8 @@ fn affordable_cells(field: &dyn Field, cells: usize) -> Option<usize> {
     Some(n)
 }
 
-/// Per-cell bounds of |grad f| over a grid on the bounds box, and for every
-/// cell the bounds over its neighbourhoods of `0, 1, 2, 4, ...` cells on each
+/// Per-cell facts ([`Hood`]) on a grid over the bounds box, and for every
+/// cell the same over its neighbourhoods of `0, 1, 2, 4, ...` cells on each
 /// side (the last covering the whole grid), for the tracers.
 #[derive(Clone, Debug)]
 pub struct LocalBounds {
@@ -84,17 +169,19 @@ pub struct LocalBounds {
     scale: DVec3,
     /// Cell size along each axis.
     size: DVec3,
+    /// The box's diagonal: no empty distance needs to be longer.
+    diag: f64,
     /// Neighbourhood reaches, in cells per side, ascending; the last is at least `n`.
     reach: Vec<usize>,
-    /// `k[cell * reach.len() + j]`: the bound over the cells within `reach[j]`
-    /// of `cell` along every axis.
-    k: Vec<f64>,
+    /// `hoods[cell * reach.len() + j]`: the facts over the cells within
+    /// `reach[j]` of `cell` along every axis.
+    hoods: Vec<Hood>,
 }
 
 impl LocalBounds {
     /// The bounds of `field` on at most `cells^3` cells of its box, each
     /// capped by the global bound `lipschitz`; `None` if the field offers no
-    /// local bounds (see [`Field::local_lipschitz`]). Cells are evaluated in
+    /// local bounds (see [`Field::local_jets`]). Cells are evaluated in
     /// parallel; the grid is halved until its estimated build time fits
     /// [`BUILD_BUDGET`].
     pub fn build(field: &dyn Field, lipschitz: f64, cells: u32) -> Option<LocalBounds> {
@@ -117,30 +204,27 @@ impl LocalBounds {
                 ]
             })
             .collect();
-        let mut k = vec![0.0; boxes.len()];
+        let mut jets = vec![Jet::default(); boxes.len()];
         let supported = boxes
             .par_chunks(BUILD_CHUNK)
-            .zip(k.par_chunks_mut(BUILD_CHUNK))
-            .map(|(b, out)| field.local_lipschitz(b, out))
+            .zip(jets.par_chunks_mut(BUILD_CHUNK))
+            .map(|(b, out)| field.local_jets(b, out))
             .reduce(|| true, |a, b| a && b);
         if !supported {
             return None;
         }
-        for v in &mut k {
-            // NaN or infinite (unknown) and anything above the global bound: the global bound.
-            *v = if v.is_nan() { lipschitz } else { v.min(lipschitz) };
-        }
-        // Neighbourhood maxima by separable max filters: reach 1, then doubling.
+        let cells: Vec<Hood> = jets.iter().map(|j| Hood::of_jet(j, lipschitz)).collect();
+        // Neighbourhoods by separable three-tap merges: reach 1, then doubling.
         let mut reach = vec![0];
-        let mut levels = vec![k];
+        let mut levels = vec![cells];
         while reach[reach.len() - 1] < n {
             let (r, prev) = (reach[reach.len() - 1], &levels[levels.len() - 1]);
             let step = r.max(1);
-            let next = (0..3).fold(prev.clone(), |acc, axis| max_filter(&acc, n, step, axis));
+            let next = (0..3).fold(prev.clone(), |acc, axis| widen(&acc, n, step, axis));
             reach.push(r + step);
             levels.push(next);
         }
-        let k = (0..n * n * n).flat_map(|c| levels.iter().map(move |l| l[c])).collect();
+        let hoods = (0..n * n * n).flat_map(|c| levels.iter().map(move |l| l[c])).collect();
         let extent = hi - lo;
         let scale = DVec3::select(extent.cmpgt(DVec3::ZERO), n as f64 / extent, DVec3::ZERO);
         Some(LocalBounds {
@@ -149,8 +233,9 @@ impl LocalBounds {
             n,
             scale,
             size,
+            diag: extent.length(),
             reach,
-            k,
+            hoods,
         })
     }
 
@@ -159,9 +244,9 @@ impl LocalBounds {
         self.n
     }
 
-    /// The bound of cell `(x, y, z)`, each index below [`cells`](Self::cells).
-    pub fn cell_bound(&self, x: usize, y: usize, z: usize) -> f64 {
-        self.k[((z * self.n + y) * self.n + x) * self.reach.len()]
+    /// What the grid knows of cell `(x, y, z)`, each index below [`cells`](Self::cells).
+    pub fn cell(&self, x: usize, y: usize, z: usize) -> Hood {
+        self.hoods[((z * self.n + y) * self.n + x) * self.reach.len()]
     }
 
     /// The box of cell `(x, y, z)` (as evaluated, up to rounding of its corners).
@@ -170,37 +255,108 @@ impl LocalBounds {
         (lo, (lo + self.size).min(self.hi))
     }
 
+    /// `p`'s coordinates in cells, and its cell.
+    fn locate(&self, p: DVec3) -> (DVec3, [usize; 3]) {
+        let last = self.n - 1;
+        let u = (p - self.lo) * self.scale;
+        (u, [0, 1, 2].map(|a| (u[a].max(0.0) as usize).min(last)))
+    }
+
+    /// The facts over the neighbourhoods of `cell`, with their reaches.
+    fn hoods_of(&self, cell: [usize; 3]) -> impl Iterator<Item = (usize, &Hood)> {
+        let base = ((cell[2] * self.n + cell[1]) * self.n + cell[0]) * self.reach.len();
+        self.reach
+            .iter()
+            .copied()
+            .zip(&self.hoods[base..base + self.reach.len()])
+    }
+
+    /// Distances from cell coordinate `u` (in cell `i` along an axis of
+    /// cell size `s`) to the lower and upper walls of the neighbourhood of
+    /// reach `r`; infinite where the wall is the box's.
+    fn walls(&self, u: f64, i: usize, s: f64, r: usize) -> (f64, f64) {
+        let down = if i > r {
+            (u - (i - r) as f64 - WALL_SLACK).max(0.0) * s
+        } else {
+            f64::INFINITY
+        };
+        let up = if i + r < self.n - 1 {
+            ((i + r + 1) as f64 - u - WALL_SLACK).max(0.0) * s
+        } else {
+            f64::INFINITY
+        };
+        (down, up)
+    }
+
     /// A radius about `p` (a point of the box) holding no surface of the box,
     /// given `value = |f(p)|`. For each neighbourhood of `p`'s cell, the ball of
     /// radius `rho` (the distance from `p` to the neighbourhood's walls inside
     /// the box) meets the box only inside it, so `min(rho, value / K)` with `K`
-    /// its bound is empty; the best of these. Never below `value / L`, since
-    /// the last neighbourhood is the whole grid and every `K` is at most `L`.
+    /// its bound is empty, and all of `rho` where f does not vanish in it; the
+    /// best of these. Never below `value / L`, since the last neighbourhood is
+    /// the whole grid and every `K` is at most `L`.
     pub fn empty_radius(&self, p: DVec3, value: f64) -> f64 {
         if value.is_nan() || value <= 0.0 {
             return 0.0;
         }
-        let last = self.n - 1;
-        let u = (p - self.lo) * self.scale;
-        let cell = [0, 1, 2].map(|a| (u[a].max(0.0) as usize).min(last));
-        let base = ((cell[2] * self.n + cell[1]) * self.n + cell[0]) * self.reach.len();
+        let (u, cell) = self.locate(p);
         let mut best = 0.0f64;
-        for (j, &reach) in self.reach.iter().enumerate() {
-            let mut rho = f64::INFINITY;
-            for a in 0..3 {
-                let (i, s) = (cell[a], self.size[a]);
-                if i > reach {
-                    rho = rho.min((u[a] - (i - reach) as f64 - WALL_SLACK).max(0.0) * s);
-                }
-                if i + reach < last {
-                    rho = rho.min(((i + reach + 1) as f64 - u[a] - WALL_SLACK).max(0.0) * s);
-                }
+        for (reach, hood) in self.hoods_of(cell) {
+            let rho = (0..3)
+                .map(|a| {
+                    let (down, up) = self.walls(u[a], cell[a], self.size[a], reach);
+                    down.min(up)
+                })
+                .fold(self.diag, f64::min);
+            if !hood.may_vanish {
+                best = best.max(rho);
+                continue;
             }
-            let k = self.k[base + j];
-            let free = if k > 0.0 { value / k } else { f64::INFINITY };
+            let free = if hood.k > 0.0 { value / hood.k } else { f64::INFINITY };
             best = best.max(rho.min(free));
             if free <= rho {
                 // Wider neighbourhoods have larger bounds: no better radius.
+                break;
+            }
+        }
+        best
+    }
+
+    /// A distance `s` such that f, which is `value` at `p` (a point of the
+    /// box), has no zero on the segment from `p` along the unit direction
+    /// `dir` up to `s` or to where it leaves the box. For each neighbourhood
+    /// of `p`'s cell, up to the wall the ray leaves it by: all the way where f
+    /// does not vanish in it or its slope along `dir` cannot head toward 0,
+    /// else `|value|` over the steepest slope toward 0; the best of these.
+    /// Never below `|value| / L`.
+    pub fn ray_free(&self, p: DVec3, dir: DVec3, value: f64) -> f64 {
+        if value.is_nan() || value == 0.0 {
+            return 0.0;
+        }
+        let (u, cell) = self.locate(p);
+        let mut best = 0.0f64;
+        for (reach, hood) in self.hoods_of(cell) {
+            let exit = (0..3)
+                .map(|a| {
+                    let (down, up) = self.walls(u[a], cell[a], self.size[a], reach);
+                    match dir[a] {
+                        d if d > 0.0 => up / d,
+                        d if d < 0.0 => down / -d,
+                        _ => f64::INFINITY,
+                    }
+                })
+                .fold(self.diag, f64::min);
+            let (lo, hi) = hood.slope(dir);
+            // The slope that would bring f to 0: negative where f > 0.
+            let toward = if value > 0.0 { -lo } else { hi };
+            if !hood.may_vanish || toward <= 0.0 {
+                best = best.max(exit);
+                continue;
+            }
+            let free = value.abs() / toward;
+            best = best.max(exit.min(free));
+            if free <= exit {
+                // Wider neighbourhoods have steeper slopes: no better distance.
                 break;
             }
         }

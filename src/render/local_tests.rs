@@ -156,9 +156,11 @@ fn random_source(a: f64, b: f64, c: f64, d: f64) -> String {
 
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
-    /// Every cell bound is at least |grad f| sampled anywhere in the cell.
+    /// Every cell's facts hold at points sampled anywhere in the cell: its
+    /// bound is at least |grad f|, its enclosures hold each partial, and where
+    /// it says f does not vanish f keeps one sign.
     #[test]
-    fn cell_bounds_cover_the_sampled_gradient(
+    fn cell_facts_hold_at_sampled_points(
         a in 0.1f64..3.0, b in -2.0f64..2.0, c in 0.0f64..2.0, d in 0.5f64..6.0,
         cells in 1u32..10, seed in 0u64..1000,
     ) {
@@ -172,19 +174,30 @@ proptest::proptest! {
         for i in 0..n * n * n {
             let (x, y, z) = (i % n, (i / n) % n, i / (n * n));
             let (lo, hi) = local.cell_box(x, y, z);
-            let k = local.cell_bound(x, y, z);
-            proptest::prop_assert!(k <= l);
+            let cell = local.cell(x, y, z);
+            proptest::prop_assert!(cell.k <= l);
+            let mut sign = None;
             for _ in 0..8 {
                 let p = rng.point(lo.to_array(), hi.to_array());
-                let g = grads.eval(p).norm();
-                proptest::prop_assert!(g <= k, "cell {:?}: |grad f({:?})| = {} > {}", (x, y, z), p, g, k);
+                let g = grads.eval(p);
+                proptest::prop_assert!(g.norm() <= cell.k, "cell {:?}: |grad f({:?})| = {} > {}", (x, y, z), p, g.norm(), cell.k);
+                for axis in 0..3 {
+                    proptest::prop_assert!(
+                        cell.g_lo[axis] <= g.d[axis] && g.d[axis] <= cell.g_hi[axis],
+                        "cell {:?}: partial {} = {} outside {}..{}", (x, y, z), axis, g.d[axis], cell.g_lo[axis], cell.g_hi[axis]
+                    );
+                }
+                if !cell.may_vanish {
+                    let positive = g.v > 0.0;
+                    proptest::prop_assert!(g.v != 0.0 && *sign.get_or_insert(positive) == positive, "cell {:?} vanishes", (x, y, z));
+                }
             }
         }
     }
 
-    /// The empty radius `r` about any point `p` holds no sign change of f, and
-    /// is covered by the bound it relied on: `r |grad f(q)| <= |f(p)|` at every
-    /// sampled `q` of the ball within the box.
+    /// The empty radius `r` about any point `p` holds no sign change of f
+    /// (sampled through the ball within the box), and is never below the
+    /// global radius.
     #[test]
     fn empty_radii_hold_no_surface(
         a in 0.1f64..3.0, b in -2.0f64..2.0, c in 0.0f64..2.0, d in 0.5f64..6.0,
@@ -194,25 +207,71 @@ proptest::proptest! {
         let l = global(&s);
         let local = LocalBounds::build(&TapeField::new(&s), l, cells).expect("local bounds");
         let (lo, hi) = (DVec3::from(s.bounds.lo), DVec3::from(s.bounds.hi));
-        let mut grads = GradEval::new(&s.tape);
+        let mut f = PointEval::new(&s.tape);
         let mut rng = Rng::new(seed);
         for _ in 0..40 {
             let p = DVec3::from(rng.point(s.bounds.lo, s.bounds.hi));
-            let fp = grads.eval(p.to_array()).v;
+            let fp = f.eval(p.to_array());
             let r = local.empty_radius(p, fp.abs());
             proptest::prop_assert!(r >= fp.abs() / l * (1.0 - 1e-12), "below the global radius");
             for _ in 0..50 {
                 let v = DVec3::from(rng.point([-1.0; 3], [1.0; 3]));
                 let q = (p + v.normalize_or_zero() * r * rng.unit().cbrt()).clamp(lo, hi);
-                let g = grads.eval(q.to_array());
-                proptest::prop_assert!(g.v * fp > 0.0, "f({:?}) = {} vs f({:?}) = {}, r {}", q, g.v, p, fp, r);
-                proptest::prop_assert!(
-                    r * g.norm() <= fp.abs() * (1.0 + 1e-9),
-                    "r {} |grad f({:?})| {} |f({:?})| {}", r, q, g.norm(), p, fp
-                );
+                let fq = f.eval(q.to_array());
+                proptest::prop_assert!(fq * fp > 0.0, "f({:?}) = {} vs f({:?}) = {}, r {}", q, fq, p, fp, r);
             }
         }
     }
+
+    /// The empty distance `s` from any point `p` along any direction holds no
+    /// sign change of f on the segment (sampled densely up to the box's
+    /// wall), and is never below the global radius.
+    #[test]
+    fn ray_free_distances_hold_no_surface(
+        a in 0.1f64..3.0, b in -2.0f64..2.0, c in 0.0f64..2.0, d in 0.5f64..6.0,
+        cells in 1u32..40, seed in 0u64..1000,
+    ) {
+        let s = surface(&random_source(a, b, c, d));
+        let l = global(&s);
+        let local = LocalBounds::build(&TapeField::new(&s), l, cells).expect("local bounds");
+        let (lo, hi) = (DVec3::from(s.bounds.lo), DVec3::from(s.bounds.hi));
+        let mut f = PointEval::new(&s.tape);
+        let mut rng = Rng::new(seed);
+        let mut longer = 0;
+        for _ in 0..40 {
+            let p = DVec3::from(rng.point(s.bounds.lo, s.bounds.hi));
+            let dir = DVec3::from(rng.point([-1.0; 3], [1.0; 3])).normalize_or_zero();
+            let fp = f.eval(p.to_array());
+            let free = local.ray_free(p, dir, fp);
+            proptest::prop_assert!(free >= fp.abs() / l * (1.0 - 1e-12), "below the global radius");
+            longer += usize::from(free > local.empty_radius(p, fp.abs()) * 1.01);
+            for k in 0..=400 {
+                let q = p + dir * free * (k as f64 / 400.0);
+                if q.cmplt(lo).any() || q.cmpgt(hi).any() {
+                    break;
+                }
+                let fq = f.eval(q.to_array());
+                proptest::prop_assert!(fq * fp > 0.0, "f({:?}) = {} vs f({:?}) = {}, dir {:?}, free {}", q, fq, p, fp, dir, free);
+            }
+        }
+        // Slopes along a ray must sometimes beat the ball, or the test shows nothing of them.
+        proptest::prop_assert!(longer > 0, "no ray went further than its ball");
+    }
+}
+
+#[test]
+fn cells_away_from_the_surface_are_one_signed() {
+    let s = surface("bounds [-2, -2, -2] .. [2, 2, 2]; surface x^2 + y^2 + z^2 - 1;");
+    let local = LocalBounds::build(&TapeField::new(&s), global(&s), 8).expect("local bounds");
+    // The corner cell [-2, -1.5]^3 is outside the unit sphere, [-0.5, 0]^3
+    // inside it, and [0.5, 1] x [-0.5, 0]^2 meets it.
+    assert!(!local.cell(0, 0, 0).may_vanish);
+    assert!(!local.cell(3, 3, 3).may_vanish);
+    assert!(local.cell(5, 3, 3).may_vanish);
+    // Far from the sphere the ball is as wide as the whole one-signed region allows.
+    let p = DVec3::splat(-1.9);
+    let r = local.empty_radius(p, 3.0 * 1.9 * 1.9 - 1.0);
+    assert!(r > 0.5, "{r}");
 }
 
 #[test]

@@ -1,12 +1,13 @@
 //! Per-ray Lipschitz stepping and the hit rule, shared by the ray caster, the
 //! progressive tracer's pixel stage, anti-aliasing sub-samples and shadow rays.
 //!
-//! A ray steps `t += |f|/L` (sound: never across the surface). Once the empty
-//! radius is below the footprint `w(t)`, it probes `f` one footprint ahead; a sign
+//! A ray steps `t += |f|/L`, or further by the local bounds' slope of f along
+//! it (sound: never across the surface). Once the empty distance ahead is
+//! below the footprint `w(t)`, it probes `f` one footprint ahead; a sign
 //! change between two evaluated points inside the box is a hit, refined by
-//! bisection and a final secant. An empty radius below [`GRAZE_FRACTION`] of the
-//! footprint is also a hit (a graze that would otherwise crawl). `|f|/L` below a
-//! tolerance is never, by itself, a hit.
+//! bisection and a final secant. An empty distance below [`GRAZE_FRACTION`] of
+//! the footprint is also a hit (a graze that would otherwise crawl). `|f|/L`
+//! below a tolerance is never, by itself, a hit.
 
 use super::camera::box_corners;
 use super::field::{eval_round, Field, Probe};
@@ -76,6 +77,16 @@ impl MarchParams {
     pub fn empty_radius(&self, p: DVec3, f: f64) -> f64 {
         match &self.local {
             Some(local) => local.empty_radius(p, f.abs()),
+            None => f.abs() * self.inv_l,
+        }
+    }
+
+    /// A distance along the unit direction `dir` from `p` (a point of the
+    /// box) with no surface of the box before it, given `f = f(p)`: `|f| / L`,
+    /// or more from the local bounds (which know the slope along `dir`).
+    pub fn ray_free(&self, p: DVec3, dir: DVec3, f: f64) -> f64 {
+        match &self.local {
+            Some(local) => local.ray_free(p, dir, f),
             None => f.abs() * self.inv_l,
         }
     }
@@ -247,12 +258,17 @@ impl RayMarch {
         self.phase = Phase::Done(outcome);
     }
 
-    /// The empty radius about the point at `t`, where f is `f`.
-    fn radius_at(&self, t: f64, f: f64, mp: &MarchParams) -> f64 {
-        mp.empty_radius(mp.clamp(self.origin + self.dir * t), f)
+    /// How far beyond `t`, where f is `f`, the ray is surely empty.
+    fn free_ahead(&self, t: f64, f: f64, mp: &MarchParams) -> f64 {
+        mp.ray_free(mp.clamp(self.origin + self.dir * t), self.dir, f)
     }
 
-    /// Handles `f` evaluated at `t` (the new front), with `d` its empty radius.
+    /// How far before `t`, where f is `f`, the ray is surely empty.
+    fn free_behind(&self, t: f64, f: f64, mp: &MarchParams) -> f64 {
+        mp.ray_free(mp.clamp(self.origin + self.dir * t), -self.dir, f)
+    }
+
+    /// Handles `f` evaluated at `t` (the new front), with `d` the empty distance ahead of it.
     fn decide(&mut self, t: f64, f: f64, d: f64) {
         self.t = t;
         if !f.is_finite() {
@@ -353,7 +369,7 @@ impl RayMarch {
     /// Handles f at the point [`Probe::query`] gave.
     fn consume(&mut self, f: f64, mp: &MarchParams) {
         match self.phase {
-            Phase::Step => self.decide(self.t, f, self.radius_at(self.t, f, mp)),
+            Phase::Step => self.decide(self.t, f, self.free_ahead(self.t, f, mp)),
             Phase::Probe { tp, d } => {
                 if !f.is_finite() {
                     return self.step_by(d);
@@ -364,10 +380,9 @@ impl RayMarch {
                 if (f > 0.0) != (self.last_f > 0.0) {
                     return self.bracket(self.t, self.last_f, tp, f);
                 }
-                // Both empty balls together cover [t, tp + dp]: jump to the probe.
-                let dp = self.radius_at(tp, f, mp);
-                if tp - dp <= self.t + d {
-                    self.decide(tp, f, dp);
+                // The empty stretches ahead of t and behind tp cover [t, tp]: jump to the probe.
+                if tp - self.free_behind(tp, f, mp) <= self.t + d {
+                    self.decide(tp, f, self.free_ahead(tp, f, mp));
                 } else {
                     self.step_by(d);
                 }

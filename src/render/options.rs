@@ -52,7 +52,7 @@ impl fmt::Display for Method {
 pub enum BoundMode {
     /// One global bound L over the whole box.
     Global,
-    /// Per-region bounds from the field ([`Field::local_lipschitz`](super::Field::local_lipschitz)),
+    /// Per-region bounds from the field ([`Field::local_jets`](super::Field::local_jets)),
     /// each capped by L; the global bound for fields without them.
     Local,
 }

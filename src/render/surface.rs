@@ -3,7 +3,7 @@
 use super::{Camera, Field, Light, Scene};
 use crate::compile::Surface;
 use crate::eval::{eval_grad_with_registers, eval_with_registers, Grad};
-use crate::lipschitz::JetEval;
+use crate::lipschitz::{Jet, JetEval};
 use crate::prune::{Pruned, Pruner};
 use crate::tape::Tape;
 use glam::DVec3;
@@ -61,10 +61,10 @@ impl Field for TapeField<'_> {
     }
 
     /// Interval jets ([`JetEval`]) over each box: sound bounds of |grad f|.
-    fn local_lipschitz(&self, boxes: &[[DVec3; 2]], out: &mut [f64]) -> bool {
+    fn local_jets(&self, boxes: &[[DVec3; 2]], out: &mut [Jet]) -> bool {
         let mut jets = JetEval::new(self.tape);
         for (o, [lo, hi]) in out.iter_mut().zip(boxes) {
-            *o = jets.eval(lo.to_array(), hi.to_array()).jet.k;
+            *o = jets.eval(lo.to_array(), hi.to_array()).jet;
         }
         true
     }
