@@ -5,7 +5,7 @@
 //! it (sound: never across the surface). Once the empty distance ahead is
 //! below the footprint `w(t)`, it probes `f` one footprint ahead; a sign
 //! change between two evaluated points inside the box is a hit, refined by
-//! bisection and a final secant. An empty distance below [`GRAZE_FRACTION`] of
+//! secant-guided steps and a final secant. An empty distance below [`GRAZE_FRACTION`] of
 //! the footprint is also a hit (a graze that would otherwise crawl). `|f|/L`
 //! below a tolerance is never, by itself, a hit.
 
@@ -19,10 +19,13 @@ use std::sync::Arc;
 
 /// Below this fraction of the footprint the empty radius alone makes a hit.
 pub(crate) const GRAZE_FRACTION: f64 = 1e-3;
-/// Bisection stops once the bracket is this fraction of the footprint.
-const BISECT_FRACTION: f64 = 1.0 / 16.0;
-/// Cap on bisection steps (only reached when L is far below the true bound).
-const MAX_BISECT: u32 = 64;
+/// Refinement stops once the bracket is this fraction of the footprint.
+const BRACKET_FRACTION: f64 = 1.0 / 16.0;
+/// Refinement steps that try points beside the secant's root before plain
+/// bisection takes over (a smooth f is done after two).
+const SECANT_TRIES: u32 = 4;
+/// Cap on refinement steps (only reached when L is far below the true bound).
+const MAX_REFINE: u32 = 64;
 
 /// Data every marcher of a render shares.
 #[derive(Clone, Debug)]
@@ -147,12 +150,14 @@ enum Phase {
         tp: f64,
         d: f64,
     },
-    Bisect {
+    Refine {
         lo: f64,
         f_lo: f64,
         hi: f64,
         f_hi: f64,
         n: u32,
+        /// Where f is evaluated next, inside `(lo, hi)`.
+        at: f64,
     },
     Done(Outcome),
 }
@@ -278,7 +283,7 @@ impl RayMarch {
             return self.finish(Outcome::Hit(t));
         }
         if self.last_f.is_finite() && (f > 0.0) != (self.last_f > 0.0) {
-            return self.bracket(self.last_t, self.last_f, t, f);
+            return self.bracket(self.last_t, self.last_f, t, f, 0);
         }
         self.last_t = t;
         self.last_f = f;
@@ -307,24 +312,39 @@ impl RayMarch {
         self.phase = Phase::Step;
     }
 
-    /// A sign change between `lo` and `hi`: bisect unless already narrow.
-    fn bracket(&mut self, lo: f64, f_lo: f64, hi: f64, f_hi: f64) {
-        if hi - lo <= BISECT_FRACTION * self.footprint.at(lo) {
+    /// A sign change between `lo` and `hi`, the `n`th bracket: refine it
+    /// unless already narrow (or refined `MAX_REFINE` times).
+    ///
+    /// The first tries evaluate a quarter of the target width beside the
+    /// secant's root, below it and then above it: for a smooth f the root lies
+    /// between the two, so two evaluations narrow a bracket of a footprint to
+    /// a sixteenth (bisection takes four). Bisection takes over after
+    /// [`SECANT_TRIES`], so a bracket always shrinks.
+    fn bracket(&mut self, lo: f64, f_lo: f64, hi: f64, f_hi: f64, n: u32) {
+        let width = BRACKET_FRACTION * self.footprint.at(lo);
+        if hi - lo <= width || n >= MAX_REFINE {
             return self.finish(Outcome::Hit(secant(lo, f_lo, hi, f_hi)));
         }
-        self.phase = Phase::Bisect {
+        let at = if n < SECANT_TRIES {
+            let beside = if n.is_multiple_of(2) { -0.25 } else { 0.25 } * width;
+            (secant(lo, f_lo, hi, f_hi) + beside).clamp(lo + 0.25 * width, hi - 0.25 * width)
+        } else {
+            0.5 * (lo + hi)
+        };
+        self.phase = Phase::Refine {
             lo,
             f_lo,
             hi,
             f_hi,
-            n: 0,
+            n,
+            at,
         };
     }
 
     fn query_t(&self) -> f64 {
         match self.phase {
             Phase::Probe { tp, .. } => tp,
-            Phase::Bisect { lo, hi, .. } => 0.5 * (lo + hi),
+            Phase::Refine { at, .. } => at,
             Phase::Step | Phase::Done(_) => self.t,
         }
     }
@@ -378,7 +398,7 @@ impl RayMarch {
                     return self.finish(Outcome::Hit(tp));
                 }
                 if (f > 0.0) != (self.last_f > 0.0) {
-                    return self.bracket(self.t, self.last_f, tp, f);
+                    return self.bracket(self.t, self.last_f, tp, f, 0);
                 }
                 // The empty stretches ahead of t and behind tp cover [t, tp]: jump to the probe.
                 if tp - self.free_behind(tp, f, mp) <= self.t + d {
@@ -387,35 +407,24 @@ impl RayMarch {
                     self.step_by(d);
                 }
             }
-            Phase::Bisect {
-                mut lo,
-                mut f_lo,
-                mut hi,
-                mut f_hi,
+            Phase::Refine {
+                lo,
+                f_lo,
+                hi,
+                f_hi,
                 n,
+                at,
             } => {
-                let mid = 0.5 * (lo + hi);
                 if !f.is_finite() {
                     return self.finish(Outcome::Hit(secant(lo, f_lo, hi, f_hi)));
                 }
                 if f == 0.0 {
-                    return self.finish(Outcome::Hit(mid));
+                    return self.finish(Outcome::Hit(at));
                 }
                 if (f > 0.0) == (f_lo > 0.0) {
-                    (lo, f_lo) = (mid, f);
+                    self.bracket(at, f, hi, f_hi, n + 1);
                 } else {
-                    (hi, f_hi) = (mid, f);
-                }
-                if hi - lo <= BISECT_FRACTION * self.footprint.at(lo) || n + 1 >= MAX_BISECT {
-                    self.finish(Outcome::Hit(secant(lo, f_lo, hi, f_hi)));
-                } else {
-                    self.phase = Phase::Bisect {
-                        lo,
-                        f_lo,
-                        hi,
-                        f_hi,
-                        n: n + 1,
-                    };
+                    self.bracket(lo, f_lo, at, f, n + 1);
                 }
             }
             Phase::Done(_) => {}
@@ -568,6 +577,26 @@ mod tests {
                     Outcome::Miss => proptest::prop_assert!(!hit, "missed, margin {margin}"),
                 }
             }
+        }
+    }
+
+    #[test]
+    fn refined_hits_are_within_a_sixteenth_of_the_footprint() {
+        // Crossings at z = 0.3 (t = 4.7 down from z = 5) of differing shapes:
+        // smooth, steep inside a plateau (the secant lands far off), and with
+        // an infinite slope at the root (bisection must take over).
+        type Case = (&'static str, fn(DVec3) -> f64, f64);
+        let cases: [Case; 3] = [
+            ("smooth", |p| (p.z - 0.3) * (1.0 + (p.z - 0.3).powi(2)), 40.0),
+            ("steep", |p| 0.01 * (p.z - 0.3) + (400.0 * (p.z - 0.3)).tanh(), 401.0),
+            ("cube root", |p| (p.z - 0.3).cbrt(), 1e3),
+        ];
+        for (name, f, l) in cases {
+            let field = FnField::new(f, DVec3::splat(-2.0), DVec3::splat(2.0));
+            let (o, _) = march(&field, l, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z);
+            let Outcome::Hit(t) = o else { panic!("{name}: miss") };
+            let footprint = 0.01 * 4.7;
+            assert!((t - 4.7).abs() <= footprint / 16.0, "{name}: t = {t}");
         }
     }
 
