@@ -142,6 +142,9 @@ fn check_interval_and_jet(tape: &Tape, rng: &mut Rng) {
         let (lo, hi) = box_of(rng);
         let range = iv.eval(lo, hi);
         let jet = jets.eval(lo, hi).jet;
+        let centred = jets.eval_centred(lo, hi).jet;
+        assert!(jet.v.lo <= centred.v.lo && centred.v.hi <= jet.v.hi || jet.v.is_nan());
+        assert_eq!((centred.g, centred.k), (jet.g, jet.k));
         for _ in 0..40 {
             let p = rng.point(lo, hi);
             let r = g.eval(p);
@@ -150,6 +153,7 @@ fn check_interval_and_jet(tape: &Tape, rng: &mut Rng) {
             }
             assert!(range.contains(r.v), "value {} outside {range} in {lo:?}..{hi:?}", r.v);
             assert!(jet.v.contains(r.v), "jet value {} outside {}", r.v, jet.v);
+            assert!(centred.v.contains(r.v), "mean value form {} outside {}", r.v, centred.v);
             if r.d.iter().all(|d| d.is_finite()) {
                 for i in 0..3 {
                     assert!(jet.g[i].contains(r.d[i]), "d{i} {} outside {}", r.d[i], jet.g[i]);

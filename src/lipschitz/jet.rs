@@ -18,7 +18,7 @@
 //! such op of the tape is reported as the culprit.
 
 use crate::blobs::BlobSet;
-use crate::eval::{run, TapeValue};
+use crate::eval::{run, IntervalEval, TapeValue};
 use crate::interval::Interval;
 use crate::noise::Noise;
 use crate::noise::NOISE_LIPSCHITZ;
@@ -75,7 +75,7 @@ impl Jet {
     fn scaled(self, v: Interval, slope: Interval, k: f64) -> Jet {
         Jet {
             v,
-            g: self.g.map(|g| g.mul(slope)),
+            g: [self.g[0].mul(slope), self.g[1].mul(slope), self.g[2].mul(slope)],
             k,
         }
         .tighten()
@@ -145,22 +145,27 @@ impl Jet {
                 k: 0.0,
             };
         }
-        let zip =
-            |f: &dyn Fn(Interval, Interval) -> Interval| -> [Interval; 3] { [0, 1, 2].map(|i| f(a.g[i], b.g[i])) };
+        let zip = |f: fn(Interval, Interval, &Jet, &Jet) -> Interval| -> [Interval; 3] {
+            [
+                f(a.g[0], b.g[0], &a, &b),
+                f(a.g[1], b.g[1], &a, &b),
+                f(a.g[2], b.g[2], &a, &b),
+            ]
+        };
         match op {
             BinaryOp::Add => Jet {
                 v,
-                g: zip(&|x, y| x.add(y)),
+                g: zip(|x, y, _, _| x.add(y)),
                 k: up(a.k + b.k),
             },
             BinaryOp::Sub => Jet {
                 v,
-                g: zip(&|x, y| x.sub(y)),
+                g: zip(|x, y, _, _| x.sub(y)),
                 k: up(a.k + b.k),
             },
             BinaryOp::Mul => Jet {
                 v,
-                g: zip(&|ga, gb| ga.mul(b.v).add(gb.mul(a.v))),
+                g: zip(|ga, gb, a, b| ga.mul(b.v).add(gb.mul(a.v))),
                 k: up(b.v.mag() * a.k + a.v.mag() * b.k),
             },
             BinaryOp::Div => {
@@ -169,9 +174,14 @@ impl Jet {
                 }
                 let b2 = b.v.square();
                 let m = b.v.mig();
+                let quotient = |ga: Interval, gb: Interval| ga.mul(b.v).sub(gb.mul(a.v)).div(b2);
                 Jet {
                     v,
-                    g: zip(&|ga, gb| ga.mul(b.v).sub(gb.mul(a.v)).div(b2)),
+                    g: [
+                        quotient(a.g[0], b.g[0]),
+                        quotient(a.g[1], b.g[1]),
+                        quotient(a.g[2], b.g[2]),
+                    ],
                     k: up(a.k / m + a.v.mag() * b.k / (m * m)),
                 }
             }
@@ -194,18 +204,19 @@ impl Jet {
                 }
                 Jet {
                     v,
-                    g: zip(&|x, y| x.hull(y)),
+                    g: zip(|x, y, _, _| x.hull(y)),
                     k: a.k.max(b.k),
                 }
             }
             BinaryOp::Hypot => {
                 // |d hypot / dx_i| <= sqrt(da_i^2 + db_i^2) (Cauchy-Schwarz).
-                let mut g = zip(&|x, y| {
+                let mut g = zip(|x, y, _, _| {
                     let m = up((x.mag() * x.mag() + y.mag() * y.mag()).sqrt());
                     Interval::new(-m, m)
                 });
                 if v.lo > 0.0 {
-                    let exact = zip(&|x, y| x.mul(a.v).add(y.mul(b.v)).div(v));
+                    let chain = |x: Interval, y: Interval| x.mul(a.v).add(y.mul(b.v)).div(v);
+                    let exact = [chain(a.g[0], b.g[0]), chain(a.g[1], b.g[1]), chain(a.g[2], b.g[2])];
                     for i in 0..3 {
                         g[i] = Interval::new(g[i].lo.max(exact[i].lo), g[i].hi.min(exact[i].hi));
                     }
@@ -242,7 +253,11 @@ impl Jet {
         let t = Interval::new(t.lo.max(0.0), t.hi.min(1.0));
         Jet {
             v,
-            g: [0, 1, 2].map(|i| a.g[i].mul(s).add(b.g[i].mul(t))),
+            g: [
+                a.g[0].mul(s).add(b.g[0].mul(t)),
+                a.g[1].mul(s).add(b.g[1].mul(t)),
+                a.g[2].mul(s).add(b.g[2].mul(t)),
+            ],
             k: a.k.max(b.k),
         }
         .tighten()
@@ -340,6 +355,7 @@ fn up(x: f64) -> f64 {
 pub struct JetEval<'a> {
     tape: &'a Tape,
     regs: Vec<Jet>,
+    centre: IntervalEval<'a>,
 }
 
 /// The result of one jet evaluation over a box.
@@ -400,7 +416,11 @@ impl TapeValue for Jet {
 impl<'a> JetEval<'a> {
     /// An evaluator for `tape`.
     pub fn new(tape: &'a Tape) -> Self {
-        JetEval { tape, regs: Vec::new() }
+        JetEval {
+            tape,
+            regs: Vec::new(),
+            centre: IntervalEval::new(tape),
+        }
     }
 
     /// The jet of f over the box `[lo, hi]`.
@@ -413,6 +433,29 @@ impl<'a> JetEval<'a> {
             }
         });
         BoxBound { jet, culprit }
+    }
+
+    /// [`eval`](Self::eval) with the value enclosure narrowed by the mean
+    /// value form `f(c) + g . (box - c)` about the box's centre `c` (one more
+    /// interval evaluation, at `c`): for smooth f over small boxes it is far
+    /// tighter than plain interval arithmetic, whose dependency problem (as in
+    /// `x^4 - 5 x^2`) makes most boxes near a surface look as if they held it.
+    /// Sound for Lipschitz f since `g` encloses its (Clarke) gradient.
+    pub fn eval_centred(&mut self, lo: [f64; 3], hi: [f64; 3]) -> BoxBound {
+        let mut b = self.eval(lo, hi);
+        let c = [0, 1, 2].map(|i| 0.5 * (lo[i] + hi[i]));
+        let mut v = self.centre.eval(c, c);
+        for i in 0..3 {
+            let offset = Interval::new(lo[i], hi[i]).sub(Interval::point(c[i]));
+            v = v.add(b.jet.g[i].mul(offset));
+        }
+        if !v.is_nan() && !b.jet.v.is_nan() {
+            let (lo, hi) = (b.jet.v.lo.max(v.lo), b.jet.v.hi.min(v.hi));
+            if lo <= hi {
+                b.jet.v = Interval::new(lo, hi);
+            }
+        }
+        b
     }
 }
 

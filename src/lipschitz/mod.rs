@@ -30,6 +30,23 @@ mod tests {
     use crate::compile::compile_source;
 
     #[test]
+    fn the_mean_value_form_beats_the_dependency_problem() {
+        // x^4 - 5 x^2 + 6.5 over [1.5, 1.6] stays above 0.25, but interval
+        // arithmetic subtracts independent ranges: [-1.24, 1.8]. About the
+        // centre, 0.2595 + [-2.5, 1.4] * [-0.05, 0.05] is positive.
+        let tape = compile_source("surface x^4 - 5 * x^2 + 6.5;").unwrap().tape;
+        let (lo, hi) = ([1.5, 0.0, 0.0], [1.6, 0.0, 0.0]);
+        let mut jets = JetEval::new(&tape);
+        let plain = jets.eval(lo, hi).jet.v;
+        let centred = jets.eval_centred(lo, hi).jet.v;
+        assert!(plain.lo < 0.0, "{plain:?}");
+        assert!(
+            centred.lo > 0.0 && centred.lo >= plain.lo && centred.hi <= plain.hi,
+            "{centred:?}"
+        );
+    }
+
+    #[test]
     fn a_sub_box_bound_is_sound_and_tighter_than_the_whole_box() {
         let tape = compile_source("surface x^2 + y^2 + z^2 - 1;").unwrap().tape;
         let small = bound_over(&tape, [0.0; 3], [0.1; 3]);

@@ -21,6 +21,8 @@ use std::sync::Arc;
 pub(crate) const GRAZE_FRACTION: f64 = 1e-3;
 /// Refinement stops once the bracket is this fraction of the footprint.
 const BRACKET_FRACTION: f64 = 1.0 / 16.0;
+/// A probe aimed at a predicted crossing lands this fraction of the footprint beyond it.
+const PREDICT_BEYOND: f64 = 0.5 * BRACKET_FRACTION;
 /// Refinement steps that try points beside the secant's root before plain
 /// bisection takes over (a smooth f is done after two).
 const SECANT_TRIES: u32 = 4;
@@ -191,6 +193,14 @@ pub(crate) struct RayMarch {
     t_exit: f64,
     last_t: f64,
     last_f: f64,
+    /// The evaluated point before `last_t` on the same side of the surface.
+    prev_t: f64,
+    prev_f: f64,
+    /// A probe beyond the front whose value had the front's sign but could
+    /// not be joined to it yet: where, its f, and how far before it is empty.
+    probed_t: f64,
+    probed_f: f64,
+    probed_back: f64,
     phase: Phase,
     steps: u32,
     /// The pruned tape it evaluates beyond `near_end` (its cone's).
@@ -213,6 +223,11 @@ impl RayMarch {
             t_exit: 0.0,
             last_t: 0.0,
             last_f: f64::NAN,
+            prev_t: 0.0,
+            prev_f: f64::NAN,
+            probed_t: f64::NEG_INFINITY,
+            probed_f: f64::NAN,
+            probed_back: 0.0,
             phase: Phase::Step,
             steps: spec.steps,
             piece: WHOLE,
@@ -274,7 +289,7 @@ impl RayMarch {
     }
 
     /// Handles `f` evaluated at `t` (the new front), with `d` the empty distance ahead of it.
-    fn decide(&mut self, t: f64, f: f64, d: f64) {
+    fn decide(&mut self, t: f64, f: f64, d: f64, mp: &MarchParams) {
         self.t = t;
         if !f.is_finite() {
             return self.finish(Outcome::Miss);
@@ -285,20 +300,44 @@ impl RayMarch {
         if self.last_f.is_finite() && (f > 0.0) != (self.last_f > 0.0) {
             return self.bracket(self.last_t, self.last_f, t, f, 0);
         }
-        self.last_t = t;
-        self.last_f = f;
+        (self.prev_t, self.prev_f) = (self.last_t, self.last_f);
+        (self.last_t, self.last_f) = (t, f);
+        if self.probed_t > t && t + d >= self.probed_t - self.probed_back {
+            // The empty stretch ahead reaches the one behind the pending probe.
+            let (tp, fp) = (self.probed_t, self.probed_f);
+            self.probed_t = f64::NEG_INFINITY;
+            return self.decide(tp, fp, self.free_ahead(tp, fp, mp), mp);
+        }
         let w = self.footprint.at(t);
         if d < GRAZE_FRACTION * w {
             return self.finish(Outcome::Hit(t));
         }
-        if d < w {
-            let tp = (t + w).min(self.t_exit);
-            if tp <= t {
-                return self.finish(Outcome::Miss);
-            }
-            self.phase = Phase::Probe { tp, d };
+        if d >= w || self.probed_t > t {
+            // Far from the surface, or a probe ahead already holds the sign: step.
+            return self.step_by(d);
+        }
+        let tp = self.probe_point(t, f, w).min(self.t_exit);
+        if tp <= t {
+            return self.finish(Outcome::Miss);
+        }
+        self.phase = Phase::Probe { tp, d };
+    }
+
+    /// Where to probe from the front `t` (where f is `f`, the footprint `w`):
+    /// one footprint ahead, or just beyond the crossing that the line through
+    /// the last two values predicts if that is nearer, so that a bracket
+    /// found there is already narrow.
+    fn probe_point(&self, t: f64, f: f64, w: f64) -> f64 {
+        let ahead = t + w;
+        let (pt, pf) = (self.prev_t, self.prev_f);
+        if !(pf.is_finite() && pt < t && (pf > 0.0) == (f > 0.0) && f.abs() < pf.abs()) {
+            return ahead;
+        }
+        let root = t + f * (t - pt) / (pf - f);
+        if root.is_finite() && root > t {
+            ahead.min(root + PREDICT_BEYOND * w)
         } else {
-            self.step_by(d);
+            ahead
         }
     }
 
@@ -389,7 +428,7 @@ impl RayMarch {
     /// Handles f at the point [`Probe::query`] gave.
     fn consume(&mut self, f: f64, mp: &MarchParams) {
         match self.phase {
-            Phase::Step => self.decide(self.t, f, self.free_ahead(self.t, f, mp)),
+            Phase::Step => self.decide(self.t, f, self.free_ahead(self.t, f, mp), mp),
             Phase::Probe { tp, d } => {
                 if !f.is_finite() {
                     return self.step_by(d);
@@ -401,9 +440,11 @@ impl RayMarch {
                     return self.bracket(self.t, self.last_f, tp, f, 0);
                 }
                 // The empty stretches ahead of t and behind tp cover [t, tp]: jump to the probe.
-                if tp - self.free_behind(tp, f, mp) <= self.t + d {
-                    self.decide(tp, f, self.free_ahead(tp, f, mp));
+                let back = self.free_behind(tp, f, mp);
+                if tp - back <= self.t + d {
+                    self.decide(tp, f, self.free_ahead(tp, f, mp), mp);
                 } else {
+                    (self.probed_t, self.probed_f, self.probed_back) = (tp, f, back);
                     self.step_by(d);
                 }
             }

@@ -64,7 +64,7 @@ impl Field for TapeField<'_> {
     fn local_jets(&self, boxes: &[[DVec3; 2]], out: &mut [Jet]) -> bool {
         let mut jets = JetEval::new(self.tape);
         for (o, [lo, hi]) in out.iter_mut().zip(boxes) {
-            *o = jets.eval(lo.to_array(), hi.to_array()).jet;
+            *o = jets.eval_centred(lo.to_array(), hi.to_array()).jet;
         }
         true
     }
