@@ -286,6 +286,8 @@ fn render_bound_flag_and_stats() {
         assert!(j.contains(&format!("\"bound\": \"{bound}\"")), "{j}");
         let build = json_number(&j, "bound_build_s").expect("bound_build_s");
         assert!(if bound == "local" { build > 0.0 } else { build == 0.0 }, "{j}");
+        let cells = json_number(&j, "local_cells").expect("local_cells");
+        assert!(if bound == "local" { cells >= 4.0 } else { cells == 0.0 }, "{j}");
         evals.push(json_number(&j, "evaluations").unwrap());
         let _ = std::fs::remove_file(&stats);
     }
@@ -296,5 +298,29 @@ fn render_bound_flag_and_stats() {
     );
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("global or local"), "{}", stderr(&o));
+    // --local-cells sets the grid (the stats say which), within 1..=256.
+    let stats = dir.join("torus4_cells.json");
+    let (png_s, stats_s) = (png.to_str().unwrap(), stats.to_str().unwrap());
+    let o = imp(
+        &[
+            "render",
+            f.path(),
+            "-o",
+            png_s,
+            "--size",
+            "64x48",
+            "--local-cells",
+            "8",
+            "--stats",
+            stats_s,
+        ],
+        "",
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let j = std::fs::read_to_string(&stats).unwrap();
+    assert_eq!(json_number(&j, "local_cells"), Some(8.0), "{j}");
+    let o = imp(&["render", f.path(), "-o", png_s, "--local-cells", "0"], "");
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let _ = std::fs::remove_file(&stats);
     let _ = std::fs::remove_file(&png);
 }

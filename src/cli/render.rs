@@ -31,6 +31,10 @@ pub struct RenderArgs {
     /// by the global one) or global (one bound everywhere).
     #[arg(long, default_value = "local", value_parser = parse_bound)]
     bound: BoundMode,
+    /// Local bounds: at most this many grid cells per axis (fewer where the
+    /// field's cells are dear for the image's size).
+    #[arg(long, default_value_t = crate::render::DEFAULT_CELLS)]
+    local_cells: u32,
     /// Use this Lipschitz bound instead of the file's or the automatic one.
     #[arg(long, allow_hyphen_values = true)]
     lipschitz: Option<f64>,
@@ -161,6 +165,7 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     let mut opts = RenderOptions::new(w, h, lipschitz);
     opts.method = a.method;
     opts.bound = a.bound;
+    opts.local_cells = a.local_cells;
     opts.time_limit = match a.time_limit {
         Some(t) if !(t.is_finite() && t >= 0.0) => {
             return Err(CliError::Usage(format!(
@@ -227,6 +232,7 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
             ("bound_s", Json::Num(bound_s)),
             ("bound", Json::Str(s.bound.name().to_string())),
             ("bound_build_s", Json::Num(s.bound_build_s)),
+            ("local_cells", Json::Num(f64::from(s.local_cells))),
             ("evaluations", Json::Num(s.evaluations as f64)),
             ("evaluations_per_pixel", Json::Num(s.evaluations_per_pixel())),
             ("passes", Json::Num(s.passes as f64)),

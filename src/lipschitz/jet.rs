@@ -22,7 +22,7 @@ use crate::eval::{run, IntervalEval, TapeValue};
 use crate::interval::Interval;
 use crate::noise::Noise;
 use crate::noise::NOISE_LIPSCHITZ;
-use crate::tape::{BinaryOp, BlendOp, Tape, UnaryOp};
+use crate::tape::{BinaryOp, BlendOp, Op, Tape, UnaryOp};
 
 /// Relative margin applied to every composed bound, covering the rounding
 /// of the few float operations that compute it.
@@ -421,6 +421,26 @@ impl<'a> JetEval<'a> {
             regs: Vec::new(),
             centre: IntervalEval::new(tape),
         }
+    }
+
+    /// What one [`eval_centred`](Self::eval_centred) of `tape` over a grid
+    /// cell costs, roughly, in units of the jet of one arithmetic op
+    /// (measured on the examples: a noise is a few hundred; a blob set
+    /// visits the blobs near the box, two units each; `hypot` bounds a
+    /// Jacobian's spectral norm).
+    pub fn cost(tape: &Tape) -> f64 {
+        tape.ops()
+            .iter()
+            .map(|op| match op {
+                Op::Noise { .. } => 300.0,
+                Op::Blobs { index, .. } => 4.0 + 2.0 * tape.blob_sets()[*index as usize].len().min(64) as f64,
+                Op::Binary {
+                    op: BinaryOp::Hypot, ..
+                } => 6.0,
+                Op::Box { .. } => 3.0,
+                _ => 1.0,
+            })
+            .sum()
     }
 
     /// The jet of f over the box `[lo, hi]`.

@@ -22,6 +22,8 @@ pub(crate) struct Ctx<'f> {
     pub mp: MarchParams,
     /// Seconds spent building local bounds (part of the render's time).
     pub bound_build_s: f64,
+    /// Cells per axis of the local bounds' grid (0: none).
+    pub local_cells: u32,
     /// The bounds in use (global when the field offers no local ones).
     pub bound: BoundMode,
     /// Lights and colours.
@@ -50,17 +52,20 @@ impl<'f> Ctx<'f> {
         let scale = lo.distance(hi).max(scene.camera.eye.distance(lo)).max(1.0);
         let stop = Stop::new(opts.time_limit, opts.cancel.clone());
         let mut mp = MarchParams::new(opts.lipschitz, (lo, hi), view.eye, opts.max_steps);
-        let (mut bound, mut bound_build_s) = (BoundMode::Global, 0.0);
+        let (mut bound, mut bound_build_s, mut local_cells) = (BoundMode::Global, 0.0, 0);
         if opts.bound == BoundMode::Local {
-            if let Some(local) = LocalBounds::build(field, opts.lipschitz, opts.local_cells) {
+            let pixels = opts.width as usize * opts.height as usize;
+            let cells = super::local::affordable_cells(field, opts.local_cells, pixels);
+            if let Some(local) = LocalBounds::build(field, opts.lipschitz, cells) {
                 mp = mp.with_local(local);
-                (bound, bound_build_s) = (BoundMode::Local, stop.elapsed_s());
+                (bound, bound_build_s, local_cells) = (BoundMode::Local, stop.elapsed_s(), cells);
             }
         }
         Ok(Self {
             field: CountingField::new(field),
             view,
             bound_build_s,
+            local_cells,
             bound,
             mp,
             lighting: Lighting::new(scene, lo, hi),
@@ -107,6 +112,7 @@ impl<'f> Ctx<'f> {
             lipschitz: self.opts.lipschitz,
             bound: self.bound,
             bound_build_s: self.bound_build_s,
+            local_cells: self.local_cells,
             evaluations: self.field.count(),
             mean_tape_len: self.field.mean_tape_len(),
             prunes: self.field.prunes(),

@@ -25,6 +25,11 @@ pub trait Field: Sync {
         let _ = (boxes, out);
         false
     }
+    /// The cost of one box of [`local_jets`](Self::local_jets), in units of
+    /// the jet of one arithmetic op, for sizing the grid of local bounds.
+    fn local_cost(&self) -> f64 {
+        1.0
+    }
     /// The field's tape pruned to the box `[lo, hi]` ([`crate::prune`]):
     /// `within` is a tape this method returned for a box holding this one
     /// (`None`: the whole field). `None` (the default) when the field is not
@@ -118,6 +123,10 @@ impl Field for CountingField<'_> {
     /// Not counted: bounds over boxes are not point evaluations.
     fn local_jets(&self, boxes: &[[DVec3; 2]], out: &mut [Jet]) -> bool {
         self.inner.local_jets(boxes, out)
+    }
+
+    fn local_cost(&self) -> f64 {
+        self.inner.local_cost()
     }
 
     /// Counted in [`prunes`](Self::prunes), not as point evaluations.

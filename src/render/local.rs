@@ -28,17 +28,22 @@ use rayon::prelude::*;
 
 /// Cells per axis of the finest level, by default.
 pub const DEFAULT_CELLS: u32 = 32;
-/// Cell boxes per `local_jets` call while building.
+/// Cell boxes per `local_jets` call while building (one parallel work item).
 const BUILD_CHUNK: usize = 64;
-/// Wall-clock budget for building the grid: the first preview waits for it,
-/// so a field whose cells are expensive (noise) gets a coarser grid.
-const BUILD_BUDGET: std::time::Duration = std::time::Duration::from_millis(100);
 /// Relative slack, in cells, taken off every distance to a neighbourhood's wall
 /// (covers the rounding of the point's cell coordinates).
 const WALL_SLACK: f64 = 1e-9;
 /// Relative slack added to every slope bound (covers the rounding of the
 /// dot product of the direction with the partials' enclosures).
 const SLOPE_SLACK: f64 = 1e-12;
+
+/// Where a point lies in its cell along one axis ([`LocalBounds::offsets`]).
+struct Offsets {
+    down: f64,
+    up: f64,
+    below: usize,
+    above: usize,
+}
 
 /// What the grid knows of f over one cell, or a neighbourhood of cells.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -124,36 +129,26 @@ fn widen(prev: &[Hood], n: usize, step: usize, axis: usize) -> Vec<Hood> {
         .collect()
 }
 
-/// The largest grid resolution, `cells` halved as often as needed (down to
-/// 4), whose estimated build time fits [`BUILD_BUDGET`], estimated by timing
-/// one chunk of cells; `None` if the field offers no local bounds.
-fn affordable_cells(field: &dyn Field, cells: usize) -> Option<usize> {
-    let (lo, hi) = field.bounds();
-    let size = (hi - lo) / cells as f64;
-    let probe: Vec<[DVec3; 2]> = (0..BUILD_CHUNK.min(cells * cells * cells))
-        .map(|i| {
-            let c = DVec3::new(
-                (i % cells) as f64,
-                ((i / cells) % cells) as f64,
-                (i / (cells * cells)) as f64,
-            );
-            [lo + size * c, lo + size * (c + DVec3::ONE)]
-        })
-        .collect();
-    let mut out = vec![Jet::default(); probe.len()];
-    if !field.local_jets(&probe, &mut out) {
-        return None;
-    }
-    // Timed a second time, warm (allocations and caches of the first call).
-    let start = std::time::Instant::now();
-    field.local_jets(&probe, &mut out);
-    let per_cell = start.elapsed().as_secs_f64() / probe.len() as f64;
-    let threads = rayon::current_num_threads().max(1) as f64;
-    let mut n = cells;
-    while n > 4 && per_cell * (n * n * n) as f64 / threads > BUILD_BUDGET.as_secs_f64() {
+/// Jet cost units (see [`Field::local_cost`]) each pixel of the image may
+/// spend on building local bounds (a unit took 0.06 to 0.3 us on the
+/// examples, 0.15 typically). Measured at 512x384: Barth's sextic renders in
+/// 0.45 s with 32^3 cells and 0.63 s with 16^3 (its cells cost 36 units: 6
+/// per pixel), the tangle cube about as fast with either; the Kummer quartic
+/// (37 units) needs 32^3 too; noise fields (over 1 500 units) get 8^3.
+const UNITS_PER_PIXEL: f64 = 8.0;
+
+/// The finest grid for an image of `pixels`: `max` cells per axis, halved
+/// as often as needed (down to 4) until `cells^3` times the field's cost per
+/// cell fits [`UNITS_PER_PIXEL`] per pixel. Depends on the field and the image
+/// only, so a render evaluates the same points on every machine.
+pub fn affordable_cells(field: &dyn Field, max: u32, pixels: usize) -> u32 {
+    let budget = UNITS_PER_PIXEL * pixels as f64;
+    let cost = field.local_cost();
+    let mut n = max.max(1);
+    while n > 4 && f64::from(n).powi(3) * cost > budget {
         n /= 2;
     }
-    Some(n)
+    n
 }
 
 /// Per-cell facts ([`Hood`]) on a grid over the bounds box, and for every
@@ -179,14 +174,12 @@ pub struct LocalBounds {
 }
 
 impl LocalBounds {
-    /// The bounds of `field` on at most `cells^3` cells of its box, each
-    /// capped by the global bound `lipschitz`; `None` if the field offers no
-    /// local bounds (see [`Field::local_jets`]). Cells are evaluated in
-    /// parallel; the grid is halved until its estimated build time fits
-    /// [`BUILD_BUDGET`].
+    /// The bounds of `field` on `cells^3` cells of its box, each capped by
+    /// the global bound `lipschitz`; `None` if the field offers no local
+    /// bounds (see [`Field::local_jets`]). Cells are evaluated in parallel.
     pub fn build(field: &dyn Field, lipschitz: f64, cells: u32) -> Option<LocalBounds> {
         let (lo, hi) = field.bounds();
-        let n = affordable_cells(field, cells.max(1) as usize)?;
+        let n = cells.max(1) as usize;
         let size = (hi - lo) / n as f64;
         let edge = |axis: usize, i: usize| {
             if i == n {
@@ -271,21 +264,16 @@ impl LocalBounds {
             .zip(&self.hoods[base..base + self.reach.len()])
     }
 
-    /// Distances from cell coordinate `u` (in cell `i` along an axis of
-    /// cell size `s`) to the lower and upper walls of the neighbourhood of
-    /// reach `r`; infinite where the wall is the box's.
-    fn walls(&self, u: f64, i: usize, s: f64, r: usize) -> (f64, f64) {
-        let down = if i > r {
-            (u - (i - r) as f64 - WALL_SLACK).max(0.0) * s
-        } else {
-            f64::INFINITY
-        };
-        let up = if i + r < self.n - 1 {
-            ((i + r + 1) as f64 - u - WALL_SLACK).max(0.0) * s
-        } else {
-            f64::INFINITY
-        };
-        (down, up)
+    /// For each axis, where `p` lies in its cell: the distances, in cells, to
+    /// the cell's lower and upper walls (less the slack), and how many cells
+    /// lie beyond it below and above before the box's walls.
+    fn offsets(&self, u: DVec3, cell: [usize; 3]) -> [Offsets; 3] {
+        [0, 1, 2].map(|a| Offsets {
+            down: u[a] - cell[a] as f64 - WALL_SLACK,
+            up: (cell[a] + 1) as f64 - u[a] - WALL_SLACK,
+            below: cell[a],
+            above: self.n - 1 - cell[a],
+        })
     }
 
     /// A radius about `p` (a point of the box) holding no surface of the box,
@@ -300,14 +288,18 @@ impl LocalBounds {
             return 0.0;
         }
         let (u, cell) = self.locate(p);
+        let offsets = self.offsets(u, cell);
         let mut best = 0.0f64;
         for (reach, hood) in self.hoods_of(cell) {
-            let rho = (0..3)
-                .map(|a| {
-                    let (down, up) = self.walls(u[a], cell[a], self.size[a], reach);
-                    down.min(up)
-                })
-                .fold(self.diag, f64::min);
+            let mut rho = self.diag;
+            for (o, s) in offsets.iter().zip(self.size.to_array()) {
+                if reach < o.below {
+                    rho = rho.min((o.down + reach as f64).max(0.0) * s);
+                }
+                if reach < o.above {
+                    rho = rho.min((o.up + reach as f64).max(0.0) * s);
+                }
+            }
             if !hood.may_vanish {
                 best = best.max(rho);
                 continue;
@@ -334,21 +326,31 @@ impl LocalBounds {
             return 0.0;
         }
         let (u, cell) = self.locate(p);
+        let offsets = self.offsets(u, cell);
+        // Per axis: the offset to the first wall ahead (in cells), the cells
+        // beyond it before the box's wall, and the ray length per cell.
+        let ahead = [0, 1, 2].map(|a| {
+            let o = &offsets[a];
+            match dir[a] {
+                d if d > 0.0 => (o.up, o.above, self.size[a] / d),
+                d if d < 0.0 => (o.down, o.below, self.size[a] / -d),
+                _ => (0.0, 0, f64::INFINITY),
+            }
+        });
         let mut best = 0.0f64;
         for (reach, hood) in self.hoods_of(cell) {
-            let exit = (0..3)
-                .map(|a| {
-                    let (down, up) = self.walls(u[a], cell[a], self.size[a], reach);
-                    match dir[a] {
-                        d if d > 0.0 => up / d,
-                        d if d < 0.0 => down / -d,
-                        _ => f64::INFINITY,
-                    }
-                })
-                .fold(self.diag, f64::min);
-            let (lo, hi) = hood.slope(dir);
+            let mut exit = self.diag;
+            for &(offset, beyond, per_cell) in &ahead {
+                if reach < beyond {
+                    exit = exit.min((offset + reach as f64).max(0.0) * per_cell);
+                }
+            }
             // The slope that would bring f to 0: negative where f > 0.
-            let toward = if value > 0.0 { -lo } else { hi };
+            let toward = if value > 0.0 {
+                -hood.slope(dir).0
+            } else {
+                hood.slope(dir).1
+            };
             if !hood.may_vanish || toward <= 0.0 {
                 best = best.max(exit);
                 continue;

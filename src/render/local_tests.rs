@@ -275,6 +275,23 @@ fn cells_away_from_the_surface_are_one_signed() {
 }
 
 #[test]
+fn grids_are_sized_by_the_cost_of_a_cell_and_the_image() {
+    let cheap = surface(TORUS);
+    let noisy = surface("bounds [-2, -2, -2] .. [2, 2, 2]; surface length(p) - 1 + 0.1 * noise(3 * p);");
+    let (cheap, noisy) = (TapeField::new(&cheap), TapeField::new(&noisy));
+    assert!(noisy.local_cost() > 10.0 * cheap.local_cost());
+    let pixels = 512 * 384;
+    let n = super::local::affordable_cells(&cheap, DEFAULT_CELLS, pixels);
+    assert_eq!(n, DEFAULT_CELLS);
+    let m = super::local::affordable_cells(&noisy, DEFAULT_CELLS, pixels);
+    assert!((4..DEFAULT_CELLS).contains(&m), "{m}");
+    // Fewer pixels, fewer cells; never below 4 nor above the maximum asked.
+    assert!(super::local::affordable_cells(&cheap, DEFAULT_CELLS, 64 * 48) < n);
+    assert_eq!(super::local::affordable_cells(&noisy, DEFAULT_CELLS, 1), 4);
+    assert_eq!(super::local::affordable_cells(&cheap, 8, usize::MAX / 2), 8);
+}
+
+#[test]
 fn fields_without_local_bounds_render_with_the_global_one() {
     let field = super::testutil::sdf_sphere(DVec3::ZERO, 1.0);
     assert!(LocalBounds::build(&field, 1.0, 8).is_none());

@@ -148,7 +148,9 @@ pub struct RenderOptions {
     pub lipschitz: f64,
     /// Global or local bounds for the steps.
     pub bound: BoundMode,
-    /// Local bounds: cells per axis of the grid over the bounds box (1 to [`MAX_LOCAL_CELLS`]).
+    /// Local bounds: at most this many cells per axis of the grid over the
+    /// bounds box (1 to [`MAX_LOCAL_CELLS`]); fewer where the field's cells are
+    /// dear for the image's size ([`affordable_cells`](super::local::affordable_cells)).
     pub local_cells: u32,
     /// Stop refining after this long and return the best image so far.
     pub time_limit: Option<Duration>,

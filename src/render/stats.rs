@@ -18,6 +18,8 @@ pub struct Stats {
     pub bound: BoundMode,
     /// Seconds spent building local bounds (included in `total_s`).
     pub bound_build_s: f64,
+    /// Cells per axis of the local bounds' grid (0 with the global bound).
+    pub local_cells: u32,
     /// Points evaluated: every point passed to `eval_batch` and `eval_grad`.
     pub evaluations: u64,
     /// Tape ops per evaluated point, on average (pruned tapes are shorter);
@@ -43,7 +45,7 @@ impl Stats {
     }
 
     /// One-line JSON object with exactly the keys `method, width, height, lipschitz,
-    /// bound, bound_build_s, evaluations, mean_tape_len, prunes, passes,
+    /// bound, bound_build_s, local_cells, evaluations, mean_tape_len, prunes, passes,
     /// first_frame_s, total_s, complete` (non-finite or unknown numbers as null).
     pub fn to_json(&self) -> String {
         let num = |v: f64| {
@@ -57,7 +59,7 @@ impl Stats {
         let _ = write!(
             s,
             "{{\"method\":\"{}\",\"width\":{},\"height\":{},\"lipschitz\":{},\"bound\":\"{}\",\
-             \"bound_build_s\":{},\"evaluations\":{},\"mean_tape_len\":{},\"prunes\":{},\"passes\":{},\"first_frame_s\":{},\"total_s\":{},\
+             \"bound_build_s\":{},\"local_cells\":{},\"evaluations\":{},\"mean_tape_len\":{},\"prunes\":{},\"passes\":{},\"first_frame_s\":{},\"total_s\":{},\
              \"complete\":{}}}",
             self.method,
             self.width,
@@ -65,6 +67,7 @@ impl Stats {
             num(self.lipschitz),
             self.bound,
             num(self.bound_build_s),
+            self.local_cells,
             self.evaluations,
             num(self.mean_tape_len.unwrap_or(f64::NAN)),
             self.prunes,
@@ -90,6 +93,7 @@ mod tests {
             lipschitz: 1.5,
             bound: BoundMode::Local,
             bound_build_s: 0.5,
+            local_cells: 16,
             evaluations: 80,
             mean_tape_len: Some(12.5),
             prunes: 7,
@@ -101,7 +105,7 @@ mod tests {
         assert_eq!(
             s.to_json(),
             "{\"method\":\"raycast\",\"width\":4,\"height\":2,\"lipschitz\":1.5,\"bound\":\"local\",\
-             \"bound_build_s\":0.5,\"evaluations\":80,\"mean_tape_len\":12.5,\"prunes\":7,\"passes\":3,\"first_frame_s\":0.25,\"total_s\":null,\
+             \"bound_build_s\":0.5,\"local_cells\":16,\"evaluations\":80,\"mean_tape_len\":12.5,\"prunes\":7,\"passes\":3,\"first_frame_s\":0.25,\"total_s\":null,\
              \"complete\":true}"
         );
         assert_eq!(s.evaluations_per_pixel(), 10.0);

@@ -69,6 +69,10 @@ impl Field for TapeField<'_> {
         true
     }
 
+    fn local_cost(&self) -> f64 {
+        JetEval::cost(self.tape)
+    }
+
     fn prune(&self, within: Option<&Tape>, lo: DVec3, hi: DVec3) -> Option<Pruned> {
         let tape = within.unwrap_or(self.tape);
         Some(PRUNER.with(|p| p.borrow_mut().prune(tape, lo.to_array(), hi.to_array())))
