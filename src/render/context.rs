@@ -53,16 +53,18 @@ impl<'f> Ctx<'f> {
         let stop = Stop::new(opts.time_limit, opts.cancel.clone());
         let mut mp = MarchParams::new(opts.lipschitz, (lo, hi), view.eye, opts.max_steps);
         let (mut bound, mut bound_build_s, mut local_cells) = (BoundMode::Global, 0.0, 0);
+        // Counted from here on: the local bounds' probe of f is evaluations too.
+        let counting = CountingField::new(field);
         if opts.bound == BoundMode::Local {
             let pixels = opts.width as usize * opts.height as usize;
-            let cells = super::local::affordable_cells(field, opts.local_cells, pixels);
-            if let Some(local) = LocalBounds::build(field, opts.lipschitz, cells) {
+            let cells = super::local::affordable_cells(&counting, opts.local_cells, pixels, opts.lipschitz);
+            if let Some(local) = LocalBounds::build(&counting, opts.lipschitz, cells) {
                 mp = mp.with_local(local);
                 (bound, bound_build_s, local_cells) = (BoundMode::Local, stop.elapsed_s(), cells);
             }
         }
         Ok(Self {
-            field: CountingField::new(field),
+            field: counting,
             view,
             bound_build_s,
             local_cells,

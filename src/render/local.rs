@@ -139,16 +139,69 @@ const UNITS_PER_PIXEL: f64 = 8.0;
 
 /// The finest grid for an image of `pixels`: `max` cells per axis, halved
 /// as often as needed (down to 4) until `cells^3` times the field's cost per
-/// cell fits [`UNITS_PER_PIXEL`] per pixel. Depends on the field and the image
-/// only, so a render evaluates the same points on every machine.
-pub fn affordable_cells(field: &dyn Field, max: u32, pixels: usize) -> u32 {
-    let budget = UNITS_PER_PIXEL * pixels as f64;
+/// cell fits [`UNITS_PER_PIXEL`] per pixel, scaled down where the bound
+/// `lipschitz` is hardly above |grad f| near the surface
+/// ([`looseness`] below 2: finer cells could not bound f much better; a
+/// coarse grid still gives the one-signed regions and the slopes along
+/// rays). Depends on the field and the image only, so a render evaluates
+/// the same points on every machine.
+pub fn affordable_cells(field: &dyn Field, max: u32, pixels: usize, lipschitz: f64) -> u32 {
     let cost = field.local_cost();
-    let mut n = max.max(1);
-    while n > 4 && f64::from(n).powi(3) * cost > budget {
-        n /= 2;
+    let fits = |budget: f64| {
+        let mut n = max.max(1);
+        while n > 4 && f64::from(n).powi(3) * cost > budget {
+            n /= 2;
+        }
+        n
+    };
+    let full = UNITS_PER_PIXEL * pixels as f64;
+    let n = fits(full);
+    if n <= 8 || !field.local_jets(&[], &mut []) {
+        // Coarse anyway, or no local bounds at all: no need to look closer.
+        return n;
     }
-    n
+    let loose = looseness(field, lipschitz);
+    fits(full * (loose - 1.0).clamp(1.0 / 16.0, 1.0))
+}
+
+/// How far the bound `lipschitz` is above |grad f| near the surface: its
+/// ratio to the 90th percentile of |grad f| sampled where f changes sign
+/// between neighbours of a 17^3 lattice over the box (infinite when the
+/// lattice sees no sign change). Near 1 for distance-like fields, where a
+/// finer grid of local bounds buys little.
+pub fn looseness(field: &dyn Field, lipschitz: f64) -> f64 {
+    const N: usize = 17;
+    let (lo, hi) = field.bounds();
+    let at = |i: usize| {
+        let c = DVec3::new((i % N) as f64, ((i / N) % N) as f64, (i / (N * N)) as f64);
+        lo + (hi - lo) * c / (N - 1) as f64
+    };
+    let points: Vec<DVec3> = (0..N * N * N).map(at).collect();
+    let [xs, ys, zs] = [0, 1, 2].map(|a| points.iter().map(|p| p[a]).collect::<Vec<f64>>());
+    let mut f = vec![0.0; points.len()];
+    field.eval_batch(&xs, &ys, &zs, &mut f);
+    let mut near: Vec<DVec3> = Vec::new();
+    for i in 0..points.len() {
+        for stride in [1, N, N * N] {
+            let j = i + stride;
+            let inside = (stride == 1 && i % N + 1 < N)
+                || (stride == N && (i / N) % N + 1 < N)
+                || (stride == N * N && j < points.len());
+            if inside && (f[i] > 0.0) != (f[j] > 0.0) && f[i].is_finite() && f[j].is_finite() {
+                near.push(if f[i].abs() < f[j].abs() { points[i] } else { points[j] });
+            }
+        }
+    }
+    let mut g: Vec<f64> = near
+        .iter()
+        .map(|&p| field.eval_grad(p).1.length())
+        .filter(|g| g.is_finite())
+        .collect();
+    if g.is_empty() {
+        return f64::INFINITY;
+    }
+    g.sort_by(f64::total_cmp);
+    lipschitz / g[(g.len() * 9 / 10).min(g.len() - 1)].max(f64::MIN_POSITIVE)
 }
 
 /// Per-cell facts ([`Hood`]) on a grid over the bounds box, and for every
@@ -171,6 +224,9 @@ pub struct LocalBounds {
     /// `hoods[cell * reach.len() + j]`: the facts over the cells within
     /// `reach[j]` of `cell` along every axis.
     hoods: Vec<Hood>,
+    /// Per cell, how many of its neighbourhoods, narrowest first, surely hold
+    /// no zero of f (they nest, so the widest of these is the one to use).
+    quiet: Vec<u8>,
 }
 
 impl LocalBounds {
@@ -217,7 +273,11 @@ impl LocalBounds {
             reach.push(r + step);
             levels.push(next);
         }
-        let hoods = (0..n * n * n).flat_map(|c| levels.iter().map(move |l| l[c])).collect();
+        let hoods: Vec<Hood> = (0..n * n * n).flat_map(|c| levels.iter().map(move |l| l[c])).collect();
+        let quiet = hoods
+            .chunks(reach.len())
+            .map(|h| h.iter().take_while(|h| !h.may_vanish).count() as u8)
+            .collect();
         let extent = hi - lo;
         let scale = DVec3::select(extent.cmpgt(DVec3::ZERO), n as f64 / extent, DVec3::ZERO);
         Some(LocalBounds {
@@ -229,6 +289,7 @@ impl LocalBounds {
             diag: extent.length(),
             reach,
             hoods,
+            quiet,
         })
     }
 
@@ -255,13 +316,18 @@ impl LocalBounds {
         (u, [0, 1, 2].map(|a| (u[a].max(0.0) as usize).min(last)))
     }
 
-    /// The facts over the neighbourhoods of `cell`, with their reaches.
+    /// The facts over the neighbourhoods of `cell` worth a look, with their
+    /// reaches: the widest of those that surely hold no zero, then all that
+    /// may.
     fn hoods_of(&self, cell: [usize; 3]) -> impl Iterator<Item = (usize, &Hood)> {
-        let base = ((cell[2] * self.n + cell[1]) * self.n + cell[0]) * self.reach.len();
+        let index = (cell[2] * self.n + cell[1]) * self.n + cell[0];
+        let base = index * self.reach.len();
+        let skip = usize::from(self.quiet[index]).saturating_sub(1);
         self.reach
             .iter()
             .copied()
             .zip(&self.hoods[base..base + self.reach.len()])
+            .skip(skip)
     }
 
     /// For each axis, where `p` lies in its cell: the distances, in cells, to
