@@ -948,6 +948,24 @@ impl BlobSet {
         st
     }
 
+    /// How many blobs a query near the blobs visits, on average: the mean
+    /// support-list length over the index cells that have any, summed over
+    /// the levels (the cost model of [`crate::lipschitz::JetEval::cost`]).
+    pub fn mean_visits(&self) -> f64 {
+        self.levels
+            .iter()
+            .map(|lv| {
+                let lists = lv.sup_start.windows(2).map(|w| w[1] - w[0]).filter(|&n| n > 0);
+                let (count, sum) = lists.fold((0u64, 0u64), |(c, s), n| (c + 1, s + u64::from(n)));
+                if count == 0 {
+                    0.0
+                } else {
+                    sum as f64 / count as f64
+                }
+            })
+            .sum()
+    }
+
     /// The blobs tested for a point in `cell` of `lv`.
     #[inline(always)]
     fn list(lv: &Level, cell: usize) -> &[u32] {
@@ -1492,6 +1510,26 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn mean_visits_counts_blobs_near_a_query() {
+        let row = |gap: f64| {
+            let blobs = (0..20)
+                .map(|i| Blob {
+                    center: [i as f64 * gap, 0.0, 0.0],
+                    radius: 0.5,
+                    strength: 1.0,
+                })
+                .collect();
+            BlobSet::new(Kernel::Wyvill, blobs).mean_visits()
+        };
+        // Far apart, a query near one blob meets about one; packed at a
+        // tenth of their radius, about ten.
+        let (apart, packed) = (row(10.0), row(0.05));
+        assert!((1.0..3.0).contains(&apart), "{apart}");
+        assert!(packed > 3.0 * apart, "{packed} vs {apart}");
+        assert_eq!(BlobSet::new(Kernel::Wyvill, vec![]).mean_visits(), 0.0);
     }
 
     #[test]

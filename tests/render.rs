@@ -4,7 +4,7 @@
 use glam::DVec3;
 use imp::compile::{compile_source, Surface};
 use imp::lipschitz::{global_bound, SearchOptions};
-use imp::render::{render, scene_of, Camera, Method, RenderOptions, RenderOutput, Scene, TapeField};
+use imp::render::{render, scene_of, BoundMode, Camera, Method, RenderOptions, RenderOutput, Scene, TapeField};
 use std::process::Command;
 
 fn bound(s: &Surface) -> f64 {
@@ -19,9 +19,27 @@ fn bound(s: &Surface) -> f64 {
 }
 
 fn draw(s: &Surface, scene: &Scene, w: u32, h: u32, l: f64, method: Method) -> RenderOutput {
+    draw_with(s, scene, (w, h), l, method, BoundMode::Local)
+}
+
+fn draw_with(s: &Surface, scene: &Scene, (w, h): (u32, u32), l: f64, method: Method, bound: BoundMode) -> RenderOutput {
     let mut opts = RenderOptions::new(w, h, l);
     opts.method = method;
+    opts.bound = bound;
     render(&TapeField::new(s), scene, &opts, None).expect("render")
+}
+
+/// The share of pixels off the silhouettes of either render that both
+/// call hit or both call miss, and how many pixels that is.
+fn agreement(a: &RenderOutput, b: &RenderOutput, w: u32, h: u32) -> (f64, usize) {
+    let (mut off, mut same) = (0, 0);
+    for i in 0..(w * h) as usize {
+        if !on_silhouette(&a.hit, &b.hit, w as usize, h as usize, i) {
+            off += 1;
+            same += usize::from(a.hit[i] == b.hit[i]);
+        }
+    }
+    (same as f64 / off.max(1) as f64, off)
 }
 
 /// Pixels whose 3x3 neighbourhood mixes hits and misses in either mask.
@@ -42,8 +60,10 @@ fn on_silhouette(a: &[bool], b: &[bool], w: usize, h: usize, i: usize) -> bool {
     seen[0] && seen[1]
 }
 
+/// Progressive and ray casting (local bounds), and local and global bounds
+/// (progressive), agree on every pixel off the silhouettes but a few.
 #[test]
-fn progressive_and_raycast_agree_on_every_example() {
+fn methods_and_bounds_agree_on_every_example() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
     let mut files: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
@@ -60,21 +80,21 @@ fn progressive_and_raycast_agree_on_every_example() {
         let scene = scene_of(&s, w, h);
         let p = draw(&s, &scene, w, h, l, Method::Progressive);
         let r = draw(&s, &scene, w, h, l, Method::Raycast);
-        assert!(p.stats.complete && r.stats.complete, "{}", path.display());
-        let n = (w * h) as usize;
-        let (mut off, mut same) = (0, 0);
-        for i in 0..n {
-            if !on_silhouette(&p.hit, &r.hit, w as usize, h as usize, i) {
-                off += 1;
-                same += usize::from(p.hit[i] == r.hit[i]);
-            }
-        }
-        let agreement = same as f64 / off.max(1) as f64;
+        let g = draw_with(&s, &scene, (w, h), l, Method::Progressive, BoundMode::Global);
         assert!(
-            agreement >= 0.995,
-            "{}: {agreement} of {off} pixels agree",
+            p.stats.complete && r.stats.complete && g.stats.complete,
+            "{}",
             path.display()
         );
+        assert_eq!(g.stats.bound, BoundMode::Global);
+        for (what, other) in [("raycast", &r), ("global bound", &g)] {
+            let (agreement, off) = agreement(&p, other, w, h);
+            assert!(
+                agreement >= 0.995,
+                "{} against {what}: {agreement} of {off} pixels agree",
+                path.display()
+            );
+        }
     }
 }
 

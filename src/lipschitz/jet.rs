@@ -426,14 +426,14 @@ impl<'a> JetEval<'a> {
     /// What one [`eval_centred`](Self::eval_centred) of `tape` over a grid
     /// cell costs, roughly, in units of the jet of one arithmetic op
     /// (measured on the examples: a noise is a few hundred; a blob set
-    /// visits the blobs near the box, two units each; `hypot` bounds a
+    /// visits the blobs near the box, about six units each; `hypot` bounds a
     /// Jacobian's spectral norm; `sin` and `cos` call the library twice).
     pub fn cost(tape: &Tape) -> f64 {
         tape.ops()
             .iter()
             .map(|op| match op {
                 Op::Noise { .. } => 300.0,
-                Op::Blobs { index, .. } => 12.0 + 2.0 * tape.blob_sets()[*index as usize].len().min(64) as f64,
+                Op::Blobs { index, .. } => 24.0 + 6.0 * tape.blob_sets()[*index as usize].mean_visits(),
                 Op::Unary {
                     op: UnaryOp::Sin | UnaryOp::Cos,
                     ..
