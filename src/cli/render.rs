@@ -31,10 +31,11 @@ pub struct RenderArgs {
     /// by the global one) or global (one bound everywhere).
     #[arg(long, default_value = "local", value_parser = parse_bound)]
     bound: BoundMode,
-    /// Local bounds: at most this many grid cells per axis (fewer where the
-    /// field's cells are dear for the image's size).
-    #[arg(long, default_value_t = crate::render::DEFAULT_CELLS)]
-    local_cells: u32,
+    /// Local bounds: this many grid cells per axis (default: chosen from the
+    /// field's cost, the image's size and how loose the bound is near the
+    /// surface, at most 32).
+    #[arg(long)]
+    local_cells: Option<u32>,
     /// Use this Lipschitz bound instead of the file's or the automatic one.
     #[arg(long, allow_hyphen_values = true)]
     lipschitz: Option<f64>,

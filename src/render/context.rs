@@ -57,7 +57,9 @@ impl<'f> Ctx<'f> {
         let counting = CountingField::new(field);
         if opts.bound == BoundMode::Local {
             let pixels = opts.width as usize * opts.height as usize;
-            let cells = super::local::affordable_cells(&counting, opts.local_cells, pixels, opts.lipschitz);
+            let cells = opts.local_cells.unwrap_or_else(|| {
+                super::local::affordable_cells(&counting, super::DEFAULT_CELLS, pixels, opts.lipschitz)
+            });
             if let Some(local) = LocalBounds::build(&counting, opts.lipschitz, cells) {
                 mp = mp.with_local(local);
                 (bound, bound_build_s, local_cells) = (BoundMode::Local, stop.elapsed_s(), cells);

@@ -1,7 +1,6 @@
 //! What a render is asked to do.
 
 use super::error::RenderError;
-use super::local::DEFAULT_CELLS;
 use std::fmt;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -148,10 +147,12 @@ pub struct RenderOptions {
     pub lipschitz: f64,
     /// Global or local bounds for the steps.
     pub bound: BoundMode,
-    /// Local bounds: at most this many cells per axis of the grid over the
-    /// bounds box (1 to [`MAX_LOCAL_CELLS`]); fewer where the field's cells are
-    /// dear for the image's size ([`affordable_cells`](super::local::affordable_cells)).
-    pub local_cells: u32,
+    /// Local bounds: cells per axis of the grid over the bounds box (1 to
+    /// [`MAX_LOCAL_CELLS`]); `None` (the default) chooses at most
+    /// [`DEFAULT_CELLS`](super::DEFAULT_CELLS) from the field's cost, the
+    /// image's size and how loose the bound is
+    /// ([`affordable_cells`](super::local::affordable_cells)).
+    pub local_cells: Option<u32>,
     /// Stop refining after this long and return the best image so far.
     pub time_limit: Option<Duration>,
     /// Active regions (progressive only): samples touching them refine first.
@@ -187,7 +188,7 @@ impl RenderOptions {
             method: Method::Progressive,
             lipschitz,
             bound: BoundMode::Local,
-            local_cells: DEFAULT_CELLS,
+            local_cells: None,
             time_limit: None,
             regions: Vec::new(),
             aa: 1,
@@ -223,14 +224,14 @@ impl RenderOptions {
                 self.aa
             )));
         }
-        if self.local_cells > MAX_LOCAL_CELLS {
-            return Err(RenderError::BadOption(format!(
-                "local_cells {} is above the maximum {MAX_LOCAL_CELLS}",
-                self.local_cells
-            )));
+        if let Some(cells) = self.local_cells {
+            if !(1..=MAX_LOCAL_CELLS).contains(&cells) {
+                return Err(RenderError::BadOption(format!(
+                    "local_cells {cells} is not between 1 and {MAX_LOCAL_CELLS}"
+                )));
+            }
         }
         for (name, value) in [
-            ("local_cells", self.local_cells),
             ("max_steps", self.max_steps),
             ("initial_size", self.initial_size),
             ("steps_per_pass", self.steps_per_pass),
@@ -297,7 +298,14 @@ mod tests {
         }
         assert!(matches!(with(&|o| o.aa = 17), Err(RenderError::BadOption(_))));
         assert!(matches!(with(&|o| o.max_steps = 0), Err(RenderError::BadOption(_))));
-        assert!(matches!(with(&|o| o.local_cells = 0), Err(RenderError::BadOption(_))));
-        assert!(matches!(with(&|o| o.local_cells = 257), Err(RenderError::BadOption(_))));
+        assert!(matches!(
+            with(&|o| o.local_cells = Some(0)),
+            Err(RenderError::BadOption(_))
+        ));
+        assert!(matches!(
+            with(&|o| o.local_cells = Some(257)),
+            Err(RenderError::BadOption(_))
+        ));
+        assert!(with(&|o| o.local_cells = Some(256)).is_ok());
     }
 }
