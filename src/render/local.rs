@@ -134,8 +134,11 @@ fn widen(prev: &[Hood], n: usize, step: usize, axis: usize) -> Vec<Hood> {
 /// examples, 0.15 typically). Measured at 512x384: Barth's sextic renders in
 /// 0.45 s with 32^3 cells and 0.63 s with 16^3 (its cells cost 36 units: 6
 /// per pixel), the tangle cube about as fast with either; the Kummer quartic
-/// (37 units) needs 32^3 too; noise fields (over 1 500 units) get 8^3.
-const UNITS_PER_PIXEL: f64 = 8.0;
+/// (37 units) needs 32^3 too; Clebsch's cubic (63 units) needs 15.7
+/// evaluations per pixel with 32^3 and 23.4 with 16^3 in the same time, and
+/// 10 000 small blobs (58 units) render in 0.56 s with 32^3 and 0.81 s with
+/// 16^3; noise fields (over 1 500 units) get 8^3.
+const UNITS_PER_PIXEL: f64 = 12.0;
 
 /// The finest grid for an image of `pixels`: `max` cells per axis, halved
 /// as often as needed (down to 4) until `cells^3` times the field's cost per
