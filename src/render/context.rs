@@ -58,7 +58,7 @@ impl<'f> Ctx<'f> {
         if opts.bound == BoundMode::Local {
             let pixels = opts.width as usize * opts.height as usize;
             let cells = opts.local_cells.unwrap_or_else(|| {
-                super::local::affordable_cells(&counting, super::DEFAULT_CELLS, pixels, opts.lipschitz)
+                super::grid_size::affordable_cells(&counting, super::DEFAULT_CELLS, pixels, opts.lipschitz)
             });
             if let Some(local) = LocalBounds::build(&counting, opts.lipschitz, cells) {
                 mp = mp.with_local(local);

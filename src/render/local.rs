@@ -17,11 +17,14 @@
 //! toward a zero needs the slope's sign, and grazing rays, whose slope is far
 //! below |grad f|, step much further ([`LocalBounds::ray_free`]).
 //!
-//! The radius is the best over the neighbourhoods, a handful of lookups.
-//! Every cell bound is capped by the global bound, so no radius is ever below
-//! `v / L`.
+//! The radius is the best over the neighbourhoods, a handful of lookups
+//! (neighbourhoods nest, so of those where f keeps one sign only the widest
+//! is looked at). Every cell bound is capped by the global bound, so no
+//! radius is ever below `v / L`. What a cell knows is a [`Hood`]; how fine
+//! the grid is, [`super::grid_size`] decides.
 
 use super::field::Field;
+use super::hood::{widen, Hood};
 use crate::lipschitz::Jet;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -33,9 +36,6 @@ const BUILD_CHUNK: usize = 64;
 /// Relative slack, in cells, taken off every distance to a neighbourhood's wall
 /// (covers the rounding of the point's cell coordinates).
 const WALL_SLACK: f64 = 1e-9;
-/// Relative slack added to every slope bound (covers the rounding of the
-/// dot product of the direction with the partials' enclosures).
-const SLOPE_SLACK: f64 = 1e-12;
 
 /// Where a point lies in its cell along one axis ([`LocalBounds::offsets`]).
 struct Offsets {
@@ -43,168 +43,6 @@ struct Offsets {
     up: f64,
     below: usize,
     above: usize,
-}
-
-/// What the grid knows of f over one cell, or a neighbourhood of cells.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Hood {
-    /// Upper bound of |grad f| (at most the global bound).
-    pub k: f64,
-    /// Lower ends of the enclosures of the partials (at least `-k`).
-    pub g_lo: [f64; 3],
-    /// Upper ends of the enclosures of the partials (at most `k`).
-    pub g_hi: [f64; 3],
-    /// False when f surely keeps one sign (never 0) all over it.
-    pub may_vanish: bool,
-}
-
-impl Hood {
-    /// A cell's facts from its jet, capped by the global bound `lipschitz`.
-    /// Unknown or unbounded parts fall back to the cap; f counts as
-    /// non-vanishing only where its enclosure is finite, excludes 0, and every
-    /// op had a finite slope (so no square root reached a negative argument).
-    fn of_jet(jet: &Jet, lipschitz: f64) -> Hood {
-        let k = if jet.k.is_nan() {
-            lipschitz
-        } else {
-            jet.k.min(lipschitz)
-        };
-        let sure = |lo: f64, hi: f64| !(lo.is_nan() || hi.is_nan());
-        let g_lo = jet.g.map(|g| if sure(g.lo, g.hi) { g.lo.max(-k) } else { -k });
-        let g_hi = jet.g.map(|g| if sure(g.lo, g.hi) { g.hi.min(k) } else { k });
-        let one_sign = jet.v.lo.is_finite() && jet.v.hi.is_finite() && (jet.v.lo > 0.0 || jet.v.hi < 0.0);
-        Hood {
-            k,
-            g_lo,
-            g_hi,
-            may_vanish: !(one_sign && jet.k.is_finite()),
-        }
-    }
-
-    /// What holds over both `self` and `o`.
-    fn merge(self, o: Hood) -> Hood {
-        Hood {
-            k: self.k.max(o.k),
-            g_lo: [0, 1, 2].map(|a| self.g_lo[a].min(o.g_lo[a])),
-            g_hi: [0, 1, 2].map(|a| self.g_hi[a].max(o.g_hi[a])),
-            may_vanish: self.may_vanish || o.may_vanish,
-        }
-    }
-
-    /// Bounds `[lo, hi]` of the slope `u . grad f` along the unit vector `u`.
-    fn slope(&self, u: DVec3) -> (f64, f64) {
-        let (mut lo, mut hi, mut mag) = (0.0, 0.0, 0.0);
-        for a in 0..3 {
-            let (p, q) = (u[a] * self.g_lo[a], u[a] * self.g_hi[a]);
-            lo += p.min(q);
-            hi += p.max(q);
-            mag += p.abs().max(q.abs());
-        }
-        let slack = SLOPE_SLACK * mag;
-        ((lo - slack).max(-self.k), (hi + slack).min(self.k))
-    }
-}
-
-/// The merge of `levels` over `[i - r, i + r]` along `axis`, given the merge
-/// over `[i - r/2, i + r/2]` (`step = r/2`, or 1 from single cells): three
-/// taps per cell, clipped to the grid.
-fn widen(prev: &[Hood], n: usize, step: usize, axis: usize) -> Vec<Hood> {
-    let stride = [1, n, n * n][axis];
-    (0..prev.len())
-        .map(|c| {
-            let i = (c / stride) % n;
-            let mut h = prev[c];
-            if i >= step {
-                h = h.merge(prev[c - step * stride]);
-            } else if i > 0 {
-                h = h.merge(prev[c - i * stride]);
-            }
-            if i + step < n {
-                h = h.merge(prev[c + step * stride]);
-            } else if i + 1 < n {
-                h = h.merge(prev[c + (n - 1 - i) * stride]);
-            }
-            h
-        })
-        .collect()
-}
-
-/// Jet cost units (see [`Field::local_cost`]) each pixel of the image may
-/// spend on building local bounds (a unit took 0.06 to 0.3 us on the
-/// examples, 0.15 typically). Measured at 512x384: Barth's sextic renders in
-/// 0.45 s with 32^3 cells and 0.63 s with 16^3 (its cells cost 36 units: 6
-/// per pixel), the tangle cube about as fast with either; the Kummer quartic
-/// (37 units) needs 32^3 too; Clebsch's cubic (63 units) needs 15.7
-/// evaluations per pixel with 32^3 and 23.4 with 16^3 in the same time, and
-/// 10 000 small blobs (58 units) render in 0.56 s with 32^3 and 0.81 s with
-/// 16^3; noise fields (over 1 500 units) get 8^3.
-const UNITS_PER_PIXEL: f64 = 12.0;
-
-/// The finest grid for an image of `pixels`: `max` cells per axis, halved
-/// as often as needed (down to 4) until `cells^3` times the field's cost per
-/// cell fits [`UNITS_PER_PIXEL`] per pixel, scaled down where the bound
-/// `lipschitz` is hardly above |grad f| near the surface
-/// ([`looseness`] below 2: finer cells could not bound f much better; a
-/// coarse grid still gives the one-signed regions and the slopes along
-/// rays). Depends on the field and the image only, so a render evaluates
-/// the same points on every machine.
-pub fn affordable_cells(field: &dyn Field, max: u32, pixels: usize, lipschitz: f64) -> u32 {
-    let cost = field.local_cost();
-    let fits = |budget: f64| {
-        let mut n = max.max(1);
-        while n > 4 && f64::from(n).powi(3) * cost > budget {
-            n /= 2;
-        }
-        n
-    };
-    let full = UNITS_PER_PIXEL * pixels as f64;
-    let n = fits(full);
-    if n <= 8 || !field.local_jets(&[], &mut []) {
-        // Coarse anyway, or no local bounds at all: no need to look closer.
-        return n;
-    }
-    let loose = looseness(field, lipschitz);
-    fits(full * (loose - 1.0).clamp(1.0 / 16.0, 1.0))
-}
-
-/// How far the bound `lipschitz` is above |grad f| near the surface: its
-/// ratio to the 90th percentile of |grad f| sampled where f changes sign
-/// between neighbours of a 17^3 lattice over the box (infinite when the
-/// lattice sees no sign change). Near 1 for distance-like fields, where a
-/// finer grid of local bounds buys little.
-pub fn looseness(field: &dyn Field, lipschitz: f64) -> f64 {
-    const N: usize = 17;
-    let (lo, hi) = field.bounds();
-    let at = |i: usize| {
-        let c = DVec3::new((i % N) as f64, ((i / N) % N) as f64, (i / (N * N)) as f64);
-        lo + (hi - lo) * c / (N - 1) as f64
-    };
-    let points: Vec<DVec3> = (0..N * N * N).map(at).collect();
-    let [xs, ys, zs] = [0, 1, 2].map(|a| points.iter().map(|p| p[a]).collect::<Vec<f64>>());
-    let mut f = vec![0.0; points.len()];
-    field.eval_batch(&xs, &ys, &zs, &mut f);
-    let mut near: Vec<DVec3> = Vec::new();
-    for i in 0..points.len() {
-        for stride in [1, N, N * N] {
-            let j = i + stride;
-            let inside = (stride == 1 && i % N + 1 < N)
-                || (stride == N && (i / N) % N + 1 < N)
-                || (stride == N * N && j < points.len());
-            if inside && (f[i] > 0.0) != (f[j] > 0.0) && f[i].is_finite() && f[j].is_finite() {
-                near.push(if f[i].abs() < f[j].abs() { points[i] } else { points[j] });
-            }
-        }
-    }
-    let mut g: Vec<f64> = near
-        .iter()
-        .map(|&p| field.eval_grad(p).1.length())
-        .filter(|g| g.is_finite())
-        .collect();
-    if g.is_empty() {
-        return f64::INFINITY;
-    }
-    g.sort_by(f64::total_cmp);
-    lipschitz / g[(g.len() * 9 / 10).min(g.len() - 1)].max(f64::MIN_POSITIVE)
 }
 
 /// Per-cell facts ([`Hood`]) on a grid over the bounds box, and for every

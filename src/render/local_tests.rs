@@ -281,21 +281,21 @@ fn grids_are_sized_by_the_cost_of_a_cell_and_the_image() {
     let (cheap, noisy) = (TapeField::new(&cheap), TapeField::new(&noisy));
     assert!(noisy.local_cost() > 10.0 * cheap.local_cost());
     let pixels = 512 * 384;
-    let n = super::local::affordable_cells(&cheap, DEFAULT_CELLS, pixels, 1e3);
+    let n = super::grid_size::affordable_cells(&cheap, DEFAULT_CELLS, pixels, 1e3);
     assert_eq!(n, DEFAULT_CELLS);
-    let m = super::local::affordable_cells(&noisy, DEFAULT_CELLS, pixels, 1e3);
+    let m = super::grid_size::affordable_cells(&noisy, DEFAULT_CELLS, pixels, 1e3);
     assert!((4..DEFAULT_CELLS).contains(&m), "{m}");
     // Fewer pixels, fewer cells; never below 4 nor above the maximum asked.
-    assert!(super::local::affordable_cells(&cheap, DEFAULT_CELLS, 64 * 48, 1e3) < n);
-    assert_eq!(super::local::affordable_cells(&noisy, DEFAULT_CELLS, 1, 1e3), 4);
-    assert_eq!(super::local::affordable_cells(&cheap, 8, usize::MAX / 2, 1e3), 8);
+    assert!(super::grid_size::affordable_cells(&cheap, DEFAULT_CELLS, 64 * 48, 1e3) < n);
+    assert_eq!(super::grid_size::affordable_cells(&noisy, DEFAULT_CELLS, 1, 1e3), 4);
+    assert_eq!(super::grid_size::affordable_cells(&cheap, 8, usize::MAX / 2, 1e3), 8);
 }
 
 #[test]
 fn looseness_tells_distances_from_polynomials() {
     let loose = |src: &str| {
         let s = surface(src);
-        super::local::looseness(&TapeField::new(&s), global(&s))
+        super::grid_size::looseness(&TapeField::new(&s), global(&s))
     };
     let distance = loose("bounds [-2, -2, -2] .. [2, 2, 2]; surface length(p) - 1;");
     assert!((1.0..1.1).contains(&distance), "{distance}");

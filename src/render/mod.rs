@@ -26,6 +26,8 @@ mod error;
 mod field;
 mod finish;
 mod frame;
+mod grid_size;
+mod hood;
 mod local;
 #[cfg(test)]
 mod local_tests;
@@ -50,6 +52,7 @@ pub use camera::{Camera, View};
 pub use error::RenderError;
 pub use field::{CountingField, Field};
 pub use frame::{Frame, RenderOutput};
+pub use hood::Hood;
 pub use local::{LocalBounds, DEFAULT_CELLS};
 pub use options::{BoundMode, Method, Rect, RenderOptions, MAX_AA, MAX_DIMENSION, MAX_LOCAL_CELLS, MAX_PIXELS};
 pub use output::{depth_to_gray16, write_depth_png, write_frame, write_png};

@@ -150,8 +150,7 @@ pub struct RenderOptions {
     /// Local bounds: cells per axis of the grid over the bounds box (1 to
     /// [`MAX_LOCAL_CELLS`]); `None` (the default) chooses at most
     /// [`DEFAULT_CELLS`](super::DEFAULT_CELLS) from the field's cost, the
-    /// image's size and how loose the bound is
-    /// ([`affordable_cells`](super::local::affordable_cells)).
+    /// image's size and how loose the global bound is near the surface.
     pub local_cells: Option<u32>,
     /// Stop refining after this long and return the best image so far.
     pub time_limit: Option<Duration>,

@@ -1,0 +1,95 @@
+//! What a cell of the local bounds' grid, or a neighbourhood of cells, knows
+//! of f: a bound of |grad f|, an enclosure of each partial derivative, and
+//! whether f may vanish there; how two such merge; and the slope of f they
+//! bound along a direction.
+
+use crate::lipschitz::Jet;
+use glam::DVec3;
+
+/// Relative slack added to every slope bound (covers the rounding of the
+/// dot product of the direction with the partials' enclosures).
+const SLOPE_SLACK: f64 = 1e-12;
+
+/// What the grid knows of f over one cell, or a neighbourhood of cells.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hood {
+    /// Upper bound of |grad f| (at most the global bound).
+    pub k: f64,
+    /// Lower ends of the enclosures of the partials (at least `-k`).
+    pub g_lo: [f64; 3],
+    /// Upper ends of the enclosures of the partials (at most `k`).
+    pub g_hi: [f64; 3],
+    /// False when f surely keeps one sign (never 0) all over it.
+    pub may_vanish: bool,
+}
+
+impl Hood {
+    /// A cell's facts from its jet, capped by the global bound `lipschitz`.
+    /// Unknown or unbounded parts fall back to the cap; f counts as
+    /// non-vanishing only where its enclosure is finite, excludes 0, and every
+    /// op had a finite slope (so no square root reached a negative argument).
+    pub(crate) fn of_jet(jet: &Jet, lipschitz: f64) -> Hood {
+        let k = if jet.k.is_nan() {
+            lipschitz
+        } else {
+            jet.k.min(lipschitz)
+        };
+        let sure = |lo: f64, hi: f64| !(lo.is_nan() || hi.is_nan());
+        let g_lo = jet.g.map(|g| if sure(g.lo, g.hi) { g.lo.max(-k) } else { -k });
+        let g_hi = jet.g.map(|g| if sure(g.lo, g.hi) { g.hi.min(k) } else { k });
+        let one_sign = jet.v.lo.is_finite() && jet.v.hi.is_finite() && (jet.v.lo > 0.0 || jet.v.hi < 0.0);
+        Hood {
+            k,
+            g_lo,
+            g_hi,
+            may_vanish: !(one_sign && jet.k.is_finite()),
+        }
+    }
+
+    /// What holds over both `self` and `o`.
+    pub(crate) fn merge(self, o: Hood) -> Hood {
+        Hood {
+            k: self.k.max(o.k),
+            g_lo: [0, 1, 2].map(|a| self.g_lo[a].min(o.g_lo[a])),
+            g_hi: [0, 1, 2].map(|a| self.g_hi[a].max(o.g_hi[a])),
+            may_vanish: self.may_vanish || o.may_vanish,
+        }
+    }
+
+    /// Bounds `[lo, hi]` of the slope `u . grad f` along the unit vector `u`.
+    pub(crate) fn slope(&self, u: DVec3) -> (f64, f64) {
+        let (mut lo, mut hi, mut mag) = (0.0, 0.0, 0.0);
+        for a in 0..3 {
+            let (p, q) = (u[a] * self.g_lo[a], u[a] * self.g_hi[a]);
+            lo += p.min(q);
+            hi += p.max(q);
+            mag += p.abs().max(q.abs());
+        }
+        let slack = SLOPE_SLACK * mag;
+        ((lo - slack).max(-self.k), (hi + slack).min(self.k))
+    }
+}
+
+/// The merge of `levels` over `[i - r, i + r]` along `axis`, given the merge
+/// over `[i - r/2, i + r/2]` (`step = r/2`, or 1 from single cells): three
+/// taps per cell, clipped to the grid.
+pub(crate) fn widen(prev: &[Hood], n: usize, step: usize, axis: usize) -> Vec<Hood> {
+    let stride = [1, n, n * n][axis];
+    (0..prev.len())
+        .map(|c| {
+            let i = (c / stride) % n;
+            let mut h = prev[c];
+            if i >= step {
+                h = h.merge(prev[c - step * stride]);
+            } else if i > 0 {
+                h = h.merge(prev[c - i * stride]);
+            }
+            if i + step < n {
+                h = h.merge(prev[c + step * stride]);
+            } else if i + 1 < n {
+                h = h.merge(prev[c + (n - 1 - i) * stride]);
+            }
+            h
+        })
+        .collect()
+}
