@@ -286,6 +286,7 @@ fn render_bound_flag_and_stats() {
         assert!(j.contains(&format!("\"bound\": \"{bound}\"")), "{j}");
         let build = json_number(&j, "bound_build_s").expect("bound_build_s");
         assert!(if bound == "local" { build > 0.0 } else { build == 0.0 }, "{j}");
+        assert_eq!(json_number(&j, "capped_rays"), Some(0.0), "{j}");
         let cells = json_number(&j, "local_cells").expect("local_cells");
         assert!(if bound == "local" { cells >= 4.0 } else { cells == 0.0 }, "{j}");
         evals.push(json_number(&j, "evaluations").unwrap());

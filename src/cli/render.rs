@@ -217,6 +217,17 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
         return Err(e);
     }
     write_png(&a.output, &out.image).map_err(|e| CliError::Io(e.to_string()))?;
+    if out.stats.capped_rays > 0 {
+        let hint = match out.stats.bound {
+            BoundMode::Global => "try --bound local, or a smaller --lipschitz if you know one",
+            BoundMode::Local => "a smaller --lipschitz may help if you know one",
+        };
+        eprintln!(
+            "warning: {} rays reached the step cap and were drawn as misses: the bound is far above \
+             |grad f| where they went ({hint})",
+            out.stats.capped_rays
+        );
+    }
     if let Some(d) = &a.depth {
         write_depth_png(d, &out.depth, w, h).map_err(|e| CliError::Io(e.to_string()))?;
     }
@@ -234,6 +245,7 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
             ("bound", Json::Str(s.bound.name().to_string())),
             ("bound_build_s", Json::Num(s.bound_build_s)),
             ("local_cells", Json::Num(f64::from(s.local_cells))),
+            ("capped_rays", Json::Num(s.capped_rays as f64)),
             ("evaluations", Json::Num(s.evaluations as f64)),
             ("evaluations_per_pixel", Json::Num(s.evaluations_per_pixel())),
             ("passes", Json::Num(s.passes as f64)),

@@ -4,7 +4,8 @@
 
 use super::{BatchEval, GradEval, IntervalEval, PointEval};
 use crate::compile::compile_source;
-use crate::lipschitz::{global_bound, JetEval, Rng, SearchOptions};
+use crate::interval::Interval;
+use crate::lipschitz::{global_bound, Jet, JetEval, Rng, SearchOptions};
 use crate::tape::Tape;
 use proptest::prelude::*;
 
@@ -144,16 +145,22 @@ fn check_interval_and_jet(tape: &Tape, rng: &mut Rng) {
         let jet = jets.eval(lo, hi).jet;
         let centred = jets.eval_centred(lo, hi).jet;
         assert!(jet.v.lo <= centred.v.lo && centred.v.hi <= jet.v.hi || jet.v.is_nan());
-        assert_eq!((centred.g, centred.k), (jet.g, jet.k));
+        let bits = |j: &Jet| (j.g.map(|g| (g.lo.to_bits(), g.hi.to_bits())), j.k.to_bits());
+        assert_eq!(bits(&centred), bits(&jet), "the mean value form changes only the value");
         for _ in 0..40 {
             let p = rng.point(lo, hi);
             let r = g.eval(p);
             if !r.v.is_finite() {
                 continue;
             }
-            assert!(range.contains(r.v), "value {} outside {range} in {lo:?}..{hi:?}", r.v);
-            assert!(jet.v.contains(r.v), "jet value {} outside {}", r.v, jet.v);
-            assert!(centred.v.contains(r.v), "mean value form {} outside {}", r.v, centred.v);
+            // Intervals enclose f where every op is defined (a square root
+            // only of its argument's non-negative part); a point outside that
+            // domain can still have a finite f, since min and max ignore a
+            // NaN operand. Such boxes are those whose jet is unbounded.
+            let holds = |i: Interval| !jet.k.is_finite() || i.contains(r.v);
+            assert!(holds(range), "value {} outside {range} in {lo:?}..{hi:?}", r.v);
+            assert!(holds(jet.v), "jet value {} outside {}", r.v, jet.v);
+            assert!(holds(centred.v), "mean value form {} outside {}", r.v, centred.v);
             if r.d.iter().all(|d| d.is_finite()) {
                 for i in 0..3 {
                     assert!(jet.g[i].contains(r.d[i]), "d{i} {} outside {}", r.d[i], jet.g[i]);

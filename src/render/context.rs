@@ -120,6 +120,7 @@ impl<'f> Ctx<'f> {
             evaluations: self.field.count(),
             mean_tape_len: self.field.mean_tape_len(),
             prunes: self.field.prunes(),
+            capped_rays: self.mp.capped_rays(),
             passes,
             first_frame_s: first_frame_s.unwrap_or(total_s),
             total_s,

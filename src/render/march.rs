@@ -15,6 +15,7 @@ use super::local::LocalBounds;
 use super::pieces::{PieceId, WHOLE};
 use super::stop::Stop;
 use glam::DVec3;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 /// Below this fraction of the footprint the empty radius alone makes a hit.
@@ -46,6 +47,8 @@ pub(crate) struct MarchParams {
     pub r_far: f64,
     /// Cap on evaluations per ray.
     pub max_steps: u32,
+    /// Rays that reached the cap without a hit (and so count as misses).
+    capped: Arc<AtomicU64>,
 }
 
 impl MarchParams {
@@ -63,7 +66,14 @@ impl MarchParams {
             eye,
             r_far,
             max_steps,
+            capped: Arc::new(AtomicU64::new(0)),
         }
+    }
+
+    /// Rays so far that reached the step cap and were called misses: holes
+    /// in the image if any of them should have hit (a bound far too loose).
+    pub fn capped_rays(&self) -> u64 {
+        self.capped.load(Ordering::Relaxed)
     }
 
     /// The global bound L.
@@ -312,11 +322,19 @@ impl RayMarch {
         if d < GRAZE_FRACTION * w {
             return self.finish(Outcome::Hit(t));
         }
-        if d >= w || self.probed_t > t {
-            // Far from the surface, or a probe ahead already holds the sign: step.
+        if d >= w || self.probed_t >= t + w {
+            // Far from the surface, or a probe a footprint ahead or more
+            // already holds the sign: step.
             return self.step_by(d);
         }
-        let tp = self.probe_point(t, f, w).min(self.t_exit);
+        // Aim at the predicted crossing, unless a probe there kept the sign:
+        // then one footprint ahead.
+        let aimed = if self.probed_t > t {
+            t + w
+        } else {
+            self.probe_point(t, f, w)
+        };
+        let tp = aimed.min(self.t_exit);
         if tp <= t {
             return self.finish(Outcome::Miss);
         }
@@ -421,6 +439,7 @@ impl RayMarch {
     /// The cap counts every evaluation but lets a found bracket be refined.
     fn cap(&mut self, mp: &MarchParams) {
         if matches!(self.phase, Phase::Step | Phase::Probe { .. }) && self.steps >= mp.max_steps {
+            mp.capped.fetch_add(1, Ordering::Relaxed);
             self.finish(Outcome::Miss);
         }
     }
@@ -585,6 +604,26 @@ mod tests {
         let sphere = sdf_sphere(DVec3::ZERO, 1.0);
         let (o, rounds) = march_capped(&sphere, 1e3, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z, 50);
         assert_eq!((o, rounds), (Outcome::Miss, 50));
+        let mp = params(1e3, 50);
+        let spec = RaySpec {
+            origin: DVec3::new(0.0, 0.0, 5.0),
+            dir: DVec3::NEG_Z,
+            t_start: 0.0,
+            t_end: f64::INFINITY,
+            footprint: Footprint {
+                per_unit: 0.01,
+                min: 1e-6,
+            },
+            steps: 0,
+        };
+        run_rays(
+            &sphere,
+            vec![RayMarch::new(0, spec, &mp)],
+            &mp,
+            &Stop::new(None, None),
+            |_, _| {},
+        );
+        assert_eq!(mp.capped_rays(), 1, "the capped ray is counted");
         // L so large that the empty radius is below 1e-3 footprints at once: the
         // graze rule ends the ray on its first evaluation.
         let (o, rounds) = march(&sphere, 1e12, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z);

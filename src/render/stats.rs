@@ -27,6 +27,9 @@ pub struct Stats {
     pub mean_tape_len: Option<f64>,
     /// Boxes over which the tape was pruned (one interval evaluation each).
     pub prunes: u64,
+    /// Rays that reached the step cap and were called misses (0 unless the
+    /// bound is far too loose; each may be a hole).
+    pub capped_rays: u64,
     /// Passes run (progressive: marching passes plus the final shading pass;
     /// raycast: wavefront rounds, one step of every live ray each).
     pub passes: u64,
@@ -45,7 +48,7 @@ impl Stats {
     }
 
     /// One-line JSON object with exactly the keys `method, width, height, lipschitz,
-    /// bound, bound_build_s, local_cells, evaluations, mean_tape_len, prunes, passes,
+    /// bound, bound_build_s, local_cells, evaluations, mean_tape_len, prunes, capped_rays, passes,
     /// first_frame_s, total_s, complete` (non-finite or unknown numbers as null).
     pub fn to_json(&self) -> String {
         let num = |v: f64| {
@@ -59,7 +62,7 @@ impl Stats {
         let _ = write!(
             s,
             "{{\"method\":\"{}\",\"width\":{},\"height\":{},\"lipschitz\":{},\"bound\":\"{}\",\
-             \"bound_build_s\":{},\"local_cells\":{},\"evaluations\":{},\"mean_tape_len\":{},\"prunes\":{},\"passes\":{},\"first_frame_s\":{},\"total_s\":{},\
+             \"bound_build_s\":{},\"local_cells\":{},\"evaluations\":{},\"mean_tape_len\":{},\"prunes\":{},\"capped_rays\":{},\"passes\":{},\"first_frame_s\":{},\"total_s\":{},\
              \"complete\":{}}}",
             self.method,
             self.width,
@@ -71,6 +74,7 @@ impl Stats {
             self.evaluations,
             num(self.mean_tape_len.unwrap_or(f64::NAN)),
             self.prunes,
+            self.capped_rays,
             self.passes,
             num(self.first_frame_s),
             num(self.total_s),
@@ -97,6 +101,7 @@ mod tests {
             evaluations: 80,
             mean_tape_len: Some(12.5),
             prunes: 7,
+            capped_rays: 2,
             passes: 3,
             first_frame_s: 0.25,
             total_s: f64::NAN,
@@ -105,7 +110,7 @@ mod tests {
         assert_eq!(
             s.to_json(),
             "{\"method\":\"raycast\",\"width\":4,\"height\":2,\"lipschitz\":1.5,\"bound\":\"local\",\
-             \"bound_build_s\":0.5,\"local_cells\":16,\"evaluations\":80,\"mean_tape_len\":12.5,\"prunes\":7,\"passes\":3,\"first_frame_s\":0.25,\"total_s\":null,\
+             \"bound_build_s\":0.5,\"local_cells\":16,\"evaluations\":80,\"mean_tape_len\":12.5,\"prunes\":7,\"capped_rays\":2,\"passes\":3,\"first_frame_s\":0.25,\"total_s\":null,\
              \"complete\":true}"
         );
         assert_eq!(s.evaluations_per_pixel(), 10.0);
