@@ -154,6 +154,15 @@ fn random_source(a: f64, b: f64, c: f64, d: f64) -> String {
     )
 }
 
+/// The surface of [`random_source`], its automatic bound and its local
+/// bounds on `cells^3` cells.
+fn random_case(a: f64, b: f64, c: f64, d: f64, cells: u32) -> (Surface, f64, LocalBounds) {
+    let s = surface(&random_source(a, b, c, d));
+    let l = global(&s);
+    let local = LocalBounds::build(&TapeField::new(&s), l, cells).expect("tape fields have local bounds");
+    (s, l, local)
+}
+
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
     /// Every cell's facts hold at points sampled anywhere in the cell: its
@@ -164,9 +173,7 @@ proptest::proptest! {
         a in 0.1f64..3.0, b in -2.0f64..2.0, c in 0.0f64..2.0, d in 0.5f64..6.0,
         cells in 1u32..10, seed in 0u64..1000,
     ) {
-        let s = surface(&random_source(a, b, c, d));
-        let l = global(&s);
-        let local = LocalBounds::build(&TapeField::new(&s), l, cells).expect("tape fields have local bounds");
+        let (s, l, local) = random_case(a, b, c, d, cells);
         let mut grads = GradEval::new(&s.tape);
         let mut rng = Rng::new(seed);
         let n = local.cells();
@@ -203,9 +210,7 @@ proptest::proptest! {
         a in 0.1f64..3.0, b in -2.0f64..2.0, c in 0.0f64..2.0, d in 0.5f64..6.0,
         cells in 1u32..40, seed in 0u64..1000,
     ) {
-        let s = surface(&random_source(a, b, c, d));
-        let l = global(&s);
-        let local = LocalBounds::build(&TapeField::new(&s), l, cells).expect("local bounds");
+        let (s, l, local) = random_case(a, b, c, d, cells);
         let (lo, hi) = (DVec3::from(s.bounds.lo), DVec3::from(s.bounds.hi));
         let mut f = PointEval::new(&s.tape);
         let mut rng = Rng::new(seed);
@@ -231,9 +236,7 @@ proptest::proptest! {
         a in 0.1f64..3.0, b in -2.0f64..2.0, c in 0.0f64..2.0, d in 0.5f64..6.0,
         cells in 1u32..40, seed in 0u64..1000,
     ) {
-        let s = surface(&random_source(a, b, c, d));
-        let l = global(&s);
-        let local = LocalBounds::build(&TapeField::new(&s), l, cells).expect("local bounds");
+        let (s, l, local) = random_case(a, b, c, d, cells);
         let (lo, hi) = (DVec3::from(s.bounds.lo), DVec3::from(s.bounds.hi));
         let mut f = PointEval::new(&s.tape);
         let mut rng = Rng::new(seed);

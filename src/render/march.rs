@@ -533,10 +533,12 @@ mod tests {
     }
 
     fn march(field: &FnField, l: f64, origin: DVec3, dir: DVec3) -> (Outcome, u64) {
-        march_capped(field, l, origin, dir, 10_000)
+        let (out, rounds, _) = march_capped(field, l, origin, dir, 10_000);
+        (out, rounds)
     }
 
-    fn march_capped(field: &FnField, l: f64, origin: DVec3, dir: DVec3, cap: u32) -> (Outcome, u64) {
+    /// The outcome, the rounds run and the rays counted as capped.
+    fn march_capped(field: &FnField, l: f64, origin: DVec3, dir: DVec3, cap: u32) -> (Outcome, u64, u64) {
         let mp = params(l, cap);
         let spec = RaySpec {
             origin,
@@ -558,7 +560,7 @@ mod tests {
             |_, o| out = o,
         );
         assert!(done);
-        (out, rounds)
+        (out, rounds, mp.capped_rays())
     }
 
     #[test]
@@ -602,28 +604,9 @@ mod tests {
         // L 1000x too large: the ray crawls (no graze: d stays above 1e-3 footprints)
         // until the cap makes it a miss.
         let sphere = sdf_sphere(DVec3::ZERO, 1.0);
-        let (o, rounds) = march_capped(&sphere, 1e3, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z, 50);
+        let (o, rounds, capped) = march_capped(&sphere, 1e3, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z, 50);
         assert_eq!((o, rounds), (Outcome::Miss, 50));
-        let mp = params(1e3, 50);
-        let spec = RaySpec {
-            origin: DVec3::new(0.0, 0.0, 5.0),
-            dir: DVec3::NEG_Z,
-            t_start: 0.0,
-            t_end: f64::INFINITY,
-            footprint: Footprint {
-                per_unit: 0.01,
-                min: 1e-6,
-            },
-            steps: 0,
-        };
-        run_rays(
-            &sphere,
-            vec![RayMarch::new(0, spec, &mp)],
-            &mp,
-            &Stop::new(None, None),
-            |_, _| {},
-        );
-        assert_eq!(mp.capped_rays(), 1, "the capped ray is counted");
+        assert_eq!(capped, 1, "the capped ray is counted");
         // L so large that the empty radius is below 1e-3 footprints at once: the
         // graze rule ends the ray on its first evaluation.
         let (o, rounds) = march(&sphere, 1e12, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z);
