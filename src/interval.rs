@@ -120,25 +120,51 @@ impl Interval {
         Interval::new(-self.hi, -self.lo)
     }
 
+    /// True for the point interval `[0, 0]`, the partial derivatives of a
+    /// term that does not depend on an axis (so the jets skip their work).
+    pub fn is_zero(self) -> bool {
+        self.lo == 0.0 && self.hi == 0.0
+    }
+
     /// Sum.
     pub fn add(self, o: Interval) -> Interval {
+        if o.is_zero() {
+            return self;
+        }
+        if self.is_zero() {
+            return o;
+        }
         Interval::new(down(self.lo + o.lo, 1), up(self.hi + o.hi, 1))
     }
 
     /// Difference.
     pub fn sub(self, o: Interval) -> Interval {
+        if o.is_zero() {
+            return self;
+        }
         Interval::new(down(self.lo - o.hi, 1), up(self.hi - o.lo, 1))
     }
 
     /// Product. `0 * inf` is taken as 0 (the limit a bounded factor gives).
     pub fn mul(self, o: Interval) -> Interval {
-        let p = |a: f64, b: f64| if a == 0.0 || b == 0.0 { 0.0 } else { a * b };
-        let c = [p(self.lo, o.lo), p(self.lo, o.hi), p(self.hi, o.lo), p(self.hi, o.hi)];
-        let lo = c.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = c.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         if self.is_nan() || o.is_nan() {
             return Interval::new(f64::NAN, f64::NAN);
         }
+        if self.is_zero() || o.is_zero() {
+            return Interval::point(0.0);
+        }
+        // With no NaN operand, a NaN product is 0 * inf.
+        let p = |a: f64, b: f64| {
+            let p = a * b;
+            if p.is_nan() {
+                0.0
+            } else {
+                p
+            }
+        };
+        let (a, b, c, d) = (p(self.lo, o.lo), p(self.lo, o.hi), p(self.hi, o.lo), p(self.hi, o.hi));
+        let lo = a.min(b).min(c.min(d));
+        let hi = a.max(b).max(c.max(d));
         Interval::new(down(lo, 1), up(hi, 1))
     }
 

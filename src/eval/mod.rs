@@ -24,4 +24,4 @@ pub use grad::{eval_grad_with_registers, Grad, GradEval};
 pub(crate) use interval::box_interval;
 pub use interval::IntervalEval;
 pub use point::PointEval;
-pub use value::{run, TapeValue};
+pub use value::{run, run_lanes, TapeValue};

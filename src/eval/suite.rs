@@ -139,11 +139,15 @@ fn check_interval_and_jet(tape: &Tape, rng: &mut Rng) {
     let mut iv = IntervalEval::new(tape);
     let mut jets = JetEval::new(tape);
     let mut g = GradEval::new(tape);
+    let mut boxes = Vec::new();
+    let mut each = Vec::new();
     for _ in 0..60 {
         let (lo, hi) = box_of(rng);
         let range = iv.eval(lo, hi);
         let jet = jets.eval(lo, hi).jet;
         let centred = jets.eval_centred(lo, hi).jet;
+        boxes.push((lo, hi));
+        each.push(centred);
         assert!(jet.v.lo <= centred.v.lo && centred.v.hi <= jet.v.hi || jet.v.is_nan());
         let bits = |j: &Jet| (j.g.map(|g| (g.lo.to_bits(), g.hi.to_bits())), j.k.to_bits());
         assert_eq!(bits(&centred), bits(&jet), "the mean value form changes only the value");
@@ -168,6 +172,20 @@ fn check_interval_and_jet(tape: &Tape, rng: &mut Rng) {
                 assert!(r.norm() <= jet.k, "|grad| {} above bound {} at {p:?}", r.norm(), jet.k);
             }
         }
+    }
+    // Many boxes at once: the same jets, bit for bit.
+    let mut many = vec![Jet::default(); boxes.len()];
+    jets.eval_centred_many(&boxes, &mut many);
+    let bits = |j: &Jet| {
+        (
+            j.v.lo.to_bits(),
+            j.v.hi.to_bits(),
+            j.g.map(|g| (g.lo.to_bits(), g.hi.to_bits())),
+            j.k.to_bits(),
+        )
+    };
+    for (a, b) in each.iter().zip(&many) {
+        assert_eq!(bits(a), bits(b), "eval_centred_many differs from eval_centred");
     }
 }
 

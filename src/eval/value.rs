@@ -22,6 +22,17 @@ pub trait TapeValue: Copy {
     fn unary(self, op: UnaryOp) -> Self;
     /// `op(self, b)`.
     fn binary(self, op: BinaryOp, b: Self) -> Self;
+    /// `op(c, self)` if `imm_left`, else `op(self, c)`, for a constant `c`
+    /// (by default through [`constant`](Self::constant) and
+    /// [`binary`](Self::binary); a type may do less work).
+    fn binary_imm(self, op: BinaryOp, c: f64, imm_left: bool) -> Self {
+        let c = Self::constant(c);
+        if imm_left {
+            c.binary(op, self)
+        } else {
+            self.binary(op, c)
+        }
+    }
     /// `op(self, b, k)`.
     fn blend(self, op: BlendOp, b: Self, k: f64) -> Self;
     /// `noise(args)`.
@@ -30,6 +41,24 @@ pub trait TapeValue: Copy {
     fn blobs(set: &BlobSet, args: [Self; 3]) -> Self;
     /// The distance to the box of half extents `h` at `args`.
     fn box_sdf(h: [f64; 3], args: [Self; 3]) -> Self;
+}
+
+/// The value of `op` (an op of `tape`), reading registers through `reg`.
+#[inline(always)]
+fn apply<T: TapeValue>(tape: &Tape, op: &Op, inputs: &[T::Input; 3], reg: impl Fn(u16) -> T) -> T {
+    match *op {
+        Op::Const { value, .. } => T::constant(value),
+        Op::Input { axis, .. } => T::input(inputs[axis as usize], axis as usize),
+        Op::Unary { op, a, .. } => reg(a).unary(op),
+        Op::Binary { op, a, b, .. } => reg(a).binary(op, reg(b)),
+        Op::BinaryImm {
+            op, imm_left, a, imm, ..
+        } => reg(a).binary_imm(op, imm, imm_left),
+        Op::Blend { op, a, b, k, .. } => reg(a).blend(op, reg(b), k),
+        Op::Noise { x, y, z, index, .. } => T::noise(&tape.noises()[index as usize], [reg(x), reg(y), reg(z)]),
+        Op::Box { x, y, z, index, .. } => T::box_sdf(tape.boxes()[index as usize], [reg(x), reg(y), reg(z)]),
+        Op::Blobs { x, y, z, index, .. } => T::blobs(&tape.blob_sets()[index as usize], [reg(x), reg(y), reg(z)]),
+    }
 }
 
 /// Runs `tape` on `inputs` in the register file `regs` (grown as needed),
@@ -43,41 +72,35 @@ pub fn run<T: TapeValue>(
     if regs.len() < tape.registers() {
         regs.resize(tape.registers(), T::constant(0.0));
     }
-    let r = regs;
     for (i, op) in tape.ops().iter().enumerate() {
-        let v = match *op {
-            Op::Const { value, .. } => T::constant(value),
-            Op::Input { axis, .. } => T::input(inputs[axis as usize], axis as usize),
-            Op::Unary { op, a, .. } => r[a as usize].unary(op),
-            Op::Binary { op, a, b, .. } => r[a as usize].binary(op, r[b as usize]),
-            Op::BinaryImm {
-                op, imm_left, a, imm, ..
-            } => {
-                let c = T::constant(imm);
-                if imm_left {
-                    c.binary(op, r[a as usize])
-                } else {
-                    r[a as usize].binary(op, c)
-                }
-            }
-            Op::Blend { op, a, b, k, .. } => r[a as usize].blend(op, r[b as usize], k),
-            Op::Noise { x, y, z, index, .. } => T::noise(
-                &tape.noises()[index as usize],
-                [r[x as usize], r[y as usize], r[z as usize]],
-            ),
-            Op::Box { x, y, z, index, .. } => T::box_sdf(
-                tape.boxes()[index as usize],
-                [r[x as usize], r[y as usize], r[z as usize]],
-            ),
-            Op::Blobs { x, y, z, index, .. } => T::blobs(
-                &tape.blob_sets()[index as usize],
-                [r[x as usize], r[y as usize], r[z as usize]],
-            ),
-        };
+        let v = apply(tape, op, &inputs, |a| regs[a as usize]);
         inspect(i, &v);
-        r[op.out() as usize] = v;
+        regs[op.out() as usize] = v;
     }
-    r[tape.output() as usize]
+    regs[tape.output() as usize]
+}
+
+/// [`run`] on many inputs at once, op by op over all of them (`out[l]` is
+/// the output for `inputs[l]`); `regs` holds `inputs.len()` lanes per
+/// register. The same per-op code as [`run`], so the results are the same
+/// bit for bit; the lanes of an op are independent, so the processor can
+/// overlap them, and the op is decoded once for all.
+pub fn run_lanes<T: TapeValue>(tape: &Tape, regs: &mut Vec<T>, inputs: &[[T::Input; 3]], out: &mut [T]) {
+    let lanes = inputs.len();
+    assert_eq!(out.len(), lanes, "one output per input");
+    if regs.len() < tape.registers() * lanes {
+        regs.resize(tape.registers() * lanes, T::constant(0.0));
+    }
+    for op in tape.ops() {
+        let o = op.out() as usize * lanes;
+        // Lane l reads and writes only lane l, so an op may overwrite its operand.
+        for (l, input) in inputs.iter().enumerate() {
+            let v = apply(tape, op, input, |a| regs[a as usize * lanes + l]);
+            regs[o + l] = v;
+        }
+    }
+    let o = tape.output() as usize * lanes;
+    out.copy_from_slice(&regs[o..o + lanes]);
 }
 
 impl TapeValue for f64 {

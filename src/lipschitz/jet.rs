@@ -18,7 +18,7 @@
 //! such op of the tape is reported as the culprit.
 
 use crate::blobs::BlobSet;
-use crate::eval::{run, IntervalEval, TapeValue};
+use crate::eval::{run, run_lanes, IntervalEval, TapeValue};
 use crate::interval::Interval;
 use crate::noise::Noise;
 use crate::noise::NOISE_LIPSCHITZ;
@@ -356,6 +356,10 @@ pub struct JetEval<'a> {
     tape: &'a Tape,
     regs: Vec<Jet>,
     centre: IntervalEval<'a>,
+    /// Registers of [`eval_centred_many`](Self::eval_centred_many), all lanes.
+    lanes: Vec<Jet>,
+    /// Its registers of the evaluations at the boxes' centres.
+    centre_lanes: Vec<Interval>,
 }
 
 /// The result of one jet evaluation over a box.
@@ -380,6 +384,36 @@ impl TapeValue for Jet {
     }
     fn binary(self, op: BinaryOp, b: Jet) -> Jet {
         Jet::binary(self, op, b)
+    }
+    /// Sums with and products by a constant in a third of the work of the
+    /// general rules (which they equal with the constant's zero gradient,
+    /// up to rounding: a product by a constant scales each enclosure once).
+    fn binary_imm(self, op: BinaryOp, c: f64, imm_left: bool) -> Jet {
+        let ci = Interval::point(c);
+        match op {
+            BinaryOp::Add => Jet {
+                v: self.v.add(ci),
+                ..self
+            },
+            BinaryOp::Sub if imm_left => Jet {
+                v: ci.sub(self.v),
+                g: self.g.map(Interval::neg),
+                k: self.k,
+            },
+            BinaryOp::Sub => Jet {
+                v: self.v.sub(ci),
+                ..self
+            },
+            BinaryOp::Mul if self.k == 0.0 || c == 0.0 => self.binary(op, Jet::constant(c)),
+            BinaryOp::Mul => Jet {
+                v: self.v.mul(ci),
+                g: self.g.map(|g| g.mul(ci)),
+                k: up(self.k * c.abs()),
+            }
+            .tighten(),
+            _ if imm_left => Jet::constant(c).binary(op, self),
+            _ => self.binary(op, Jet::constant(c)),
+        }
     }
     fn blend(self, op: BlendOp, b: Jet, k: f64) -> Jet {
         Jet::blend(self, op, b, k)
@@ -420,6 +454,8 @@ impl<'a> JetEval<'a> {
             tape,
             regs: Vec::new(),
             centre: IntervalEval::new(tape),
+            lanes: Vec::new(),
+            centre_lanes: Vec::new(),
         }
     }
 
@@ -468,19 +504,48 @@ impl<'a> JetEval<'a> {
     pub fn eval_centred(&mut self, lo: [f64; 3], hi: [f64; 3]) -> BoxBound {
         let mut b = self.eval(lo, hi);
         let c = [0, 1, 2].map(|i| 0.5 * (lo[i] + hi[i]));
-        let mut v = self.centre.eval(c, c);
-        for i in 0..3 {
-            let offset = Interval::new(lo[i], hi[i]).sub(Interval::point(c[i]));
-            v = v.add(b.jet.g[i].mul(offset));
-        }
-        if !v.is_nan() && !b.jet.v.is_nan() {
-            let (lo, hi) = (b.jet.v.lo.max(v.lo), b.jet.v.hi.min(v.hi));
-            if lo <= hi {
-                b.jet.v = Interval::new(lo, hi);
-            }
-        }
+        b.jet = centred(b.jet, lo, hi, self.centre.eval(c, c));
         b
     }
+
+    /// [`eval_centred`](Self::eval_centred)'s jets over many boxes
+    /// (`boxes[i] = (lo, hi)`), the same bit for bit, computed op by op over
+    /// all of them ([`run_lanes`]): on the grids of local bounds, about 8 %
+    /// faster than one box at a time (clebsch_cubic, 64^3 cells).
+    pub fn eval_centred_many(&mut self, boxes: &[([f64; 3], [f64; 3])], out: &mut [Jet]) {
+        let inputs: Vec<[Interval; 3]> = boxes
+            .iter()
+            .map(|(lo, hi)| [0, 1, 2].map(|i| Interval::new(lo[i], hi[i])))
+            .collect();
+        run_lanes(self.tape, &mut self.lanes, &inputs, out);
+        let centres: Vec<[Interval; 3]> = boxes
+            .iter()
+            .map(|(lo, hi)| [0, 1, 2].map(|i| Interval::point(0.5 * (lo[i] + hi[i]))))
+            .collect();
+        let mut values = vec![Interval::point(0.0); boxes.len()];
+        run_lanes(self.tape, &mut self.centre_lanes, &centres, &mut values);
+        for ((jet, (lo, hi)), v) in out.iter_mut().zip(boxes).zip(values) {
+            *jet = centred(*jet, *lo, *hi, v);
+        }
+    }
+}
+
+/// `jet` over the box `[lo, hi]` with its value enclosure narrowed by the
+/// mean value form about the box's centre, where f is enclosed by `at_centre`.
+fn centred(mut jet: Jet, lo: [f64; 3], hi: [f64; 3], at_centre: Interval) -> Jet {
+    let mut v = at_centre;
+    for i in 0..3 {
+        let c = 0.5 * (lo[i] + hi[i]);
+        let offset = Interval::new(lo[i], hi[i]).sub(Interval::point(c));
+        v = v.add(jet.g[i].mul(offset));
+    }
+    if !v.is_nan() && !jet.v.is_nan() {
+        let (lo, hi) = (jet.v.lo.max(v.lo), jet.v.hi.min(v.hi));
+        if lo <= hi {
+            jet.v = Interval::new(lo, hi);
+        }
+    }
+    jet
 }
 
 #[cfg(test)]

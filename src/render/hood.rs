@@ -2,9 +2,14 @@
 //! of f: a bound of |grad f|, an enclosure of each partial derivative, and
 //! whether f may vanish there; how two such merge; and the slope of f they
 //! bound along a direction.
+//!
+//! The numbers are kept in `f32`, rounded outward (bounds up, lower ends
+//! down), so a grid of them takes half the memory and its merges half the
+//! bandwidth; the lookups compute in `f64` from them.
 
 use crate::lipschitz::Jet;
 use glam::DVec3;
+use rayon::prelude::*;
 
 /// Relative slack added to every slope bound (covers the rounding of the
 /// dot product of the direction with the partials' enclosures).
@@ -13,14 +18,34 @@ const SLOPE_SLACK: f64 = 1e-12;
 /// What the grid knows of f over one cell, or a neighbourhood of cells.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hood {
-    /// Upper bound of |grad f| (at most the global bound).
-    pub k: f64,
+    /// Upper bound of |grad f| (at most the global bound, rounded up to `f32`).
+    pub k: f32,
     /// Lower ends of the enclosures of the partials (at least `-k`).
-    pub g_lo: [f64; 3],
+    pub g_lo: [f32; 3],
     /// Upper ends of the enclosures of the partials (at most `k`).
-    pub g_hi: [f64; 3],
+    pub g_hi: [f32; 3],
     /// False when f surely keeps one sign (never 0) all over it.
     pub may_vanish: bool,
+}
+
+/// The least `f32` at or above `x` (NaN stays NaN).
+pub(crate) fn f32_up(x: f64) -> f32 {
+    let y = x as f32;
+    if f64::from(y) < x {
+        y.next_up()
+    } else {
+        y
+    }
+}
+
+/// The greatest `f32` at or below `x` (NaN stays NaN).
+fn f32_down(x: f64) -> f32 {
+    let y = x as f32;
+    if f64::from(y) > x {
+        y.next_down()
+    } else {
+        y
+    }
 }
 
 impl Hood {
@@ -35,11 +60,13 @@ impl Hood {
             jet.k.min(lipschitz)
         };
         let sure = |lo: f64, hi: f64| !(lo.is_nan() || hi.is_nan());
-        let g_lo = jet.g.map(|g| if sure(g.lo, g.hi) { g.lo.max(-k) } else { -k });
-        let g_hi = jet.g.map(|g| if sure(g.lo, g.hi) { g.hi.min(k) } else { k });
+        let g_lo = jet
+            .g
+            .map(|g| f32_down(if sure(g.lo, g.hi) { g.lo.max(-k) } else { -k }));
+        let g_hi = jet.g.map(|g| f32_up(if sure(g.lo, g.hi) { g.hi.min(k) } else { k }));
         let one_sign = jet.v.lo.is_finite() && jet.v.hi.is_finite() && (jet.v.lo > 0.0 || jet.v.hi < 0.0);
         Hood {
-            k,
+            k: f32_up(k),
             g_lo,
             g_hi,
             may_vanish: !(one_sign && jet.k.is_finite()),
@@ -56,40 +83,65 @@ impl Hood {
         }
     }
 
-    /// Bounds `[lo, hi]` of the slope `u . grad f` along the unit vector `u`.
-    pub(crate) fn slope(&self, u: DVec3) -> (f64, f64) {
+    /// The gradient bound, at most `cap` (the global bound).
+    pub(crate) fn bound(&self, cap: f64) -> f64 {
+        f64::from(self.k).min(cap)
+    }
+
+    /// Bounds `[lo, hi]` of the slope `u . grad f` along the unit vector `u`,
+    /// within `±cap` (the global bound).
+    pub(crate) fn slope(&self, u: DVec3, cap: f64) -> (f64, f64) {
         let (mut lo, mut hi, mut mag) = (0.0, 0.0, 0.0);
         for a in 0..3 {
-            let (p, q) = (u[a] * self.g_lo[a], u[a] * self.g_hi[a]);
+            let (p, q) = (u[a] * f64::from(self.g_lo[a]), u[a] * f64::from(self.g_hi[a]));
             lo += p.min(q);
             hi += p.max(q);
             mag += p.abs().max(q.abs());
         }
         let slack = SLOPE_SLACK * mag;
-        ((lo - slack).max(-self.k), (hi + slack).min(self.k))
+        let k = self.bound(cap);
+        ((lo - slack).max(-k), (hi + slack).min(k))
     }
 }
 
-/// The merge of `levels` over `[i - r, i + r]` along `axis`, given the merge
-/// over `[i - r/2, i + r/2]` (`step = r/2`, or 1 from single cells): three
-/// taps per cell, clipped to the grid.
-pub(crate) fn widen(prev: &[Hood], n: usize, step: usize, axis: usize) -> Vec<Hood> {
+/// Writes into `out` the merge of `prev` over `[i - r, i + r]` along `axis`
+/// of an `n^3` grid, given the merge over `[i - r/2, i + r/2]` (`step = r/2`,
+/// or 1 from single cells): three taps per cell, clipped to the grid.
+pub(crate) fn widen(prev: &[Hood], out: &mut [Hood], n: usize, step: usize, axis: usize) {
     let stride = [1, n, n * n][axis];
-    (0..prev.len())
-        .map(|c| {
-            let i = (c / stride) % n;
-            let mut h = prev[c];
-            if i >= step {
-                h = h.merge(prev[c - step * stride]);
-            } else if i > 0 {
-                h = h.merge(prev[c - i * stride]);
+    out.par_iter_mut().enumerate().for_each(|(c, o)| {
+        let i = (c / stride) % n;
+        let mut h = prev[c];
+        if i >= step {
+            h = h.merge(prev[c - step * stride]);
+        } else if i > 0 {
+            h = h.merge(prev[c - i * stride]);
+        }
+        if i + step < n {
+            h = h.merge(prev[c + step * stride]);
+        } else if i + 1 < n {
+            h = h.merge(prev[c + (n - 1 - i) * stride]);
+        }
+        *o = h;
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn f32_rounding_is_outward() {
+        for x in [0.1, -0.1, 1.0 / 3.0, -2.0 / 3.0, 1e300, -1e300, 1e-50, 0.0, 7.0] {
+            assert!(f64::from(f32_up(x)) >= x, "{x}");
+            assert!(f64::from(f32_down(x)) <= x, "{x}");
+            if x.abs() < 1e38 {
+                assert!(
+                    f64::from(f32_up(x)) - f64::from(f32_down(x)) <= x.abs() * 2.5e-7 + 1e-44,
+                    "{x}"
+                );
             }
-            if i + step < n {
-                h = h.merge(prev[c + step * stride]);
-            } else if i + 1 < n {
-                h = h.merge(prev[c + (n - 1 - i) * stride]);
-            }
-            h
-        })
-        .collect()
+        }
+        assert!(f32_up(f64::NAN).is_nan() && f32_down(f64::NAN).is_nan());
+    }
 }

@@ -60,6 +60,8 @@ pub struct LocalBounds {
     size: DVec3,
     /// The box's diagonal: no empty distance needs to be longer.
     diag: f64,
+    /// The global bound, which caps every cell's.
+    lipschitz: f64,
     /// Neighbourhood reaches, in cells per side, ascending; the last is at least `n`.
     reach: Vec<usize>,
     /// `hoods[cell * reach.len() + j]`: the facts over the cells within
@@ -103,20 +105,34 @@ impl LocalBounds {
         if !supported {
             return None;
         }
-        let cells: Vec<Hood> = jets.iter().map(|j| Hood::of_jet(j, lipschitz)).collect();
+        let count = n * n * n;
+        // Built level after level (`by_level[j * count + cell]`), level 0 the cells.
+        let mut by_level: Vec<Hood> = jets.par_iter().map(|j| Hood::of_jet(j, lipschitz)).collect();
         // Neighbourhoods by separable three-tap merges: reach 1, then doubling.
         let mut reach = vec![0];
-        let mut levels = vec![cells];
         while reach[reach.len() - 1] < n {
-            let (r, prev) = (reach[reach.len() - 1], &levels[levels.len() - 1]);
-            let step = r.max(1);
-            let next = (0..3).fold(prev.clone(), |acc, axis| widen(&acc, n, step, axis));
-            reach.push(r + step);
-            levels.push(next);
+            let r = reach[reach.len() - 1];
+            reach.push(r + r.max(1));
         }
-        let hoods: Vec<Hood> = (0..n * n * n).flat_map(|c| levels.iter().map(move |l| l[c])).collect();
+        let levels = reach.len();
+        by_level.reserve_exact((levels - 1) * count);
+        let (mut a, mut b) = (vec![by_level[0]; count], vec![by_level[0]; count]);
+        for j in 1..levels {
+            let step = reach[j - 1].max(1);
+            widen(&by_level[(j - 1) * count..], &mut a, n, step, 0);
+            widen(&a, &mut b, n, step, 1);
+            widen(&b, &mut a, n, step, 2);
+            by_level.extend_from_slice(&a);
+        }
+        // Looked up cell after cell: a cell's levels side by side.
+        let mut hoods = vec![by_level[0]; levels * count];
+        hoods.par_chunks_mut(levels).enumerate().for_each(|(c, h)| {
+            for (j, h) in h.iter_mut().enumerate() {
+                *h = by_level[j * count + c];
+            }
+        });
         let quiet = hoods
-            .chunks(reach.len())
+            .par_chunks(levels)
             .map(|h| h.iter().take_while(|h| !h.may_vanish).count() as u8)
             .collect();
         let extent = hi - lo;
@@ -128,6 +144,7 @@ impl LocalBounds {
             scale,
             size,
             diag: extent.length(),
+            lipschitz,
             reach,
             hoods,
             quiet,
@@ -211,7 +228,8 @@ impl LocalBounds {
                 best = best.max(rho);
                 continue;
             }
-            let free = if hood.k > 0.0 { value / hood.k } else { f64::INFINITY };
+            let k = hood.bound(self.lipschitz);
+            let free = if k > 0.0 { value / k } else { f64::INFINITY };
             best = best.max(rho.min(free));
             if free <= rho {
                 // Wider neighbourhoods have larger bounds: no better radius.
@@ -254,9 +272,9 @@ impl LocalBounds {
             }
             // The slope that would bring f to 0: negative where f > 0.
             let toward = if value > 0.0 {
-                -hood.slope(dir).0
+                -hood.slope(dir, self.lipschitz).0
             } else {
-                hood.slope(dir).1
+                hood.slope(dir, self.lipschitz).1
             };
             if !hood.may_vanish || toward <= 0.0 {
                 best = best.max(exit);

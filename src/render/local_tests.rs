@@ -182,15 +182,16 @@ proptest::proptest! {
             let (x, y, z) = (i % n, (i / n) % n, i / (n * n));
             let (lo, hi) = local.cell_box(x, y, z);
             let cell = local.cell(x, y, z);
-            proptest::prop_assert!(cell.k <= l);
+            // The cap, rounded up to the f32 the grid keeps.
+            proptest::prop_assert!(cell.k <= super::hood::f32_up(l));
             let mut sign = None;
             for _ in 0..8 {
                 let p = rng.point(lo.to_array(), hi.to_array());
                 let g = grads.eval(p);
-                proptest::prop_assert!(g.norm() <= cell.k, "cell {:?}: |grad f({:?})| = {} > {}", (x, y, z), p, g.norm(), cell.k);
+                proptest::prop_assert!(g.norm() <= f64::from(cell.k), "cell {:?}: |grad f({:?})| = {} > {}", (x, y, z), p, g.norm(), cell.k);
                 for axis in 0..3 {
                     proptest::prop_assert!(
-                        cell.g_lo[axis] <= g.d[axis] && g.d[axis] <= cell.g_hi[axis],
+                        f64::from(cell.g_lo[axis]) <= g.d[axis] && g.d[axis] <= f64::from(cell.g_hi[axis]),
                         "cell {:?}: partial {} = {} outside {}..{}", (x, y, z), axis, g.d[axis], cell.g_lo[axis], cell.g_hi[axis]
                     );
                 }

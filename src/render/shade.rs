@@ -43,8 +43,8 @@ pub(crate) fn srgb_to_linear(c: f64) -> f64 {
     }
 }
 
-/// Linear light to an 8-bit sRGB component.
-fn linear_to_srgb8(c: f64) -> u8 {
+/// Linear light to an 8-bit sRGB component, by the formula.
+fn srgb8_formula(c: f64) -> u8 {
     let c = if c.is_finite() { c.clamp(0.0, 1.0) } else { 0.0 };
     let s = if c <= 0.003_130_8 {
         12.92 * c
@@ -52,6 +52,36 @@ fn linear_to_srgb8(c: f64) -> u8 {
         1.055 * c.powf(1.0 / 2.4) - 0.055
     };
     (s * 255.0).round() as u8
+}
+
+/// For each code `v` in 1..=255, the least linear value the formula encodes
+/// as `v` or above: found once by bisection over the bits of non-negative
+/// floats (whose order is their values').
+fn srgb8_thresholds() -> &'static [f64; 255] {
+    static T: std::sync::OnceLock<[f64; 255]> = std::sync::OnceLock::new();
+    T.get_or_init(|| {
+        std::array::from_fn(|i| {
+            let v = i as u8 + 1;
+            let (mut lo, mut hi) = (0u64, 1.0f64.to_bits());
+            while lo < hi {
+                let mid = lo + (hi - lo) / 2;
+                if srgb8_formula(f64::from_bits(mid)) >= v {
+                    hi = mid;
+                } else {
+                    lo = mid + 1;
+                }
+            }
+            f64::from_bits(lo)
+        })
+    })
+}
+
+/// Linear light to an 8-bit sRGB component: the formula's code, found by a
+/// binary search of its thresholds instead of a `powf` per component (the
+/// final image's encoding was a tenth of a small render's time).
+fn linear_to_srgb8(c: f64) -> u8 {
+    let c = if c.is_finite() { c } else { 0.0 };
+    srgb8_thresholds().partition_point(|&t| t <= c) as u8
 }
 
 /// Linear RGB to 8-bit sRGB.
@@ -126,6 +156,28 @@ mod tests {
         }
         assert_eq!(linear_to_srgb8(0.5), 188, "linear 0.5 is sRGB 188, not 128");
         assert_eq!(srgb8(DVec3::new(f64::NAN, 2.0, -1.0)), [0, 255, 0]);
+    }
+
+    #[test]
+    fn encoding_by_thresholds_is_the_formula() {
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for i in 0..200_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let c = match i % 4 {
+                0 => (x >> 11) as f64 / (1u64 << 53) as f64,
+                1 => ((x >> 11) as f64 / (1u64 << 53) as f64).powi(4),
+                2 => f64::from_bits(x),
+                _ => srgb8_thresholds()[(x % 255) as usize] * (1.0 + ((x >> 40) as f64 - 8e6) * 1e-22),
+            };
+            assert_eq!(linear_to_srgb8(c), srgb8_formula(c), "{c:e}");
+        }
+        for t in srgb8_thresholds() {
+            for c in [*t, t.next_down(), t.next_up()] {
+                assert_eq!(linear_to_srgb8(c), srgb8_formula(c), "{c:e}");
+            }
+        }
     }
 
     #[test]

@@ -62,10 +62,8 @@ impl Field for TapeField<'_> {
 
     /// Interval jets ([`JetEval`]) over each box: sound bounds of |grad f|.
     fn local_jets(&self, boxes: &[[DVec3; 2]], out: &mut [Jet]) -> bool {
-        let mut jets = JetEval::new(self.tape);
-        for (o, [lo, hi]) in out.iter_mut().zip(boxes) {
-            *o = jets.eval_centred(lo.to_array(), hi.to_array()).jet;
-        }
+        let boxes: Vec<_> = boxes.iter().map(|[lo, hi]| (lo.to_array(), hi.to_array())).collect();
+        JetEval::new(self.tape).eval_centred_many(&boxes, out);
         true
     }
 
