@@ -656,6 +656,8 @@ struct GradBounds {
     half: [f64; 3],
     /// Whether `mid` and `hess` were computed and are finite.
     centered: bool,
+    /// Enclosure of the value (as [`BlobSet::range`]), summed in the same visit.
+    value: Interval,
 }
 
 impl GradBounds {
@@ -1152,10 +1154,12 @@ impl BlobSet {
             slope_sum: iv(0.0),
             half,
             centered: finite,
+            value: iv(0.0),
         };
         let kernel = self.kernel;
         self.visit(lo, hi, |k, x, s| {
             let (p, e) = (&self.packed[k], &self.exact[k]);
+            gb.value = gb.value.add(k_over(kernel, s).scale(p.st));
             // Slope bound m_i = |w| g_i / R.
             let m = e.inv_r.scale(slope_cap(kernel, s)).scale(p.st.abs()).hi;
             gb.slope_sum = gb.slope_sum.add(iv(m));
@@ -1194,6 +1198,9 @@ impl BlobSet {
         let all_finite =
             gb.hess.iter().flatten().chain(&gb.mid).all(|h| h.is_finite()) && gb.half.iter().all(|h| h.is_finite());
         gb.centered &= all_finite;
+        if self.value_tail > 0.0 {
+            gb.value = gb.value.add(Interval::new(-self.value_tail, self.value_tail));
+        }
         if self.grad_tail > 0.0 {
             gb.slope_sum = gb.slope_sum.add(iv(self.grad_tail));
             let t = Interval::new(-self.grad_tail, self.grad_tail);
@@ -1251,6 +1258,19 @@ impl BlobSet {
         }
         let gb = self.grad_bounds(lo, hi);
         norm_up(gb.components()).min(gb.slope_sum.hi).min(gb.vertex_bound())
+    }
+
+    /// [`range`](Self::range), [`grad_range`](Self::grad_range) and
+    /// [`lipschitz`](Self::lipschitz) over the box at once, the same values
+    /// from one visit of the blobs meeting it instead of three (what an
+    /// interval jet of a blob set needs).
+    pub fn box_bounds(&self, lo: [f64; 3], hi: [f64; 3]) -> (Interval, [Interval; 3], f64) {
+        if !box_ok(lo, hi) {
+            return (Interval::entire(), [Interval::entire(); 3], f64::INFINITY);
+        }
+        let gb = self.grad_bounds(lo, hi);
+        let g = gb.components();
+        (gb.value, g, norm_up(g).min(gb.slope_sum.hi).min(gb.vertex_bound()))
     }
 
     /// Writes into `out` (cleared first), in increasing order, the indices
@@ -1809,6 +1829,15 @@ mod tests {
                 prop_assert!(lip >= norm(gv), "{k:?} lipschitz {lip} < |grad| {}", norm(gv));
                 prop_assert!(lip >= norm(ge) * (1.0 - 1e-12), "{k:?} lipschitz {lip} < exact {}", norm(ge));
             }
+        }
+
+        #[test]
+        fn box_bounds_are_range_grad_range_and_lipschitz((k, blobs) in arb_blobs(), (lo, hi) in arb_box()) {
+            let set = BlobSet::new(k, blobs);
+            let (v, g, lip) = set.box_bounds(lo, hi);
+            prop_assert_eq!(v, set.range(lo, hi));
+            prop_assert_eq!(g, set.grad_range(lo, hi));
+            prop_assert_eq!(lip.to_bits(), set.lipschitz(lo, hi).to_bits());
         }
 
         #[test]

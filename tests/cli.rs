@@ -312,6 +312,8 @@ fn render_bound_flag_and_stats() {
             "64x48",
             "--local-cells",
             "8",
+            "--local-refine",
+            "2",
             "--stats",
             stats_s,
         ],
@@ -320,8 +322,13 @@ fn render_bound_flag_and_stats() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let j = std::fs::read_to_string(&stats).unwrap();
     assert_eq!(json_number(&j, "local_cells"), Some(8.0), "{j}");
-    let o = imp(&["render", f.path(), "-o", png_s, "--local-cells", "0"], "");
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    // --local-refine splits the cells the surface may cross (the stats say how many).
+    assert_eq!(json_number(&j, "local_refine"), Some(2.0), "{j}");
+    assert!(json_number(&j, "refined_cells").is_some_and(|n| n > 0.0), "{j}");
+    for bad in [["--local-cells", "0"], ["--local-refine", "0"], ["--local-refine", "9"]] {
+        let o = imp(&["render", f.path(), "-o", png_s, bad[0], bad[1]], "");
+        assert_eq!(o.status.code(), Some(2), "{bad:?}: {}", stderr(&o));
+    }
     let _ = std::fs::remove_file(&stats);
     let _ = std::fs::remove_file(&png);
 }

@@ -23,9 +23,18 @@ fn draw(s: &Surface, scene: &Scene, w: u32, h: u32, l: f64, method: Method) -> R
 }
 
 fn draw_with(s: &Surface, scene: &Scene, (w, h): (u32, u32), l: f64, method: Method, bound: BoundMode) -> RenderOutput {
+    draw_tuned(s, scene, (w, h), l, |o| (o.method, o.bound) = (method, bound))
+}
+
+fn draw_tuned(
+    s: &Surface,
+    scene: &Scene,
+    (w, h): (u32, u32),
+    l: f64,
+    tune: impl Fn(&mut RenderOptions),
+) -> RenderOutput {
     let mut opts = RenderOptions::new(w, h, l);
-    opts.method = method;
-    opts.bound = bound;
+    tune(&mut opts);
     render(&TapeField::new(s), scene, &opts, None).expect("render")
 }
 
@@ -60,8 +69,9 @@ fn on_silhouette(a: &[bool], b: &[bool], w: usize, h: usize, i: usize) -> bool {
     seen[0] && seen[1]
 }
 
-/// Progressive and ray casting (local bounds), and local and global bounds
-/// (progressive), agree on every pixel off the silhouettes but a few.
+/// Progressive and ray casting (local bounds), local and global bounds
+/// (progressive), and local bounds with and without fine cells where the
+/// surface may be, agree on every pixel off the silhouettes but a few.
 #[test]
 fn methods_and_bounds_agree_on_every_example() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
@@ -81,13 +91,21 @@ fn methods_and_bounds_agree_on_every_example() {
         let p = draw(&s, &scene, w, h, l, Method::Progressive);
         let r = draw(&s, &scene, w, h, l, Method::Raycast);
         let g = draw_with(&s, &scene, (w, h), l, Method::Progressive, BoundMode::Global);
+        let f = draw_tuned(&s, &scene, (w, h), l, |o| {
+            (o.local_cells, o.local_refine) = (Some(8), Some(3))
+        });
         assert!(
-            p.stats.complete && r.stats.complete && g.stats.complete,
+            p.stats.complete && r.stats.complete && g.stats.complete && f.stats.complete,
             "{}",
             path.display()
         );
         assert_eq!(g.stats.bound, BoundMode::Global);
-        for (what, other) in [("raycast", &r), ("global bound", &g)] {
+        assert!(
+            f.stats.refined_cells > 0 && f.stats.local_refine == 3,
+            "{}",
+            path.display()
+        );
+        for (what, other) in [("raycast", &r), ("global bound", &g), ("fine cells", &f)] {
             let (agreement, off) = agreement(&p, other, w, h);
             assert!(
                 agreement >= 0.995,

@@ -36,6 +36,11 @@ pub struct RenderArgs {
     /// surface, at most 32).
     #[arg(long)]
     local_cells: Option<u32>,
+    /// Local bounds: this many fine cells per grid cell along each axis in
+    /// the cells the surface may cross (1: none; default: chosen from the
+    /// same budget as the grid).
+    #[arg(long)]
+    local_refine: Option<u32>,
     /// Use this Lipschitz bound instead of the file's or the automatic one.
     #[arg(long, allow_hyphen_values = true)]
     lipschitz: Option<f64>,
@@ -167,6 +172,7 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     opts.method = a.method;
     opts.bound = a.bound;
     opts.local_cells = a.local_cells;
+    opts.local_refine = a.local_refine;
     opts.time_limit = match a.time_limit {
         Some(t) if !(t.is_finite() && t >= 0.0) => {
             return Err(CliError::Usage(format!(
@@ -245,6 +251,8 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
             ("bound", Json::Str(s.bound.name().to_string())),
             ("bound_build_s", Json::Num(s.bound_build_s)),
             ("local_cells", Json::Num(f64::from(s.local_cells))),
+            ("local_refine", Json::Num(f64::from(s.local_refine))),
+            ("refined_cells", Json::Num(s.refined_cells as f64)),
             ("capped_rays", Json::Num(s.capped_rays as f64)),
             ("evaluations", Json::Num(s.evaluations as f64)),
             ("evaluations_per_pixel", Json::Num(s.evaluations_per_pixel())),

@@ -424,7 +424,8 @@ impl TapeValue for Jet {
     }
     fn blobs(set: &BlobSet, args: [Jet; 3]) -> Jet {
         let (l, h) = (args.map(|a| a.v.lo), args.map(|a| a.v.hi));
-        Jet::vector(set.range(l, h), set.grad_range(l, h), set.lipschitz(l, h), args)
+        let (v, g, k) = set.box_bounds(l, h);
+        Jet::vector(v, g, k, args)
     }
     /// The box distance is 1-Lipschitz. Its partial along axis i has the
     /// sign of `v_i` and lies in [0, 1] in magnitude; it is 0 where the point

@@ -4,7 +4,8 @@
 use super::camera::View;
 use super::error::RenderError;
 use super::field::{CountingField, Field};
-use super::local::LocalBounds;
+use super::grid_size::Plan;
+use super::local::{Active, LocalBounds};
 use super::march::{Footprint, MarchParams, RaySpec};
 use super::options::{BoundMode, Method, RenderOptions};
 use super::scene::Scene;
@@ -24,6 +25,10 @@ pub(crate) struct Ctx<'f> {
     pub bound_build_s: f64,
     /// Cells per axis of the local bounds' grid (0: none).
     pub local_cells: u32,
+    /// Fine cells per grid cell along each axis (0: no grid, 1: none).
+    pub local_refine: u32,
+    /// Grid cells that have fine cells.
+    pub refined_cells: u64,
     /// The bounds in use (global when the field offers no local ones).
     pub bound: BoundMode,
     /// Lights and colours.
@@ -53,14 +58,33 @@ impl<'f> Ctx<'f> {
         let stop = Stop::new(opts.time_limit, opts.cancel.clone());
         let mut mp = MarchParams::new(opts.lipschitz, (lo, hi), view.eye, opts.max_steps);
         let (mut bound, mut bound_build_s, mut local_cells) = (BoundMode::Global, 0.0, 0);
+        let (mut local_refine, mut refined_cells) = (0, 0);
         // Counted from here on: the local bounds' probe of f is evaluations too.
         let counting = CountingField::new(field);
         if opts.bound == BoundMode::Local {
             let pixels = opts.width as usize * opts.height as usize;
-            let cells = opts.local_cells.unwrap_or_else(|| {
-                super::grid_size::affordable_cells(&counting, super::DEFAULT_CELLS, pixels, opts.lipschitz)
-            });
-            if let Some(local) = LocalBounds::build(&counting, opts.lipschitz, cells) {
+            let plan = match (opts.local_cells, opts.local_refine) {
+                (Some(cells), Some(_)) => Plan {
+                    cells,
+                    budget: 0.0,
+                    looseness: None,
+                },
+                (cells, _) => {
+                    let plan = super::grid_size::plan(&counting, super::DEFAULT_CELLS, pixels, opts.lipschitz);
+                    Plan {
+                        cells: cells.unwrap_or(plan.cells),
+                        ..plan
+                    }
+                }
+            };
+            let cells = plan.cells;
+            let cost = counting.local_cost();
+            let refine = |active: &Active| {
+                opts.local_refine
+                    .unwrap_or_else(|| super::grid_size::affordable_refine(&plan, cost, opts.lipschitz, active))
+            };
+            if let Some(local) = LocalBounds::build(&counting, opts.lipschitz, cells, &refine) {
+                (local_refine, refined_cells) = (local.refine() as u32, local.refined_cells() as u64);
                 mp = mp.with_local(local);
                 (bound, bound_build_s, local_cells) = (BoundMode::Local, stop.elapsed_s(), cells);
             }
@@ -70,6 +94,8 @@ impl<'f> Ctx<'f> {
             view,
             bound_build_s,
             local_cells,
+            local_refine,
+            refined_cells,
             bound,
             mp,
             lighting: Lighting::new(scene, lo, hi),
@@ -117,6 +143,8 @@ impl<'f> Ctx<'f> {
             bound: self.bound,
             bound_build_s: self.bound_build_s,
             local_cells: self.local_cells,
+            local_refine: self.local_refine,
+            refined_cells: self.refined_cells,
             evaluations: self.field.count(),
             mean_tape_len: self.field.mean_tape_len(),
             prunes: self.field.prunes(),

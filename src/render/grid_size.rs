@@ -2,6 +2,7 @@
 //! pixel, spent where the global bound is loose near the surface.
 
 use super::field::Field;
+use super::local::Active;
 use glam::DVec3;
 
 /// Jet cost units (see [`Field::local_cost`]) each pixel of the image may
@@ -15,6 +16,17 @@ use glam::DVec3;
 /// 16^3; noise fields (over 1 500 units) get 8^3.
 const UNITS_PER_PIXEL: f64 = 12.0;
 
+/// How fine a grid of local bounds to build, and the cost units it may take.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Plan {
+    /// Cells per axis.
+    pub cells: u32,
+    /// Jet cost units the whole build may spend (the grid and its fine cells).
+    pub budget: f64,
+    /// The bound over |grad f| near the surface ([`looseness`]), if probed.
+    pub looseness: Option<f64>,
+}
+
 /// The finest grid for an image of `pixels`: `max` cells per axis, halved
 /// as often as needed (down to 4) until `cells^3` times the field's cost per
 /// cell fits [`UNITS_PER_PIXEL`] per pixel, scaled down where the bound
@@ -23,23 +35,58 @@ const UNITS_PER_PIXEL: f64 = 12.0;
 /// coarse grid still gives the one-signed regions and the slopes along
 /// rays). Depends on the field and the image only, so a render evaluates
 /// the same points on every machine.
-pub fn affordable_cells(field: &dyn Field, max: u32, pixels: usize, lipschitz: f64) -> u32 {
+pub fn plan(field: &dyn Field, max: u32, pixels: usize, lipschitz: f64) -> Plan {
     let cost = field.local_cost();
     let fits = |budget: f64| {
         let mut n = max.max(1);
         while n > 4 && f64::from(n).powi(3) * cost > budget {
             n /= 2;
         }
-        n
+        Plan {
+            cells: n,
+            budget,
+            looseness: None,
+        }
     };
     let full = UNITS_PER_PIXEL * pixels as f64;
-    let n = fits(full);
-    if n <= 8 || !field.local_jets(&[], &mut []) {
+    let plan = fits(full);
+    if plan.cells <= 8 || !field.local_jets(&[], &mut []) {
         // Coarse anyway, or no local bounds at all: no need to look closer.
-        return n;
+        return plan;
     }
     let loose = looseness(field, lipschitz);
-    fits(full * (loose - 1.0).clamp(1.0 / 16.0, 1.0))
+    Plan {
+        looseness: Some(loose),
+        ..fits(full * (loose - 1.0).clamp(1.0 / 16.0, 1.0))
+    }
+}
+
+/// How far above |grad f| near the surface the grid's bounds must be where
+/// f may vanish (their median, over the 90th percentile of the sampled
+/// gradients) before fine cells are worth their jets. Measured at 1536x1152:
+/// fine cells speed up 10 000 blobs (ratio unbounded: the probe's lattice
+/// misses blobs that small) 1.7x, Barth's sextic (5.5) 1.2x, Clebsch's cubic
+/// (2.1) 1.06x; they slow down the torus quartic (1.1) and the tangle cube
+/// (0.8), whose cells are already about as tight as the gradient.
+const REFINE_LOOSENESS: f64 = 1.5;
+
+/// Fine cells per cell (4 or 2 per axis, or 1: none) for the `active` cells
+/// where f may vanish: the most that the plan's budget still affords after
+/// the grid itself, at the field's `cost` per cell, where the grid's bounds
+/// there are loose ([`REFINE_LOOSENESS`]; `lipschitz` is the global bound).
+pub fn affordable_refine(plan: &Plan, cost: f64, lipschitz: f64, active: &Active) -> u32 {
+    let Some(loose) = plan.looseness else {
+        return 1;
+    };
+    // median k / (L / looseness), without dividing by an infinite looseness.
+    if active.median_k * loose < REFINE_LOOSENESS * lipschitz {
+        return 1;
+    }
+    let left = plan.budget - f64::from(plan.cells).powi(3) * cost;
+    [4u32, 2]
+        .into_iter()
+        .find(|&m| active.count as f64 * f64::from(m).powi(3) * cost <= left)
+        .unwrap_or(1)
 }
 
 /// How far the bound `lipschitz` is above |grad f| near the surface: its

@@ -24,6 +24,7 @@
 //! the grid is, [`super::grid_size`] decides.
 
 use super::field::Field;
+use super::fine::{Coarse, Fine, FINE_REACH};
 use super::hood::{widen, Hood};
 use crate::lipschitz::Jet;
 use glam::DVec3;
@@ -43,6 +44,26 @@ struct Offsets {
     up: f64,
     below: usize,
     above: usize,
+}
+
+/// The cells of a grid where f may vanish, as the choice of fine cells sees them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Active {
+    /// How many cells may hold the surface.
+    pub count: usize,
+    /// The median of their gradient bounds (0 if there are none).
+    pub median_k: f64,
+}
+
+impl Active {
+    fn of(cells: &[Hood]) -> Active {
+        let mut ks: Vec<f32> = cells.iter().filter(|h| h.may_vanish).map(|h| h.k).collect();
+        ks.sort_unstable_by(f32::total_cmp);
+        Active {
+            count: ks.len(),
+            median_k: ks.get(ks.len() / 2).map_or(0.0, |&k| f64::from(k)),
+        }
+    }
 }
 
 /// Per-cell facts ([`Hood`]) on a grid over the bounds box, and for every
@@ -70,13 +91,22 @@ pub struct LocalBounds {
     /// Per cell, how many of its neighbourhoods, narrowest first, surely hold
     /// no zero of f (they nest, so the widest of these is the one to use).
     quiet: Vec<u8>,
+    /// Fine cells in the cells where f may vanish, if asked for.
+    fine: Option<Fine>,
 }
 
 impl LocalBounds {
     /// The bounds of `field` on `cells^3` cells of its box, each capped by
-    /// the global bound `lipschitz`; `None` if the field offers no local
-    /// bounds (see [`Field::local_jets`]). Cells are evaluated in parallel.
-    pub fn build(field: &dyn Field, lipschitz: f64, cells: u32) -> Option<LocalBounds> {
+    /// the global bound `lipschitz`, with `m^3` fine cells in each cell where
+    /// f may vanish, `m = refine(those cells)` (none if `m < 2`); `None` if
+    /// the field offers no local bounds (see [`Field::local_jets`]). Cells
+    /// are evaluated in parallel.
+    pub fn build(
+        field: &dyn Field,
+        lipschitz: f64,
+        cells: u32,
+        refine: &dyn Fn(&Active) -> u32,
+    ) -> Option<LocalBounds> {
         let (lo, hi) = field.bounds();
         let n = cells.max(1) as usize;
         let size = (hi - lo) / n as f64;
@@ -135,6 +165,13 @@ impl LocalBounds {
             .par_chunks(levels)
             .map(|h| h.iter().take_while(|h| !h.may_vanish).count() as u8)
             .collect();
+        let coarse = Coarse {
+            lo,
+            hi,
+            n,
+            cells: &by_level[..count],
+        };
+        let fine = Fine::build(field, lipschitz, &coarse, refine(&Active::of(coarse.cells)) as usize);
         let extent = hi - lo;
         let scale = DVec3::select(extent.cmpgt(DVec3::ZERO), n as f64 / extent, DVec3::ZERO);
         Some(LocalBounds {
@@ -148,7 +185,34 @@ impl LocalBounds {
             reach,
             hoods,
             quiet,
+            fine,
         })
+    }
+
+    /// Fine cells per cell along each axis in the cells that have them (1: none).
+    pub fn refine(&self) -> usize {
+        self.fine.as_ref().map_or(1, |f| f.m)
+    }
+
+    /// How many cells have fine cells.
+    pub fn refined_cells(&self) -> usize {
+        self.fine.as_ref().map_or(0, Fine::blocks)
+    }
+
+    /// What the grid knows of fine cell `(x, y, z)` (each below
+    /// `cells() * refine()`) on its own, if its cell has fine cells.
+    pub fn fine_cell(&self, x: usize, y: usize, z: usize) -> Option<Hood> {
+        let (fine, n) = (self.fine.as_ref()?, self.n);
+        let m = fine.m;
+        let index = (z / m * n + y / m) * n + x / m;
+        fine.hoods(index, [x % m, y % m, z % m]).map(|h| h[0])
+    }
+
+    /// The box of fine cell `(x, y, z)` (as evaluated, up to rounding of its corners).
+    pub fn fine_cell_box(&self, x: usize, y: usize, z: usize) -> (DVec3, DVec3) {
+        let size = self.size / self.refine() as f64;
+        let lo = self.lo + size * DVec3::new(x as f64, y as f64, z as f64);
+        (lo, (lo + size).min(self.hi))
     }
 
     /// Cells per axis.
@@ -188,35 +252,46 @@ impl LocalBounds {
             .skip(skip)
     }
 
-    /// For each axis, where `p` lies in its cell: the distances, in cells, to
-    /// the cell's lower and upper walls (less the slack), and how many cells
-    /// lie beyond it below and above before the box's walls.
-    fn offsets(&self, u: DVec3, cell: [usize; 3]) -> [Offsets; 3] {
-        [0, 1, 2].map(|a| Offsets {
-            down: u[a] - cell[a] as f64 - WALL_SLACK,
-            up: (cell[a] + 1) as f64 - u[a] - WALL_SLACK,
-            below: cell[a],
-            above: self.n - 1 - cell[a],
-        })
+    /// Where `p` lies among the fine cells of its coarse cell, and their
+    /// neighbourhoods' facts, if that cell has fine cells.
+    fn fine_place(&self, u: DVec3, cell: [usize; 3]) -> Option<(Place, &[Hood])> {
+        let fine = self.fine.as_ref()?;
+        let m = fine.m;
+        let uf = u * m as f64;
+        let fc: [usize; 3] = [0, 1, 2].map(|a| (uf[a].max(0.0) as usize).clamp(cell[a] * m, cell[a] * m + m - 1));
+        let index = (cell[2] * self.n + cell[1]) * self.n + cell[0];
+        let hoods = fine.hoods(index, [0, 1, 2].map(|a| fc[a] - cell[a] * m))?;
+        Some((Place::new(uf, fc, self.n * m, self.size / m as f64), hoods))
     }
 
     /// A radius about `p` (a point of the box) holding no surface of the box,
-    /// given `value = |f(p)|`. For each neighbourhood of `p`'s cell, the ball of
-    /// radius `rho` (the distance from `p` to the neighbourhood's walls inside
-    /// the box) meets the box only inside it, so `min(rho, value / K)` with `K`
-    /// its bound is empty, and all of `rho` where f does not vanish in it; the
-    /// best of these. Never below `value / L`, since the last neighbourhood is
-    /// the whole grid and every `K` is at most `L`.
+    /// given `value = |f(p)|`. For each neighbourhood of `p`'s cell (and of
+    /// its fine cell, if any), the ball of radius `rho` (the distance from
+    /// `p` to the neighbourhood's walls inside the box) meets the box only
+    /// inside it, so `min(rho, value / K)` with `K` its bound is empty, and
+    /// all of `rho` where f does not vanish in it; the best of these. Never
+    /// below `value / L`, since the last coarse neighbourhood is the whole
+    /// grid and every `K` is at most `L`.
     pub fn empty_radius(&self, p: DVec3, value: f64) -> f64 {
         if value.is_nan() || value <= 0.0 {
             return 0.0;
         }
         let (u, cell) = self.locate(p);
-        let offsets = self.offsets(u, cell);
+        let coarse = Place::new(u, cell, self.n, self.size);
+        let mut best = self.radius_over(&coarse, self.hoods_of(cell), value);
+        if let Some((place, hoods)) = self.fine_place(u, cell) {
+            best = best.max(self.radius_over(&place, FINE_REACH.iter().copied().zip(hoods), value));
+        }
+        best
+    }
+
+    /// [`empty_radius`](Self::empty_radius) over the nested neighbourhoods
+    /// `hoods` of the cell `place` lies in.
+    fn radius_over<'a>(&self, place: &Place, hoods: impl Iterator<Item = (usize, &'a Hood)>, value: f64) -> f64 {
         let mut best = 0.0f64;
-        for (reach, hood) in self.hoods_of(cell) {
+        for (reach, hood) in hoods {
             let mut rho = self.diag;
-            for (o, s) in offsets.iter().zip(self.size.to_array()) {
+            for (o, s) in place.offsets.iter().zip(place.size.to_array()) {
                 if reach < o.below {
                     rho = rho.min((o.down + reach as f64).max(0.0) * s);
                 }
@@ -242,28 +317,44 @@ impl LocalBounds {
     /// A distance `s` such that f, which is `value` at `p` (a point of the
     /// box), has no zero on the segment from `p` along the unit direction
     /// `dir` up to `s` or to where it leaves the box. For each neighbourhood
-    /// of `p`'s cell, up to the wall the ray leaves it by: all the way where f
-    /// does not vanish in it or its slope along `dir` cannot head toward 0,
-    /// else `|value|` over the steepest slope toward 0; the best of these.
-    /// Never below `|value| / L`.
+    /// of `p`'s cell (and fine cell, if any), up to the wall the ray leaves
+    /// it by: all the way where f does not vanish in it or its slope along
+    /// `dir` cannot head toward 0, else `|value|` over the steepest slope
+    /// toward 0; the best of these. Never below `|value| / L`.
     pub fn ray_free(&self, p: DVec3, dir: DVec3, value: f64) -> f64 {
         if value.is_nan() || value == 0.0 {
             return 0.0;
         }
         let (u, cell) = self.locate(p);
-        let offsets = self.offsets(u, cell);
+        let coarse = Place::new(u, cell, self.n, self.size);
+        let mut best = self.free_over(&coarse, self.hoods_of(cell), dir, value);
+        if let Some((place, hoods)) = self.fine_place(u, cell) {
+            best = best.max(self.free_over(&place, FINE_REACH.iter().copied().zip(hoods), dir, value));
+        }
+        best
+    }
+
+    /// [`ray_free`](Self::ray_free) over the nested neighbourhoods `hoods` of
+    /// the cell `place` lies in.
+    fn free_over<'a>(
+        &self,
+        place: &Place,
+        hoods: impl Iterator<Item = (usize, &'a Hood)>,
+        dir: DVec3,
+        value: f64,
+    ) -> f64 {
         // Per axis: the offset to the first wall ahead (in cells), the cells
         // beyond it before the box's wall, and the ray length per cell.
         let ahead = [0, 1, 2].map(|a| {
-            let o = &offsets[a];
+            let o = &place.offsets[a];
             match dir[a] {
-                d if d > 0.0 => (o.up, o.above, self.size[a] / d),
-                d if d < 0.0 => (o.down, o.below, self.size[a] / -d),
+                d if d > 0.0 => (o.up, o.above, place.size[a] / d),
+                d if d < 0.0 => (o.down, o.below, place.size[a] / -d),
                 _ => (0.0, 0, f64::INFINITY),
             }
         });
         let mut best = 0.0f64;
-        for (reach, hood) in self.hoods_of(cell) {
+        for (reach, hood) in hoods {
             let mut exit = self.diag;
             for &(offset, beyond, per_cell) in &ahead {
                 if reach < beyond {
@@ -288,5 +379,30 @@ impl LocalBounds {
             }
         }
         best
+    }
+}
+
+/// Where a point lies in a grid of one resolution: its offsets in its cell
+/// and the cell size.
+struct Place {
+    offsets: [Offsets; 3],
+    size: DVec3,
+}
+
+impl Place {
+    /// For `u`, a point's coordinates in cells of a grid of `n` cells per
+    /// axis of size `size`, and its cell: per axis, the distances in cells to
+    /// the cell's lower and upper walls (less the slack), and how many cells
+    /// lie beyond it below and above before the box's walls.
+    fn new(u: DVec3, cell: [usize; 3], n: usize, size: DVec3) -> Place {
+        Place {
+            offsets: [0, 1, 2].map(|a| Offsets {
+                down: u[a] - cell[a] as f64 - WALL_SLACK,
+                up: (cell[a] + 1) as f64 - u[a] - WALL_SLACK,
+                below: cell[a],
+                above: n - 1 - cell[a],
+            }),
+            size,
+        }
     }
 }

@@ -156,11 +156,44 @@ fn random_source(a: f64, b: f64, c: f64, d: f64) -> String {
 
 /// The surface of [`random_source`], its automatic bound and its local
 /// bounds on `cells^3` cells.
-fn random_case(a: f64, b: f64, c: f64, d: f64, cells: u32) -> (Surface, f64, LocalBounds) {
+/// A random field's local bounds on `cells^3` cells, with `refine^3` fine
+/// cells where f may vanish.
+fn random_case(a: f64, b: f64, c: f64, d: f64, cells: u32, refine: u32) -> (Surface, f64, LocalBounds) {
     let s = surface(&random_source(a, b, c, d));
     let l = global(&s);
-    let local = LocalBounds::build(&TapeField::new(&s), l, cells).expect("tape fields have local bounds");
+    let local = LocalBounds::build(&TapeField::new(&s), l, cells, &|_| refine).expect("tape fields have local bounds");
     (s, l, local)
+}
+
+/// Checks `hood`, the facts of the box `lo..hi`, at 8 points sampled in it.
+fn check_facts(hood: &Hood, lo: DVec3, hi: DVec3, l: f64, grads: &mut GradEval, rng: &mut Rng) -> Result<(), String> {
+    // The cap, rounded up to the f32 the grid keeps.
+    if hood.k > super::hood::f32_up(l) {
+        return Err(format!("bound {} above the global {l}", hood.k));
+    }
+    let mut sign = None;
+    for _ in 0..8 {
+        let p = rng.point(lo.to_array(), hi.to_array());
+        let g = grads.eval(p);
+        if g.norm() > f64::from(hood.k) {
+            return Err(format!("|grad f({p:?})| = {} > {}", g.norm(), hood.k));
+        }
+        for axis in 0..3 {
+            if !(f64::from(hood.g_lo[axis]) <= g.d[axis] && g.d[axis] <= f64::from(hood.g_hi[axis])) {
+                return Err(format!(
+                    "partial {axis} = {} outside {}..{}",
+                    g.d[axis], hood.g_lo[axis], hood.g_hi[axis]
+                ));
+            }
+        }
+        if !hood.may_vanish {
+            let positive = g.v > 0.0;
+            if g.v == 0.0 || *sign.get_or_insert(positive) != positive {
+                return Err(format!("f vanishes or changes sign at {p:?}"));
+            }
+        }
+    }
+    Ok(())
 }
 
 proptest::proptest! {
@@ -171,9 +204,9 @@ proptest::proptest! {
     #[test]
     fn cell_facts_hold_at_sampled_points(
         a in 0.1f64..3.0, b in -2.0f64..2.0, c in 0.0f64..2.0, d in 0.5f64..6.0,
-        cells in 1u32..10, seed in 0u64..1000,
+        cells in 1u32..10, refine in 1u32..5, seed in 0u64..1000,
     ) {
-        let (s, l, local) = random_case(a, b, c, d, cells);
+        let (s, l, local) = random_case(a, b, c, d, cells, refine);
         let mut grads = GradEval::new(&s.tape);
         let mut rng = Rng::new(seed);
         let n = local.cells();
@@ -181,26 +214,22 @@ proptest::proptest! {
         for i in 0..n * n * n {
             let (x, y, z) = (i % n, (i / n) % n, i / (n * n));
             let (lo, hi) = local.cell_box(x, y, z);
-            let cell = local.cell(x, y, z);
-            // The cap, rounded up to the f32 the grid keeps.
-            proptest::prop_assert!(cell.k <= super::hood::f32_up(l));
-            let mut sign = None;
-            for _ in 0..8 {
-                let p = rng.point(lo.to_array(), hi.to_array());
-                let g = grads.eval(p);
-                proptest::prop_assert!(g.norm() <= f64::from(cell.k), "cell {:?}: |grad f({:?})| = {} > {}", (x, y, z), p, g.norm(), cell.k);
-                for axis in 0..3 {
-                    proptest::prop_assert!(
-                        f64::from(cell.g_lo[axis]) <= g.d[axis] && g.d[axis] <= f64::from(cell.g_hi[axis]),
-                        "cell {:?}: partial {} = {} outside {}..{}", (x, y, z), axis, g.d[axis], cell.g_lo[axis], cell.g_hi[axis]
-                    );
-                }
-                if !cell.may_vanish {
-                    let positive = g.v > 0.0;
-                    proptest::prop_assert!(g.v != 0.0 && *sign.get_or_insert(positive) == positive, "cell {:?} vanishes", (x, y, z));
-                }
+            let r = check_facts(&local.cell(x, y, z), lo, hi, l, &mut grads, &mut rng);
+            proptest::prop_assert!(r.is_ok(), "cell {:?}: {}", (x, y, z), r.unwrap_err());
+        }
+        let nf = n * local.refine();
+        let mut fine = 0;
+        for i in 0..nf * nf * nf {
+            let (x, y, z) = (i % nf, (i / nf) % nf, i / (nf * nf));
+            if let Some(hood) = local.fine_cell(x, y, z) {
+                let (lo, hi) = local.fine_cell_box(x, y, z);
+                let r = check_facts(&hood, lo, hi, l, &mut grads, &mut rng);
+                proptest::prop_assert!(r.is_ok(), "fine cell {:?}: {}", (x, y, z), r.unwrap_err());
+                fine += 1;
             }
         }
+        let m = local.refine();
+        proptest::prop_assert_eq!(fine, local.refined_cells() * m * m * m);
     }
 
     /// The empty radius `r` about any point `p` holds no sign change of f
@@ -209,9 +238,9 @@ proptest::proptest! {
     #[test]
     fn empty_radii_hold_no_surface(
         a in 0.1f64..3.0, b in -2.0f64..2.0, c in 0.0f64..2.0, d in 0.5f64..6.0,
-        cells in 1u32..40, seed in 0u64..1000,
+        cells in 1u32..40, refine in 1u32..5, seed in 0u64..1000,
     ) {
-        let (s, l, local) = random_case(a, b, c, d, cells);
+        let (s, l, local) = random_case(a, b, c, d, cells, refine);
         let (lo, hi) = (DVec3::from(s.bounds.lo), DVec3::from(s.bounds.hi));
         let mut f = PointEval::new(&s.tape);
         let mut rng = Rng::new(seed);
@@ -235,9 +264,9 @@ proptest::proptest! {
     #[test]
     fn ray_free_distances_hold_no_surface(
         a in 0.1f64..3.0, b in -2.0f64..2.0, c in 0.0f64..2.0, d in 0.5f64..6.0,
-        cells in 1u32..40, seed in 0u64..1000,
+        cells in 1u32..40, refine in 1u32..5, seed in 0u64..1000,
     ) {
-        let (s, l, local) = random_case(a, b, c, d, cells);
+        let (s, l, local) = random_case(a, b, c, d, cells, refine);
         let (lo, hi) = (DVec3::from(s.bounds.lo), DVec3::from(s.bounds.hi));
         let mut f = PointEval::new(&s.tape);
         let mut rng = Rng::new(seed);
@@ -266,7 +295,7 @@ proptest::proptest! {
 #[test]
 fn cells_away_from_the_surface_are_one_signed() {
     let s = surface("bounds [-2, -2, -2] .. [2, 2, 2]; surface x^2 + y^2 + z^2 - 1;");
-    let local = LocalBounds::build(&TapeField::new(&s), global(&s), 8).expect("local bounds");
+    let local = LocalBounds::build(&TapeField::new(&s), global(&s), 8, &|_| 1).expect("local bounds");
     // The corner cell [-2, -1.5]^3 is outside the unit sphere, [-0.5, 0]^3
     // inside it, and [0.5, 1] x [-0.5, 0]^2 meets it.
     assert!(!local.cell(0, 0, 0).may_vanish);
@@ -285,14 +314,42 @@ fn grids_are_sized_by_the_cost_of_a_cell_and_the_image() {
     let (cheap, noisy) = (TapeField::new(&cheap), TapeField::new(&noisy));
     assert!(noisy.local_cost() > 10.0 * cheap.local_cost());
     let pixels = 512 * 384;
-    let n = super::grid_size::affordable_cells(&cheap, DEFAULT_CELLS, pixels, 1e3);
+    let n = super::grid_size::plan(&cheap, DEFAULT_CELLS, pixels, 1e3).cells;
     assert_eq!(n, DEFAULT_CELLS);
-    let m = super::grid_size::affordable_cells(&noisy, DEFAULT_CELLS, pixels, 1e3);
+    let m = super::grid_size::plan(&noisy, DEFAULT_CELLS, pixels, 1e3).cells;
     assert!((4..DEFAULT_CELLS).contains(&m), "{m}");
     // Fewer pixels, fewer cells; never below 4 nor above the maximum asked.
-    assert!(super::grid_size::affordable_cells(&cheap, DEFAULT_CELLS, 64 * 48, 1e3) < n);
-    assert_eq!(super::grid_size::affordable_cells(&noisy, DEFAULT_CELLS, 1, 1e3), 4);
-    assert_eq!(super::grid_size::affordable_cells(&cheap, 8, usize::MAX / 2, 1e3), 8);
+    assert!(super::grid_size::plan(&cheap, DEFAULT_CELLS, 64 * 48, 1e3).cells < n);
+    assert_eq!(super::grid_size::plan(&noisy, DEFAULT_CELLS, 1, 1e3).cells, 4);
+    assert_eq!(super::grid_size::plan(&cheap, 8, usize::MAX / 2, 1e3).cells, 8);
+}
+
+#[test]
+fn fine_cells_go_where_the_grid_is_loose_and_the_budget_allows() {
+    use super::grid_size::{affordable_refine, Plan};
+    let plan = |budget: f64, looseness: Option<f64>| Plan {
+        cells: 10,
+        budget,
+        looseness,
+    };
+    let active = |median_k: f64| Active { count: 100, median_k };
+    // The grid costs 1 000 units; each refinement 100 m^3 more.
+    let (l, rich) = (10.0, 1e3 + 100.0 * 64.0);
+    assert_eq!(affordable_refine(&plan(rich, Some(4.0)), 1.0, l, &active(5.0)), 4);
+    assert_eq!(affordable_refine(&plan(rich - 1.0, Some(4.0)), 1.0, l, &active(5.0)), 2);
+    assert_eq!(
+        affordable_refine(&plan(1e3 + 799.0, Some(4.0)), 1.0, l, &active(5.0)),
+        1
+    );
+    // Cells already about as tight as |grad f| near the surface (L / 4): none.
+    assert_eq!(affordable_refine(&plan(rich, Some(4.0)), 1.0, l, &active(3.0)), 1);
+    // No sign change seen by the probe: the gradient there is unknown.
+    assert_eq!(
+        affordable_refine(&plan(rich, Some(f64::INFINITY)), 1.0, l, &active(1.0)),
+        4
+    );
+    // Not probed (a coarse plan): none.
+    assert_eq!(affordable_refine(&plan(rich, None), 1.0, l, &active(5.0)), 1);
 }
 
 #[test]
@@ -312,7 +369,7 @@ fn looseness_tells_distances_from_polynomials() {
 #[test]
 fn fields_without_local_bounds_render_with_the_global_one() {
     let field = super::testutil::sdf_sphere(DVec3::ZERO, 1.0);
-    assert!(LocalBounds::build(&field, 1.0, 8).is_none());
+    assert!(LocalBounds::build(&field, 1.0, 8, &|_| 4).is_none());
     let scene = Scene::new(Camera::new(DVec3::new(0.0, 0.0, 4.0), DVec3::ZERO, 40.0));
     let out = render(&field, &scene, &RenderOptions::new(16, 12, 1.0), None).unwrap();
     assert_eq!(out.stats.bound, BoundMode::Global);

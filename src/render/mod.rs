@@ -24,6 +24,7 @@ mod cone;
 mod context;
 mod error;
 mod field;
+mod fine;
 mod finish;
 mod frame;
 mod grid_size;
@@ -53,8 +54,10 @@ pub use error::RenderError;
 pub use field::{CountingField, Field};
 pub use frame::{Frame, RenderOutput};
 pub use hood::Hood;
-pub use local::{LocalBounds, DEFAULT_CELLS};
-pub use options::{BoundMode, Method, Rect, RenderOptions, MAX_AA, MAX_DIMENSION, MAX_LOCAL_CELLS, MAX_PIXELS};
+pub use local::{Active, LocalBounds, DEFAULT_CELLS};
+pub use options::{
+    BoundMode, Method, Rect, RenderOptions, MAX_AA, MAX_DIMENSION, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE, MAX_PIXELS,
+};
 pub use output::{depth_to_gray16, write_depth_png, write_frame, write_png};
 pub use progressive::{ProgressiveRender, SETTLE_STEPS};
 pub use scene::{Light, Scene};

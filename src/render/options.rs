@@ -131,6 +131,8 @@ pub const MAX_DIMENSION: u32 = 1 << 16;
 pub const MAX_PIXELS: u64 = 1 << 26;
 /// Largest grid of local bounds, in cells per axis.
 pub const MAX_LOCAL_CELLS: u32 = 256;
+/// Most fine cells per grid cell of local bounds, per axis.
+pub const MAX_LOCAL_REFINE: u32 = 8;
 /// Largest anti-aliasing factor.
 pub const MAX_AA: u32 = 16;
 
@@ -152,6 +154,10 @@ pub struct RenderOptions {
     /// [`DEFAULT_CELLS`](super::DEFAULT_CELLS) from the field's cost, the
     /// image's size and how loose the global bound is near the surface.
     pub local_cells: Option<u32>,
+    /// Local bounds: fine cells per grid cell along each axis (1 to
+    /// [`MAX_LOCAL_REFINE`]; 1: none) in the cells where f may vanish;
+    /// `None` (the default) chooses from the same budget as the grid.
+    pub local_refine: Option<u32>,
     /// Stop refining after this long and return the best image so far.
     pub time_limit: Option<Duration>,
     /// Active regions (progressive only): samples touching them refine first.
@@ -188,6 +194,7 @@ impl RenderOptions {
             lipschitz,
             bound: BoundMode::Local,
             local_cells: None,
+            local_refine: None,
             time_limit: None,
             regions: Vec::new(),
             aa: 1,
@@ -227,6 +234,13 @@ impl RenderOptions {
             if !(1..=MAX_LOCAL_CELLS).contains(&cells) {
                 return Err(RenderError::BadOption(format!(
                     "local_cells {cells} is not between 1 and {MAX_LOCAL_CELLS}"
+                )));
+            }
+        }
+        if let Some(m) = self.local_refine {
+            if !(1..=MAX_LOCAL_REFINE).contains(&m) {
+                return Err(RenderError::BadOption(format!(
+                    "local_refine {m} is not between 1 and {MAX_LOCAL_REFINE}"
                 )));
             }
         }
@@ -306,5 +320,8 @@ mod tests {
             Err(RenderError::BadOption(_))
         ));
         assert!(with(&|o| o.local_cells = Some(256)).is_ok());
+        assert!(with(&|o| o.local_refine = Some(0)).is_err());
+        assert!(with(&|o| o.local_refine = Some(MAX_LOCAL_REFINE + 1)).is_err());
+        assert!(with(&|o| o.local_refine = Some(MAX_LOCAL_REFINE)).is_ok());
     }
 }

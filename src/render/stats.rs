@@ -20,6 +20,11 @@ pub struct Stats {
     pub bound_build_s: f64,
     /// Cells per axis of the local bounds' grid (0 with the global bound).
     pub local_cells: u32,
+    /// Fine cells per grid cell along each axis in the cells the surface may
+    /// cross (1: none; 0 with the global bound).
+    pub local_refine: u32,
+    /// Grid cells that have fine cells.
+    pub refined_cells: u64,
     /// Points evaluated: every point passed to `eval_batch` and `eval_grad`.
     pub evaluations: u64,
     /// Tape ops per evaluated point, on average (pruned tapes are shorter);
@@ -48,7 +53,7 @@ impl Stats {
     }
 
     /// One-line JSON object with exactly the keys `method, width, height, lipschitz,
-    /// bound, bound_build_s, local_cells, evaluations, mean_tape_len, prunes, capped_rays, passes,
+    /// bound, bound_build_s, local_cells, local_refine, refined_cells, evaluations, mean_tape_len, prunes, capped_rays, passes,
     /// first_frame_s, total_s, complete` (non-finite or unknown numbers as null).
     pub fn to_json(&self) -> String {
         let num = |v: f64| {
@@ -62,7 +67,7 @@ impl Stats {
         let _ = write!(
             s,
             "{{\"method\":\"{}\",\"width\":{},\"height\":{},\"lipschitz\":{},\"bound\":\"{}\",\
-             \"bound_build_s\":{},\"local_cells\":{},\"evaluations\":{},\"mean_tape_len\":{},\"prunes\":{},\"capped_rays\":{},\"passes\":{},\"first_frame_s\":{},\"total_s\":{},\
+             \"bound_build_s\":{},\"local_cells\":{},\"local_refine\":{},\"refined_cells\":{},\"evaluations\":{},\"mean_tape_len\":{},\"prunes\":{},\"capped_rays\":{},\"passes\":{},\"first_frame_s\":{},\"total_s\":{},\
              \"complete\":{}}}",
             self.method,
             self.width,
@@ -71,6 +76,8 @@ impl Stats {
             self.bound,
             num(self.bound_build_s),
             self.local_cells,
+            self.local_refine,
+            self.refined_cells,
             self.evaluations,
             num(self.mean_tape_len.unwrap_or(f64::NAN)),
             self.prunes,
@@ -98,6 +105,8 @@ mod tests {
             bound: BoundMode::Local,
             bound_build_s: 0.5,
             local_cells: 16,
+            local_refine: 4,
+            refined_cells: 9,
             evaluations: 80,
             mean_tape_len: Some(12.5),
             prunes: 7,
@@ -110,7 +119,7 @@ mod tests {
         assert_eq!(
             s.to_json(),
             "{\"method\":\"raycast\",\"width\":4,\"height\":2,\"lipschitz\":1.5,\"bound\":\"local\",\
-             \"bound_build_s\":0.5,\"local_cells\":16,\"evaluations\":80,\"mean_tape_len\":12.5,\"prunes\":7,\"capped_rays\":2,\"passes\":3,\"first_frame_s\":0.25,\"total_s\":null,\
+             \"bound_build_s\":0.5,\"local_cells\":16,\"local_refine\":4,\"refined_cells\":9,\"evaluations\":80,\"mean_tape_len\":12.5,\"prunes\":7,\"capped_rays\":2,\"passes\":3,\"first_frame_s\":0.25,\"total_s\":null,\
              \"complete\":true}"
         );
         assert_eq!(s.evaluations_per_pixel(), 10.0);

@@ -1,0 +1,194 @@
+//! Fine cells for the local bounds where the surface may be: each coarse
+//! cell of the grid in which f may vanish is split into `m^3` fine cells,
+//! each with its own interval jet, and the facts over the fine cells within
+//! 0, 1 and 2 fine cells of each ([`FINE_REACH`]).
+//!
+//! Near a bumpy surface (small blobs, a thin sheet) the coarse cells' bounds
+//! are close to the global one; a uniformly finer grid fixes that but costs
+//! `m^3` times more everywhere, while the surface meets only a few coarse
+//! cells. Away from the surface the coarse cells keep one sign and are
+//! crossed whole, so fine cells are needed only there.
+//!
+//! A fine neighbourhood reaching into a coarse cell that has no fine cells
+//! uses that coarse cell's facts for its part (they hold over the whole
+//! coarse cell, so over each of its fine cells): every fine hood is sound.
+
+use super::field::Field;
+use super::hood::Hood;
+use crate::lipschitz::Jet;
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// Reaches, in fine cells per side, of the neighbourhoods kept per fine cell.
+pub(crate) const FINE_REACH: [usize; 3] = [0, 1, 2];
+/// Padding of a block while merging: the widest reach.
+const PAD: usize = 2;
+/// No block (a coarse cell without fine cells).
+const NONE: u32 = u32::MAX;
+/// Fine cells per `local_jets` call while building.
+const CHUNK: usize = 64;
+/// Most fine cells in all (about 100 bytes each): `m` is halved until they fit.
+const MAX_FINE_CELLS: usize = 1 << 23;
+
+/// Fine cells in the coarse cells where f may vanish.
+#[derive(Clone, Debug)]
+pub(crate) struct Fine {
+    /// Fine cells per coarse cell along each axis.
+    pub m: usize,
+    /// Per coarse cell, the index of its block of fine cells, or [`NONE`].
+    block_of: Vec<u32>,
+    /// `hoods[((block * m^3) + local) * 3 + j]`: the facts over the fine
+    /// cells within `FINE_REACH[j]` of fine cell `local` (x fastest) of `block`.
+    hoods: Vec<Hood>,
+}
+
+/// What [`Fine::build`] needs of the coarse grid.
+pub(crate) struct Coarse<'a> {
+    /// The box's lower corner.
+    pub lo: DVec3,
+    /// The box's upper corner.
+    pub hi: DVec3,
+    /// Coarse cells per axis.
+    pub n: usize,
+    /// Each coarse cell's own facts (x fastest).
+    pub cells: &'a [Hood],
+}
+
+impl Fine {
+    /// Fine cells, `m` per axis, in every coarse cell where f may vanish;
+    /// `None` if there are none or the field offers no local bounds.
+    pub fn build(field: &dyn Field, lipschitz: f64, coarse: &Coarse, m: usize) -> Option<Fine> {
+        let n = coarse.n;
+        let active: Vec<usize> = (0..n * n * n).filter(|&c| coarse.cells[c].may_vanish).collect();
+        let mut m = m;
+        while m >= 2 && active.len() * m * m * m > MAX_FINE_CELLS {
+            m /= 2;
+        }
+        if active.is_empty() || m < 2 {
+            return None;
+        }
+        let mut block_of = vec![NONE; n * n * n];
+        for (b, &c) in active.iter().enumerate() {
+            block_of[c] = b as u32;
+        }
+        let size = (coarse.hi - coarse.lo) / n as f64;
+        // A coarse edge is computed one way whichever block asks, so fine
+        // cells tile the box without gaps.
+        let edge = |axis: usize, i: usize| {
+            if i == n {
+                coarse.hi[axis]
+            } else {
+                coarse.lo[axis] + size[axis] * i as f64
+            }
+        };
+        let per = m * m * m;
+        let boxes: Vec<[DVec3; 2]> = (0..active.len() * per)
+            .into_par_iter()
+            .map(|i| {
+                let (c, l) = (active[i / per], i % per);
+                let cc = [c % n, (c / n) % n, c / (n * n)];
+                let lc = [l % m, (l / m) % m, l / (m * m)];
+                let corner = |k: usize| {
+                    DVec3::from_array(std::array::from_fn(|a| {
+                        let (c0, c1) = (edge(a, cc[a]), edge(a, cc[a] + 1));
+                        match lc[a] + k {
+                            0 => c0,
+                            j if j == m => c1,
+                            j => c0 + (c1 - c0) * j as f64 / m as f64,
+                        }
+                    }))
+                };
+                [corner(0), corner(1)]
+            })
+            .collect();
+        let mut jets = vec![Jet::default(); boxes.len()];
+        let supported = boxes
+            .par_chunks(CHUNK)
+            .zip(jets.par_chunks_mut(CHUNK))
+            .map(|(b, out)| field.local_jets(b, out))
+            .reduce(|| true, |a, b| a && b);
+        if !supported {
+            return None;
+        }
+        let own: Vec<Hood> = jets.par_iter().map(|j| Hood::of_jet(j, lipschitz)).collect();
+        let nf = n * m;
+        // The level-0 facts of the fine cell at fine coordinates `g`, from the
+        // fine cells of its coarse cell, or that coarse cell's own.
+        let fetch = |g: [usize; 3]| {
+            let c = (g[2] / m * n + g[1] / m) * n + g[0] / m;
+            match block_of[c] {
+                NONE => coarse.cells[c],
+                b => own[b as usize * per + ((g[2] % m) * m + g[1] % m) * m + g[0] % m],
+            }
+        };
+        let w = m + 2 * PAD;
+        let mut hoods = vec![own[0]; own.len() * FINE_REACH.len()];
+        hoods.par_chunks_mut(per * FINE_REACH.len()).zip(&active).for_each_init(
+            || (vec![None; w * w * w], vec![None; w * w * w]),
+            |(pad, spare), (out, &c)| {
+                let base = [c % n, (c / n) % n, c / (n * n)].map(|x| (x * m) as isize - PAD as isize);
+                // The padded block; `None` outside the box.
+                for (i, h) in pad.iter_mut().enumerate() {
+                    let q = [i % w, (i / w) % w, i / (w * w)];
+                    let g: [isize; 3] = std::array::from_fn(|a| base[a] + q[a] as isize);
+                    *h = g
+                        .iter()
+                        .all(|&x| x >= 0 && (x as usize) < nf)
+                        .then(|| fetch(g.map(|x| x as usize)));
+                }
+                let inner = |i: usize| {
+                    let q = [i % m + PAD, (i / m) % m + PAD, i / (m * m) + PAD];
+                    (q[2] * w + q[1]) * w + q[0]
+                };
+                for j in 0..FINE_REACH.len() {
+                    if j > 0 {
+                        for axis in 0..3 {
+                            widen_padded(pad, spare, w, axis);
+                            std::mem::swap(pad, spare);
+                        }
+                    }
+                    for l in 0..per {
+                        out[l * FINE_REACH.len() + j] = pad[inner(l)].expect("inner cells are in the box");
+                    }
+                }
+            },
+        );
+        Some(Fine { m, block_of, hoods })
+    }
+
+    /// The facts over the neighbourhoods ([`FINE_REACH`]) of the fine cell
+    /// `local` (per axis, below `m`) of coarse cell `coarse`, if it has fine cells.
+    pub fn hoods(&self, coarse: usize, local: [usize; 3]) -> Option<&[Hood]> {
+        let b = self.block_of[coarse];
+        if b == NONE {
+            return None;
+        }
+        let m = self.m;
+        let i = (b as usize * m * m * m + (local[2] * m + local[1]) * m + local[0]) * FINE_REACH.len();
+        Some(&self.hoods[i..i + FINE_REACH.len()])
+    }
+
+    /// How many coarse cells have fine cells.
+    pub fn blocks(&self) -> usize {
+        self.hoods.len() / (self.m * self.m * self.m * FINE_REACH.len())
+    }
+}
+
+/// One three-tap merge along `axis` of a padded `w^3` block into `out`
+/// (reach grows by one); cells outside the box (`None`) stay outside and
+/// add nothing.
+fn widen_padded(p: &[Option<Hood>], out: &mut [Option<Hood>], w: usize, axis: usize) {
+    let stride = [1, w, w * w][axis];
+    for (c, o) in out.iter_mut().enumerate() {
+        *o = p[c].map(|mut h| {
+            let i = (c / stride) % w;
+            if let Some(l) = p.get(c.wrapping_sub(stride)).filter(|_| i > 0).copied().flatten() {
+                h = h.merge(l);
+            }
+            if let Some(r) = p.get(c + stride).filter(|_| i + 1 < w).copied().flatten() {
+                h = h.merge(r);
+            }
+            h
+        });
+    }
+}
