@@ -64,11 +64,7 @@ impl<'f> Ctx<'f> {
         if opts.bound == BoundMode::Local {
             let pixels = opts.width as usize * opts.height as usize;
             let plan = match (opts.local_cells, opts.local_refine) {
-                (Some(cells), Some(_)) => Plan {
-                    cells,
-                    budget: 0.0,
-                    looseness: None,
-                },
+                (Some(cells), Some(_)) => Plan { cells, budget: 0.0 },
                 (cells, _) => {
                     let plan = super::grid_size::plan(&counting, super::DEFAULT_CELLS, pixels, opts.lipschitz);
                     Plan {
@@ -81,7 +77,7 @@ impl<'f> Ctx<'f> {
             let cost = counting.local_cost();
             let refine = |active: &Active| {
                 opts.local_refine
-                    .unwrap_or_else(|| super::grid_size::affordable_refine(&plan, cost, opts.lipschitz, active))
+                    .unwrap_or_else(|| super::grid_size::affordable_refine(&plan, cost, active))
             };
             if let Some(local) = LocalBounds::build(&counting, opts.lipschitz, cells, &refine) {
                 (local_refine, refined_cells) = (local.refine() as u32, local.refined_cells() as u64);

@@ -1,7 +1,7 @@
 //! Fine cells for the local bounds where the surface may be: each coarse
 //! cell of the grid in which f may vanish is split into `m^3` fine cells,
 //! each with its own interval jet, and the facts over the fine cells within
-//! 0, 1 and 2 fine cells of each ([`FINE_REACH`]).
+//! 0, 1 and 2 fine cells of each ([`FINE_LEVELS`]).
 //!
 //! Near a bumpy surface (small blobs, a thin sheet) the coarse cells' bounds
 //! are close to the global one; a uniformly finer grid fixes that but costs
@@ -19,10 +19,11 @@ use crate::lipschitz::Jet;
 use glam::DVec3;
 use rayon::prelude::*;
 
-/// Reaches, in fine cells per side, of the neighbourhoods kept per fine cell.
-pub(crate) const FINE_REACH: [usize; 3] = [0, 1, 2];
+/// Neighbourhoods kept per fine cell: level `j` holds the fine cells within
+/// `j` of it along every axis.
+pub(crate) const FINE_LEVELS: usize = 3;
 /// Padding of a block while merging: the widest reach.
-const PAD: usize = 2;
+const PAD: usize = FINE_LEVELS - 1;
 /// No block (a coarse cell without fine cells).
 const NONE: u32 = u32::MAX;
 /// Fine cells per `local_jets` call while building.
@@ -37,8 +38,8 @@ pub(crate) struct Fine {
     pub m: usize,
     /// Per coarse cell, the index of its block of fine cells, or [`NONE`].
     block_of: Vec<u32>,
-    /// `hoods[((block * m^3) + local) * 3 + j]`: the facts over the fine
-    /// cells within `FINE_REACH[j]` of fine cell `local` (x fastest) of `block`.
+    /// `hoods[((block * m^3) + local) * FINE_LEVELS + j]`: the facts over the
+    /// fine cells within `j` of fine cell `local` (x fastest) of `block`.
     hoods: Vec<Hood>,
 }
 
@@ -122,8 +123,8 @@ impl Fine {
             }
         };
         let w = m + 2 * PAD;
-        let mut hoods = vec![own[0]; own.len() * FINE_REACH.len()];
-        hoods.par_chunks_mut(per * FINE_REACH.len()).zip(&active).for_each_init(
+        let mut hoods = vec![own[0]; own.len() * FINE_LEVELS];
+        hoods.par_chunks_mut(per * FINE_LEVELS).zip(&active).for_each_init(
             || (vec![None; w * w * w], vec![None; w * w * w]),
             |(pad, spare), (out, &c)| {
                 let base = [c % n, (c / n) % n, c / (n * n)].map(|x| (x * m) as isize - PAD as isize);
@@ -140,7 +141,7 @@ impl Fine {
                     let q = [i % m + PAD, (i / m) % m + PAD, i / (m * m) + PAD];
                     (q[2] * w + q[1]) * w + q[0]
                 };
-                for j in 0..FINE_REACH.len() {
+                for j in 0..FINE_LEVELS {
                     if j > 0 {
                         for axis in 0..3 {
                             widen_padded(pad, spare, w, axis);
@@ -148,7 +149,7 @@ impl Fine {
                         }
                     }
                     for l in 0..per {
-                        out[l * FINE_REACH.len() + j] = pad[inner(l)].expect("inner cells are in the box");
+                        out[l * FINE_LEVELS + j] = pad[inner(l)].expect("inner cells are in the box");
                     }
                 }
             },
@@ -156,7 +157,7 @@ impl Fine {
         Some(Fine { m, block_of, hoods })
     }
 
-    /// The facts over the neighbourhoods ([`FINE_REACH`]) of the fine cell
+    /// The facts over the neighbourhoods ([`FINE_LEVELS`]) of the fine cell
     /// `local` (per axis, below `m`) of coarse cell `coarse`, if it has fine cells.
     pub fn hoods(&self, coarse: usize, local: [usize; 3]) -> Option<&[Hood]> {
         let b = self.block_of[coarse];
@@ -164,13 +165,13 @@ impl Fine {
             return None;
         }
         let m = self.m;
-        let i = (b as usize * m * m * m + (local[2] * m + local[1]) * m + local[0]) * FINE_REACH.len();
-        Some(&self.hoods[i..i + FINE_REACH.len()])
+        let i = (b as usize * m * m * m + (local[2] * m + local[1]) * m + local[0]) * FINE_LEVELS;
+        Some(&self.hoods[i..i + FINE_LEVELS])
     }
 
     /// How many coarse cells have fine cells.
     pub fn blocks(&self) -> usize {
-        self.hoods.len() / (self.m * self.m * self.m * FINE_REACH.len())
+        self.hoods.len() / (self.m * self.m * self.m * FINE_LEVELS)
     }
 }
 

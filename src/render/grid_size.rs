@@ -23,8 +23,6 @@ pub struct Plan {
     pub cells: u32,
     /// Jet cost units the whole build may spend (the grid and its fine cells).
     pub budget: f64,
-    /// The bound over |grad f| near the surface ([`looseness`]), if probed.
-    pub looseness: Option<f64>,
 }
 
 /// The finest grid for an image of `pixels`: `max` cells per axis, halved
@@ -42,11 +40,7 @@ pub fn plan(field: &dyn Field, max: u32, pixels: usize, lipschitz: f64) -> Plan 
         while n > 4 && f64::from(n).powi(3) * cost > budget {
             n /= 2;
         }
-        Plan {
-            cells: n,
-            budget,
-            looseness: None,
-        }
+        Plan { cells: n, budget }
     };
     let full = UNITS_PER_PIXEL * pixels as f64;
     let plan = fits(full);
@@ -55,31 +49,25 @@ pub fn plan(field: &dyn Field, max: u32, pixels: usize, lipschitz: f64) -> Plan 
         return plan;
     }
     let loose = looseness(field, lipschitz);
-    Plan {
-        looseness: Some(loose),
-        ..fits(full * (loose - 1.0).clamp(1.0 / 16.0, 1.0))
-    }
+    fits(full * (loose - 1.0).clamp(1.0 / 16.0, 1.0))
 }
 
-/// How far above |grad f| near the surface the grid's bounds must be where
-/// f may vanish (their median, over the 90th percentile of the sampled
-/// gradients) before fine cells are worth their jets. Measured at 1536x1152:
-/// fine cells speed up 10 000 blobs (ratio unbounded: the probe's lattice
-/// misses blobs that small) 1.7x, Barth's sextic (5.5) 1.2x, Clebsch's cubic
-/// (2.1) 1.06x; they slow down the torus quartic (1.1) and the tangle cube
-/// (0.8), whose cells are already about as tight as the gradient.
-const REFINE_LOOSENESS: f64 = 1.5;
+/// How far above |grad f| the grid's bounds must be, in the median cell
+/// where f may vanish ([`Active::looseness`]), before fine cells are worth
+/// their jets. Measured at 1536x1152 (`benches/fine_cells.sh`): 10 000
+/// small blobs (unbounded: f is flat between blobs), Kummer's quartic (2.9),
+/// Barth's sextic (2.4) and the heart (2.2) render 1.5x to 2.2x faster with
+/// 4^3 fine cells, Clebsch's cubic (2.6) as fast; the tangle cube, the
+/// torus quartic and the gyroid (1.3 to 1.4), whose cells are about as tight
+/// as the gradient already, 1.1x to 1.3x slower.
+const REFINE_LOOSENESS: f64 = 2.0;
 
 /// Fine cells per cell (4 or 2 per axis, or 1: none) for the `active` cells
-/// where f may vanish: the most that the plan's budget still affords after
-/// the grid itself, at the field's `cost` per cell, where the grid's bounds
-/// there are loose ([`REFINE_LOOSENESS`]; `lipschitz` is the global bound).
-pub fn affordable_refine(plan: &Plan, cost: f64, lipschitz: f64, active: &Active) -> u32 {
-    let Some(loose) = plan.looseness else {
-        return 1;
-    };
-    // median k / (L / looseness), without dividing by an infinite looseness.
-    if active.median_k * loose < REFINE_LOOSENESS * lipschitz {
+/// where f may vanish: none where the grid's bounds are about as tight as
+/// the gradient there ([`REFINE_LOOSENESS`]), else the most that the plan's
+/// budget still affords after the grid itself, at the field's `cost` per cell.
+pub fn affordable_refine(plan: &Plan, cost: f64, active: &Active) -> u32 {
+    if active.looseness < REFINE_LOOSENESS {
         return 1;
     }
     let left = plan.budget - f64::from(plan.cells).powi(3) * cost;

@@ -24,7 +24,7 @@
 //! the grid is, [`super::grid_size`] decides.
 
 use super::field::Field;
-use super::fine::{Coarse, Fine, FINE_REACH};
+use super::fine::{Coarse, Fine, FINE_LEVELS};
 use super::hood::{widen, Hood};
 use crate::lipschitz::Jet;
 use glam::DVec3;
@@ -51,17 +51,32 @@ struct Offsets {
 pub struct Active {
     /// How many cells may hold the surface.
     pub count: usize,
-    /// The median of their gradient bounds (0 if there are none).
-    pub median_k: f64,
+    /// The median over them of their gradient bound over |grad f| at their
+    /// centre (infinite where that is 0): how far finer cells could tighten
+    /// the bounds where the rays end.
+    pub looseness: f64,
 }
 
 impl Active {
-    fn of(cells: &[Hood]) -> Active {
-        let mut ks: Vec<f32> = cells.iter().filter(|h| h.may_vanish).map(|h| h.k).collect();
-        ks.sort_unstable_by(f32::total_cmp);
+    /// Of the `cells` (their boxes `boxes`) of `field`: one gradient per cell
+    /// where f may vanish.
+    fn of(field: &dyn Field, cells: &[Hood], boxes: &[[DVec3; 2]]) -> Active {
+        let mut ratios: Vec<f64> = (0..cells.len())
+            .into_par_iter()
+            .filter(|&c| cells[c].may_vanish)
+            .map(|c| {
+                let g = field.eval_grad((boxes[c][0] + boxes[c][1]) * 0.5).1.length();
+                if g > 0.0 {
+                    f64::from(cells[c].k) / g
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .collect();
+        ratios.sort_unstable_by(f64::total_cmp);
         Active {
-            count: ks.len(),
-            median_k: ks.get(ks.len() / 2).map_or(0.0, |&k| f64::from(k)),
+            count: ratios.len(),
+            looseness: ratios.get(ratios.len() / 2).copied().unwrap_or(0.0),
         }
     }
 }
@@ -171,7 +186,12 @@ impl LocalBounds {
             n,
             cells: &by_level[..count],
         };
-        let fine = Fine::build(field, lipschitz, &coarse, refine(&Active::of(coarse.cells)) as usize);
+        let fine = Fine::build(
+            field,
+            lipschitz,
+            &coarse,
+            refine(&Active::of(field, coarse.cells, &boxes)) as usize,
+        );
         let extent = hi - lo;
         let scale = DVec3::select(extent.cmpgt(DVec3::ZERO), n as f64 / extent, DVec3::ZERO);
         Some(LocalBounds {
@@ -280,7 +300,7 @@ impl LocalBounds {
         let coarse = Place::new(u, cell, self.n, self.size);
         let mut best = self.radius_over(&coarse, self.hoods_of(cell), value);
         if let Some((place, hoods)) = self.fine_place(u, cell) {
-            best = best.max(self.radius_over(&place, FINE_REACH.iter().copied().zip(hoods), value));
+            best = best.max(self.radius_over(&place, (0..FINE_LEVELS).zip(hoods), value));
         }
         best
     }
@@ -329,7 +349,7 @@ impl LocalBounds {
         let coarse = Place::new(u, cell, self.n, self.size);
         let mut best = self.free_over(&coarse, self.hoods_of(cell), dir, value);
         if let Some((place, hoods)) = self.fine_place(u, cell) {
-            best = best.max(self.free_over(&place, FINE_REACH.iter().copied().zip(hoods), dir, value));
+            best = best.max(self.free_over(&place, (0..FINE_LEVELS).zip(hoods), dir, value));
         }
         best
     }

@@ -327,29 +327,38 @@ fn grids_are_sized_by_the_cost_of_a_cell_and_the_image() {
 #[test]
 fn fine_cells_go_where_the_grid_is_loose_and_the_budget_allows() {
     use super::grid_size::{affordable_refine, Plan};
-    let plan = |budget: f64, looseness: Option<f64>| Plan {
-        cells: 10,
-        budget,
-        looseness,
-    };
-    let active = |median_k: f64| Active { count: 100, median_k };
+    let plan = |budget: f64| Plan { cells: 10, budget };
+    let active = |looseness: f64| Active { count: 100, looseness };
     // The grid costs 1 000 units; each refinement 100 m^3 more.
-    let (l, rich) = (10.0, 1e3 + 100.0 * 64.0);
-    assert_eq!(affordable_refine(&plan(rich, Some(4.0)), 1.0, l, &active(5.0)), 4);
-    assert_eq!(affordable_refine(&plan(rich - 1.0, Some(4.0)), 1.0, l, &active(5.0)), 2);
-    assert_eq!(
-        affordable_refine(&plan(1e3 + 799.0, Some(4.0)), 1.0, l, &active(5.0)),
-        1
+    let rich = 1e3 + 100.0 * 64.0;
+    assert_eq!(affordable_refine(&plan(rich), 1.0, &active(2.5)), 4);
+    assert_eq!(affordable_refine(&plan(rich - 1.0), 1.0, &active(2.5)), 2);
+    assert_eq!(affordable_refine(&plan(1e3 + 799.0), 1.0, &active(2.5)), 1);
+    assert_eq!(affordable_refine(&plan(rich), 1.0, &active(f64::INFINITY)), 4);
+    // Cells already about as tight as |grad f|: none.
+    assert_eq!(affordable_refine(&plan(rich), 1.0, &active(1.4)), 1);
+}
+
+#[test]
+fn looseness_of_the_cells_tells_flat_fields_from_tight_ones() {
+    let active = |src: &str| {
+        let s = surface(src);
+        let seen = std::cell::Cell::new(None);
+        LocalBounds::build(&TapeField::new(&s), global(&s), 16, &|a| {
+            seen.set(Some(*a));
+            1
+        });
+        seen.get().expect("the choice is asked")
+    };
+    let sphere = active("bounds [-2, -2, -2] .. [2, 2, 2]; surface length(p) - 1;");
+    assert!(
+        sphere.count > 0 && (1.0..1.01).contains(&sphere.looseness),
+        "{sphere:?}"
     );
-    // Cells already about as tight as |grad f| near the surface (L / 4): none.
-    assert_eq!(affordable_refine(&plan(rich, Some(4.0)), 1.0, l, &active(3.0)), 1);
-    // No sign change seen by the probe: the gradient there is unknown.
-    assert_eq!(
-        affordable_refine(&plan(rich, Some(f64::INFINITY)), 1.0, l, &active(1.0)),
-        4
-    );
-    // Not probed (a coarse plan): none.
-    assert_eq!(affordable_refine(&plan(rich, None), 1.0, l, &active(5.0)), 1);
+    // f = g^3 vanishes to third order: flat where the rays end, so cells
+    // bound its gradient far above its value there.
+    let cubed = active("bounds [-2, -2, -2] .. [2, 2, 2]; surface (x^2 + y^2 + z^2 - 1)^3;");
+    assert!(cubed.looseness > 3.0, "{cubed:?}");
 }
 
 #[test]
