@@ -1,13 +1,16 @@
 //! How fine a grid of local bounds to build: a budget of jet cost units per
-//! pixel, spent where the global bound is loose near the surface.
+//! pixel, spent where the global bound is loose near the surface, and on
+//! fine cells where the grid's cells are loose where the surface may be.
 
 use super::field::Field;
 use super::local::Active;
 use glam::DVec3;
 
 /// Jet cost units (see [`Field::local_cost`]) each pixel of the image may
-/// spend on building local bounds (a unit took 0.06 to 0.3 us on the
-/// examples, 0.15 typically). Measured at 512x384: Barth's sextic renders in
+/// spend on building local bounds (in session 3 a unit took 0.06 to 0.3 us
+/// on the examples; cheaper jets since then take about 0.03 us per unit of
+/// a polynomial and 0.1 us of a blob set, one thread). Measured at 512x384
+/// in session 3: Barth's sextic renders in
 /// 0.45 s with 32^3 cells and 0.63 s with 16^3 (its cells cost 36 units: 6
 /// per pixel), the tangle cube about as fast with either; the Kummer quartic
 /// (37 units) needs 32^3 too; Clebsch's cubic (63 units) needs 15.7
