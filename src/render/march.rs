@@ -6,8 +6,11 @@
 //! below the footprint `w(t)`, it probes `f` one footprint ahead; a sign
 //! change between two evaluated points inside the box is a hit, refined by
 //! secant-guided steps and a final secant. An empty distance below [`GRAZE_FRACTION`] of
-//! the footprint is also a hit (a graze that would otherwise crawl). `|f|/L`
-//! below a tolerance is never, by itself, a hit.
+//! the footprint is also a hit (a graze that would otherwise crawl), placed
+//! at a sign change found within [`GRAZE_PROBES`] footprints ahead if there
+//! is one (where f vanishes to a higher order, as on the heart's equator,
+//! the crawl stops footprints short of the surface), else at the front.
+//! `|f|/L` below a tolerance is never, by itself, a hit.
 
 use super::camera::box_corners;
 use super::field::{eval_round, Field, Probe};
@@ -20,6 +23,8 @@ use std::sync::Arc;
 
 /// Below this fraction of the footprint the empty radius alone makes a hit.
 pub(crate) const GRAZE_FRACTION: f64 = 1e-3;
+/// Footprints probed ahead of a graze for a sign change.
+const GRAZE_PROBES: u32 = 4;
 /// Refinement stops once the bracket is this fraction of the footprint.
 const BRACKET_FRACTION: f64 = 1.0 / 16.0;
 /// A probe aimed at a predicted crossing lands this fraction of the footprint beyond it.
@@ -171,6 +176,15 @@ enum Phase {
         /// Where f is evaluated next, inside `(lo, hi)`.
         at: f64,
     },
+    /// After a graze at `hit`: the `k`th probe, at `tp`, for a sign change
+    /// beyond `lo` (the last point known to have the front's sign, `f_lo`).
+    Graze {
+        tp: f64,
+        k: u32,
+        hit: f64,
+        lo: f64,
+        f_lo: f64,
+    },
     Done(Outcome),
 }
 
@@ -320,7 +334,12 @@ impl RayMarch {
         }
         let w = self.footprint.at(t);
         if d < GRAZE_FRACTION * w {
-            return self.finish(Outcome::Hit(t));
+            let (lo, f_lo) = if self.probed_t > t {
+                (self.probed_t, self.probed_f)
+            } else {
+                (t, f)
+            };
+            return self.graze(t, lo, f_lo, 1);
         }
         if d >= w || self.probed_t >= t + w {
             // Far from the surface, or a probe a footprint ahead or more
@@ -357,6 +376,17 @@ impl RayMarch {
         } else {
             ahead
         }
+    }
+
+    /// The `k`th probe after a graze at `hit` (`k` footprints beyond `lo`,
+    /// the last point of the front's sign), or the hit at `hit` once
+    /// [`GRAZE_PROBES`] found no sign change.
+    fn graze(&mut self, hit: f64, lo: f64, f_lo: f64, k: u32) {
+        let tp = (lo + self.footprint.at(lo)).min(self.t_exit);
+        if k > GRAZE_PROBES || tp <= lo {
+            return self.finish(Outcome::Hit(hit));
+        }
+        self.phase = Phase::Graze { tp, k, hit, lo, f_lo };
     }
 
     /// A sound step of the empty radius `d` from the front.
@@ -402,6 +432,7 @@ impl RayMarch {
         match self.phase {
             Phase::Probe { tp, .. } => tp,
             Phase::Refine { at, .. } => at,
+            Phase::Graze { tp, .. } => tp,
             Phase::Step | Phase::Done(_) => self.t,
         }
     }
@@ -486,6 +517,18 @@ impl RayMarch {
                 } else {
                     self.bracket(lo, f_lo, at, f, n + 1);
                 }
+            }
+            Phase::Graze { tp, k, hit, lo, f_lo } => {
+                if !f.is_finite() {
+                    return self.finish(Outcome::Hit(hit));
+                }
+                if f == 0.0 {
+                    return self.finish(Outcome::Hit(tp));
+                }
+                if (f > 0.0) != (f_lo > 0.0) {
+                    return self.bracket(lo, f_lo, tp, f, 0);
+                }
+                self.graze(hit, tp, f, k + 1);
             }
             Phase::Done(_) => {}
         }
@@ -608,9 +651,19 @@ mod tests {
         assert_eq!((o, rounds), (Outcome::Miss, 50));
         assert_eq!(capped, 1, "the capped ray is counted");
         // L so large that the empty radius is below 1e-3 footprints at once: the
-        // graze rule ends the ray on its first evaluation.
+        // graze rule ends the ray at its first point, once the probes of the
+        // next footprints (0.03 each) find no sign change (the sphere is 1 away).
         let (o, rounds) = march(&sphere, 1e12, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z);
-        assert_eq!((o, rounds), (Outcome::Hit(3.0), 1));
+        assert_eq!((o, rounds), (Outcome::Hit(3.0), 1 + u64::from(GRAZE_PROBES)));
+    }
+
+    #[test]
+    fn a_graze_short_of_a_crossing_ends_at_the_crossing() {
+        // The box is entered at t = 3, the sphere 0.05 (under two footprints) later.
+        let sphere = sdf_sphere(DVec3::ZERO, 1.95);
+        let (o, _) = march(&sphere, 1e12, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z);
+        let Outcome::Hit(t) = o else { panic!("miss") };
+        assert!((t - 3.05).abs() < 0.03 / 16.0, "t={t}");
     }
 
     proptest::proptest! {
