@@ -63,7 +63,15 @@ pub(crate) fn hit_point(ctx: &Ctx, i: usize, t: f64, n: DVec3) -> ShadePoint {
     }
 }
 
-/// Computes the normals of finished hits that lack one.
+/// Below this fraction of the bound of |grad f| near a hit, the gradient
+/// there is too small to give the normal: f vanishes to a higher order
+/// (`g^3`, or the heart's equator, where its gradient is 0 all along the
+/// surface) and its gradient's direction is rounding and higher-order terms.
+const FLAT_GRADIENT: f64 = 1e-5;
+
+/// Computes the normals of finished hits that lack one: the gradient's
+/// direction, or where the gradient is too small ([`FLAT_GRADIENT`]), the
+/// normal of the surface through the neighbouring pixels' hits.
 pub(crate) fn ensure_normals(ctx: &Ctx, px: &mut Pixels) {
     let todo: Vec<usize> = (0..ctx.len())
         .into_par_iter()
@@ -76,9 +84,49 @@ pub(crate) fn ensure_normals(ctx: &Ctx, px: &mut Pixels) {
         .map(|(&i, d)| ctx.view.eye + *d * px.hit_t[i])
         .collect();
     let grads = gradients(&ctx.field, &points);
-    for ((&i, g), d) in todo.iter().zip(grads).zip(dirs) {
+    let mut flat = Vec::new();
+    for (((&i, g), d), p) in todo.iter().zip(grads).zip(dirs).zip(&points) {
         px.normals[i] = facing_normal(g, d);
+        if is_flat(ctx, g, *p) {
+            flat.push(i);
+        }
     }
+    for i in flat {
+        if let Some(n) = neighbours_normal(ctx, px, i) {
+            px.normals[i] = n;
+        }
+    }
+}
+
+/// Whether the gradient `g` at the hit point `p` is too small to give the normal.
+pub(crate) fn is_flat(ctx: &Ctx, g: DVec3, p: DVec3) -> bool {
+    g.length() < FLAT_GRADIENT * ctx.mp.bound_near(ctx.mp.clamp(p))
+}
+
+/// The normal at pixel `i`'s hit of the surface through its neighbours'
+/// hits (within a few footprints in depth; on each axis both, or one side),
+/// facing the viewer; `None` without such neighbours.
+fn neighbours_normal(ctx: &Ctx, px: &Pixels, i: usize) -> Option<DVec3> {
+    let (w, h) = (ctx.opts.width, ctx.opts.height);
+    let (x, y) = ctx.pixel(i);
+    let t = px.hit_t[i];
+    let reach = 8.0 * ctx.footprint.at(t);
+    let near = |j: Option<usize>| j.filter(|&j| px.is_hit(j) && (px.hit_t[j] - t).abs() <= reach);
+    let at = |j: usize| ctx.view.eye + ctx.camera_ray(j, 0.0, 0).dir * px.hit_t[j];
+    // The surface's tangent along one axis of the image: a central
+    // difference where both neighbours are near, else a one-sided one.
+    let tangent = |before: Option<usize>, after: Option<usize>| match (near(before), near(after)) {
+        (Some(b), Some(a)) => Some(at(a) - at(b)),
+        (None, Some(a)) => Some(at(a) - at(i)),
+        (Some(b), None) => Some(at(i) - at(b)),
+        (None, None) => None,
+    };
+    let index = |x: u32, y: u32| y as usize * w as usize + x as usize;
+    let across = tangent((x > 0).then(|| index(x - 1, y)), (x + 1 < w).then(|| index(x + 1, y)))?;
+    let down = tangent((y > 0).then(|| index(x, y - 1)), (y + 1 < h).then(|| index(x, y + 1)))?;
+    let dir = ctx.camera_ray(i, 0.0, 0).dir;
+    let n = across.cross(down).try_normalize()?;
+    Some(if n.dot(dir) > 0.0 { -n } else { n })
 }
 
 /// Linear colours of `pts`, with shadows if asked; false if shadows were stopped
@@ -117,4 +165,62 @@ pub(crate) fn shade_final(ctx: &Ctx, px: &mut Pixels, extras: bool) -> (Vec<DVec
         complete = aa::antialias(ctx, px, &mut colours);
     }
     (colours, complete)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::testutil::sdf_sphere;
+    use crate::render::{Camera, Field, RenderOptions, Scene};
+
+    /// The unit sphere, whose gradient the field gives as a tiny vector along z.
+    struct FlatGradient(crate::render::testutil::FnField);
+
+    impl Field for FlatGradient {
+        fn bounds(&self) -> (DVec3, DVec3) {
+            self.0.bounds()
+        }
+        fn eval_batch(&self, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]) {
+            self.0.eval_batch(xs, ys, zs, out);
+        }
+        fn eval_grad(&self, p: DVec3) -> (f64, DVec3) {
+            (self.0.eval_grad(p).0, DVec3::new(0.0, 0.0, 1e-9))
+        }
+    }
+
+    #[test]
+    fn flat_gradients_take_the_normal_of_the_neighbouring_hits() {
+        let (w, h) = (120, 90);
+        let eye = DVec3::new(0.4, 0.7, 4.0);
+        let scene = Scene::new(Camera::new(eye, DVec3::ZERO, 40.0));
+        let field = FlatGradient(sdf_sphere(DVec3::ZERO, 1.0));
+        let ctx = Ctx::new(&field, &scene, &RenderOptions::new(w, h, 1.0)).expect("context");
+        let mut px = Pixels::new(&ctx).expect("pixels");
+        for i in 0..ctx.len() {
+            let d = ctx.camera_ray(i, 0.0, 0).dir;
+            // The exact hit of the unit sphere.
+            let b = eye.dot(d);
+            let disc = b * b - (eye.length_squared() - 1.0);
+            if disc > 0.0 {
+                px.finish(i, Outcome::Hit(-b - disc.sqrt()));
+            }
+        }
+        ensure_normals(&ctx, &mut px);
+        let mut checked = 0;
+        for i in (0..ctx.len()).filter(|&i| px.is_hit(i)) {
+            let p = eye + ctx.camera_ray(i, 0.0, 0).dir * px.hit_t[i];
+            // Off the silhouette, where neighbours are on the sphere too.
+            if p.normalize().dot((eye - p).normalize()) > 0.5 {
+                let angle = px.normals[i].dot(p.normalize()).clamp(-1.0, 1.0).acos();
+                assert!(
+                    angle < 0.05,
+                    "pixel {i}: normal {} against {}",
+                    px.normals[i],
+                    p.normalize()
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 2000, "{checked}");
+    }
 }

@@ -209,6 +209,12 @@ impl LocalBounds {
         })
     }
 
+    /// The bound of |grad f| over the cell of `p` (a point of the box).
+    pub fn cell_bound(&self, p: DVec3) -> f64 {
+        let (_, c) = self.locate(p);
+        self.cell(c[0], c[1], c[2]).bound(self.lipschitz)
+    }
+
     /// Fine cells per cell along each axis in the cells that have them (1: none).
     pub fn refine(&self) -> usize {
         self.fine.as_ref().map_or(1, |f| f.m)

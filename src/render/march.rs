@@ -111,6 +111,14 @@ impl MarchParams {
         }
     }
 
+    /// A bound of |grad f| near `p` (a point of the box): its cell's, or `L`.
+    pub fn bound_near(&self, p: DVec3) -> f64 {
+        match &self.local {
+            Some(local) => local.cell_bound(p),
+            None => 1.0 / self.inv_l,
+        }
+    }
+
     /// Nearest point of the box.
     pub fn clamp(&self, p: DVec3) -> DVec3 {
         p.clamp(self.lo, self.hi)

@@ -4,7 +4,7 @@ use super::cone::{Cone, ConeState};
 use super::context::Ctx;
 use super::error::RenderError;
 use super::field::{eval_round_pieces, gradients, Field};
-use super::finish::{ensure_normals, hit_point, shade_final, Pixels};
+use super::finish::{ensure_normals, hit_point, is_flat, shade_final, Pixels};
 use super::frame::{to_image, Frame, RenderOutput};
 use super::march::{Outcome, RayMarch, GRAZE_FRACTION};
 use super::options::{Method, Rect, RenderOptions};
@@ -345,7 +345,7 @@ impl<'f> ProgressiveRender<'f> {
     /// by that tape (it equals f about the hit), while it is still held:
     /// gradients of long tapes are the dearest evaluations of a render.
     fn normals_by_piece(&mut self, rays: &[RayMarch]) {
-        let (field, pieces, eye) = (&self.ctx.field, &self.pieces, self.ctx.view.eye);
+        let (ctx, field, pieces, eye) = (&self.ctx, &self.ctx.field, &self.pieces, self.ctx.view.eye);
         let normals: Vec<(usize, DVec3)> = rays
             .par_iter()
             .with_min_len(16)
@@ -354,8 +354,10 @@ impl<'f> ProgressiveRender<'f> {
                     return None;
                 };
                 let tape = pieces.tape(r.piece_at(t))?;
-                let g = field.grad_tape(tape, eye + r.dir() * t);
-                Some((r.id, facing_normal(g, r.dir())))
+                let p = eye + r.dir() * t;
+                let g = field.grad_tape(tape, p);
+                // A flat gradient is left to `ensure_normals`, which knows the neighbours.
+                (!is_flat(ctx, g, p)).then(|| (r.id, facing_normal(g, r.dir())))
             })
             .collect();
         for (i, n) in normals {
