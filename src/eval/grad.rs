@@ -1,6 +1,6 @@
 //! Forward-mode automatic differentiation: values with their gradients.
 
-use super::value::{run, TapeValue};
+use super::value::{run, run_lanes, TapeValue};
 use crate::blobs::BlobSet;
 use crate::noise::Noise;
 use crate::tape::{box_distance, box_gradient, BinaryOp, BlendOp, Tape, UnaryOp};
@@ -156,12 +156,21 @@ impl TapeValue for Grad {
 pub struct GradEval<'a> {
     tape: &'a Tape,
     regs: Vec<Grad>,
+    /// Registers of [`eval_slice`](Self::eval_slice), all lanes.
+    lanes: Vec<Grad>,
+    /// Its points.
+    inputs: Vec<[f64; 3]>,
 }
 
 impl<'a> GradEval<'a> {
     /// An evaluator for `tape`.
     pub fn new(tape: &'a Tape) -> Self {
-        GradEval { tape, regs: Vec::new() }
+        GradEval {
+            tape,
+            regs: Vec::new(),
+            lanes: Vec::new(),
+            inputs: Vec::new(),
+        }
     }
 
     /// f and its gradient at `p`.
@@ -169,12 +178,14 @@ impl<'a> GradEval<'a> {
         eval_grad_with_registers(self.tape, &mut self.regs, p)
     }
 
-    /// `out[i]` = f and gradient at `(xs[i], ys[i], zs[i])`.
+    /// `out[i]` = f and gradient at `(xs[i], ys[i], zs[i])`, the same bit for
+    /// bit as [`eval`](Self::eval), op by op over all the points
+    /// ([`run_lanes`]; the shading normals of a render come from here).
     pub fn eval_slice(&mut self, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [Grad]) {
         assert!(xs.len() == ys.len() && ys.len() == zs.len() && zs.len() == out.len());
-        for (i, o) in out.iter_mut().enumerate() {
-            *o = self.eval([xs[i], ys[i], zs[i]]);
-        }
+        self.inputs.clear();
+        self.inputs.extend((0..xs.len()).map(|i| [xs[i], ys[i], zs[i]]));
+        run_lanes(self.tape, &mut self.lanes, &self.inputs, out);
     }
 }
 

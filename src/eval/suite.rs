@@ -129,9 +129,13 @@ fn check_grad(tape: &Tape, rng: &mut Rng, tolerance: f64) {
     let [xs, ys, zs] = [0, 1, 2].map(|i| pts.iter().map(|p| p[i]).collect::<Vec<_>>());
     let mut out = vec![super::Grad::default(); pts.len()];
     g.eval_slice(&xs, &ys, &zs, &mut out);
+    let bits = |x: f64| if x.is_nan() { u64::MAX } else { x.to_bits() };
     for (p, o) in pts.iter().zip(&out) {
         let r = g.eval(*p);
-        assert!(r.v.to_bits() == o.v.to_bits() || (r.v.is_nan() && o.v.is_nan()));
+        assert_eq!(bits(r.v), bits(o.v), "value at {p:?}");
+        for i in 0..3 {
+            assert_eq!(bits(r.d[i]), bits(o.d[i]), "partial {i} at {p:?}");
+        }
     }
 }
 

@@ -16,6 +16,13 @@ pub trait Field: Sync {
     fn eval_batch(&self, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]);
     /// f and its gradient at p (for shading normals).
     fn eval_grad(&self, p: glam::DVec3) -> (f64, glam::DVec3);
+    /// The gradients of f at `points` into `out` (by default one
+    /// [`eval_grad`](Self::eval_grad) each; a tape does them together).
+    fn eval_grads(&self, points: &[DVec3], out: &mut [DVec3]) {
+        for (o, &p) in out.iter_mut().zip(points) {
+            *o = self.eval_grad(p).1;
+        }
+    }
     /// Local bounds: `out[i]` encloses f and its partials over the box
     /// `boxes[i] = [lo, hi]`, and bounds |grad f| there (infinite or NaN where
     /// unknown), as cheap sound facts for [`LocalBounds`](super::LocalBounds).
@@ -118,6 +125,11 @@ impl Field for CountingField<'_> {
     fn eval_grad(&self, p: DVec3) -> (f64, DVec3) {
         self.record(1, self.inner.tape_len());
         self.inner.eval_grad(p)
+    }
+
+    fn eval_grads(&self, points: &[DVec3], out: &mut [DVec3]) {
+        self.record(points.len(), self.inner.tape_len());
+        self.inner.eval_grads(points, out);
     }
 
     /// Not counted: bounds over boxes are not point evaluations.
@@ -226,9 +238,10 @@ fn eval_chunk<P: Probe>(eval: &PieceEval, chunk: &mut [P], shared: &P::Shared) {
 
 /// Gradients of f at many points, in parallel.
 pub(crate) fn gradients(field: &dyn Field, points: &[DVec3]) -> Vec<DVec3> {
+    let mut out = vec![DVec3::ZERO; points.len()];
     points
-        .par_iter()
-        .with_min_len(64)
-        .map(|&p| field.eval_grad(p).1)
-        .collect()
+        .par_chunks(64)
+        .zip(out.par_chunks_mut(64))
+        .for_each(|(p, o)| field.eval_grads(p, o));
+    out
 }
