@@ -13,6 +13,7 @@ pub mod cli;
 pub mod compile;
 pub mod eval;
 pub mod interval;
+pub mod json;
 pub mod lang;
 pub mod lipschitz;
 pub mod noise;

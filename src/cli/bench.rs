@@ -1,9 +1,9 @@
 //! `imp bench`: what the tape costs, in points per second and ns per op.
 
 use super::input::load;
-use super::json::Json;
 use super::{CliError, SurfaceArgs};
 use crate::eval::BatchEval;
+use crate::json::Json;
 use rayon::prelude::*;
 use std::time::Instant;
 

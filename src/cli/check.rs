@@ -1,8 +1,8 @@
 //! `imp check`: how big the tape is and how good its Lipschitz bound is.
 
 use super::input::load;
-use super::json::Json;
 use super::{CliError, SurfaceArgs};
+use crate::json::Json;
 use crate::lipschitz::{empirical_max_gradient, global_bound, SearchOptions};
 
 /// Arguments of `imp check`.

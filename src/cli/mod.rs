@@ -4,7 +4,6 @@ mod bench;
 mod check;
 mod eval;
 mod input;
-mod json;
 mod render;
 mod view;
 

@@ -1,8 +1,8 @@
 //! `imp render`: a surface file to a PNG, progressively or by ray casting.
 
 use super::input::load;
-use super::json::Json;
 use super::{CliError, SurfaceArgs};
+use crate::json::Json;
 use crate::lipschitz::{global_bound, SearchOptions};
 use crate::render::{
     render, scene_of, write_depth_png, write_frame, write_png, BoundMode, Frame, Method, Rect, RenderOptions, TapeField,
@@ -240,34 +240,23 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     if let Some(p) = &a.stats {
         let s = &out.stats;
         let hits = out.hit.iter().filter(|&&h| h).count();
-        let j = Json::obj([
-            ("file", Json::Str(loaded.name.clone())),
-            ("method", Json::Str(s.method.name().to_string())),
-            ("width", Json::Num(f64::from(s.width))),
-            ("height", Json::Num(f64::from(s.height))),
-            ("lipschitz", Json::Num(s.lipschitz)),
-            ("lipschitz_source", Json::Str(source.to_string())),
-            ("bound_s", Json::Num(bound_s)),
-            ("bound", Json::Str(s.bound.name().to_string())),
-            ("bound_build_s", Json::Num(s.bound_build_s)),
-            ("local_cells", Json::Num(f64::from(s.local_cells))),
-            ("local_refine", Json::Num(f64::from(s.local_refine))),
-            ("refined_cells", Json::Num(s.refined_cells as f64)),
-            ("capped_rays", Json::Num(s.capped_rays as f64)),
-            ("evaluations", Json::Num(s.evaluations as f64)),
-            ("evaluations_per_pixel", Json::Num(s.evaluations_per_pixel())),
-            ("passes", Json::Num(s.passes as f64)),
-            ("first_frame_s", Json::Num(s.first_frame_s)),
-            ("total_s", Json::Num(s.total_s)),
-            ("complete", Json::Bool(s.complete)),
-            ("hit_pixels", Json::Num(hits as f64)),
-            ("tape_ops", Json::Num(surface.tape.len() as f64)),
-            (
-                "mean_tape_len",
-                Json::Num(s.mean_tape_len.unwrap_or(surface.tape.len() as f64)),
-            ),
-            ("prunes", Json::Num(s.prunes as f64)),
-        ]);
+        // The library's keys, after the file, and the CLI's own.
+        let mut j = Json::obj([("file", Json::Str(loaded.name.clone()))]);
+        if let Json::Obj(pairs) = s.to_json_value() {
+            for (k, v) in pairs {
+                j.set(&k, v);
+            }
+        }
+        j.set("lipschitz_source", Json::Str(source.to_string()));
+        j.set("bound_s", Json::Num(bound_s));
+        j.set("evaluations_per_pixel", Json::Num(s.evaluations_per_pixel()));
+        j.set("hit_pixels", Json::Num(hits as f64));
+        j.set("tape_ops", Json::Num(surface.tape.len() as f64));
+        // A tape always has a mean length: the whole tape's when nothing ran.
+        j.set(
+            "mean_tape_len",
+            Json::Num(s.mean_tape_len.unwrap_or(surface.tape.len() as f64)),
+        );
         write_text_atomic(p, &format!("{j}\n"))?;
     }
     if !out.stats.complete {

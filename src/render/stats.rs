@@ -1,7 +1,7 @@
 //! Measurements of one render.
 
 use super::options::{BoundMode, Method};
-use std::fmt::Write;
+use crate::json::Json;
 
 /// What a render cost and whether it finished.
 #[derive(Clone, Debug, PartialEq)]
@@ -52,42 +52,36 @@ impl Stats {
         self.evaluations as f64 / (f64::from(self.width) * f64::from(self.height)).max(1.0)
     }
 
-    /// One-line JSON object with exactly the keys `method, width, height, lipschitz,
-    /// bound, bound_build_s, local_cells, local_refine, refined_cells, evaluations, mean_tape_len, prunes, capped_rays, passes,
-    /// first_frame_s, total_s, complete` (non-finite or unknown numbers as null).
+    /// A JSON object with exactly the keys `method, width, height,
+    /// lipschitz, bound, bound_build_s, local_cells, local_refine,
+    /// refined_cells, evaluations, mean_tape_len, prunes, capped_rays,
+    /// passes, first_frame_s, total_s, complete` (non-finite or unknown
+    /// numbers as null); `imp render --stats` adds its own keys to it.
+    pub fn to_json_value(&self) -> Json {
+        Json::obj([
+            ("method", Json::Str(self.method.name().to_string())),
+            ("width", Json::Num(f64::from(self.width))),
+            ("height", Json::Num(f64::from(self.height))),
+            ("lipschitz", Json::Num(self.lipschitz)),
+            ("bound", Json::Str(self.bound.name().to_string())),
+            ("bound_build_s", Json::Num(self.bound_build_s)),
+            ("local_cells", Json::Num(f64::from(self.local_cells))),
+            ("local_refine", Json::Num(f64::from(self.local_refine))),
+            ("refined_cells", Json::Num(self.refined_cells as f64)),
+            ("evaluations", Json::Num(self.evaluations as f64)),
+            ("mean_tape_len", Json::opt(self.mean_tape_len)),
+            ("prunes", Json::Num(self.prunes as f64)),
+            ("capped_rays", Json::Num(self.capped_rays as f64)),
+            ("passes", Json::Num(self.passes as f64)),
+            ("first_frame_s", Json::Num(self.first_frame_s)),
+            ("total_s", Json::Num(self.total_s)),
+            ("complete", Json::Bool(self.complete)),
+        ])
+    }
+
+    /// [`to_json_value`](Self::to_json_value) as one line of text.
     pub fn to_json(&self) -> String {
-        let num = |v: f64| {
-            if v.is_finite() {
-                format!("{v}")
-            } else {
-                "null".to_owned()
-            }
-        };
-        let mut s = String::with_capacity(200);
-        let _ = write!(
-            s,
-            "{{\"method\":\"{}\",\"width\":{},\"height\":{},\"lipschitz\":{},\"bound\":\"{}\",\
-             \"bound_build_s\":{},\"local_cells\":{},\"local_refine\":{},\"refined_cells\":{},\"evaluations\":{},\"mean_tape_len\":{},\"prunes\":{},\"capped_rays\":{},\"passes\":{},\"first_frame_s\":{},\"total_s\":{},\
-             \"complete\":{}}}",
-            self.method,
-            self.width,
-            self.height,
-            num(self.lipschitz),
-            self.bound,
-            num(self.bound_build_s),
-            self.local_cells,
-            self.local_refine,
-            self.refined_cells,
-            self.evaluations,
-            num(self.mean_tape_len.unwrap_or(f64::NAN)),
-            self.prunes,
-            self.capped_rays,
-            self.passes,
-            num(self.first_frame_s),
-            num(self.total_s),
-            self.complete
-        );
-        s
+        self.to_json_value().to_string()
     }
 }
 
@@ -118,9 +112,10 @@ mod tests {
         };
         assert_eq!(
             s.to_json(),
-            "{\"method\":\"raycast\",\"width\":4,\"height\":2,\"lipschitz\":1.5,\"bound\":\"local\",\
-             \"bound_build_s\":0.5,\"local_cells\":16,\"local_refine\":4,\"refined_cells\":9,\"evaluations\":80,\"mean_tape_len\":12.5,\"prunes\":7,\"capped_rays\":2,\"passes\":3,\"first_frame_s\":0.25,\"total_s\":null,\
-             \"complete\":true}"
+            "{\"method\": \"raycast\", \"width\": 4, \"height\": 2, \"lipschitz\": 1.5, \"bound\": \"local\", \
+             \"bound_build_s\": 0.5, \"local_cells\": 16, \"local_refine\": 4, \"refined_cells\": 9, \"evaluations\": 80, \
+             \"mean_tape_len\": 12.5, \"prunes\": 7, \"capped_rays\": 2, \"passes\": 3, \"first_frame_s\": 0.25, \
+             \"total_s\": null, \"complete\": true}"
         );
         assert_eq!(s.evaluations_per_pixel(), 10.0);
     }

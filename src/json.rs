@@ -1,4 +1,5 @@
-//! A minimal JSON writer for the `--json` and `--stats` outputs.
+//! A minimal JSON writer: the render statistics ([`crate::render::Stats`])
+//! and the CLI's `--json` and `--stats` outputs.
 
 use std::fmt;
 
@@ -33,6 +34,17 @@ impl Json {
     /// An array of numbers.
     pub fn nums(v: &[f64]) -> Json {
         Json::Arr(v.iter().map(|&x| Json::Num(x)).collect())
+    }
+
+    /// Sets `key` of an object to `value`, in place if it is there, else at
+    /// the end (nothing for other values).
+    pub fn set(&mut self, key: &str, value: Json) {
+        if let Json::Obj(pairs) = self {
+            match pairs.iter_mut().find(|(k, _)| k == key) {
+                Some((_, v)) => *v = value,
+                None => pairs.push((key.to_string(), value)),
+            }
+        }
     }
 }
 
@@ -97,5 +109,9 @@ mod tests {
             j.to_string(),
             r#"{"a": 1.5, "b": null, "c": "q\"\n", "d": [1, null], "e": true}"#
         );
+        let mut k = Json::obj([("a", Json::Num(1.0))]);
+        k.set("a", Json::Null);
+        k.set("z", Json::Bool(false));
+        assert_eq!(k.to_string(), r#"{"a": null, "z": false}"#);
     }
 }
