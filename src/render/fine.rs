@@ -14,8 +14,7 @@
 //! coarse cell, so over each of its fine cells): every fine hood is sound.
 
 use super::field::Field;
-use super::hood::Hood;
-use crate::lipschitz::Jet;
+use super::hood::{hoods_of_boxes, Hood};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -83,35 +82,23 @@ impl Fine {
             }
         };
         let per = m * m * m;
-        let boxes: Vec<[DVec3; 2]> = (0..active.len() * per)
-            .into_par_iter()
-            .map(|i| {
-                let (c, l) = (active[i / per], i % per);
-                let cc = [c % n, (c / n) % n, c / (n * n)];
-                let lc = [l % m, (l / m) % m, l / (m * m)];
-                let corner = |k: usize| {
-                    DVec3::from_array(std::array::from_fn(|a| {
-                        let (c0, c1) = (edge(a, cc[a]), edge(a, cc[a] + 1));
-                        match lc[a] + k {
-                            0 => c0,
-                            j if j == m => c1,
-                            j => c0 + (c1 - c0) * j as f64 / m as f64,
-                        }
-                    }))
-                };
-                [corner(0), corner(1)]
-            })
-            .collect();
-        let mut jets = vec![Jet::default(); boxes.len()];
-        let supported = boxes
-            .par_chunks(CHUNK)
-            .zip(jets.par_chunks_mut(CHUNK))
-            .map(|(b, out)| field.local_jets(b, out))
-            .reduce(|| true, |a, b| a && b);
-        if !supported {
-            return None;
-        }
-        let own: Vec<Hood> = jets.par_iter().map(|j| Hood::of_jet(j, lipschitz)).collect();
+        let box_of = |i: usize| {
+            let (c, l) = (active[i / per], i % per);
+            let cc = [c % n, (c / n) % n, c / (n * n)];
+            let lc = [l % m, (l / m) % m, l / (m * m)];
+            let corner = |k: usize| {
+                DVec3::from_array(std::array::from_fn(|a| {
+                    let (c0, c1) = (edge(a, cc[a]), edge(a, cc[a] + 1));
+                    match lc[a] + k {
+                        0 => c0,
+                        j if j == m => c1,
+                        j => c0 + (c1 - c0) * j as f64 / m as f64,
+                    }
+                }))
+            };
+            [corner(0), corner(1)]
+        };
+        let own = hoods_of_boxes(field, lipschitz, active.len() * per, CHUNK, box_of)?;
         let nf = n * m;
         // The level-0 facts of the fine cell at fine coordinates `g`, from the
         // fine cells of its coarse cell, or that coarse cell's own.

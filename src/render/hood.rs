@@ -7,6 +7,7 @@
 //! down), so a grid of them takes half the memory and its merges half the
 //! bandwidth; the lookups compute in `f64` from them.
 
+use super::field::Field;
 use crate::lipschitz::Jet;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -102,6 +103,39 @@ impl Hood {
         let k = self.bound(cap);
         ((lo - slack).max(-k), (hi + slack).min(k))
     }
+}
+
+/// Each of `count` boxes' facts (`box_of(i)` is box `i`), from
+/// `field`'s jets capped by `lipschitz`, in parallel chunks of `chunk` boxes
+/// (so no more than a chunk of boxes and jets is held at once per thread);
+/// `None` if the field offers no local bounds.
+pub(crate) fn hoods_of_boxes(
+    field: &dyn Field,
+    lipschitz: f64,
+    count: usize,
+    chunk: usize,
+    box_of: impl Fn(usize) -> [DVec3; 2] + Sync,
+) -> Option<Vec<Hood>> {
+    let mut hoods = vec![Hood::of_jet(&Jet::default(), lipschitz); count];
+    let supported = hoods
+        .par_chunks_mut(chunk)
+        .enumerate()
+        .map_init(
+            || (Vec::with_capacity(chunk), Vec::with_capacity(chunk)),
+            |(boxes, jets), (k, out)| {
+                boxes.clear();
+                boxes.extend((k * chunk..k * chunk + out.len()).map(&box_of));
+                jets.clear();
+                jets.resize(out.len(), Jet::default());
+                let ok = field.local_jets(boxes, jets);
+                for (h, j) in out.iter_mut().zip(jets.iter()) {
+                    *h = Hood::of_jet(j, lipschitz);
+                }
+                ok
+            },
+        )
+        .reduce(|| true, |a, b| a && b);
+    supported.then_some(hoods)
 }
 
 /// Writes into `out` the merge of `prev` over `[i - r, i + r]` along `axis`

@@ -25,8 +25,7 @@
 
 use super::field::Field;
 use super::fine::{Coarse, Fine, FINE_LEVELS};
-use super::hood::{widen, Hood};
-use crate::lipschitz::Jet;
+use super::hood::{hoods_of_boxes, widen, Hood};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -58,14 +57,15 @@ pub struct Active {
 }
 
 impl Active {
-    /// Of the `cells` (their boxes `boxes`) of `field`: one gradient per cell
-    /// where f may vanish.
-    fn of(field: &dyn Field, cells: &[Hood], boxes: &[[DVec3; 2]]) -> Active {
+    /// Of the `cells` (cell `i`'s box `box_of(i)`) of `field`: one gradient
+    /// per cell where f may vanish.
+    fn of(field: &dyn Field, cells: &[Hood], box_of: impl Fn(usize) -> [DVec3; 2] + Sync) -> Active {
         let mut ratios: Vec<f64> = (0..cells.len())
             .into_par_iter()
             .filter(|&c| cells[c].may_vanish)
             .map(|c| {
-                let g = field.eval_grad((boxes[c][0] + boxes[c][1]) * 0.5).1.length();
+                let [lo, hi] = box_of(c);
+                let g = field.eval_grad((lo + hi) * 0.5).1.length();
                 if g > 0.0 {
                     f64::from(cells[c].k) / g
                 } else {
@@ -132,27 +132,16 @@ impl LocalBounds {
                 lo[axis] + size[axis] * i as f64
             }
         };
-        let boxes: Vec<[DVec3; 2]> = (0..n * n * n)
-            .map(|i| {
-                let c = [i % n, (i / n) % n, i / (n * n)];
-                [
-                    DVec3::new(edge(0, c[0]), edge(1, c[1]), edge(2, c[2])),
-                    DVec3::new(edge(0, c[0] + 1), edge(1, c[1] + 1), edge(2, c[2] + 1)),
-                ]
-            })
-            .collect();
-        let mut jets = vec![Jet::default(); boxes.len()];
-        let supported = boxes
-            .par_chunks(BUILD_CHUNK)
-            .zip(jets.par_chunks_mut(BUILD_CHUNK))
-            .map(|(b, out)| field.local_jets(b, out))
-            .reduce(|| true, |a, b| a && b);
-        if !supported {
-            return None;
-        }
+        let box_of = |i: usize| {
+            let c = [i % n, (i / n) % n, i / (n * n)];
+            [
+                DVec3::new(edge(0, c[0]), edge(1, c[1]), edge(2, c[2])),
+                DVec3::new(edge(0, c[0] + 1), edge(1, c[1] + 1), edge(2, c[2] + 1)),
+            ]
+        };
         let count = n * n * n;
         // Built level after level (`by_level[j * count + cell]`), level 0 the cells.
-        let mut by_level: Vec<Hood> = jets.par_iter().map(|j| Hood::of_jet(j, lipschitz)).collect();
+        let mut by_level = hoods_of_boxes(field, lipschitz, count, BUILD_CHUNK, box_of)?;
         // Neighbourhoods by separable three-tap merges: reach 1, then doubling.
         let mut reach = vec![0];
         while reach[reach.len() - 1] < n {
@@ -190,7 +179,7 @@ impl LocalBounds {
             field,
             lipschitz,
             &coarse,
-            refine(&Active::of(field, coarse.cells, &boxes)) as usize,
+            refine(&Active::of(field, coarse.cells, box_of)) as usize,
         );
         let extent = hi - lo;
         let scale = DVec3::select(extent.cmpgt(DVec3::ZERO), n as f64 / extent, DVec3::ZERO);
