@@ -4,7 +4,7 @@
 //! and then runs a tight loop over the batch that the compiler vectorises.
 //! That pays the interpreter's dispatch cost once per op per `BATCH` points.
 
-use crate::tape::{box_distance, BinaryOp, Op, Tape};
+use crate::tape::{box_distance, max_nan, min_nan, BinaryOp, Op, Tape};
 
 /// Points per batch. 256 f64 registers of 2 KiB each keep the register file
 /// of typical tapes in L1/L2 while amortising dispatch.
@@ -144,8 +144,8 @@ fn binary(op: BinaryOp, o: &mut [f64], a: &[f64], b: &[f64]) {
         BinaryOp::Sub => map2(o, a, b, |x, y| x - y),
         BinaryOp::Mul => map2(o, a, b, |x, y| x * y),
         BinaryOp::Div => map2(o, a, b, |x, y| x / y),
-        BinaryOp::Min => map2(o, a, b, f64::min),
-        BinaryOp::Max => map2(o, a, b, f64::max),
+        BinaryOp::Min => map2(o, a, b, min_nan),
+        BinaryOp::Max => map2(o, a, b, max_nan),
         BinaryOp::Hypot => map2(o, a, b, |x, y| (x * x + y * y).sqrt()),
     }
 }
@@ -155,8 +155,8 @@ fn binary_imm(op: BinaryOp, imm_left: bool, o: &mut [f64], a: &[f64], c: f64) {
     match (op, imm_left) {
         (BinaryOp::Add, _) => map1(o, a, |x| x + c),
         (BinaryOp::Mul, _) => map1(o, a, |x| x * c),
-        (BinaryOp::Min, _) => map1(o, a, |x| x.min(c)),
-        (BinaryOp::Max, _) => map1(o, a, |x| x.max(c)),
+        (BinaryOp::Min, _) => map1(o, a, |x| min_nan(x, c)),
+        (BinaryOp::Max, _) => map1(o, a, |x| max_nan(x, c)),
         (BinaryOp::Hypot, _) => map1(o, a, |x| (x * x + c * c).sqrt()),
         (BinaryOp::Sub, false) => map1(o, a, |x| x - c),
         (BinaryOp::Sub, true) => map1(o, a, |x| c - x),

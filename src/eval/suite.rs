@@ -80,6 +80,29 @@ fn point_eval_matches_reference() {
     }
 }
 
+/// An undefined operand (a square root of a negative number) makes min, max,
+/// the blends and the box distance undefined, in every evaluator: the
+/// interval bounds, which enclose f where it is defined, would not enclose
+/// the other operand that `f64::max` would give.
+#[test]
+fn undefined_operands_stay_undefined() {
+    for src in [
+        "max(sqrt(-1 - x * x), 2)",
+        "min(2, sqrt(-1 - x * x))",
+        "smax(sqrt(-1 - x * x), x, 0.3)",
+        "smin(x, sqrt(-1 - x * x), 0.3)",
+        "box([sqrt(-1 - x * x), y, z], [0.4, 0.6, 0.8])",
+    ] {
+        let tape = compiled(&format!("surface {src};"));
+        let p = [0.3, 0.2, 0.1];
+        assert!(PointEval::new(&tape).eval(p).is_nan(), "{src}");
+        assert!(GradEval::new(&tape).eval(p).v.is_nan(), "{src}");
+        let mut out = [0.0];
+        BatchEval::new(&tape).eval(&[p[0]], &[p[1]], &[p[2]], &mut out);
+        assert!(out[0].is_nan(), "{src}: batch");
+    }
+}
+
 fn check_batch_equals_point(tape: &Tape, rng: &mut Rng, n: usize) {
     let pts: Vec<[f64; 3]> = (0..n).map(|_| rng.point([-2.0; 3], [2.0; 3])).collect();
     let [xs, ys, zs] = [0, 1, 2].map(|i| pts.iter().map(|p| p[i]).collect::<Vec<_>>());

@@ -275,8 +275,8 @@ impl BinaryOp {
             BinaryOp::Sub => a - b,
             BinaryOp::Mul => a * b,
             BinaryOp::Div => a / b,
-            BinaryOp::Min => a.min(b),
-            BinaryOp::Max => a.max(b),
+            BinaryOp::Min => min_nan(a, b),
+            BinaryOp::Max => max_nan(a, b),
             BinaryOp::Hypot => (a * a + b * b).sqrt(),
         }
     }
@@ -330,13 +330,36 @@ impl BlendOp {
     }
 }
 
+/// `min(a, b)`, NaN if either is: an undefined operand (a square root of a
+/// negative number) makes the result undefined, as everywhere else, and not
+/// the other operand (which `f64::min` would give, and which the interval
+/// bounds, computed over where f is defined, do not enclose).
+#[inline(always)]
+pub fn min_nan(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else {
+        a.min(b)
+    }
+}
+
+/// `max(a, b)`, NaN if either is (see [`min_nan`]).
+#[inline(always)]
+pub fn max_nan(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else {
+        a.max(b)
+    }
+}
+
 /// The exact distance from `v` to the box `[-h, h]` (LANGUAGE.md):
 /// `length(max(q, 0)) + min(max(q.x, q.y, q.z), 0)` with `q = |v| - h`.
 #[inline(always)]
 pub fn box_distance(v: [f64; 3], h: [f64; 3]) -> f64 {
     let q = [0, 1, 2].map(|i| v[i].abs() - h[i]);
-    let o = q.map(|c| c.max(0.0));
-    (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt() + q[0].max(q[1]).max(q[2]).min(0.0)
+    let o = q.map(|c| max_nan(c, 0.0));
+    (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt() + min_nan(max_nan(max_nan(q[0], q[1]), q[2]), 0.0)
 }
 
 /// The gradient of [`box_distance`] (a unit vector; at ties and on the
@@ -364,8 +387,8 @@ pub fn box_gradient(v: [f64; 3], h: [f64; 3]) -> [f64; 3] {
 /// `min(a, b) - max(k - |a - b|, 0)^2 / (4k)` (LANGUAGE.md).
 #[inline(always)]
 fn smin(a: f64, b: f64, k: f64) -> f64 {
-    let h = (k - (a - b).abs()).max(0.0);
-    a.min(b) - h * h * (0.25 / k)
+    let h = max_nan(k - (a - b).abs(), 0.0);
+    min_nan(a, b) - h * h * (0.25 / k)
 }
 
 impl fmt::Display for Op {
