@@ -349,9 +349,10 @@ impl RayMarch {
             };
             return self.graze(t, lo, f_lo, 1);
         }
-        if d >= w || self.probed_t >= t + w {
-            // Far from the surface, or a probe a footprint ahead or more
-            // already holds the sign: step.
+        if d >= w || self.probed_t >= t + w || self.receding(f) {
+            // Far from the surface, a probe a footprint ahead or more already
+            // holds the sign, or |f| grows (the ray heads away from the
+            // zero it neared): step.
             return self.step_by(d);
         }
         // Aim at the predicted crossing, unless a probe there kept the sign:
@@ -366,6 +367,13 @@ impl RayMarch {
             return self.finish(Outcome::Miss);
         }
         self.phase = Phase::Probe { tp, d };
+    }
+
+    /// Whether `|f|` at the front grew since the point before it on the same
+    /// side (`prev_f`, just recorded as the last value).
+    fn receding(&self, f: f64) -> bool {
+        let pf = self.prev_f;
+        pf.is_finite() && (pf > 0.0) == (f > 0.0) && f.abs() > pf.abs()
     }
 
     /// Where to probe from the front `t` (where f is `f`, the footprint `w`):
