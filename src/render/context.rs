@@ -79,7 +79,7 @@ impl<'f> Ctx<'f> {
                 opts.local_refine
                     .unwrap_or_else(|| super::grid_size::affordable_refine(&plan, cost, active))
             };
-            if let Some(local) = LocalBounds::build(&counting, opts.lipschitz, cells, &refine) {
+            if let Some(local) = LocalBounds::build(&counting, opts.lipschitz, cells, &refine, &|| stop.should_stop()) {
                 (local_refine, refined_cells) = (local.refine() as u32, local.refined_cells() as u64);
                 mp = mp.with_local(local);
                 (bound, bound_build_s, local_cells) = (BoundMode::Local, stop.elapsed_s(), cells);

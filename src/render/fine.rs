@@ -56,8 +56,15 @@ pub(crate) struct Coarse<'a> {
 
 impl Fine {
     /// Fine cells, `m` per axis, in every coarse cell where f may vanish;
-    /// `None` if there are none or the field offers no local bounds.
-    pub fn build(field: &dyn Field, lipschitz: f64, coarse: &Coarse, m: usize) -> Option<Fine> {
+    /// `None` if there are none, the field offers no local bounds, or
+    /// `cancelled()` turned true while building.
+    pub fn build(
+        field: &dyn Field,
+        lipschitz: f64,
+        coarse: &Coarse,
+        m: usize,
+        cancelled: &(dyn Fn() -> bool + Sync),
+    ) -> Option<Fine> {
         let n = coarse.n;
         let active: Vec<usize> = (0..n * n * n).filter(|&c| coarse.cells[c].may_vanish).collect();
         let mut m = m;
@@ -98,7 +105,7 @@ impl Fine {
             };
             [corner(0), corner(1)]
         };
-        let own = hoods_of_boxes(field, lipschitz, active.len() * per, CHUNK, box_of)?;
+        let own = hoods_of_boxes(field, lipschitz, active.len() * per, CHUNK, box_of, cancelled)?;
         let nf = n * m;
         // The level-0 facts of the fine cell at fine coordinates `g`, from the
         // fine cells of its coarse cell, or that coarse cell's own.

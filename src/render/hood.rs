@@ -108,13 +108,15 @@ impl Hood {
 /// Each of `count` boxes' facts (`box_of(i)` is box `i`), from
 /// `field`'s jets capped by `lipschitz`, in parallel chunks of `chunk` boxes
 /// (so no more than a chunk of boxes and jets is held at once per thread);
-/// `None` if the field offers no local bounds.
+/// `None` if the field offers no local bounds, or once `cancelled()` says so
+/// (checked before each chunk: a time limit or Ctrl-C stops a long build).
 pub(crate) fn hoods_of_boxes(
     field: &dyn Field,
     lipschitz: f64,
     count: usize,
     chunk: usize,
     box_of: impl Fn(usize) -> [DVec3; 2] + Sync,
+    cancelled: &(dyn Fn() -> bool + Sync),
 ) -> Option<Vec<Hood>> {
     let mut hoods = vec![Hood::of_jet(&Jet::default(), lipschitz); count];
     let supported = hoods
@@ -123,6 +125,9 @@ pub(crate) fn hoods_of_boxes(
         .map_init(
             || (Vec::with_capacity(chunk), Vec::with_capacity(chunk)),
             |(boxes, jets), (k, out)| {
+                if cancelled() {
+                    return false;
+                }
                 boxes.clear();
                 boxes.extend((k * chunk..k * chunk + out.len()).map(&box_of));
                 jets.clear();

@@ -114,13 +114,15 @@ impl LocalBounds {
     /// The bounds of `field` on `cells^3` cells of its box, each capped by
     /// the global bound `lipschitz`, with `m^3` fine cells in each cell where
     /// f may vanish, `m = refine(those cells)` (none if `m < 2`); `None` if
-    /// the field offers no local bounds (see [`Field::local_jets`]). Cells
-    /// are evaluated in parallel.
+    /// the field offers no local bounds (see [`Field::local_jets`]) or
+    /// `cancelled()` turned true while building (the tracers then use the
+    /// global bound). Cells are evaluated in parallel.
     pub fn build(
         field: &dyn Field,
         lipschitz: f64,
         cells: u32,
         refine: &dyn Fn(&Active) -> u32,
+        cancelled: &(dyn Fn() -> bool + Sync),
     ) -> Option<LocalBounds> {
         let (lo, hi) = field.bounds();
         let n = cells.max(1) as usize;
@@ -141,7 +143,7 @@ impl LocalBounds {
         };
         let count = n * n * n;
         // Built level after level (`by_level[j * count + cell]`), level 0 the cells.
-        let mut by_level = hoods_of_boxes(field, lipschitz, count, BUILD_CHUNK, box_of)?;
+        let mut by_level = hoods_of_boxes(field, lipschitz, count, BUILD_CHUNK, box_of, cancelled)?;
         // Neighbourhoods by separable three-tap merges: reach 1, then doubling.
         let mut reach = vec![0];
         while reach[reach.len() - 1] < n {
@@ -180,6 +182,7 @@ impl LocalBounds {
             lipschitz,
             &coarse,
             refine(&Active::of(field, coarse.cells, box_of)) as usize,
+            cancelled,
         );
         let extent = hi - lo;
         let scale = DVec3::select(extent.cmpgt(DVec3::ZERO), n as f64 / extent, DVec3::ZERO);

@@ -161,7 +161,8 @@ fn random_source(a: f64, b: f64, c: f64, d: f64) -> String {
 fn random_case(a: f64, b: f64, c: f64, d: f64, cells: u32, refine: u32) -> (Surface, f64, LocalBounds) {
     let s = surface(&random_source(a, b, c, d));
     let l = global(&s);
-    let local = LocalBounds::build(&TapeField::new(&s), l, cells, &|_| refine).expect("tape fields have local bounds");
+    let local = LocalBounds::build(&TapeField::new(&s), l, cells, &|_| refine, &|| false)
+        .expect("tape fields have local bounds");
     (s, l, local)
 }
 
@@ -295,7 +296,7 @@ proptest::proptest! {
 #[test]
 fn cells_away_from_the_surface_are_one_signed() {
     let s = surface("bounds [-2, -2, -2] .. [2, 2, 2]; surface x^2 + y^2 + z^2 - 1;");
-    let local = LocalBounds::build(&TapeField::new(&s), global(&s), 8, &|_| 1).expect("local bounds");
+    let local = LocalBounds::build(&TapeField::new(&s), global(&s), 8, &|_| 1, &|| false).expect("local bounds");
     // The corner cell [-2, -1.5]^3 is outside the unit sphere, [-0.5, 0]^3
     // inside it, and [0.5, 1] x [-0.5, 0]^2 meets it.
     assert!(!local.cell(0, 0, 0).may_vanish);
@@ -344,10 +345,16 @@ fn looseness_of_the_cells_tells_flat_fields_from_tight_ones() {
     let active = |src: &str| {
         let s = surface(src);
         let seen = std::cell::Cell::new(None);
-        LocalBounds::build(&TapeField::new(&s), global(&s), 16, &|a| {
-            seen.set(Some(*a));
-            1
-        });
+        LocalBounds::build(
+            &TapeField::new(&s),
+            global(&s),
+            16,
+            &|a| {
+                seen.set(Some(*a));
+                1
+            },
+            &|| false,
+        );
         seen.get().expect("the choice is asked")
     };
     let sphere = active("bounds [-2, -2, -2] .. [2, 2, 2]; surface length(p) - 1;");
@@ -378,8 +385,23 @@ fn looseness_tells_distances_from_polynomials() {
 #[test]
 fn fields_without_local_bounds_render_with_the_global_one() {
     let field = super::testutil::sdf_sphere(DVec3::ZERO, 1.0);
-    assert!(LocalBounds::build(&field, 1.0, 8, &|_| 4).is_none());
+    assert!(LocalBounds::build(&field, 1.0, 8, &|_| 4, &|| false).is_none());
     let scene = Scene::new(Camera::new(DVec3::new(0.0, 0.0, 4.0), DVec3::ZERO, 40.0));
     let out = render(&field, &scene, &RenderOptions::new(16, 12, 1.0), None).unwrap();
     assert_eq!(out.stats.bound, BoundMode::Global);
+}
+
+#[test]
+fn a_cancelled_build_gives_no_grid_or_no_fine_cells() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let s = surface(TORUS);
+    let (field, l) = (TapeField::new(&s), global(&s));
+    assert!(LocalBounds::build(&field, l, 8, &|_| 4, &|| true).is_none());
+    // 8^3 cells are 8 chunks of 64: cancelled after them, while the fine cells are built.
+    let calls = AtomicUsize::new(0);
+    let after_grid = || calls.fetch_add(1, Ordering::Relaxed) >= 8;
+    let local = LocalBounds::build(&field, l, 8, &|_| 4, &after_grid).expect("the grid was built");
+    assert_eq!((local.refine(), local.refined_cells()), (1, 0));
+    let whole = LocalBounds::build(&field, l, 8, &|_| 4, &|| false).expect("local bounds");
+    assert!(whole.refined_cells() > 0);
 }
