@@ -1,9 +1,9 @@
 //! The compiler: syntax tree -> scalar SSA graph -> register-allocated tape,
 //! plus the scene settings of the file.
 //!
-//! Lowering ([`lower`]) resolves names, checks types and inlines user
-//! functions; the graph ([`graph`]) folds constants and shares common
-//! subexpressions as nodes are created; the scheduler ([`schedule`])
+//! Lowering (`lower`) resolves names, checks types and inlines user
+//! functions; the graph (`graph`) folds constants and shares common
+//! subexpressions as nodes are created; the scheduler (`schedule`)
 //! drops dead nodes and assigns registers.
 
 mod builtins;

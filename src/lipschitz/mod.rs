@@ -1,6 +1,6 @@
 //! Sound Lipschitz bounds of f: `L >= sup |grad f|` over a box.
 //!
-//! [`bound_over`] gives the bound of one jet evaluation ([`jet`]) over any
+//! [`bound_over`] gives the bound of one jet evaluation (`jet`) over any
 //! box: cheap, sound, and the local bound the tracer can use.
 //! [`global_bound`] tightens it over the whole bounds box by branch and
 //! bound: cells are split while the largest cell bound exceeds the largest

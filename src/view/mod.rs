@@ -1,7 +1,7 @@
 //! `imp view`: a window that shows the progressive render as it refines and
 //! follows the file as it is edited.
 //!
-//! Threads: the window loop ([`window`]) polls the file, handles input and
+//! Threads: the window loop (`window`) polls the file, handles input and
 //! shows the latest frame at up to 60 frames per second; the render thread
 //! ([`worker`]) owns the surface and drives its [`ProgressiveRender`]
 //! pass by pass; the load thread ([`reload`]) compiles new versions of the
