@@ -15,6 +15,7 @@
 
 use super::field::Field;
 use super::hood::{hoods_of_boxes, Hood};
+use super::local::grid_cell_box;
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -78,29 +79,16 @@ impl Fine {
         for (b, &c) in active.iter().enumerate() {
             block_of[c] = b as u32;
         }
-        let size = (coarse.hi - coarse.lo) / n as f64;
-        // A coarse edge is computed one way whichever block asks, so fine
-        // cells tile the box without gaps.
-        let edge = |axis: usize, i: usize| {
-            if i == n {
-                coarse.hi[axis]
-            } else {
-                coarse.lo[axis] + size[axis] * i as f64
-            }
-        };
         let per = m * m * m;
         let box_of = |i: usize| {
             let (c, l) = (active[i / per], i % per);
-            let cc = [c % n, (c / n) % n, c / (n * n)];
+            let [c0, c1] = grid_cell_box(coarse.lo, coarse.hi, n, c);
             let lc = [l % m, (l / m) % m, l / (m * m)];
             let corner = |k: usize| {
-                DVec3::from_array(std::array::from_fn(|a| {
-                    let (c0, c1) = (edge(a, cc[a]), edge(a, cc[a] + 1));
-                    match lc[a] + k {
-                        0 => c0,
-                        j if j == m => c1,
-                        j => c0 + (c1 - c0) * j as f64 / m as f64,
-                    }
+                DVec3::from_array(std::array::from_fn(|a| match lc[a] + k {
+                    0 => c0[a],
+                    j if j == m => c1[a],
+                    j => c0[a] + (c1[a] - c0[a]) * j as f64 / m as f64,
                 }))
             };
             [corner(0), corner(1)]

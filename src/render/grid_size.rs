@@ -57,12 +57,13 @@ pub fn plan(field: &dyn Field, max: u32, pixels: usize, lipschitz: f64) -> Plan 
 
 /// How far above |grad f| the grid's bounds must be, in the median cell
 /// where f may vanish ([`Active::looseness`]), before fine cells are worth
-/// their jets. Measured at 1536x1152 (`benches/fine_cells.sh`): 10 000
-/// small blobs (unbounded: f is flat between blobs), Kummer's quartic (2.9),
-/// Barth's sextic (2.4) and the heart (2.2) render 1.5x to 2.2x faster with
-/// 4^3 fine cells, Clebsch's cubic (2.6) as fast; the tangle cube, the
-/// torus quartic and the gyroid (1.3 to 1.4), whose cells are about as tight
-/// as the gradient already, 1.1x to 1.3x slower.
+/// their jets. Measured at 1536x1152 (`benches/fine_cells.sh`, BENCHMARKS.md):
+/// with 4^3 fine cells the heart (2.2) renders 1.9x faster, Kummer's quartic
+/// (2.9) and 10 000 small blobs (unbounded: f is flat between blobs) 1.4x,
+/// Barth's sextic (2.4) 1.05x to 1.13x, Clebsch's cubic (2.6) as fast; the
+/// tangle cube, the torus quartic and the gyroid (1.3 to 1.4), whose cells
+/// are about as tight as the gradient already, 1.2x (2^3) to 1.7x (4^3) slower.
+/// blobs_many (2.2) also passes, but renders 1.25x slower with 2^3 cells.
 const REFINE_LOOSENESS: f64 = 2.0;
 
 /// Fine cells per cell (4 or 2 per axis, or 1: none) for the `active` cells

@@ -23,7 +23,7 @@
 //! radius is ever below `v / L`. What a cell knows is a [`Hood`]; how fine
 //! the grid is, [`super::grid_size`] decides.
 
-use super::field::Field;
+use super::field::{gradients, Field};
 use super::fine::{Coarse, Fine, FINE_LEVELS};
 use super::hood::{hoods_of_boxes, widen, Hood};
 use glam::DVec3;
@@ -59,13 +59,21 @@ pub struct Active {
 impl Active {
     /// Of the `cells` (cell `i`'s box `box_of(i)`) of `field`: one gradient
     /// per cell where f may vanish.
-    fn of(field: &dyn Field, cells: &[Hood], box_of: impl Fn(usize) -> [DVec3; 2] + Sync) -> Active {
-        let mut ratios: Vec<f64> = (0..cells.len())
-            .into_par_iter()
-            .filter(|&c| cells[c].may_vanish)
-            .map(|c| {
+    fn of(field: &dyn Field, cells: &[Hood], box_of: impl Fn(usize) -> [DVec3; 2]) -> Active {
+        let active: Vec<usize> = (0..cells.len()).filter(|&c| cells[c].may_vanish).collect();
+        let centres: Vec<DVec3> = active
+            .iter()
+            .map(|&c| {
                 let [lo, hi] = box_of(c);
-                let g = field.eval_grad((lo + hi) * 0.5).1.length();
+                (lo + hi) * 0.5
+            })
+            .collect();
+        let grads = gradients(field, &centres);
+        let mut ratios: Vec<f64> = active
+            .iter()
+            .zip(&grads)
+            .map(|(&c, g)| {
+                let g = g.length();
                 if g > 0.0 {
                     f64::from(cells[c].k) / g
                 } else {
@@ -127,20 +135,7 @@ impl LocalBounds {
         let (lo, hi) = field.bounds();
         let n = cells.max(1) as usize;
         let size = (hi - lo) / n as f64;
-        let edge = |axis: usize, i: usize| {
-            if i == n {
-                hi[axis]
-            } else {
-                lo[axis] + size[axis] * i as f64
-            }
-        };
-        let box_of = |i: usize| {
-            let c = [i % n, (i / n) % n, i / (n * n)];
-            [
-                DVec3::new(edge(0, c[0]), edge(1, c[1]), edge(2, c[2])),
-                DVec3::new(edge(0, c[0] + 1), edge(1, c[1] + 1), edge(2, c[2] + 1)),
-            ]
-        };
+        let box_of = |i: usize| grid_cell_box(lo, hi, n, i);
         let count = n * n * n;
         // Built level after level (`by_level[j * count + cell]`), level 0 the cells.
         let mut by_level = hoods_of_boxes(field, lipschitz, count, BUILD_CHUNK, box_of, cancelled)?;
@@ -243,10 +238,10 @@ impl LocalBounds {
         self.hoods[((z * self.n + y) * self.n + x) * self.reach.len()]
     }
 
-    /// The box of cell `(x, y, z)` (as evaluated, up to rounding of its corners).
+    /// The box of cell `(x, y, z)`, as evaluated.
     pub fn cell_box(&self, x: usize, y: usize, z: usize) -> (DVec3, DVec3) {
-        let lo = self.lo + self.size * DVec3::new(x as f64, y as f64, z as f64);
-        (lo, (lo + self.size).min(self.hi))
+        let [lo, hi] = grid_cell_box(self.lo, self.hi, self.n, (z * self.n + y) * self.n + x);
+        (lo, hi)
     }
 
     /// `p`'s coordinates in cells, and its cell.
@@ -398,6 +393,25 @@ impl LocalBounds {
         }
         best
     }
+}
+
+/// The box of cell `i` (x fastest) of the `n^3` grid over `lo..hi`. Each
+/// wall is computed one way whichever cell asks, so the cells (and the fine
+/// cells that split them) tile the box without gaps.
+pub(crate) fn grid_cell_box(lo: DVec3, hi: DVec3, n: usize, i: usize) -> [DVec3; 2] {
+    let size = (hi - lo) / n as f64;
+    let c = [i % n, (i / n) % n, i / (n * n)];
+    let wall = |axis: usize, j: usize| {
+        if j == n {
+            hi[axis]
+        } else {
+            lo[axis] + size[axis] * j as f64
+        }
+    };
+    [
+        DVec3::new(wall(0, c[0]), wall(1, c[1]), wall(2, c[2])),
+        DVec3::new(wall(0, c[0] + 1), wall(1, c[1] + 1), wall(2, c[2] + 1)),
+    ]
 }
 
 /// Where a point lies in a grid of one resolution: its offsets in its cell
