@@ -103,18 +103,58 @@ fn parse_region(s: &str) -> Result<Rect, String> {
     }
 }
 
+/// Time for the automatic bound's search with local bounds. There the global
+/// bound only caps the cells' own, which do the work: on the examples at
+/// 512x384 a 0.1 s search instead of one to 1.5 s changed the render by at
+/// most 0.05 s (clebsch's bound 101 instead of 70; gyroid, blobs_many) and
+/// saved up to 1.4 s before the first preview.
+const LOCAL_SEARCH: Duration = Duration::from_millis(100);
+
+/// Time for the automatic bound's search with one global bound, whose every
+/// step it sets.
+const GLOBAL_SEARCH: Duration = Duration::from_millis(1500);
+
+/// The search stops once doubling its cells tightened the bound by less than
+/// this factor (noise: the whole budget bought 0 to 4 %).
+const SEARCH_STALL: f64 = 1.01;
+
+/// `--time-limit`, checked.
+fn time_limit(a: &RenderArgs) -> Result<Option<Duration>, CliError> {
+    match a.time_limit {
+        Some(t) if !(t.is_finite() && t >= 0.0) => Err(CliError::Usage(format!(
+            "--time-limit must be a non-negative number of seconds, found {t}"
+        ))),
+        t => Ok(t.map(Duration::from_secs_f64)),
+    }
+}
+
+/// The automatic bound's search for a render: its time budget is set by the
+/// bound mode, and is at most half of the render's time limit.
+fn search_options(bound: BoundMode, time_limit: Option<Duration>) -> SearchOptions {
+    let budget = match bound {
+        BoundMode::Local => LOCAL_SEARCH,
+        BoundMode::Global => GLOBAL_SEARCH,
+    };
+    SearchOptions {
+        tolerance: 1.02,
+        max_cells: 200_000,
+        time_limit: time_limit.map_or(budget, |l| budget.min(l / 2)),
+        stall: Some(SEARCH_STALL),
+        ..SearchOptions::default()
+    }
+}
+
 /// Chooses the bound: `--lipschitz`, else the file's, else the automatic one.
 /// Returns the bound, where it came from, and the seconds spent computing it.
-fn choose_bound(a: &RenderArgs, loaded: &super::input::Loaded) -> Result<(f64, &'static str, f64), CliError> {
+fn choose_bound(
+    a: &RenderArgs,
+    loaded: &super::input::Loaded,
+    time_limit: Option<Duration>,
+) -> Result<(f64, &'static str, f64), CliError> {
     let s = &loaded.surface;
     let t = Instant::now();
     let auto = || {
-        let opts = SearchOptions {
-            tolerance: 1.02,
-            max_cells: 200_000,
-            time_limit: Duration::from_millis(1500),
-            ..SearchOptions::default()
-        };
+        let opts = search_options(a.bound, time_limit);
         global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts)
     };
     if let Some(l) = a.lipschitz {
@@ -156,8 +196,9 @@ fn choose_bound(a: &RenderArgs, loaded: &super::input::Loaded) -> Result<(f64, &
 
 /// Renders and writes the outputs; exit 0, or 2 on errors.
 pub fn run(a: RenderArgs) -> Result<u8, CliError> {
+    let time_limit = time_limit(&a)?;
     let loaded = load(&a.surface.file, a.surface.bounds)?;
-    let (lipschitz, source, bound_s) = choose_bound(&a, &loaded)?;
+    let (lipschitz, source, bound_s) = choose_bound(&a, &loaded, time_limit)?;
     let (w, h) = a.size;
     let surface = &loaded.surface;
     let field = TapeField::new(surface);
@@ -173,15 +214,7 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     opts.bound = a.bound;
     opts.local_cells = a.local_cells;
     opts.local_refine = a.local_refine;
-    opts.time_limit = match a.time_limit {
-        Some(t) if !(t.is_finite() && t >= 0.0) => {
-            return Err(CliError::Usage(format!(
-                "--time-limit must be a non-negative number of seconds, found {t}"
-            )))
-        }
-        Some(t) => Some(Duration::from_secs_f64(t)),
-        None => None,
-    };
+    opts.time_limit = time_limit;
     opts.regions = a.region.clone();
     opts.aa = a.aa.max(1);
     opts.shadows = a.shadows;
@@ -274,4 +307,21 @@ fn write_text_atomic(path: &Path, text: &str) -> Result<(), CliError> {
             let _ = std::fs::remove_file(&tmp);
             CliError::Io(format!("{}: {e}", path.display()))
         })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bound_search_is_short_with_local_bounds_and_fits_the_time_limit() {
+        let budget = |bound, limit: Option<f64>| search_options(bound, limit.map(Duration::from_secs_f64)).time_limit;
+        assert_eq!(budget(BoundMode::Local, None), LOCAL_SEARCH);
+        assert_eq!(budget(BoundMode::Global, None), GLOBAL_SEARCH);
+        assert!(LOCAL_SEARCH < GLOBAL_SEARCH);
+        assert_eq!(budget(BoundMode::Global, Some(0.5)), Duration::from_millis(250));
+        assert_eq!(budget(BoundMode::Local, Some(10.0)), LOCAL_SEARCH);
+        assert_eq!(budget(BoundMode::Local, Some(0.0)), Duration::ZERO);
+        assert_eq!(search_options(BoundMode::Local, None).stall, Some(SEARCH_STALL));
+    }
 }

@@ -20,7 +20,18 @@ pub struct SearchOptions {
     pub time_limit: Duration,
     /// A cell still unbounded at this depth makes the bound unbounded.
     pub max_unbounded_depth: u32,
+    /// Stop once doubling the cells evaluated (from [`STALL_FROM`] cells on)
+    /// tightened the bound by less than this factor. A search can stall far
+    /// above the sampled maximum, as on noise, whose jets add the octaves'
+    /// slopes at every scale; without this it spends its whole time budget
+    /// for a bound a few percent tighter. `None`: search to the budget.
+    pub stall: Option<f64>,
 }
+
+/// Cells evaluated before [`SearchOptions::stall`] is checked: fewer, and
+/// the bound's plateaus (symmetric maxima split one after another) could
+/// look like a stall.
+pub const STALL_FROM: usize = 2048;
 
 impl Default for SearchOptions {
     fn default() -> Self {
@@ -29,6 +40,7 @@ impl Default for SearchOptions {
             max_cells: 400_000,
             time_limit: Duration::from_secs(3),
             max_unbounded_depth: 7,
+            stall: None,
         }
     }
 }
@@ -160,12 +172,25 @@ pub fn global_bound(tape: &Tape, lo: [f64; 3], hi: [f64; 3], opts: SearchOptions
         cells += 1;
     }
     let batch = rayon::current_num_threads().max(1) * 4;
+    // The cells and the bound when the stall rule last looked.
+    let mut checkpoint: Option<(usize, f64)> = None;
     while let Some(top) = heap.peek().copied() {
         let done = top.upper <= sampled * opts.tolerance;
         let unbounded = !top.upper.is_finite() && top.depth >= opts.max_unbounded_depth;
         // A cell too small to split in floating point cannot be improved.
         let too_small = (0..3).any(|i| axes[i] && top.hi[i] - top.lo[i] <= 1e-9 * (hi[i] - lo[i]));
-        let out_of_budget = too_small || cells >= opts.max_cells || start.elapsed() >= opts.time_limit;
+        let mut stalled = false;
+        if let Some(factor) = opts.stall.filter(|_| cells >= STALL_FROM && top.upper.is_finite()) {
+            match checkpoint {
+                Some((at, upper)) if cells >= 2 * at => {
+                    stalled = upper <= top.upper * factor;
+                    checkpoint = Some((cells, top.upper));
+                }
+                Some(_) => {}
+                None => checkpoint = Some((cells, top.upper)),
+            }
+        }
+        let out_of_budget = too_small || stalled || cells >= opts.max_cells || start.elapsed() >= opts.time_limit;
         if done || unbounded || out_of_budget {
             let value = top.upper.is_finite().then_some(top.upper.max(sampled));
             let culprit = match value {
@@ -205,5 +230,54 @@ pub fn global_bound(tape: &Tape, lo: [f64; 3], hi: [f64; 3], opts: SearchOptions
         sampled,
         cells,
         converged: true,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compile::compile_source;
+
+    fn search(src: &str, max_cells: usize, stall: Option<f64>) -> Bound {
+        let s = compile_source(src).expect("compiles");
+        let opts = SearchOptions {
+            tolerance: 1.001,
+            max_cells,
+            time_limit: Duration::from_secs(60),
+            stall,
+            ..SearchOptions::default()
+        };
+        global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts)
+    }
+
+    #[test]
+    fn a_stalled_search_stops_early_with_a_sound_bound() {
+        // The jets of noise add every octave's slope: the bound stalls well
+        // above the sampled maximum however far the cells are split.
+        let src = "bounds [-1.6, -1.6, -1.6] .. [1.6, 1.6, 1.6];
+            surface length(p) - 1 + 0.22 * fbm(p * 2.5, 2, 2, 0.5);";
+        let full = search(src, 8 * STALL_FROM, None);
+        let stalled = search(src, 8 * STALL_FROM, Some(1.01));
+        assert_eq!(full.cells, 8 * STALL_FROM, "without the rule it searches to the budget");
+        // Checked at STALL_FROM cells, then at twice as many.
+        assert!(stalled.cells < 4 * STALL_FROM, "stopped at {} cells", stalled.cells);
+        let (l, l_full) = (stalled.value.unwrap(), full.value.unwrap());
+        assert!(l >= l_full && l >= stalled.sampled, "sound: {l} vs {l_full}");
+        assert!(
+            l <= 1.01 * l_full,
+            "a stall is where little was left to gain: {l} vs {l_full}"
+        );
+        assert!(!stalled.converged);
+    }
+
+    #[test]
+    fn a_search_that_keeps_tightening_is_not_stopped_by_the_stall_rule() {
+        // A rational function: its bound keeps tightening (2.06 at 60 000
+        // cells, 1.83 at 400 000; sampled 1.78), a few percent per doubling.
+        let src = "bounds [-1.6, -1.6, -1.6] .. [1.6, 1.6, 1.6];
+            surface (x^3 + y^3 + z^3 - 1) / (1 + x^2 + y^2 + z^2);";
+        let with = search(src, 60_000, Some(1.01));
+        assert!(with.cells > 4 * STALL_FROM, "the rule would not have been checked");
+        assert_eq!(with, search(src, 60_000, None));
     }
 }

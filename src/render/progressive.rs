@@ -3,7 +3,7 @@
 use super::cone::{Cone, ConeState};
 use super::context::Ctx;
 use super::error::RenderError;
-use super::field::{eval_round_pieces, gradients, Field};
+use super::field::{eval_round_pieces, gradients, Field, CHUNK};
 use super::finish::{ensure_normals, hit_point, is_flat, shade_final, Pixels};
 use super::frame::{to_image, Frame, RenderOutput};
 use super::march::{Outcome, RayMarch, GRAZE_FRACTION};
@@ -311,6 +311,12 @@ impl<'f> ProgressiveRender<'f> {
     fn round(&mut self) {
         let (field, mp, pieces) = (&self.ctx.field, &self.ctx.mp, &self.pieces);
         match (self.cones.is_empty(), self.rays.is_empty()) {
+            // A small round (the tail of the last rays) is one batch each:
+            // not worth a trip through the thread pool.
+            (false, false) if self.cones.len() + self.rays.len() <= CHUNK => {
+                eval_round_pieces(field, pieces, &mut self.cones, mp);
+                eval_round_pieces(field, pieces, &mut self.rays, mp);
+            }
             (false, false) => {
                 let (cones, rays) = (&mut self.cones, &mut self.rays);
                 rayon::join(
