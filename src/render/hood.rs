@@ -89,19 +89,20 @@ impl Hood {
         f64::from(self.k).min(cap)
     }
 
-    /// Bounds `[lo, hi]` of the slope `u . grad f` along the unit vector `u`,
-    /// within `±cap` (the global bound).
-    pub(crate) fn slope(&self, u: DVec3, cap: f64) -> (f64, f64) {
-        let (mut lo, mut hi, mut mag) = (0.0, 0.0, 0.0);
-        for a in 0..3 {
-            let (p, q) = (u[a] * f64::from(self.g_lo[a]), u[a] * f64::from(self.g_hi[a]));
-            lo += p.min(q);
-            hi += p.max(q);
-            mag += p.abs().max(q.abs());
-        }
-        let slack = SLOPE_SLACK * mag;
+    /// An upper bound of the slope `u . grad f` along the unit vector `u`,
+    /// at most `cap` (the global bound): per axis the end of the partial's
+    /// enclosure that `u` weighs up.
+    #[inline]
+    pub(crate) fn max_slope(&self, u: DVec3, cap: f64) -> f64 {
         let k = self.bound(cap);
-        ((lo - slack).max(-k), (hi + slack).min(k))
+        let mut hi = 0.0;
+        for a in 0..3 {
+            let g = if u[a] >= 0.0 { self.g_hi[a] } else { self.g_lo[a] };
+            hi += u[a] * f64::from(g);
+        }
+        // Each term is at most k |u_a|: this covers the sum's rounding.
+        let slack = SLOPE_SLACK * k * (u.x.abs() + u.y.abs() + u.z.abs());
+        (hi + slack).min(k)
     }
 }
 
@@ -168,6 +169,50 @@ pub(crate) fn widen(prev: &[Hood], out: &mut [Hood], n: usize, step: usize, axis
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lipschitz::Rng;
+
+    #[test]
+    fn max_slope_bounds_every_slope_the_enclosures_allow() {
+        let mut rng = Rng::new(7);
+        for _ in 0..2000 {
+            let mut g_lo = [0.0f32; 3];
+            let mut g_hi = [0.0f32; 3];
+            for a in 0..3 {
+                let (x, y) = (rng.unit() * 20.0 - 10.0, rng.unit() * 20.0 - 10.0);
+                (g_lo[a], g_hi[a]) = (x.min(y) as f32, x.max(y) as f32);
+            }
+            let k = (0..3)
+                .map(|a| g_lo[a].abs().max(g_hi[a].abs()).powi(2))
+                .sum::<f32>()
+                .sqrt();
+            let hood = Hood {
+                k,
+                g_lo,
+                g_hi,
+                may_vanish: true,
+            };
+            let u = DVec3::from_array(rng.point([-1.0; 3], [1.0; 3])).normalize();
+            // A cap below k caps the slope too.
+            let cap = if rng.unit() < 0.2 {
+                0.5 * f64::from(k)
+            } else {
+                f64::INFINITY
+            };
+            let top = hood.max_slope(u, cap);
+            assert!(top <= f64::from(k).min(cap));
+            for _ in 0..20 {
+                let t = rng.point([0.0; 3], [1.0; 3]);
+                let g = DVec3::from_array(
+                    [0, 1, 2].map(|a| f64::from(g_lo[a]) + t[a] * (f64::from(g_hi[a]) - f64::from(g_lo[a]))),
+                );
+                let slope = u.dot(g).min(f64::from(k).min(cap));
+                assert!(slope <= top, "{slope} > {top} for {hood:?} along {u}");
+            }
+            // The corner that u weighs up attains it (up to the slack).
+            let corner = DVec3::from_array([0, 1, 2].map(|a| f64::from(if u[a] >= 0.0 { g_hi[a] } else { g_lo[a] })));
+            assert!(top <= u.dot(corner).min(f64::from(k).min(cap)) + 1e-9 * f64::from(k));
+        }
+    }
 
     #[test]
     fn f32_rounding_is_outward() {

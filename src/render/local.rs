@@ -37,14 +37,6 @@ const BUILD_CHUNK: usize = 64;
 /// (covers the rounding of the point's cell coordinates).
 const WALL_SLACK: f64 = 1e-9;
 
-/// Where a point lies in its cell along one axis ([`LocalBounds::offsets`]).
-struct Offsets {
-    down: f64,
-    up: f64,
-    below: usize,
-    above: usize,
-}
-
 /// The cells of a grid where f may vanish, as the choice of fine cells sees them.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Active {
@@ -245,35 +237,40 @@ impl LocalBounds {
     }
 
     /// `p`'s coordinates in cells, and its cell.
+    #[inline]
     fn locate(&self, p: DVec3) -> (DVec3, [usize; 3]) {
         let last = self.n - 1;
         let u = (p - self.lo) * self.scale;
-        (u, [0, 1, 2].map(|a| (u[a].max(0.0) as usize).min(last)))
+        let cell = |x: f64| (x.max(0.0) as usize).min(last);
+        (u, [cell(u.x), cell(u.y), cell(u.z)])
     }
 
-    /// The facts over the neighbourhoods of `cell` worth a look, with their
-    /// reaches: the widest of those that surely hold no zero, then all that
-    /// may.
-    fn hoods_of(&self, cell: [usize; 3]) -> impl Iterator<Item = (usize, &Hood)> {
+    /// The reaches and the facts of the neighbourhoods of `cell` worth a
+    /// look: the widest of those that surely hold no zero, then all that may.
+    #[inline]
+    fn hoods_of(&self, cell: [usize; 3]) -> (&[usize], &[Hood]) {
         let index = (cell[2] * self.n + cell[1]) * self.n + cell[0];
-        let base = index * self.reach.len();
+        let levels = self.reach.len();
         let skip = usize::from(self.quiet[index]).saturating_sub(1);
-        self.reach
-            .iter()
-            .copied()
-            .zip(&self.hoods[base..base + self.reach.len()])
-            .skip(skip)
+        let base = index * levels;
+        (&self.reach[skip..], &self.hoods[base + skip..base + levels])
     }
 
     /// Where `p` lies among the fine cells of its coarse cell, and their
     /// neighbourhoods' facts, if that cell has fine cells.
+    #[inline]
     fn fine_place(&self, u: DVec3, cell: [usize; 3]) -> Option<(Place, &[Hood])> {
         let fine = self.fine.as_ref()?;
+        let index = (cell[2] * self.n + cell[1]) * self.n + cell[0];
         let m = fine.m;
         let uf = u * m as f64;
-        let fc: [usize; 3] = [0, 1, 2].map(|a| (uf[a].max(0.0) as usize).clamp(cell[a] * m, cell[a] * m + m - 1));
-        let index = (cell[2] * self.n + cell[1]) * self.n + cell[0];
-        let hoods = fine.hoods(index, [0, 1, 2].map(|a| fc[a] - cell[a] * m))?;
+        let mut fc = [0; 3];
+        let mut local = [0; 3];
+        for a in 0..3 {
+            fc[a] = (uf[a].max(0.0) as usize).clamp(cell[a] * m, cell[a] * m + m - 1);
+            local[a] = fc[a] - cell[a] * m;
+        }
+        let hoods = fine.hoods(index, local)?;
         Some((Place::new(uf, fc, self.n * m, self.size / m as f64), hoods))
     }
 
@@ -291,25 +288,28 @@ impl LocalBounds {
         }
         let (u, cell) = self.locate(p);
         let coarse = Place::new(u, cell, self.n, self.size);
-        let mut best = self.radius_over(&coarse, self.hoods_of(cell), value);
+        let (reach, hoods) = self.hoods_of(cell);
+        let mut best = self.radius_over(&coarse, reach, hoods, value);
         if let Some((place, hoods)) = self.fine_place(u, cell) {
-            best = best.max(self.radius_over(&place, (0..FINE_LEVELS).zip(hoods), value));
+            best = best.max(self.radius_over(&place, &FINE_REACH, hoods, value));
         }
         best
     }
 
     /// [`empty_radius`](Self::empty_radius) over the nested neighbourhoods
-    /// `hoods` of the cell `place` lies in.
-    fn radius_over<'a>(&self, place: &Place, hoods: impl Iterator<Item = (usize, &'a Hood)>, value: f64) -> f64 {
+    /// (`reach[j]` cells on each side, facts `hoods[j]`) of the cell `place`
+    /// lies in.
+    fn radius_over(&self, place: &Place, reach: &[usize], hoods: &[Hood], value: f64) -> f64 {
         let mut best = 0.0f64;
-        for (reach, hood) in hoods {
+        for (&reach, hood) in reach.iter().zip(hoods) {
+            let r = reach as f64;
             let mut rho = self.diag;
-            for (o, s) in place.offsets.iter().zip(place.size.to_array()) {
-                if reach < o.below {
-                    rho = rho.min((o.down + reach as f64).max(0.0) * s);
+            for a in 0..3 {
+                if reach < place.below[a] {
+                    rho = rho.min((place.down[a] + r).max(0.0) * place.size[a]);
                 }
-                if reach < o.above {
-                    rho = rho.min((o.up + reach as f64).max(0.0) * s);
+                if reach < place.above[a] {
+                    rho = rho.min((place.up[a] + r).max(0.0) * place.size[a]);
                 }
             }
             if !hood.may_vanish {
@@ -340,51 +340,52 @@ impl LocalBounds {
         }
         let (u, cell) = self.locate(p);
         let coarse = Place::new(u, cell, self.n, self.size);
-        let mut best = self.free_over(&coarse, self.hoods_of(cell), dir, value);
+        let (reach, hoods) = self.hoods_of(cell);
+        let mut best = self.free_over(&coarse, reach, hoods, dir, value);
         if let Some((place, hoods)) = self.fine_place(u, cell) {
-            best = best.max(self.free_over(&place, (0..FINE_LEVELS).zip(hoods), dir, value));
+            best = best.max(self.free_over(&place, &FINE_REACH, hoods, dir, value));
         }
         best
     }
 
-    /// [`ray_free`](Self::ray_free) over the nested neighbourhoods `hoods` of
-    /// the cell `place` lies in.
-    fn free_over<'a>(
-        &self,
-        place: &Place,
-        hoods: impl Iterator<Item = (usize, &'a Hood)>,
-        dir: DVec3,
-        value: f64,
-    ) -> f64 {
+    /// [`ray_free`](Self::ray_free) over the nested neighbourhoods
+    /// (`reach[j]` cells on each side, facts `hoods[j]`) of the cell `place`
+    /// lies in.
+    fn free_over(&self, place: &Place, reach: &[usize], hoods: &[Hood], dir: DVec3, value: f64) -> f64 {
         // Per axis: the offset to the first wall ahead (in cells), the cells
         // beyond it before the box's wall, and the ray length per cell.
-        let ahead = [0, 1, 2].map(|a| {
-            let o = &place.offsets[a];
-            match dir[a] {
-                d if d > 0.0 => (o.up, o.above, place.size[a] / d),
-                d if d < 0.0 => (o.down, o.below, place.size[a] / -d),
-                _ => (0.0, 0, f64::INFINITY),
+        let mut offset = [0.0; 3];
+        let mut beyond = [0; 3];
+        let mut per_cell = [f64::INFINITY; 3];
+        for a in 0..3 {
+            if dir[a] > 0.0 {
+                (offset[a], beyond[a], per_cell[a]) = (place.up[a], place.above[a], place.size[a] / dir[a]);
+            } else if dir[a] < 0.0 {
+                (offset[a], beyond[a], per_cell[a]) = (place.down[a], place.below[a], place.size[a] / -dir[a]);
             }
-        });
+        }
+        // The direction along which a rise of f brings it to 0.
+        let toward_zero = if value > 0.0 { -dir } else { dir };
+        let v = value.abs();
         let mut best = 0.0f64;
-        for (reach, hood) in hoods {
+        for (&reach, hood) in reach.iter().zip(hoods) {
+            let r = reach as f64;
             let mut exit = self.diag;
-            for &(offset, beyond, per_cell) in &ahead {
-                if reach < beyond {
-                    exit = exit.min((offset + reach as f64).max(0.0) * per_cell);
+            for a in 0..3 {
+                if reach < beyond[a] {
+                    exit = exit.min((offset[a] + r).max(0.0) * per_cell[a]);
                 }
             }
-            // The slope that would bring f to 0: negative where f > 0.
-            let toward = if value > 0.0 {
-                -hood.slope(dir, self.lipschitz).0
-            } else {
-                hood.slope(dir, self.lipschitz).1
-            };
-            if !hood.may_vanish || toward <= 0.0 {
+            if !hood.may_vanish {
                 best = best.max(exit);
                 continue;
             }
-            let free = value.abs() / toward;
+            let toward = hood.max_slope(toward_zero, self.lipschitz);
+            if toward <= 0.0 {
+                best = best.max(exit);
+                continue;
+            }
+            let free = v / toward;
             best = best.max(exit.min(free));
             if free <= exit {
                 // Wider neighbourhoods have steeper slopes: no better distance.
@@ -394,6 +395,17 @@ impl LocalBounds {
         best
     }
 }
+
+/// The reaches of the fine cells' neighbourhoods, in fine cells per side.
+const FINE_REACH: [usize; FINE_LEVELS] = {
+    let mut r = [0; FINE_LEVELS];
+    let mut j = 0;
+    while j < FINE_LEVELS {
+        r[j] = j;
+        j += 1;
+    }
+    r
+};
 
 /// The box of cell `i` (x fastest) of the `n^3` grid over `lo..hi`. Each
 /// wall is computed one way whichever cell asks, so the cells (and the fine
@@ -414,27 +426,35 @@ pub(crate) fn grid_cell_box(lo: DVec3, hi: DVec3, n: usize, i: usize) -> [DVec3;
     ]
 }
 
-/// Where a point lies in a grid of one resolution: its offsets in its cell
-/// and the cell size.
+/// Where a point lies in a grid of one resolution, per axis: the distances
+/// in cells to its cell's lower and upper walls (less the slack), how many
+/// cells lie beyond it below and above before the box's walls, and the cell
+/// size.
 struct Place {
-    offsets: [Offsets; 3],
+    down: [f64; 3],
+    up: [f64; 3],
+    below: [usize; 3],
+    above: [usize; 3],
     size: DVec3,
 }
 
 impl Place {
     /// For `u`, a point's coordinates in cells of a grid of `n` cells per
-    /// axis of size `size`, and its cell: per axis, the distances in cells to
-    /// the cell's lower and upper walls (less the slack), and how many cells
-    /// lie beyond it below and above before the box's walls.
+    /// axis of size `size`, and its cell.
+    #[inline]
     fn new(u: DVec3, cell: [usize; 3], n: usize, size: DVec3) -> Place {
-        Place {
-            offsets: [0, 1, 2].map(|a| Offsets {
-                down: u[a] - cell[a] as f64 - WALL_SLACK,
-                up: (cell[a] + 1) as f64 - u[a] - WALL_SLACK,
-                below: cell[a],
-                above: n - 1 - cell[a],
-            }),
+        let mut place = Place {
+            down: [0.0; 3],
+            up: [0.0; 3],
+            below: cell,
+            above: [0; 3],
             size,
+        };
+        for a in 0..3 {
+            place.down[a] = u[a] - cell[a] as f64 - WALL_SLACK;
+            place.up[a] = (cell[a] + 1) as f64 - u[a] - WALL_SLACK;
+            place.above[a] = n - 1 - cell[a];
         }
+        place
     }
 }

@@ -135,6 +135,10 @@ impl<'f> ProgressiveRender<'f> {
 
     /// Runs one pass. Returns true while work remains (false once finished or stopped).
     pub fn step(&mut self) -> bool {
+        rayon::scope(|_| self.pass())
+    }
+
+    fn pass(&mut self) -> bool {
         if self.finished.is_some() || self.stopped {
             return false;
         }
