@@ -59,6 +59,9 @@ pub struct RenderArgs {
     /// Do not prune the tape per sample (progressive; for comparisons).
     #[arg(long)]
     no_prune: bool,
+    /// Local bounds: no segment tests for crawling rays (for comparisons).
+    #[arg(long)]
+    no_segments: bool,
     /// Write one PNG per pass into this directory (a flip-book of the refinement).
     #[arg(long)]
     frames: Option<PathBuf>,
@@ -219,6 +222,7 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     opts.aa = a.aa.max(1);
     opts.shadows = a.shadows;
     opts.prune = !a.no_prune;
+    opts.segments = !a.no_segments;
     opts.cancel = Some(cancel);
     if a.frames.is_some() {
         opts.frame_interval = Duration::ZERO;

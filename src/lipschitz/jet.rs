@@ -49,6 +49,15 @@ impl Default for Jet {
 }
 
 impl Jet {
+    /// A jet that knows nothing: every enclosure entire, no bound.
+    pub fn unknown() -> Jet {
+        Jet {
+            v: Interval::entire(),
+            g: [Interval::entire(); 3],
+            k: f64::INFINITY,
+        }
+    }
+
     fn constant(v: f64) -> Jet {
         Jet {
             v: Interval::point(v),

@@ -82,6 +82,9 @@ impl<'f> Ctx<'f> {
             if let Some(local) = LocalBounds::build(&counting, opts.lipschitz, cells, &refine, &|| stop.should_stop()) {
                 (local_refine, refined_cells) = (local.refine() as u32, local.refined_cells() as u64);
                 mp = mp.with_local(local);
+                if opts.segments {
+                    mp = mp.with_segments(cost);
+                }
                 (bound, bound_build_s, local_cells) = (BoundMode::Local, stop.elapsed_s(), cells);
             }
         }
@@ -144,6 +147,7 @@ impl<'f> Ctx<'f> {
             evaluations: self.field.count(),
             mean_tape_len: self.field.mean_tape_len(),
             prunes: self.field.prunes(),
+            segment_jets: self.field.segments(),
             capped_rays: self.mp.capped_rays(),
             passes,
             first_frame_s: first_frame_s.unwrap_or(total_s),

@@ -32,6 +32,12 @@ pub trait Field: Sync {
         let _ = (boxes, out);
         false
     }
+    /// [`local_jets`](Self::local_jets) for the rays' segment tests
+    /// ([`super::march`]), which [`CountingField`] counts apart from the
+    /// grid's build.
+    fn segment_jets(&self, boxes: &[[DVec3; 2]], out: &mut [Jet]) -> bool {
+        self.local_jets(boxes, out)
+    }
     /// The cost of one box of [`local_jets`](Self::local_jets), in units of
     /// the jet of one arithmetic op, for sizing the grid of local bounds.
     fn local_cost(&self) -> f64 {
@@ -52,13 +58,14 @@ pub trait Field: Sync {
 }
 
 /// A [`Field`] wrapper that counts every point passed to `eval_batch` and
-/// `eval_grad` (and to pruned tapes), the ops those points ran, and the
-/// boxes pruned.
+/// `eval_grad` (and to pruned tapes), the ops those points ran, the boxes
+/// pruned and the rays' segment jets.
 pub struct CountingField<'f> {
     inner: &'f dyn Field,
     count: AtomicU64,
     ops: AtomicU64,
     prunes: AtomicU64,
+    segments: AtomicU64,
 }
 
 impl<'f> CountingField<'f> {
@@ -69,7 +76,13 @@ impl<'f> CountingField<'f> {
             count: AtomicU64::new(0),
             ops: AtomicU64::new(0),
             prunes: AtomicU64::new(0),
+            segments: AtomicU64::new(0),
         }
+    }
+
+    /// Segment jets so far (one interval jet of the field each).
+    pub fn segments(&self) -> u64 {
+        self.segments.load(Ordering::Relaxed)
     }
 
     /// Points evaluated so far (batch points plus gradient points).
@@ -137,6 +150,12 @@ impl Field for CountingField<'_> {
         self.inner.local_jets(boxes, out)
     }
 
+    /// Counted in [`segments`](Self::segments).
+    fn segment_jets(&self, boxes: &[[DVec3; 2]], out: &mut [Jet]) -> bool {
+        self.segments.fetch_add(boxes.len() as u64, Ordering::Relaxed);
+        self.inner.segment_jets(boxes, out)
+    }
+
     fn local_cost(&self) -> f64 {
         self.inner.local_cost()
     }
@@ -156,14 +175,27 @@ impl Field for CountingField<'_> {
 /// Points per `eval_batch` call and per parallel work item.
 pub(crate) const CHUNK: usize = 256;
 
-/// Something that marches: it asks for f at one point per round and consumes the value.
+/// Something that marches: it asks for f at one point per round and
+/// consumes the value, or for a jet of f over a box.
 pub(crate) trait Probe: Send {
     /// Extra data every probe of a round shares.
     type Shared: Sync;
-    /// The point at which f is wanted next (only called on live probes).
+    /// The point at which f is wanted next (only called on live probes that
+    /// want no [`segment`](Self::segment)).
     fn query(&self, shared: &Self::Shared) -> DVec3;
     /// Consumes f at the queried point.
     fn advance(&mut self, f: f64, shared: &Self::Shared);
+    /// A box over which the probe wants a jet of f this round instead of a
+    /// point value (none by default).
+    fn segment(&self, shared: &Self::Shared) -> Option<[DVec3; 2]> {
+        let _ = shared;
+        None
+    }
+    /// Consumes the jet over the box [`segment`](Self::segment) gave.
+    fn advance_jet(&mut self, jet: &Jet, shared: &Self::Shared) {
+        let _ = (jet, shared);
+        unreachable!("only a probe that asks for a segment gets a jet");
+    }
     /// The pruned tape the probe evaluates ([`WHOLE`]: the field itself).
     fn piece(&self) -> PieceId {
         WHOLE
@@ -173,7 +205,13 @@ pub(crate) trait Probe: Send {
 /// One round: every probe gets f at its query point. Points are gathered into
 /// structure-of-arrays batches of [`CHUNK`] and evaluated in parallel.
 pub(crate) fn eval_round<P: Probe>(field: &dyn Field, probes: &mut [P], shared: &P::Shared) {
-    round_with(probes, shared, &|_, xs, ys, zs, out| field.eval_batch(xs, ys, zs, out));
+    let jets = |boxes: &[[DVec3; 2]], out: &mut [Jet]| field.segment_jets(boxes, out);
+    round_with(
+        probes,
+        shared,
+        &|_, xs, ys, zs, out| field.eval_batch(xs, ys, zs, out),
+        &jets,
+    );
 }
 
 /// [`eval_round`] where each probe evaluates its own piece of `pieces`
@@ -184,44 +222,61 @@ pub(crate) fn eval_round_pieces<P: Probe>(
     probes: &mut [P],
     shared: &P::Shared,
 ) {
-    round_with(probes, shared, &|piece, xs, ys, zs, out| match pieces.tape(piece) {
+    let jets = |boxes: &[[DVec3; 2]], out: &mut [Jet]| field.segment_jets(boxes, out);
+    let eval = |piece, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]| match pieces.tape(piece) {
         Some(tape) => field.eval_tape(tape, xs, ys, zs, out),
         None => field.eval_batch(xs, ys, zs, out),
-    });
+    };
+    round_with(probes, shared, &eval, &jets);
 }
 
 /// Evaluates a batch of points of one piece.
 type PieceEval<'a> = dyn Fn(PieceId, &[f64], &[f64], &[f64], &mut [f64]) + Sync + 'a;
 
-fn round_with<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &PieceEval) {
+/// Jets of f over boxes ([`Field::segment_jets`]).
+type JetsEval<'a> = dyn Fn(&[[DVec3; 2]], &mut [Jet]) -> bool + Sync + 'a;
+
+fn round_with<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &PieceEval, jets: &JetsEval) {
     if probes.len() <= CHUNK {
         // One batch: not worth a trip through the thread pool.
-        eval_chunk(eval, probes, shared);
+        eval_chunk(eval, jets, probes, shared);
     } else {
         probes
             .par_chunks_mut(CHUNK)
-            .for_each(|chunk| eval_chunk(eval, chunk, shared));
+            .for_each(|chunk| eval_chunk(eval, jets, chunk, shared));
     }
 }
 
-/// Gathers at most [`CHUNK`] query points into arrays, evaluates each run of
-/// probes of one piece in one call and hands the values back.
-fn eval_chunk<P: Probe>(eval: &PieceEval, chunk: &mut [P], shared: &P::Shared) {
-    let n = chunk.len();
+/// Gathers the query points of at most [`CHUNK`] probes into arrays,
+/// evaluates each run of probes of one piece in one call and hands the
+/// values back; probes that want a segment get their jets in one call.
+fn eval_chunk<P: Probe>(eval: &PieceEval, jets: &JetsEval, chunk: &mut [P], shared: &P::Shared) {
     let mut xs = [0.0; CHUNK];
     let mut ys = [0.0; CHUNK];
     let mut zs = [0.0; CHUNK];
     let mut out = [0.0; CHUNK];
+    // `slot[j]`: the probe whose point is `j`th in the arrays.
+    let mut slot = [0u16; CHUNK];
+    let mut n = 0;
+    // Rare (rays that crawl), so allocated only when some probe asks.
+    let mut segments: Vec<(usize, [DVec3; 2])> = Vec::new();
     for (k, probe) in chunk.iter().enumerate() {
+        if let Some(b) = probe.segment(shared) {
+            segments.push((k, b));
+            continue;
+        }
         let p = probe.query(shared);
-        xs[k] = p.x;
-        ys[k] = p.y;
-        zs[k] = p.z;
+        (xs[n], ys[n], zs[n], slot[n]) = (p.x, p.y, p.z, k as u16);
+        n += 1;
     }
     let mut start = 0;
     while start < n {
-        let piece = chunk[start].piece();
-        let end = start + chunk[start..].iter().take_while(|p| p.piece() == piece).count();
+        let piece = chunk[usize::from(slot[start])].piece();
+        let end = start
+            + slot[start..n]
+                .iter()
+                .take_while(|&&k| chunk[usize::from(k)].piece() == piece)
+                .count();
         eval(
             piece,
             &xs[start..end],
@@ -231,8 +286,17 @@ fn eval_chunk<P: Probe>(eval: &PieceEval, chunk: &mut [P], shared: &P::Shared) {
         );
         start = end;
     }
-    for (probe, &f) in chunk.iter_mut().zip(&out[..n]) {
-        probe.advance(f, shared);
+    for (&k, &f) in slot[..n].iter().zip(&out[..n]) {
+        chunk[usize::from(k)].advance(f, shared);
+    }
+    if !segments.is_empty() {
+        let boxes: Vec<[DVec3; 2]> = segments.iter().map(|s| s.1).collect();
+        // A field without jets leaves them unknown: the probes then fall back.
+        let mut out = vec![Jet::unknown(); boxes.len()];
+        jets(&boxes, &mut out);
+        for ((k, _), jet) in segments.iter().zip(&out) {
+            chunk[*k].advance_jet(jet, shared);
+        }
     }
 }
 

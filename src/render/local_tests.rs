@@ -26,6 +26,13 @@ const CSG: &str = "bounds [-2, -2, -2] .. [2, 2, 2];
 const TANGLE: &str = "bounds [-2.5, -2.5, -2.5] .. [2.5, 2.5, 2.5];
     surface x^4 - 5*x^2 + y^4 - 5*y^2 + z^4 - 5*z^2 + 11.8;";
 
+/// A sheet of Clebsch's cubic over a rational weight, cut by a ball: its
+/// cells are loose, so rays grazing its silhouettes crawl.
+const CLEBSCH: &str = "bounds [-1.4, -1.4, -1.4] .. [1.4, 1.4, 1.4];
+    let c = 81 * (x^3 + y^3 + z^3) - 189 * (x^2*y + x^2*z + y^2*x + y^2*z + z^2*x + z^2*y)
+        + 54 * x*y*z + 126 * (x*y + y*z + z*x) - 9 * (x^2 + y^2 + z^2) - 9 * (x + y + z) + 1;
+    surface max(abs(c / (1 + 9 * (x^2 + y^2 + z^2))) - 0.6, length(p) - 1.25);";
+
 fn surface(src: &str) -> Surface {
     compile_source(src).expect("compiles")
 }
@@ -42,10 +49,22 @@ fn global(s: &Surface) -> f64 {
         .expect("bounded")
 }
 
-fn render_with(s: &Surface, scene: &Scene, (w, h): (u32, u32), method: Method, bound: BoundMode) -> RenderOutput {
+fn render_with(s: &Surface, scene: &Scene, size: (u32, u32), method: Method, bound: BoundMode) -> RenderOutput {
+    render_segments(s, scene, size, method, bound, true)
+}
+
+fn render_segments(
+    s: &Surface,
+    scene: &Scene,
+    (w, h): (u32, u32),
+    method: Method,
+    bound: BoundMode,
+    segments: bool,
+) -> RenderOutput {
     let mut opts = RenderOptions::new(w, h, global(s));
     opts.method = method;
     opts.bound = bound;
+    opts.segments = segments;
     let out = render(&TapeField::new(s), scene, &opts, None).expect("render");
     assert!(out.stats.complete);
     assert_eq!(out.stats.bound, bound);
@@ -114,6 +133,33 @@ fn local_and_global_renders_agree_and_local_is_cheaper() {
             if algebraic {
                 assert!(ratio < 0.5, "{name} {method}: local/global evaluations {ratio}");
             }
+        }
+    }
+}
+
+#[test]
+fn segment_tests_cut_the_crawl_and_change_no_hit() {
+    let (w, h) = (128, 96);
+    for (name, src) in [("clebsch", CLEBSCH), ("barth sextic", BARTH)] {
+        let s = surface(src);
+        let scene = scene_of(&s, w, h);
+        let view = View::new(&scene.camera, w, h);
+        for method in METHODS {
+            let off = render_segments(&s, &scene, (w, h), method, BoundMode::Local, false);
+            let on = render_segments(&s, &scene, (w, h), method, BoundMode::Local, true);
+            let (frac, worst) = agreement(&on, &off, view.pixel_angle());
+            let depth = same_depth(&s, &view, &on, &off);
+            let ratio = on.stats.evaluations as f64 / off.stats.evaluations as f64;
+            eprintln!(
+                "{name} {method}: agreement {frac:.4}, same depth {depth:.4}, worst {worst:.3}, evals/px {:.1} -> {:.1}, jets/px {:.3}",
+                off.stats.evaluations_per_pixel(),
+                on.stats.evaluations_per_pixel(),
+                on.stats.segment_jets as f64 / f64::from(w * h)
+            );
+            assert_eq!(off.stats.segment_jets, 0);
+            assert!(on.stats.segment_jets > 0, "{name} {method}: no segment tests");
+            assert!(frac >= 0.995 && depth >= 0.995, "{name} {method}: {frac} {depth}");
+            assert!(ratio < 0.9, "{name} {method}: evaluations {ratio} of those without");
         }
     }
 }

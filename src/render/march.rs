@@ -14,9 +14,11 @@
 
 use super::camera::box_corners;
 use super::field::{eval_round, Field, Probe};
+use super::hood::Hood;
 use super::local::LocalBounds;
 use super::pieces::{PieceId, WHOLE};
 use super::stop::Stop;
+use crate::lipschitz::Jet;
 use glam::DVec3;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -34,6 +36,10 @@ const PREDICT_BEYOND: f64 = 0.5 * BRACKET_FRACTION;
 const SECANT_TRIES: u32 = 4;
 /// Cap on refinement steps (only reached when L is far below the true bound).
 const MAX_REFINE: u32 = 64;
+/// March steps that one jet cost unit ([`Field::local_cost`]) is worth, for
+/// the segment tests: a unit of a jet took about 0.03 us on polynomials
+/// (0.1 us on blob sets) in session 4, a step of a ray about 0.15 us.
+const STEPS_PER_JET_UNIT: f64 = 0.2;
 
 /// Data every marcher of a render shares.
 #[derive(Clone, Debug)]
@@ -52,6 +58,8 @@ pub(crate) struct MarchParams {
     pub r_far: f64,
     /// Cap on evaluations per ray.
     pub max_steps: u32,
+    /// What a segment test costs, in march steps (0: no segment tests).
+    segment_cost: u32,
     /// Rays that reached the cap without a hit (and so count as misses).
     capped: Arc<AtomicU64>,
 }
@@ -71,6 +79,7 @@ impl MarchParams {
             eye,
             r_far,
             max_steps,
+            segment_cost: 0,
             capped: Arc::new(AtomicU64::new(0)),
         }
     }
@@ -89,6 +98,13 @@ impl MarchParams {
     /// The same parameters with local bounds.
     pub fn with_local(mut self, local: LocalBounds) -> Self {
         self.local = Some(Arc::new(local));
+        self
+    }
+
+    /// The same parameters with segment tests for crawling rays, whose jets
+    /// cost `jet_cost` units ([`Field::local_cost`]) each.
+    pub fn with_segments(mut self, jet_cost: f64) -> Self {
+        self.segment_cost = (jet_cost * STEPS_PER_JET_UNIT).ceil().clamp(1.0, f64::from(u32::MAX)) as u32;
         self
     }
 
@@ -193,6 +209,12 @@ enum Phase {
         lo: f64,
         f_lo: f64,
     },
+    /// A jet of f over the box around the segment `[t, t + len]` ahead is
+    /// wanted (`d`: the empty distance the point bounds gave).
+    Segment {
+        len: f64,
+        d: f64,
+    },
     Done(Outcome),
 }
 
@@ -235,6 +257,11 @@ pub(crate) struct RayMarch {
     probed_back: f64,
     phase: Phase,
     steps: u32,
+    /// Steps taken short of a footprint since the last segment test (see
+    /// [`RayMarch::crawls`]).
+    crawl: u32,
+    /// The length for the next segment test (0: none yet).
+    seg_len: f64,
     /// The pruned tape it evaluates beyond `near_end` (its cone's).
     pub piece: PieceId,
     /// Its cone's tape pruned near the cone's front, valid up to `near_end`.
@@ -262,6 +289,8 @@ impl RayMarch {
             probed_back: 0.0,
             phase: Phase::Step,
             steps: spec.steps,
+            crawl: 0,
+            seg_len: 0.0,
             piece: WHOLE,
             near: WHOLE,
             near_end: f64::NEG_INFINITY,
@@ -349,6 +378,18 @@ impl RayMarch {
             };
             return self.graze(t, lo, f_lo, 1);
         }
+        if self.crawls(d, w, mp) {
+            let len = if self.seg_len > 0.0 {
+                self.seg_len
+            } else {
+                w.max(f64::from(mp.segment_cost) * d)
+            };
+            let len = len.min(self.t_exit - t);
+            if len > d {
+                self.phase = Phase::Segment { len, d };
+                return;
+            }
+        }
         if d >= w || self.probed_t >= t + w || self.receding(f) {
             // Far from the surface, a probe a footprint ahead or more already
             // holds the sign, or |f| grows (the ray heads away from the
@@ -367,6 +408,58 @@ impl RayMarch {
             return self.finish(Outcome::Miss);
         }
         self.phase = Phase::Probe { tp, d };
+    }
+
+    /// Whether the ray, with the empty distance `d` short of the footprint
+    /// `w`, has crawled long enough for a segment test: a jet of f over the
+    /// segment ahead, whose slope bound along the ray is tight where the
+    /// grid's cells are not (a ray grazing a silhouette creeps by steps far
+    /// below a footprint for hundreds of evaluations). Counted like renting
+    /// skis: a test once the crawl has cost as many steps as a test does
+    /// (half as many after a test that saved less than it cost, which tries
+    /// a shorter segment). Only with segment tests on.
+    fn crawls(&mut self, d: f64, w: f64, mp: &MarchParams) -> bool {
+        if mp.segment_cost == 0 || d >= w {
+            self.crawl = 0;
+            return false;
+        }
+        self.crawl += 1;
+        self.crawl >= mp.segment_cost
+    }
+
+    /// Takes the jet over the segment test's box ([`segment_free`]) and
+    /// steps by the better of its distance and the point bounds' `d`; the
+    /// next test is twice as long after a whole segment passed, else between
+    /// what this one reached and its length, and follows at once if this one
+    /// saved more steps than it cost.
+    fn take_segment(&mut self, jet: &Jet, len: f64, d: f64, mp: &MarchParams) {
+        let free = segment_free(jet, self.last_f, self.dir, len, mp.lipschitz());
+        let paid = free >= f64::from(mp.segment_cost) * d;
+        self.seg_len = if free >= len {
+            2.0 * len
+        } else {
+            (free * len).sqrt().max(d)
+        };
+        self.crawl = if paid { mp.segment_cost } else { mp.segment_cost / 2 };
+        let reach = self.t + free.max(d);
+        if self.probed_t > self.t {
+            if reach >= self.probed_t - self.probed_back && reach <= self.probed_t {
+                // The empty stretches meet: go on from the pending probe.
+                let (tp, fp) = (self.probed_t, self.probed_f);
+                self.probed_t = f64::NEG_INFINITY;
+                return self.decide(tp, fp, self.free_ahead(tp, fp, mp), mp);
+            }
+            if reach > self.probed_t {
+                self.probed_t = f64::NEG_INFINITY;
+            }
+        }
+        self.step_by(free.max(d));
+    }
+
+    /// The segment test's box: around `[t, t + len]`, inside the bounds box.
+    fn segment_box(&self, len: f64, mp: &MarchParams) -> [DVec3; 2] {
+        let (a, b) = (self.origin + self.dir * self.t, self.origin + self.dir * (self.t + len));
+        [mp.clamp(a.min(b)), mp.clamp(a.max(b))]
     }
 
     /// Whether `|f|` at the front grew since the point before it on the same
@@ -449,8 +542,27 @@ impl RayMarch {
             Phase::Probe { tp, .. } => tp,
             Phase::Refine { at, .. } => at,
             Phase::Graze { tp, .. } => tp,
-            Phase::Step | Phase::Done(_) => self.t,
+            Phase::Step | Phase::Segment { .. } | Phase::Done(_) => self.t,
         }
+    }
+}
+
+/// How far along the unit direction `dir` from a point where f is `f` the
+/// jet of f over a box holding the segment `[0, len]` from it proves f free
+/// of zeros (at most `len`): all of it where f keeps one sign over the box,
+/// else `|f| / s` with `s` the box's steepest slope of f toward 0 along
+/// `dir` (mean value theorem, as for the grid's cells), each bound capped by
+/// the global bound `lipschitz`.
+fn segment_free(jet: &Jet, f: f64, dir: DVec3, len: f64, lipschitz: f64) -> f64 {
+    let hood = Hood::of_jet(jet, lipschitz);
+    if !hood.may_vanish {
+        return len;
+    }
+    let toward = hood.max_slope(if f > 0.0 { -dir } else { dir }, lipschitz);
+    if toward > 0.0 {
+        (f.abs() / toward).min(len)
+    } else {
+        len
     }
 }
 
@@ -480,12 +592,29 @@ impl Probe for RayMarch {
         self.consume(f, mp);
         self.cap(mp);
     }
+
+    fn segment(&self, mp: &MarchParams) -> Option<[DVec3; 2]> {
+        match self.phase {
+            Phase::Segment { len, .. } => Some(self.segment_box(len, mp)),
+            _ => None,
+        }
+    }
+
+    fn advance_jet(&mut self, jet: &Jet, mp: &MarchParams) {
+        let Phase::Segment { len, d } = self.phase else {
+            unreachable!("a jet is only asked for in a segment test");
+        };
+        self.steps = self.steps.saturating_add(1);
+        self.take_segment(jet, len, d, mp);
+        self.cap(mp);
+    }
 }
 
 impl RayMarch {
     /// The cap counts every evaluation but lets a found bracket be refined.
     fn cap(&mut self, mp: &MarchParams) {
-        if matches!(self.phase, Phase::Step | Phase::Probe { .. }) && self.steps >= mp.max_steps {
+        if matches!(self.phase, Phase::Step | Phase::Probe { .. } | Phase::Segment { .. }) && self.steps >= mp.max_steps
+        {
             mp.capped.fetch_add(1, Ordering::Relaxed);
             self.finish(Outcome::Miss);
         }
@@ -546,7 +675,7 @@ impl RayMarch {
                 }
                 self.graze(hit, tp, f, k + 1);
             }
-            Phase::Done(_) => {}
+            Phase::Segment { .. } | Phase::Done(_) => {}
         }
     }
 }
@@ -729,6 +858,71 @@ mod tests {
             let Outcome::Hit(t) = o else { panic!("{name}: miss") };
             let footprint = 0.01 * 4.7;
             assert!((t - 4.7).abs() <= footprint / 16.0, "{name}: t = {t}");
+        }
+    }
+
+    /// Surfaces for the segment tests' property test, with their compiled
+    /// tapes' global bounds (sound whatever the search's budget).
+    fn segment_surfaces() -> &'static [(crate::compile::Surface, f64)] {
+        static SURFACES: std::sync::OnceLock<Vec<(crate::compile::Surface, f64)>> = std::sync::OnceLock::new();
+        SURFACES.get_or_init(|| {
+            [
+                "surface (x^2 + y^2 + z^2 + 1 - 0.16)^2 - 4 * (x^2 + z^2);",
+                "surface abs((x^3 + y^3 + z^3 - 3*x*y*z + x*y - 0.2) / (1 + x^2 + y^2 + z^2)) - 0.3;",
+                "blobs b { kernel wyvill; blob [-0.6, 0, 0] radius 1; blob [0.5, 0.2, 0.1] radius 0.8;
+                    blob [0, -0.5, 0.4] radius 0.7; } surface 0.3 - b(p);",
+                "surface length(p) - 1 + 0.2 * fbm(p * 2, 2, 2, 0.5);",
+            ]
+            .iter()
+            .map(|src| {
+                let s = crate::compile::compile_source(&format!("bounds [-2.5, -2.5, -2.5] .. [2.5, 2.5, 2.5]; {src}"))
+                    .expect("compiles");
+                let opts = crate::lipschitz::SearchOptions {
+                    max_cells: 4000,
+                    ..crate::lipschitz::SearchOptions::default()
+                };
+                let l = crate::lipschitz::global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts)
+                    .value
+                    .expect("bounded");
+                (s, l)
+            })
+            .collect()
+        })
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(400))]
+        /// A segment test's distance never passes a zero of f: f keeps the
+        /// sign it has at the start all along it (sampled densely).
+        #[test]
+        fn segment_tests_never_pass_a_zero(
+            which in 0usize..4,
+            ox in -1.0f64..1.0, oy in -1.0f64..1.0, oz in -1.0f64..1.0,
+            dx in -1.0f64..1.0, dy in -1.0f64..1.0, dz in -1.0f64..1.0,
+            len in 0.001f64..1.2,
+        ) {
+            use crate::render::Field;
+            let (s, l) = &segment_surfaces()[which];
+            let dir = DVec3::new(dx, dy, dz);
+            proptest::prop_assume!(dir.length() > 0.1);
+            let dir = dir.normalize();
+            let o = DVec3::new(ox, oy, oz);
+            let end = o + dir * len;
+            let field = crate::render::TapeField::new(s);
+            let mut jet = [Jet::default()];
+            proptest::prop_assert!(field.local_jets(&[[o.min(end), o.max(end)]], &mut jet));
+            let mut eval = crate::eval::PointEval::new(&s.tape);
+            let f = eval.eval(o.to_array());
+            proptest::prop_assume!(f.is_finite() && f != 0.0);
+            let free = segment_free(&jet[0], f, dir, len, *l);
+            proptest::prop_assert!((0.0..=len).contains(&free));
+            for k in 1..=256 {
+                let v = eval.eval((o + dir * (free * f64::from(k) / 256.0)).to_array());
+                proptest::prop_assert!(v == 0.0 || (v > 0.0) == (f > 0.0), "sign change before {free} (len {len}): f {f} -> {v}");
+            }
+            // Knowing nothing, the distance is the global bound's.
+            let blind = segment_free(&Jet::unknown(), f, dir, len, *l);
+            proptest::prop_assert!((blind - (f.abs() / l).min(len)).abs() <= 1e-9 * blind.max(1e-300));
         }
     }
 

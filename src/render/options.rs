@@ -158,6 +158,9 @@ pub struct RenderOptions {
     /// [`MAX_LOCAL_REFINE`]; 1: none) in the cells where f may vanish;
     /// `None` (the default) chooses from the same budget as the grid.
     pub local_refine: Option<u32>,
+    /// Local bounds: a ray that crawls (many steps short of a footprint,
+    /// grazing a silhouette) tests a segment ahead by one jet of f over it.
+    pub segments: bool,
     /// Stop refining after this long and return the best image so far.
     pub time_limit: Option<Duration>,
     /// Active regions (progressive only): samples touching them refine first.
@@ -195,6 +198,7 @@ impl RenderOptions {
             bound: BoundMode::Local,
             local_cells: None,
             local_refine: None,
+            segments: true,
             time_limit: None,
             regions: Vec::new(),
             aa: 1,
