@@ -220,6 +220,11 @@ impl LocalBounds {
         (lo, (lo + size).min(self.hi))
     }
 
+    /// The side of a cell along each axis.
+    pub fn cell_size(&self) -> DVec3 {
+        self.size
+    }
+
     /// Cells per axis.
     pub fn cells(&self) -> usize {
         self.n

@@ -60,6 +60,9 @@ pub(crate) struct MarchParams {
     pub max_steps: u32,
     /// What a segment test costs, in march steps (0: no segment tests).
     segment_cost: u32,
+    /// The longest segment tested: the grid's smallest cell side (a jet's
+    /// cost is measured on boxes of a cell, and a noise's grows with its box).
+    max_segment: f64,
     /// Rays that reached the cap without a hit (and so count as misses).
     capped: Arc<AtomicU64>,
 }
@@ -80,6 +83,7 @@ impl MarchParams {
             r_far,
             max_steps,
             segment_cost: 0,
+            max_segment: 0.0,
             capped: Arc::new(AtomicU64::new(0)),
         }
     }
@@ -102,9 +106,13 @@ impl MarchParams {
     }
 
     /// The same parameters with segment tests for crawling rays, whose jets
-    /// cost `jet_cost` units ([`Field::local_cost`]) each.
+    /// cost `jet_cost` units ([`Field::local_cost`]) each; only with local
+    /// bounds, whose cells set the longest segment.
     pub fn with_segments(mut self, jet_cost: f64) -> Self {
-        self.segment_cost = (jet_cost * STEPS_PER_JET_UNIT).ceil().clamp(1.0, f64::from(u32::MAX)) as u32;
+        if let Some(local) = &self.local {
+            self.segment_cost = (jet_cost * STEPS_PER_JET_UNIT).ceil().clamp(1.0, f64::from(u32::MAX)) as u32;
+            self.max_segment = local.cell_size().min_element();
+        }
         self
     }
 
@@ -384,7 +392,7 @@ impl RayMarch {
             } else {
                 w.max(f64::from(mp.segment_cost) * d)
             };
-            let len = len.min(self.t_exit - t);
+            let len = len.min(mp.max_segment).min(self.t_exit - t);
             if len > d {
                 self.phase = Phase::Segment { len, d };
                 return;
