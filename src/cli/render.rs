@@ -113,6 +113,13 @@ fn parse_region(s: &str) -> Result<Rect, String> {
 /// saved up to 1.4 s before the first preview.
 const LOCAL_SEARCH: Duration = Duration::from_millis(100);
 
+/// Cells for the same search: it usually ends by these (polynomials in a few
+/// milliseconds, clebsch in 0.08 s), so the bound, and the evaluations that
+/// depend on it, are the same on every machine; the time is the backstop
+/// for heavy fields (noise, blob sets). Clebsch with 4 096 cells (bound 228
+/// instead of 116) took as many evaluations to within 0.3 %.
+const LOCAL_SEARCH_CELLS: usize = 16_384;
+
 /// Time for the automatic bound's search with one global bound, whose every
 /// step it sets.
 const GLOBAL_SEARCH: Duration = Duration::from_millis(1500);
@@ -134,13 +141,13 @@ fn time_limit(a: &RenderArgs) -> Result<Option<Duration>, CliError> {
 /// The automatic bound's search for a render: its time budget is set by the
 /// bound mode, and is at most half of the render's time limit.
 fn search_options(bound: BoundMode, time_limit: Option<Duration>) -> SearchOptions {
-    let budget = match bound {
-        BoundMode::Local => LOCAL_SEARCH,
-        BoundMode::Global => GLOBAL_SEARCH,
+    let (budget, max_cells) = match bound {
+        BoundMode::Local => (LOCAL_SEARCH, LOCAL_SEARCH_CELLS),
+        BoundMode::Global => (GLOBAL_SEARCH, 200_000),
     };
     SearchOptions {
         tolerance: 1.02,
-        max_cells: 200_000,
+        max_cells,
         time_limit: time_limit.map_or(budget, |l| budget.min(l / 2)),
         stall: Some(SEARCH_STALL),
         ..SearchOptions::default()
@@ -327,5 +334,6 @@ mod tests {
         assert_eq!(budget(BoundMode::Local, Some(10.0)), LOCAL_SEARCH);
         assert_eq!(budget(BoundMode::Local, Some(0.0)), Duration::ZERO);
         assert_eq!(search_options(BoundMode::Local, None).stall, Some(SEARCH_STALL));
+        assert!(search_options(BoundMode::Local, None).max_cells < search_options(BoundMode::Global, None).max_cells);
     }
 }
