@@ -37,9 +37,12 @@ const SECANT_TRIES: u32 = 4;
 /// Cap on refinement steps (only reached when L is far below the true bound).
 const MAX_REFINE: u32 = 64;
 /// March steps that one jet cost unit ([`Field::local_cost`]) is worth, for
-/// the segment tests: a unit of a jet took about 0.03 us on polynomials
-/// (0.1 us on blob sets) in session 4, a step of a ray about 0.15 us.
-const STEPS_PER_JET_UNIT: f64 = 0.2;
+/// the segment tests. Measured in session 5: a unit took 0.04 to 0.07 us
+/// over boxes of a 32^3 grid's cell on nine fields (polynomials, blob sets,
+/// CSG, the gyroid; a noise 0.16 us), a step of a ray about 0.11 us of one
+/// core (clebsch); of 0.1, 0.2 and 0.4 steps per unit, 0.4 rendered
+/// clebsch, barth, the heart and blobs_many fastest and 10 000 blobs as fast.
+const STEPS_PER_JET_UNIT: f64 = 0.4;
 
 /// Data every marcher of a render shares.
 #[derive(Clone, Debug)]
