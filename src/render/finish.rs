@@ -77,17 +77,22 @@ pub(crate) fn ensure_normals(ctx: &Ctx, px: &mut Pixels) {
         .into_par_iter()
         .filter(|&i| px.is_hit(i) && px.normals[i].is_nan())
         .collect();
-    let dirs: Vec<DVec3> = todo.iter().map(|&i| ctx.camera_ray(i, 0.0, 0).dir).collect();
-    let points: Vec<DVec3> = todo
-        .iter()
-        .zip(&dirs)
-        .map(|(&i, d)| ctx.view.eye + *d * px.hit_t[i])
-        .collect();
+    let (dirs, points): (Vec<DVec3>, Vec<DVec3>) = todo
+        .par_iter()
+        .map(|&i| {
+            let d = ctx.camera_ray(i, 0.0, 0).dir;
+            (d, ctx.view.eye + d * px.hit_t[i])
+        })
+        .unzip();
     let grads = gradients(&ctx.field, &points);
+    let normals: Vec<(DVec3, bool)> = (0..todo.len())
+        .into_par_iter()
+        .map(|k| (facing_normal(grads[k], dirs[k]), is_flat(ctx, grads[k], points[k])))
+        .collect();
     let mut flat = Vec::new();
-    for (((&i, g), d), p) in todo.iter().zip(grads).zip(dirs).zip(&points) {
-        px.normals[i] = facing_normal(g, d);
-        if is_flat(ctx, g, *p) {
+    for (&i, (n, is_flat)) in todo.iter().zip(normals) {
+        px.normals[i] = n;
+        if is_flat {
             flat.push(i);
         }
     }
@@ -151,9 +156,9 @@ pub(crate) fn shade_points(ctx: &Ctx, pts: &[ShadePoint], shadows: bool) -> (Vec
 /// anti-aliasing as the options ask; returns false if those were stopped.
 pub(crate) fn shade_final(ctx: &Ctx, px: &mut Pixels, extras: bool) -> (Vec<DVec3>, bool) {
     ensure_normals(ctx, px);
-    let hits: Vec<usize> = (0..ctx.len()).filter(|&i| px.is_hit(i)).collect();
+    let hits: Vec<usize> = (0..ctx.len()).into_par_iter().filter(|&i| px.is_hit(i)).collect();
     let pts: Vec<ShadePoint> = hits
-        .iter()
+        .par_iter()
         .map(|&i| hit_point(ctx, i, px.hit_t[i], px.normals[i]))
         .collect();
     let (shaded, mut complete) = shade_points(ctx, &pts, extras && ctx.opts.shadows);
