@@ -220,6 +220,31 @@ impl LocalBounds {
         (lo, (lo + size).min(self.hi))
     }
 
+    /// Bounds `[lo, hi]` of the slope of f along the unit direction `dir`
+    /// over the segment from `a` to `b` (points of the box): from the
+    /// narrowest neighbourhood of `a`'s cell that holds `b`'s, and of its
+    /// fine cell where both lie in fine cells of one cell (the tighter ends).
+    pub fn slope_along(&self, a: DVec3, b: DVec3, dir: DVec3) -> (f64, f64) {
+        let ((ua, ca), (ub, cb)) = (self.locate(a), self.locate(b));
+        let apart = (0..3).map(|i| ca[i].abs_diff(cb[i])).max().unwrap_or(0);
+        let index = (ca[2] * self.n + ca[1]) * self.n + ca[0];
+        let levels = self.reach.len();
+        let j = self.reach.iter().position(|&r| r >= apart).unwrap_or(levels - 1);
+        let hood = &self.hoods[index * levels + j];
+        let (l, cap) = (self.lipschitz, self.lipschitz);
+        let (mut lo, mut hi) = (-hood.max_slope(-dir, cap), hood.max_slope(dir, cap));
+        if apart == 0 {
+            if let (Some((pa, ha)), Some((pb, _))) = (self.fine_place(ua, ca), self.fine_place(ub, cb)) {
+                let fine_apart = (0..3).map(|i| pa.below[i].abs_diff(pb.below[i])).max().unwrap_or(0);
+                if let Some(h) = ha.get(fine_apart) {
+                    lo = lo.max(-h.max_slope(-dir, l));
+                    hi = hi.min(h.max_slope(dir, l));
+                }
+            }
+        }
+        (lo, hi)
+    }
+
     /// The side of a cell along each axis.
     pub fn cell_size(&self) -> DVec3 {
         self.size

@@ -165,6 +165,65 @@ fn segment_tests_cut_the_crawl_and_change_no_hit() {
 }
 
 #[test]
+fn local_hits_are_within_a_sixteenth_of_a_footprint() {
+    // Brackets closed by the slope bounds (no refinement evaluation) must be
+    // as exact as refined ones: a gently curved sheet (its cells' slopes
+    // are tight, so most brackets close that way) and a sphere, against
+    // the first crossing found by dense sampling and bisection.
+    let (w, h) = (96, 72);
+    for (src, eye) in [
+        (
+            "bounds [-1.5, -1.5, -1.5] .. [1.5, 1.5, 1.5]; surface z - 0.2 + 0.15 * (x^2 + y^2) + 0.1 * x * y;",
+            DVec3::new(0.2, 0.3, 4.0),
+        ),
+        (
+            "bounds [-1.5, -1.5, -1.5] .. [1.5, 1.5, 1.5]; surface x^2 + y^2 + z^2 - 1;",
+            DVec3::new(0.3, 0.4, 4.0),
+        ),
+    ] {
+        let s = surface(src);
+        let camera = Camera::new(eye, DVec3::ZERO, 40.0);
+        let view = View::new(&camera, w, h);
+        let mut f = PointEval::new(&s.tape);
+        for method in METHODS {
+            let out = render_with(&s, &Scene::new(camera), (w, h), method, BoundMode::Local);
+            let mut checked = 0;
+            for i in (0..(w * h) as usize).step_by(7) {
+                let dir = view.pixel_dir(i as u32 % w, i as u32 / w);
+                let mut at = |t: f64| f.eval((eye + dir * t).to_array());
+                // The first sign change at 1/4000 of [2, 6], then bisection.
+                let Some(k) = (0..4000).find(|&k| at(2.0 + k as f64 * 1e-3) * at(2.0 + (k + 1) as f64 * 1e-3) <= 0.0)
+                else {
+                    continue;
+                };
+                let (mut lo, mut hi) = (2.0 + k as f64 * 1e-3, 2.0 + (k + 1) as f64 * 1e-3);
+                for _ in 0..60 {
+                    let mid = 0.5 * (lo + hi);
+                    if at(mid) * at(lo) > 0.0 {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                let fp = view.pixel_angle() * lo;
+                // Skip grazing rays (near silhouettes): |slope| along the ray small.
+                let slope = (at(lo + fp) - at(lo - fp)) / (2.0 * fp);
+                if !(out.hit[i] && slope.abs() > 0.2) {
+                    continue;
+                }
+                assert!(
+                    (out.depth[i] - lo).abs() <= fp / 16.0,
+                    "{src} {method}: pixel {i} at {} not {lo}",
+                    out.depth[i]
+                );
+                checked += 1;
+            }
+            assert!(checked > 150, "{src} {method}: only {checked} pixels checked");
+        }
+    }
+}
+
+#[test]
 fn local_renders_are_exact_against_references() {
     // The unit sphere as a polynomial (not a distance: local bounds matter).
     let s = surface("bounds [-1.5, -1.5, -1.5] .. [1.5, 1.5, 1.5]; surface x^2 + y^2 + z^2 - 1;");
@@ -336,6 +395,41 @@ proptest::proptest! {
         }
         // Slopes along a ray must sometimes beat the ball, or the test shows nothing of them.
         proptest::prop_assert!(longer > 0, "no ray went further than its ball");
+    }
+
+    /// The slope bounds along a segment hold the slope of f along it at
+    /// sampled points (by the gradient), for segments within a cell, across
+    /// a few cells and across many.
+    #[test]
+    fn slopes_along_segments_hold_the_sampled_slopes(
+        a in 0.1f64..3.0, b in -2.0f64..2.0, c in 0.0f64..2.0, d in 0.5f64..6.0,
+        cells in 1u32..40, refine in 1u32..5, seed in 0u64..1000,
+    ) {
+        let (s, _, local) = random_case(a, b, c, d, cells, refine);
+        let (lo, hi) = (DVec3::from(s.bounds.lo), DVec3::from(s.bounds.hi));
+        let mut grads = GradEval::new(&s.tape);
+        let mut rng = Rng::new(seed);
+        let mut narrower = 0;
+        for k in 0..60 {
+            let p = DVec3::from(rng.point(s.bounds.lo, s.bounds.hi));
+            let dir = DVec3::from(rng.point([-1.0; 3], [1.0; 3])).normalize_or_zero();
+            let len = [0.2, 1.5, 20.0][k % 3] * local.cell_size().min_element() * rng.unit();
+            let q = (p + dir * len).clamp(lo, hi);
+            let (s_lo, s_hi) = local.slope_along(p, q, dir);
+            let l = local.cell_bound(p).max(1e-300);
+            narrower += usize::from(s_hi - s_lo < 1.9 * l);
+            for j in 0..=20 {
+                let x = p + (q - p) * (j as f64 / 20.0);
+                let g = grads.eval(x.to_array());
+                let slope = dir.dot(DVec3::from(g.d));
+                let slack = 1e-9 * (1.0 + slope.abs());
+                proptest::prop_assert!(
+                    slope >= s_lo - slack && slope <= s_hi + slack,
+                    "slope {} at {:?} outside [{}, {}] for {:?} -> {:?}", slope, x, s_lo, s_hi, p, q
+                );
+            }
+        }
+        proptest::prop_assert!(narrower > 0, "no slope bound was narrower than the cell's |grad f|");
     }
 }
 

@@ -138,6 +138,13 @@ impl MarchParams {
         }
     }
 
+    /// Bounds of the slope of f along the unit direction `dir` over the
+    /// segment from `a` to `b` (points of the box), from the local bounds;
+    /// `None` without them.
+    pub fn slope_along(&self, a: DVec3, b: DVec3, dir: DVec3) -> Option<(f64, f64)> {
+        self.local.as_ref().map(|local| local.slope_along(a, b, dir))
+    }
+
     /// A bound of |grad f| near `p` (a point of the box): its cell's, or `L`.
     pub fn bound_near(&self, p: DVec3) -> f64 {
         match &self.local {
@@ -370,7 +377,7 @@ impl RayMarch {
             return self.finish(Outcome::Hit(t));
         }
         if self.last_f.is_finite() && (f > 0.0) != (self.last_f > 0.0) {
-            return self.bracket(self.last_t, self.last_f, t, f, 0);
+            return self.bracket(self.last_t, self.last_f, t, f, 0, mp);
         }
         (self.prev_t, self.prev_f) = (self.last_t, self.last_f);
         (self.last_t, self.last_f) = (t, f);
@@ -527,10 +534,15 @@ impl RayMarch {
     /// between the two, so two evaluations narrow a bracket of a footprint to
     /// a sixteenth (bisection takes four). Bisection takes over after
     /// [`SECANT_TRIES`], so a bracket always shrinks.
-    fn bracket(&mut self, lo: f64, f_lo: f64, hi: f64, f_hi: f64, n: u32) {
+    fn bracket(&mut self, lo: f64, f_lo: f64, hi: f64, f_hi: f64, n: u32, mp: &MarchParams) {
         let width = BRACKET_FRACTION * self.footprint.at(lo);
         if hi - lo <= width || n >= MAX_REFINE {
             return self.finish(Outcome::Hit(secant(lo, f_lo, hi, f_hi)));
+        }
+        if let Some((a, b)) = self.located_root(lo, f_lo, hi, f_hi, mp) {
+            if b - a <= width {
+                return self.finish(Outcome::Hit(0.5 * (a + b)));
+            }
         }
         let at = if n < SECANT_TRIES {
             let beside = if n.is_multiple_of(2) { -0.25 } else { 0.25 } * width;
@@ -546,6 +558,20 @@ impl RayMarch {
             n,
             at,
         };
+    }
+
+    /// Where in the bracket `[lo, hi]` (f is `f_lo` and `f_hi` at its ends,
+    /// of opposite signs) the local bounds place the crossing: where the
+    /// slope of f along the ray keeps one sign over the bracket, f is
+    /// monotone there with `|slope|` in `[m, M]`, so the root lies within
+    /// `|f_lo| / [M, m]` of `lo` and `|f_hi| / [M, m]` of `hi`. `None`
+    /// without local bounds, where the slope may vanish, or off the box.
+    fn located_root(&self, lo: f64, f_lo: f64, hi: f64, f_hi: f64, mp: &MarchParams) -> Option<(f64, f64)> {
+        let (a, b) = (self.origin + self.dir * lo, self.origin + self.dir * hi);
+        if mp.clamp(a) != a || mp.clamp(b) != b {
+            return None;
+        }
+        root_within(lo, f_lo, hi, f_hi, mp.slope_along(a, b, self.dir)?)
     }
 
     fn query_t(&self) -> f64 {
@@ -575,6 +601,23 @@ fn segment_free(jet: &Jet, f: f64, dir: DVec3, len: f64, lipschitz: f64) -> f64 
     } else {
         len
     }
+}
+
+/// Where the root of f lies in `[lo, hi]`, given f's values `f_lo`, `f_hi`
+/// of opposite signs at the ends and bounds `[s_lo, s_hi]` of its slope
+/// over it: if the slope keeps f's direction from `f_lo` toward 0 with
+/// `|slope|` in `[m, M]`, `m > 0`, the root is unique and lies within
+/// `|f_lo| / [M, m]` of `lo` and within `|f_hi| / [M, m]` of `hi`.
+fn root_within(lo: f64, f_lo: f64, hi: f64, f_hi: f64, (s_lo, s_hi): (f64, f64)) -> Option<(f64, f64)> {
+    let (m, big_m) = if f_lo > 0.0 { (-s_hi, -s_lo) } else { (s_lo, s_hi) };
+    if !(m > 0.0 && big_m.is_finite()) {
+        return None;
+    }
+    let (from_lo, from_hi) = (f_lo.abs(), f_hi.abs());
+    let start = (lo + from_lo / big_m).max(hi - from_hi / m);
+    let end = (lo + from_lo / m).min(hi - from_hi / big_m);
+    // Exact slope bounds (a linear f) meet at the root up to rounding.
+    (start <= end + 1e-9 * (hi - lo)).then_some((start.min(end), end.max(start)))
 }
 
 /// The root of the line through `(lo, f_lo)` and `(hi, f_hi)`, kept inside `[lo, hi]`.
@@ -643,7 +686,7 @@ impl RayMarch {
                     return self.finish(Outcome::Hit(tp));
                 }
                 if (f > 0.0) != (self.last_f > 0.0) {
-                    return self.bracket(self.t, self.last_f, tp, f, 0);
+                    return self.bracket(self.t, self.last_f, tp, f, 0, mp);
                 }
                 // The empty stretches ahead of t and behind tp cover [t, tp]: jump to the probe.
                 let back = self.free_behind(tp, f, mp);
@@ -669,9 +712,9 @@ impl RayMarch {
                     return self.finish(Outcome::Hit(at));
                 }
                 if (f > 0.0) == (f_lo > 0.0) {
-                    self.bracket(at, f, hi, f_hi, n + 1);
+                    self.bracket(at, f, hi, f_hi, n + 1, mp);
                 } else {
-                    self.bracket(lo, f_lo, at, f, n + 1);
+                    self.bracket(lo, f_lo, at, f, n + 1, mp);
                 }
             }
             Phase::Graze { tp, k, hit, lo, f_lo } => {
@@ -682,7 +725,7 @@ impl RayMarch {
                     return self.finish(Outcome::Hit(tp));
                 }
                 if (f > 0.0) != (f_lo > 0.0) {
-                    return self.bracket(lo, f_lo, tp, f, 0);
+                    return self.bracket(lo, f_lo, tp, f, 0, mp);
                 }
                 self.graze(hit, tp, f, k + 1);
             }
@@ -869,6 +912,34 @@ mod tests {
             let Outcome::Hit(t) = o else { panic!("{name}: miss") };
             let footprint = 0.01 * 4.7;
             assert!((t - 4.7).abs() <= footprint / 16.0, "{name}: t = {t}");
+        }
+    }
+
+    proptest::proptest! {
+        /// The root of a monotone f whose slope lies in the given bounds is
+        /// inside the interval `root_within` gives, and the interval is a
+        /// point for a linear f.
+        #[test]
+        fn roots_lie_where_the_slope_bounds_place_them(
+            root in -1.0f64..1.0, s0 in 0.1f64..10.0, wiggle in 0.0f64..0.9, freq in 0.5f64..20.0,
+            down in proptest::bool::ANY, a in 0.01f64..1.0, b in 0.01f64..1.0,
+        ) {
+            // f(t) = sign * (s0 (t - root) + (wiggle s0 / freq) sin(freq (t - root))):
+            // slope sign * s0 (1 + wiggle cos(...)), within s0 [1 - wiggle, 1 + wiggle].
+            let sign = if down { -1.0 } else { 1.0 };
+            let f = |t: f64| sign * (s0 * (t - root) + wiggle * s0 / freq * (freq * (t - root)).sin());
+            let (lo, hi) = (root - a, root + b);
+            let slopes = (s0 * (1.0 - wiggle), s0 * (1.0 + wiggle));
+            let slopes = if down { (-slopes.1, -slopes.0) } else { slopes };
+            let (start, end) = root_within(lo, f(lo), hi, f(hi), slopes).expect("monotone");
+            let slack = 1e-12 * (1.0 + root.abs());
+            proptest::prop_assert!(start - slack <= root && root <= end + slack, "{root} not in [{start}, {end}]");
+            // A linear f is placed exactly.
+            let g = |t: f64| sign * s0 * (t - root);
+            let (ls, le) = root_within(lo, g(lo), hi, g(hi), (s0 * sign, s0 * sign)).expect("linear");
+            proptest::prop_assert!((le - ls).abs() <= 1e-9 && (ls - root).abs() <= 1e-9, "[{ls}, {le}] for {root}");
+            // A slope bound that allows 0 places nothing.
+            proptest::prop_assert_eq!(root_within(lo, f(lo), hi, f(hi), (-1.0, 1.0)), None);
         }
     }
 
