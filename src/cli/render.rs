@@ -106,19 +106,28 @@ fn parse_region(s: &str) -> Result<Rect, String> {
     }
 }
 
-/// Time for the automatic bound's search with local bounds. There the global
-/// bound only caps the cells' own, which do the work: on the examples at
-/// 512x384 a 0.1 s search instead of one to 1.5 s changed the render by at
-/// most 0.05 s (clebsch's bound 101 instead of 70; gyroid, blobs_many) and
-/// saved up to 1.4 s before the first preview.
+/// Time for the automatic bound's search with local bounds, per
+/// [`LOCAL_SEARCH_PIXELS`] of the image (a larger image's render repays a
+/// longer search). There the global bound only caps the cells' own, which
+/// do most of the work: on the examples at 512x384 a 0.1 s search instead
+/// of one to 1.5 s changed the render by at most 0.05 s (clebsch's bound 101
+/// instead of 70; gyroid, blobs_many) and saved up to 1.4 s before the first
+/// preview. It still matters for blob sets, whose cells' jets are loose and
+/// capped by it: at 1536x1152 a bound of 11.1 instead of 6.5 for 100 blobs
+/// made fine cells look worth their 1 s build.
 const LOCAL_SEARCH: Duration = Duration::from_millis(100);
 
-/// Cells for the same search: it usually ends by these (polynomials in a few
-/// milliseconds, clebsch in 0.08 s), so the bound, and the evaluations that
-/// depend on it, are the same on every machine; the time is the backstop
-/// for heavy fields (noise, blob sets). Clebsch with 4 096 cells (bound 228
-/// instead of 116) took as many evaluations to within 0.3 %.
+/// Cells for the same search, per [`LOCAL_SEARCH_PIXELS`]: it usually ends
+/// by these (polynomials in a few milliseconds, clebsch in 0.08 s), so the
+/// bound, and the evaluations that depend on it, are the same on every
+/// machine; the time is the backstop for heavy fields (noise, blob sets).
+/// Clebsch with 4 096 cells (bound 228 instead of 116) took as many
+/// evaluations to within 0.3 %.
 const LOCAL_SEARCH_CELLS: usize = 16_384;
+
+/// The image size the local search's budgets are for (512x384); larger
+/// images scale them, up to the global search's.
+const LOCAL_SEARCH_PIXELS: f64 = 196_608.0;
 
 /// Time for the automatic bound's search with one global bound, whose every
 /// step it sets.
@@ -138,12 +147,20 @@ fn time_limit(a: &RenderArgs) -> Result<Option<Duration>, CliError> {
     }
 }
 
-/// The automatic bound's search for a render: its time budget is set by the
-/// bound mode, and is at most half of the render's time limit.
-fn search_options(bound: BoundMode, time_limit: Option<Duration>) -> SearchOptions {
+/// The automatic bound's search for a render of `pixels`: its budgets are
+/// set by the bound mode (and the size, with local bounds), and its time is
+/// at most half of the render's time limit.
+fn search_options(bound: BoundMode, pixels: u64, time_limit: Option<Duration>) -> SearchOptions {
+    const GLOBAL_CELLS: usize = 200_000;
     let (budget, max_cells) = match bound {
-        BoundMode::Local => (LOCAL_SEARCH, LOCAL_SEARCH_CELLS),
-        BoundMode::Global => (GLOBAL_SEARCH, 200_000),
+        BoundMode::Local => {
+            let scale = (pixels as f64 / LOCAL_SEARCH_PIXELS).max(1.0);
+            (
+                LOCAL_SEARCH.mul_f64(scale).min(GLOBAL_SEARCH),
+                ((LOCAL_SEARCH_CELLS as f64 * scale) as usize).min(GLOBAL_CELLS),
+            )
+        }
+        BoundMode::Global => (GLOBAL_SEARCH, GLOBAL_CELLS),
     };
     SearchOptions {
         tolerance: 1.02,
@@ -164,7 +181,7 @@ fn choose_bound(
     let s = &loaded.surface;
     let t = Instant::now();
     let auto = || {
-        let opts = search_options(a.bound, time_limit);
+        let opts = search_options(a.bound, u64::from(a.size.0) * u64::from(a.size.1), time_limit);
         global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts)
     };
     if let Some(l) = a.lipschitz {
@@ -326,14 +343,24 @@ mod tests {
 
     #[test]
     fn the_bound_search_is_short_with_local_bounds_and_fits_the_time_limit() {
-        let budget = |bound, limit: Option<f64>| search_options(bound, limit.map(Duration::from_secs_f64)).time_limit;
-        assert_eq!(budget(BoundMode::Local, None), LOCAL_SEARCH);
-        assert_eq!(budget(BoundMode::Global, None), GLOBAL_SEARCH);
+        let small = 512 * 384;
+        let budget =
+            |bound, px, limit: Option<f64>| search_options(bound, px, limit.map(Duration::from_secs_f64)).time_limit;
+        assert_eq!(budget(BoundMode::Local, small, None), LOCAL_SEARCH);
+        assert_eq!(budget(BoundMode::Local, 64 * 48, None), LOCAL_SEARCH);
+        assert_eq!(budget(BoundMode::Local, 4 * small, None), 4 * LOCAL_SEARCH);
+        assert_eq!(budget(BoundMode::Local, 100 * small, None), GLOBAL_SEARCH);
+        assert_eq!(budget(BoundMode::Global, small, None), GLOBAL_SEARCH);
         assert!(LOCAL_SEARCH < GLOBAL_SEARCH);
-        assert_eq!(budget(BoundMode::Global, Some(0.5)), Duration::from_millis(250));
-        assert_eq!(budget(BoundMode::Local, Some(10.0)), LOCAL_SEARCH);
-        assert_eq!(budget(BoundMode::Local, Some(0.0)), Duration::ZERO);
-        assert_eq!(search_options(BoundMode::Local, None).stall, Some(SEARCH_STALL));
-        assert!(search_options(BoundMode::Local, None).max_cells < search_options(BoundMode::Global, None).max_cells);
+        assert_eq!(budget(BoundMode::Global, small, Some(0.5)), Duration::from_millis(250));
+        assert_eq!(budget(BoundMode::Local, small, Some(10.0)), LOCAL_SEARCH);
+        assert_eq!(budget(BoundMode::Local, small, Some(0.0)), Duration::ZERO);
+        let local = search_options(BoundMode::Local, small, None);
+        assert_eq!(local.stall, Some(SEARCH_STALL));
+        assert!(local.max_cells < search_options(BoundMode::Global, small, None).max_cells);
+        assert_eq!(
+            search_options(BoundMode::Local, 4 * small, None).max_cells,
+            4 * local.max_cells
+        );
     }
 }

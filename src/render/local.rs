@@ -49,25 +49,28 @@ pub struct Active {
 }
 
 impl Active {
-    /// Of the `cells` (cell `i`'s box `box_of(i)`) of `field`: one gradient
-    /// per cell where f may vanish.
+    /// Of the `cells` (cell `i`'s box `box_of(i)`) of `field`: f and its
+    /// gradient at the centre of each cell where f may vanish. A cell's
+    /// looseness is its bound over what f needs there: `|grad f|` at the
+    /// centre, or `|f| / r` (`r` the half diagonal) if that is more, since
+    /// where f is flat but far from 0 steps are long anyway (between small
+    /// blobs: such cells made fine cells look worth their build).
     fn of(field: &dyn Field, cells: &[Hood], box_of: impl Fn(usize) -> [DVec3; 2]) -> Active {
         let active: Vec<usize> = (0..cells.len()).filter(|&c| cells[c].may_vanish).collect();
-        let centres: Vec<DVec3> = active
-            .iter()
-            .map(|&c| {
-                let [lo, hi] = box_of(c);
-                (lo + hi) * 0.5
-            })
-            .collect();
+        let boxes: Vec<[DVec3; 2]> = active.iter().map(|&c| box_of(c)).collect();
+        let centres: Vec<DVec3> = boxes.iter().map(|[lo, hi]| (*lo + *hi) * 0.5).collect();
         let grads = gradients(field, &centres);
+        let (xs, ys, zs): (Vec<f64>, Vec<f64>, Vec<f64>) = centres.iter().map(|c| (c.x, c.y, c.z)).collect();
+        let mut values = vec![0.0; centres.len()];
+        field.eval_batch(&xs, &ys, &zs, &mut values);
         let mut ratios: Vec<f64> = active
             .iter()
             .zip(&grads)
-            .map(|(&c, g)| {
-                let g = g.length();
-                if g > 0.0 {
-                    f64::from(cells[c].k) / g
+            .zip(values.iter().zip(&boxes))
+            .map(|((&c, g), (f, [lo, hi]))| {
+                let need = g.length().max(f.abs() / (0.5 * (*hi - *lo).length()));
+                if need > 0.0 {
+                    f64::from(cells[c].k) / need
                 } else {
                     f64::INFINITY
                 }

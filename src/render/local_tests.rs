@@ -506,6 +506,16 @@ fn looseness_of_the_cells_tells_flat_fields_from_tight_ones() {
     // bound its gradient far above its value there.
     let cubed = active("bounds [-2, -2, -2] .. [2, 2, 2]; surface (x^2 + y^2 + z^2 - 1)^3;");
     assert!(cubed.looseness > 3.0, "{cubed:?}");
+    // Small blobs far apart: f is flat between them (|grad f| = 0 at most
+    // cell centres there) but far from 0, where steps are long anyway: those
+    // cells weigh by |f| / r, not as infinitely loose.
+    let sparse = active(
+        "bounds [-2, -2, -2] .. [2, 2, 2];
+        blobs b { kernel wyvill; blob [-1, -1, 0] radius 0.4; blob [1, -1, 0.5] radius 0.4;
+            blob [0, 1, -1] radius 0.4; blob [1, 1, 1] radius 0.4; blob [-1, 0.5, 1] radius 0.4; }
+        surface 0.3 - b(p);",
+    );
+    assert!(sparse.count > 0 && sparse.looseness.is_finite(), "{sparse:?}");
 }
 
 #[test]
