@@ -3,6 +3,7 @@
 # of radius 1.2, radii shrinking as 1/sqrt(N) so the shell stays about equally
 # covered): compile time, the automatic bound, and render cost per pixel.
 # Usage: benches/blob_scale.sh [WxH] [extra imp render flags...]
+#        BLOBS_DIR=/tmp benches/blob_scale.sh ...   keeps the files as /tmp/blobsN.imp
 set -euo pipefail
 cd "$(dirname "$0")/.."
 size=${1:-512x384}
@@ -10,6 +11,7 @@ shift || true
 cargo build --release --quiet
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
+keep=${BLOBS_DIR:-}
 printf '%8s %10s %12s %12s %12s %14s\n' blobs compile_s lipschitz ev_per_px total_s us_per_px
 for n in 10 100 1000 10000; do
   python3 - "$n" > "$tmp/b$n.imp" <<'PY'
@@ -28,6 +30,7 @@ for i in range(n):
 print("}")
 print("surface 0.3 - shell(p);")
 PY
+  [ -z "$keep" ] || cp "$tmp/b$n.imp" "$keep/blobs$n.imp"
   start=$(date +%s.%N)
   ./target/release/imp tape "$tmp/b$n.imp" > /dev/null
   end=$(date +%s.%N)
