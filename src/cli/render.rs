@@ -241,7 +241,8 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     opts.bound = a.bound;
     opts.local_cells = a.local_cells;
     opts.local_refine = a.local_refine;
-    opts.time_limit = time_limit;
+    // The bound's search took its part of the time limit already.
+    opts.time_limit = time_limit.map(|l| l.saturating_sub(Duration::from_secs_f64(bound_s)));
     opts.regions = a.region.clone();
     opts.aa = a.aa.max(1);
     opts.shadows = a.shadows;

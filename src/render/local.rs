@@ -234,8 +234,8 @@ impl LocalBounds {
         let levels = self.reach.len();
         let j = self.reach.iter().position(|&r| r >= apart).unwrap_or(levels - 1);
         let hood = &self.hoods[index * levels + j];
-        let (l, cap) = (self.lipschitz, self.lipschitz);
-        let (mut lo, mut hi) = (-hood.max_slope(-dir, cap), hood.max_slope(dir, cap));
+        let l = self.lipschitz;
+        let (mut lo, mut hi) = (-hood.max_slope(-dir, l), hood.max_slope(dir, l));
         if apart == 0 {
             if let (Some((pa, ha)), Some((pb, _))) = (self.fine_place(ua, ca), self.fine_place(ub, cb)) {
                 let fine_apart = (0..3).map(|i| pa.below[i].abs_diff(pb.below[i])).max().unwrap_or(0);
