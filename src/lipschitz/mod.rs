@@ -14,7 +14,7 @@ mod search;
 
 pub use jet::{BoxBound, Jet, JetEval};
 pub use sample::{empirical_max_gradient, Rng};
-pub use search::{global_bound, Bound, SearchOptions};
+pub use search::{global_bound, Bound, SearchOptions, STALL_FROM};
 
 use crate::tape::Tape;
 

@@ -33,7 +33,7 @@ pub trait Field: Sync {
         false
     }
     /// [`local_jets`](Self::local_jets) for the rays' segment tests
-    /// ([`super::march`]), which [`CountingField`] counts apart from the
+    /// (in the marching of rays), which [`CountingField`] counts apart from the
     /// grid's build.
     fn segment_jets(&self, boxes: &[[DVec3; 2]], out: &mut [Jet]) -> bool {
         self.local_jets(boxes, out)
