@@ -365,10 +365,54 @@ pub struct JetEval<'a> {
     tape: &'a Tape,
     regs: Vec<Jet>,
     centre: IntervalEval<'a>,
-    /// Registers of [`eval_centred_many`](Self::eval_centred_many), all lanes.
-    lanes: Vec<Jet>,
-    /// Its registers of the evaluations at the boxes' centres.
-    centre_lanes: Vec<Interval>,
+    /// Scratch of [`eval_centred_many`](Self::eval_centred_many).
+    lanes: JetLanes,
+}
+
+/// Scratch space of centred jets over many boxes at once, reusable across
+/// calls and tapes (see [`JetLanes::eval_centred`]).
+#[derive(Default)]
+pub struct JetLanes {
+    /// Registers of the jets, all lanes.
+    jets: Vec<Jet>,
+    /// Registers of the evaluations at the boxes' centres, all lanes.
+    centres: Vec<Interval>,
+    /// The boxes as intervals, and their centres.
+    boxes: Vec<[Interval; 3]>,
+    points: Vec<[Interval; 3]>,
+    /// The values at the centres.
+    values: Vec<Interval>,
+}
+
+impl JetLanes {
+    /// [`JetEval::eval_centred`]'s jets of `tape` over the `n` boxes
+    /// `box_of(i) = (lo, hi)` into `out[..n]`, the same bit for bit,
+    /// computed op by op over all of them ([`run_lanes`]); allocates only
+    /// to grow its scratch.
+    pub fn eval_centred(
+        &mut self,
+        tape: &Tape,
+        n: usize,
+        box_of: impl Fn(usize) -> ([f64; 3], [f64; 3]),
+        out: &mut [Jet],
+    ) {
+        self.boxes.clear();
+        self.points.clear();
+        for i in 0..n {
+            let (lo, hi) = box_of(i);
+            self.boxes.push([0, 1, 2].map(|a| Interval::new(lo[a], hi[a])));
+            self.points
+                .push([0, 1, 2].map(|a| Interval::point(0.5 * (lo[a] + hi[a]))));
+        }
+        run_lanes(tape, &mut self.jets, &self.boxes, &mut out[..n]);
+        self.values.clear();
+        self.values.resize(n, Interval::point(0.0));
+        run_lanes(tape, &mut self.centres, &self.points, &mut self.values);
+        for (i, (jet, v)) in out.iter_mut().zip(&self.values).enumerate() {
+            let (lo, hi) = box_of(i);
+            *jet = centred(*jet, lo, hi, *v);
+        }
+    }
 }
 
 /// The result of one jet evaluation over a box.
@@ -464,8 +508,7 @@ impl<'a> JetEval<'a> {
             tape,
             regs: Vec::new(),
             centre: IntervalEval::new(tape),
-            lanes: Vec::new(),
-            centre_lanes: Vec::new(),
+            lanes: JetLanes::default(),
         }
     }
 
@@ -523,20 +566,7 @@ impl<'a> JetEval<'a> {
     /// all of them ([`run_lanes`]): on the grids of local bounds, about 8 %
     /// faster than one box at a time (clebsch_cubic, 64^3 cells).
     pub fn eval_centred_many(&mut self, boxes: &[([f64; 3], [f64; 3])], out: &mut [Jet]) {
-        let inputs: Vec<[Interval; 3]> = boxes
-            .iter()
-            .map(|(lo, hi)| [0, 1, 2].map(|i| Interval::new(lo[i], hi[i])))
-            .collect();
-        run_lanes(self.tape, &mut self.lanes, &inputs, out);
-        let centres: Vec<[Interval; 3]> = boxes
-            .iter()
-            .map(|(lo, hi)| [0, 1, 2].map(|i| Interval::point(0.5 * (lo[i] + hi[i]))))
-            .collect();
-        let mut values = vec![Interval::point(0.0); boxes.len()];
-        run_lanes(self.tape, &mut self.centre_lanes, &centres, &mut values);
-        for ((jet, (lo, hi)), v) in out.iter_mut().zip(boxes).zip(values) {
-            *jet = centred(*jet, *lo, *hi, v);
-        }
+        self.lanes.eval_centred(self.tape, boxes.len(), |i| boxes[i], out);
     }
 }
 

@@ -12,7 +12,7 @@ mod jet;
 mod sample;
 mod search;
 
-pub use jet::{BoxBound, Jet, JetEval};
+pub use jet::{BoxBound, Jet, JetEval, JetLanes};
 pub use sample::{empirical_max_gradient, Rng};
 pub use search::{global_bound, Bound, SearchOptions, STALL_FROM};
 

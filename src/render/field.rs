@@ -258,11 +258,10 @@ fn eval_chunk<P: Probe>(eval: &PieceEval, jets: &JetsEval, chunk: &mut [P], shar
     // `slot[j]`: the probe whose point is `j`th in the arrays.
     let mut slot = [0u16; CHUNK];
     let mut n = 0;
-    // Rare (rays that crawl), so allocated only when some probe asks.
-    let mut segments: Vec<(usize, [DVec3; 2])> = Vec::new();
+    let mut segments = false;
     for (k, probe) in chunk.iter().enumerate() {
-        if let Some(b) = probe.segment(shared) {
-            segments.push((k, b));
+        if probe.segment(shared).is_some() {
+            segments = true;
             continue;
         }
         let p = probe.query(shared);
@@ -289,15 +288,42 @@ fn eval_chunk<P: Probe>(eval: &PieceEval, jets: &JetsEval, chunk: &mut [P], shar
     for (&k, &f) in slot[..n].iter().zip(&out[..n]) {
         chunk[usize::from(k)].advance(f, shared);
     }
-    if !segments.is_empty() {
-        let boxes: Vec<[DVec3; 2]> = segments.iter().map(|s| s.1).collect();
-        // A field without jets leaves them unknown: the probes then fall back.
-        let mut out = vec![Jet::unknown(); boxes.len()];
-        jets(&boxes, &mut out);
-        for ((k, _), jet) in segments.iter().zip(&out) {
-            chunk[*k].advance_jet(jet, shared);
-        }
+    if segments {
+        SEGMENTS.with(|s| {
+            let s = &mut *s.borrow_mut();
+            s.probes.clear();
+            s.boxes.clear();
+            for (k, probe) in chunk.iter().enumerate() {
+                if let Some(b) = probe.segment(shared) {
+                    s.probes.push(k);
+                    s.boxes.push(b);
+                }
+            }
+            // A field without jets leaves them unknown: the probes then fall back.
+            s.jets.clear();
+            s.jets.resize(s.boxes.len(), Jet::unknown());
+            jets(&s.boxes, &mut s.jets);
+            for (&k, jet) in s.probes.iter().zip(&s.jets) {
+                chunk[k].advance_jet(jet, shared);
+            }
+        });
     }
+}
+
+/// Scratch of a chunk's segment tests (rare: rays that crawl).
+struct Segments {
+    /// The probes asking, by index in the chunk.
+    probes: Vec<usize>,
+    /// Their boxes.
+    boxes: Vec<[DVec3; 2]>,
+    /// Their jets.
+    jets: Vec<Jet>,
+}
+
+thread_local! {
+    /// One [`Segments`] scratch per thread.
+    static SEGMENTS: std::cell::RefCell<Segments> =
+        const { std::cell::RefCell::new(Segments { probes: Vec::new(), boxes: Vec::new(), jets: Vec::new() }) };
 }
 
 /// Gradients of f at many points, in parallel.

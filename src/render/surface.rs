@@ -3,7 +3,7 @@
 use super::{Camera, Field, Light, Scene};
 use crate::compile::Surface;
 use crate::eval::{eval_grad_with_registers, eval_with_registers, run_lanes, Grad};
-use crate::lipschitz::{Jet, JetEval};
+use crate::lipschitz::{Jet, JetEval, JetLanes};
 use crate::prune::{Pruned, Pruner};
 use crate::tape::Tape;
 use glam::DVec3;
@@ -18,6 +18,8 @@ thread_local! {
     static GRAD_LANES: RefCell<GradLanes> = const { RefCell::new(GradLanes { regs: Vec::new(), inputs: Vec::new(), grads: Vec::new() }) };
     /// One pruner's scratch space per thread.
     static PRUNER: RefCell<Pruner> = RefCell::new(Pruner::new());
+    /// One scratch space of jets over boxes per thread.
+    static JET_LANES: RefCell<JetLanes> = RefCell::new(JetLanes::default());
 }
 
 /// Scratch of [`TapeField::eval_grads`]: registers of all lanes, the points
@@ -88,8 +90,8 @@ impl Field for TapeField<'_> {
 
     /// Interval jets ([`JetEval`]) over each box: sound bounds of |grad f|.
     fn local_jets(&self, boxes: &[[DVec3; 2]], out: &mut [Jet]) -> bool {
-        let boxes: Vec<_> = boxes.iter().map(|[lo, hi]| (lo.to_array(), hi.to_array())).collect();
-        JetEval::new(self.tape).eval_centred_many(&boxes, out);
+        let box_of = |i: usize| (boxes[i][0].to_array(), boxes[i][1].to_array());
+        JET_LANES.with(|l| l.borrow_mut().eval_centred(self.tape, boxes.len(), box_of, out));
         true
     }
 
