@@ -5,14 +5,8 @@
 # Usage: SIZE=WxH benches/fine_cells.sh [FILES...]
 #        (default size 1536x1152, default files examples/*.imp)
 set -euo pipefail
-cd "$(dirname "$0")/.."
-cargo build --release --quiet
-bin=${CARGO_TARGET_DIR:-target}/release/imp
-size=${SIZE:-1536x1152}
-files=("$@")
-[ ${#files[@]} -gt 0 ] || files=(examples/*.imp)
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
+default_size=1536x1152
+source "$(dirname "$0")/setup.sh" "$@"
 printf '%-22s | %-22s | %-22s | %-22s | %s\n' file "refine 1: epp build s" "refine 2" "refine 4" "auto: refine blocks epp s"
 for f in "${files[@]}"; do
   for r in 1 2 4 auto; do

@@ -8,14 +8,8 @@
 # Usage: benches/local_bounds.sh [FILES...]   (default: examples/*.imp)
 #        SIZE=WxH benches/local_bounds.sh ...  (default 512x384)
 set -euo pipefail
-cd "$(dirname "$0")/.."
-cargo build --release --quiet
-bin=${CARGO_TARGET_DIR:-target}/release/imp
-size=${SIZE:-512x384}
-files=("$@")
-[ ${#files[@]} -gt 0 ] || files=(examples/*.imp)
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
+default_size=512x384
+source "$(dirname "$0")/setup.sh" "$@"
 printf '%-22s %-11s | %10s %8s %8s | %10s %7s %8s %7s %8s | %7s %7s %9s\n' \
   example method "global ev/px" "time_s" search_s "local ev/px" jets/px "time_s" build_s search_s "ev x" "time x" "+search x"
 for f in "${files[@]}"; do

@@ -4,14 +4,8 @@
 # ratios on / off, side by side in one run.
 # Usage: SIZE=WxH benches/segments.sh [FILES...]   (default 512x384, examples/*.imp)
 set -euo pipefail
-cd "$(dirname "$0")/.."
-cargo build --release --quiet
-bin=${CARGO_TARGET_DIR:-target}/release/imp
-size=${SIZE:-512x384}
-files=("$@")
-[ ${#files[@]} -gt 0 ] || files=(examples/*.imp)
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
+default_size=512x384
+source "$(dirname "$0")/setup.sh" "$@"
 printf '%-22s | %8s %8s | %8s %8s %8s | %7s %7s\n' file "off epp" "off s" "on epp" "jets/px" "on s" "epp x" "time x"
 for f in "${files[@]}"; do
   "$bin" render "$f" -o "$tmp/out.png" --size "$size" --no-segments --stats "$tmp/off.json" 2>/dev/null
