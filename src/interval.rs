@@ -6,6 +6,12 @@
 //! are widened by one ulp on each side (`next_down` / `next_up`); library
 //! transcendental functions (`exp`, `sin`, `cos`), whose error is not
 //! guaranteed to be below half an ulp, are widened by [`LIBM_ULPS`] ulps.
+//! Ends known to be exact are not widened: a sum or difference that is zero
+//! or subnormal, and a zero product, quotient, square or root of an exact
+//! zero. Widening them would make subnormal ends, and on x86 every operation
+//! on a subnormal takes a microcode assist (about a hundred times slower): a
+//! blob set's gradient bounds over a box, where kernels and their slopes
+//! vanish at the supports' edges, ran 3x slower that way.
 //!
 //! An interval may be unbounded (`-inf` or `+inf` ends). The empty interval is
 //! never produced: an operation outside its domain (the square root of a
@@ -41,6 +47,52 @@ fn up(v: f64, n: u32) -> f64 {
         v = v.next_up();
     }
     v
+}
+
+/// The hull of the rounded products or quotients `v`, widened by one ulp on
+/// each side, except for an end that is an exact 0 (`inexact_zero` tells
+/// whether some zero in `v` underflowed): kept, as in [`sum_down`].
+fn round_out(v: [f64; 4], inexact_zero: bool) -> Interval {
+    let lo = v[0].min(v[1]).min(v[2].min(v[3]));
+    let hi = v[0].max(v[1]).max(v[2].max(v[3]));
+    let exact = |e: f64| e == 0.0 && !inexact_zero;
+    Interval::new(
+        if exact(lo) { lo } else { down(lo, 1) },
+        if exact(hi) { hi } else { up(hi, 1) },
+    )
+}
+
+/// An upper bound of `x^n` for `n >= 2` (`x^n` computed with at most `n`
+/// roundings; 0 is exact for `x = 0`).
+fn pow_up(x: f64, n: u32) -> f64 {
+    if x == 0.0 {
+        0.0
+    } else {
+        up(x.powi(n as i32), n)
+    }
+}
+
+/// The lower end of a rounded sum or difference `v`. A floating-point sum
+/// whose result is zero or subnormal is exact (the exact sum of two floats is
+/// a multiple of the smallest subnormal, and every such multiple below the
+/// smallest normal is representable), so it is not widened: widening an exact
+/// 0 would make a subnormal end, and arithmetic on subnormals is about a
+/// hundred times slower on x86 (a microcode assist per operation).
+fn sum_down(v: f64) -> f64 {
+    if v.abs() < f64::MIN_POSITIVE {
+        v
+    } else {
+        v.next_down()
+    }
+}
+
+/// The upper end of a rounded sum or difference `v` (see [`sum_down`]).
+fn sum_up(v: f64) -> f64 {
+    if v.abs() < f64::MIN_POSITIVE {
+        v
+    } else {
+        v.next_up()
+    }
 }
 
 // Named methods (`a.add(b)`) rather than operator traits: interval formulas
@@ -134,7 +186,7 @@ impl Interval {
         if self.is_zero() {
             return o;
         }
-        Interval::new(down(self.lo + o.lo, 1), up(self.hi + o.hi, 1))
+        Interval::new(sum_down(self.lo + o.lo), sum_up(self.hi + o.hi))
     }
 
     /// Difference.
@@ -142,7 +194,7 @@ impl Interval {
         if o.is_zero() {
             return self;
         }
-        Interval::new(down(self.lo - o.hi, 1), up(self.hi - o.lo, 1))
+        Interval::new(sum_down(self.lo - o.hi), sum_up(self.hi - o.lo))
     }
 
     /// Product. `0 * inf` is taken as 0 (the limit a bounded factor gives).
@@ -163,9 +215,13 @@ impl Interval {
             }
         };
         let (a, b, c, d) = (p(self.lo, o.lo), p(self.lo, o.hi), p(self.hi, o.lo), p(self.hi, o.hi));
-        let lo = a.min(b).min(c.min(d));
-        let hi = a.max(b).max(c.max(d));
-        Interval::new(down(lo, 1), up(hi, 1))
+        // A zero product of nonzero factors underflowed; other zeros are exact.
+        let underflow = |x: f64, y: f64, p: f64| p == 0.0 && x != 0.0 && y != 0.0;
+        let inexact_zero = underflow(self.lo, o.lo, a)
+            || underflow(self.lo, o.hi, b)
+            || underflow(self.hi, o.lo, c)
+            || underflow(self.hi, o.hi, d);
+        round_out([a, b, c, d], inexact_zero)
     }
 
     /// Product with a constant.
@@ -179,16 +235,23 @@ impl Interval {
             return Interval::entire();
         }
         let c = [self.lo / o.lo, self.lo / o.hi, self.hi / o.lo, self.hi / o.hi];
-        let lo = c.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = c.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        Interval::new(down(lo, 1), up(hi, 1))
+        // A zero quotient of a nonzero by a finite divisor underflowed; a
+        // zero dividend, or an infinite divisor (the limit), gives an exact 0.
+        let underflow = |x: f64, y: f64, q: f64| q == 0.0 && x != 0.0 && y.is_finite();
+        let inexact_zero = underflow(self.lo, o.lo, c[0])
+            || underflow(self.lo, o.hi, c[1])
+            || underflow(self.hi, o.lo, c[2])
+            || underflow(self.hi, o.hi, c[3]);
+        round_out(c, inexact_zero)
     }
 
     /// Square (tight: never negative).
     pub fn square(self) -> Interval {
         let m = self.mag();
         let n = self.mig();
-        Interval::new(down(n * n, 1).max(0.0), up(m * m, 1))
+        // The square of 0 is exactly 0 (see `sum_down` on why it stays 0).
+        let hi = if m == 0.0 { 0.0 } else { up(m * m, 1) };
+        Interval::new(down(n * n, 1).max(0.0), hi)
     }
 
     /// Integer power `x^n` (tight for even and odd n).
@@ -199,9 +262,9 @@ impl Interval {
             _ if n.is_multiple_of(2) => {
                 let m = self.mag();
                 let k = self.mig();
-                Interval::new(down(k.powi(n as i32), n).max(0.0), up(m.powi(n as i32), n))
+                Interval::new(down(k.powi(n as i32), n).max(0.0), pow_up(m, n))
             }
-            _ => Interval::new(down(self.lo.powi(n as i32), n), up(self.hi.powi(n as i32), n)),
+            _ => Interval::new(-pow_up(-self.lo, n), pow_up(self.hi, n)),
         }
     }
 
@@ -217,7 +280,9 @@ impl Interval {
         if self.hi < 0.0 {
             return Interval::new(f64::NAN, f64::NAN);
         }
-        Interval::new(down(self.lo.max(0.0).sqrt(), 1).max(0.0), up(self.hi.sqrt(), 1))
+        // The square root of 0 is exactly 0 (see `sum_down`).
+        let hi = if self.hi == 0.0 { 0.0 } else { up(self.hi.sqrt(), 1) };
+        Interval::new(down(self.lo.max(0.0).sqrt(), 1).max(0.0), hi)
     }
 
     /// Exponential.
@@ -318,6 +383,62 @@ mod tests {
                 prop_assert!(a.sqrt().contains(x.sqrt()));
             }
         }
+    }
+
+    /// Interval ends that exercise exact zeros and underflow: 0, tiny
+    /// (products and quotients underflow) and ordinary magnitudes.
+    fn edgy() -> impl Strategy<Value = Interval> {
+        let end = prop_oneof![
+            Just(0.0),
+            (-1.0f64..1.0).prop_map(|v| v * 1e-170),
+            (-1.0f64..1.0).prop_map(|v| v * 1e-300),
+            -10.0f64..10.0,
+        ];
+        (end.clone(), end).prop_map(|(a, b)| Interval::new(a.min(b), a.max(b)))
+    }
+
+    /// Whether `i` holds a real number of the sign of `v` (not only 0 when `v`
+    /// is not 0): a product or quotient that underflows to 0 in `f64` is
+    /// still a nonzero real.
+    fn holds_sign_of(i: Interval, v: f64) -> bool {
+        (v == 0.0 && i.contains(0.0)) || (v > 0.0 && i.hi > 0.0) || (v < 0.0 && i.lo < 0.0)
+    }
+
+    proptest! {
+        #[test]
+        fn exact_zeros_and_underflow_are_sound(a in edgy(), b in edgy(), s in 0.0f64..1.0, t in 0.0f64..1.0) {
+            let (x, y) = (pick(a, s), pick(b, t));
+            prop_assert!(a.add(b).contains(x + y));
+            prop_assert!(a.sub(b).contains(x - y));
+            let sign = |v: f64| if v == 0.0 { 0.0 } else { v.signum() };
+            prop_assert!(a.mul(b).contains(x * y) && holds_sign_of(a.mul(b), sign(x) * sign(y)), "{a} * {b}");
+            if !b.contains(0.0) {
+                prop_assert!(a.div(b).contains(x / y) && holds_sign_of(a.div(b), sign(x) * sign(y)), "{a} / {b}");
+            }
+            for n in 2..6 {
+                let p = a.powi(n);
+                prop_assert!(p.contains(x.powi(n as i32)) && holds_sign_of(p, sign(x).powi(n as i32)), "{a}^{n}");
+            }
+            prop_assert!(holds_sign_of(a.square(), sign(x)* sign(x)));
+        }
+    }
+
+    #[test]
+    fn exact_zero_ends_stay_zero() {
+        // Widening an exact 0 would give a subnormal end (slow arithmetic).
+        let (unit, pos) = (Interval::new(0.0, 1.0), Interval::new(2.0, 3.0));
+        assert_eq!(unit.mul(pos).lo, 0.0);
+        assert_eq!(unit.div(pos).lo, 0.0);
+        assert_eq!(Interval::new(1.0, 2.0).sub(Interval::new(0.5, 1.0)).lo, 0.0);
+        assert_eq!(Interval::new(-1.0, -0.5).add(Interval::new(0.25, 0.5)).hi, 0.0);
+        assert_eq!(Interval::new(-1.0, 0.0).square().lo, 0.0);
+        assert_eq!(Interval::point(0.0).square().hi, 0.0);
+        assert_eq!(Interval::point(0.0).sqrt().hi, 0.0);
+        assert_eq!(Interval::new(0.0, 1.0).powi(3).lo, 0.0);
+        // An underflowed product is a positive real: its end is widened.
+        let tiny = Interval::point(1e-200);
+        assert!(tiny.mul(tiny).hi > 0.0);
+        assert!(tiny.div(Interval::point(1e200)).hi > 0.0);
     }
 
     #[test]
