@@ -658,6 +658,8 @@ struct GradBounds {
     centered: bool,
     /// Enclosure of the value (as [`BlobSet::range`]), summed in the same visit.
     value: Interval,
+    /// Whether some blob's support meets the box.
+    met: bool,
 }
 
 impl GradBounds {
@@ -1155,10 +1157,12 @@ impl BlobSet {
             half,
             centered: finite,
             value: iv(0.0),
+            met: false,
         };
         let kernel = self.kernel;
         self.visit(lo, hi, |k, x, s| {
             let (p, e) = (&self.packed[k], &self.exact[k]);
+            gb.met = true;
             gb.value = gb.value.add(k_over(kernel, s).scale(p.st));
             // Slope bound m_i = |w| g_i / R.
             let m = e.inv_r.scale(slope_cap(kernel, s)).scale(p.st.abs()).hi;
@@ -1269,6 +1273,11 @@ impl BlobSet {
             return (Interval::entire(), [Interval::entire(); 3], f64::INFINITY);
         }
         let gb = self.grad_bounds(lo, hi);
+        if !gb.met {
+            // Only the Blinn tails: the sums are `[-t, t]` in each component
+            // and the slope sum is `t`, below the other two bounds (`sqrt 3 t`).
+            return (gb.value, gb.naive, gb.slope_sum.hi);
+        }
         let g = gb.components();
         (gb.value, g, norm_up(g).min(gb.slope_sum.hi).min(gb.vertex_bound()))
     }
@@ -1570,6 +1579,27 @@ mod tests {
             set.blobs_meeting([-1.0; 3], [1.0; 3], &mut ids);
             assert!(ids.is_empty());
             assert_eq!(set.index_stats().levels, 0);
+        }
+    }
+
+    #[test]
+    fn boxes_out_of_every_support_take_the_short_path() {
+        // `box_bounds` returns early when no support meets the box; the
+        // answer must be what the three separate bounds give (with the Blinn
+        // tails nonzero).
+        let blobs = vec![Blob {
+            center: [0.0; 3],
+            radius: 0.5,
+            strength: 2.0,
+        }];
+        for k in KERNELS {
+            let set = BlobSet::new(k, blobs.clone());
+            let (lo, hi) = ([5.0, 5.0, 5.0], [6.0, 6.5, 7.0]);
+            let (v, g, lip) = set.box_bounds(lo, hi);
+            assert_eq!(v, set.range(lo, hi));
+            assert_eq!(g, set.grad_range(lo, hi));
+            assert_eq!(lip.to_bits(), set.lipschitz(lo, hi).to_bits(), "{k:?}");
+            assert!(lip < 1e-15 && v.mag() < 1e-15);
         }
     }
 
