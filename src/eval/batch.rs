@@ -179,17 +179,20 @@ fn map2(o: &mut [f64], a: &[f64], b: &[f64], f: impl Fn(f64, f64) -> f64) {
     }
 }
 
+#[inline(always)]
 fn reg_mut(regs: &mut [f64], r: usize, n: usize) -> &mut [f64] {
     &mut regs[r * BATCH..r * BATCH + n]
 }
 
 /// Register `out` mutably and register `a` (`a != out`) shared.
+#[inline(always)]
 fn split1(regs: &mut [f64], out: usize, a: usize, n: usize) -> (&mut [f64], &[f64]) {
     let (o, [a]) = split3(regs, out, [a], n);
     (o, a)
 }
 
 /// Register `out` mutably and registers `a`, `b` (both `!= out`) shared.
+#[inline(always)]
 fn split2(regs: &mut [f64], out: usize, a: usize, b: usize, n: usize) -> (&mut [f64], &[f64], &[f64]) {
     let (o, [a, b]) = split3(regs, out, [a, b], n);
     (o, a, b)
@@ -197,6 +200,7 @@ fn split2(regs: &mut [f64], out: usize, a: usize, b: usize, n: usize) -> (&mut [
 
 /// Register `out` mutably and `N` input registers (none equal to `out`,
 /// which the scheduler guarantees) shared.
+#[inline(always)]
 fn split3<const N: usize>(
     regs: &mut [f64],
     out: usize,

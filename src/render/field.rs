@@ -177,7 +177,7 @@ pub(crate) const CHUNK: usize = 256;
 
 /// Something that marches: it asks for f at one point per round and
 /// consumes the value, or for a jet of f over a box.
-pub(crate) trait Probe: Send {
+pub(crate) trait Probe: Send + Sync {
     /// Extra data every probe of a round shares.
     type Shared: Sync;
     /// The point at which f is wanted next (only called on live probes that
@@ -227,7 +227,11 @@ pub(crate) fn eval_round_pieces<P: Probe>(
         Some(tape) => field.eval_tape(tape, xs, ys, zs, out),
         None => field.eval_batch(xs, ys, zs, out),
     };
-    round_with(probes, shared, &eval, &jets);
+    if pieces.is_empty() || probes.len() <= CHUNK {
+        round_with(probes, shared, &eval, &jets);
+    } else {
+        round_by_piece(probes, shared, &eval, &jets);
+    }
 }
 
 /// Evaluates a batch of points of one piece.
@@ -245,6 +249,71 @@ fn round_with<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &PieceEval, 
             .par_chunks_mut(CHUNK)
             .for_each(|chunk| eval_chunk(eval, jets, chunk, shared));
     }
+}
+
+/// [`round_with`] for probes of many pieces (pruned tapes): their points
+/// are sorted by piece before they are batched, so each piece's points of
+/// the round are evaluated in batches of up to [`CHUNK`] rather than in the
+/// runs of a few that neighbouring probes form (prospero at 512x384: 5.4
+/// points per call). The batch evaluator pays its per-op dispatch once per
+/// call, which on long tapes ate most of what pruning saved. Every point is
+/// evaluated on its own, so the values are the same bits as unsorted; the
+/// probes then advance chunk by chunk as in [`eval_chunk`].
+fn round_by_piece<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &PieceEval, jets: &JetsEval) {
+    let mut order: Vec<(PieceId, u32)> = probes
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.segment(shared).is_none())
+        .map(|(k, p)| (p.piece(), k as u32))
+        .collect();
+    order.sort_unstable();
+    let mut values = vec![0.0; order.len()];
+    order
+        .par_chunks(CHUNK)
+        .zip(values.par_chunks_mut(CHUNK))
+        .for_each(|(order, out)| {
+            let mut xs = [0.0; CHUNK];
+            let mut ys = [0.0; CHUNK];
+            let mut zs = [0.0; CHUNK];
+            for (j, &(_, k)) in order.iter().enumerate() {
+                let p = probes[k as usize].query(shared);
+                (xs[j], ys[j], zs[j]) = (p.x, p.y, p.z);
+            }
+            let mut start = 0;
+            while start < order.len() {
+                let piece = order[start].0;
+                let end = start + order[start..].iter().take_while(|o| o.0 == piece).count();
+                eval(
+                    piece,
+                    &xs[start..end],
+                    &ys[start..end],
+                    &zs[start..end],
+                    &mut out[start..end],
+                );
+                start = end;
+            }
+        });
+    // Each probe's value at its index (NaN for probes that want a segment).
+    let mut by_probe = vec![f64::NAN; probes.len()];
+    for (&(_, k), &f) in order.iter().zip(&values) {
+        by_probe[k as usize] = f;
+    }
+    probes
+        .par_chunks_mut(CHUNK)
+        .zip(by_probe.par_chunks(CHUNK))
+        .for_each(|(chunk, values)| {
+            let mut segments = false;
+            for (probe, &f) in chunk.iter_mut().zip(values) {
+                if probe.segment(shared).is_some() {
+                    segments = true;
+                } else {
+                    probe.advance(f, shared);
+                }
+            }
+            if segments {
+                segment_round(jets, chunk, shared);
+            }
+        });
 }
 
 /// Gathers the query points of at most [`CHUNK`] probes into arrays,
@@ -289,25 +358,30 @@ fn eval_chunk<P: Probe>(eval: &PieceEval, jets: &JetsEval, chunk: &mut [P], shar
         chunk[usize::from(k)].advance(f, shared);
     }
     if segments {
-        SEGMENTS.with(|s| {
-            let s = &mut *s.borrow_mut();
-            s.probes.clear();
-            s.boxes.clear();
-            for (k, probe) in chunk.iter().enumerate() {
-                if let Some(b) = probe.segment(shared) {
-                    s.probes.push(k);
-                    s.boxes.push(b);
-                }
-            }
-            // A field without jets leaves them unknown: the probes then fall back.
-            s.jets.clear();
-            s.jets.resize(s.boxes.len(), Jet::unknown());
-            jets(&s.boxes, &mut s.jets);
-            for (&k, jet) in s.probes.iter().zip(&s.jets) {
-                chunk[k].advance_jet(jet, shared);
-            }
-        });
+        segment_round(jets, chunk, shared);
     }
+}
+
+/// The jets of a chunk's probes that want a segment, in one call.
+fn segment_round<P: Probe>(jets: &JetsEval, chunk: &mut [P], shared: &P::Shared) {
+    SEGMENTS.with(|s| {
+        let s = &mut *s.borrow_mut();
+        s.probes.clear();
+        s.boxes.clear();
+        for (k, probe) in chunk.iter().enumerate() {
+            if let Some(b) = probe.segment(shared) {
+                s.probes.push(k);
+                s.boxes.push(b);
+            }
+        }
+        // A field without jets leaves them unknown: the probes then fall back.
+        s.jets.clear();
+        s.jets.resize(s.boxes.len(), Jet::unknown());
+        jets(&s.boxes, &mut s.jets);
+        for (&k, jet) in s.probes.iter().zip(&s.jets) {
+            chunk[k].advance_jet(jet, shared);
+        }
+    });
 }
 
 /// Scratch of a chunk's segment tests (rare: rays that crawl).
@@ -334,4 +408,87 @@ pub(crate) fn gradients(field: &dyn Field, points: &[DVec3]) -> Vec<DVec3> {
         .zip(out.par_chunks_mut(64))
         .for_each(|(p, o)| field.eval_grads(p, o));
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    /// A probe on the x axis that records what it is given.
+    struct Fake {
+        piece: PieceId,
+        x: f64,
+        wants_segment: bool,
+        value: Option<f64>,
+        jets: u32,
+    }
+
+    impl Probe for Fake {
+        type Shared = ();
+        fn query(&self, _: &()) -> DVec3 {
+            DVec3::new(self.x, 0.0, 0.0)
+        }
+        fn advance(&mut self, f: f64, _: &()) {
+            assert!(self.value.is_none(), "one value per round");
+            self.value = Some(f);
+        }
+        fn segment(&self, _: &()) -> Option<[DVec3; 2]> {
+            (self.wants_segment && self.jets == 0).then_some([DVec3::ZERO, DVec3::ONE])
+        }
+        fn advance_jet(&mut self, _: &Jet, _: &()) {
+            self.jets += 1;
+        }
+        fn piece(&self) -> PieceId {
+            self.piece
+        }
+    }
+
+    fn probes() -> Vec<Fake> {
+        // Neighbours on different pieces, as a small cone's rays are.
+        (0..2000)
+            .map(|k| Fake {
+                piece: (k % 7) as PieceId,
+                x: k as f64,
+                wants_segment: k % 13 == 0,
+                value: None,
+                jets: 0,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn rounds_sorted_by_piece_give_each_probe_its_value_in_long_batches() {
+        let calls = Mutex::new(Vec::new());
+        let eval = |piece: PieceId, xs: &[f64], _: &[f64], _: &[f64], out: &mut [f64]| {
+            calls.lock().unwrap().push(xs.len());
+            for (o, &x) in out.iter_mut().zip(xs) {
+                *o = 1000.0 * f64::from(piece) + x;
+            }
+        };
+        let jets = |_: &[[DVec3; 2]], out: &mut [Jet]| {
+            out.fill(Jet::default());
+            true
+        };
+        let mut sorted = probes();
+        round_by_piece(&mut sorted, &(), &eval, &jets);
+        let sorted_calls = std::mem::take(&mut *calls.lock().unwrap());
+        let mut unsorted = probes();
+        round_with(&mut unsorted, &(), &eval, &jets);
+        let unsorted_calls = calls.into_inner().unwrap();
+        for (k, (a, b)) in sorted.iter().zip(&unsorted).enumerate() {
+            if a.wants_segment {
+                assert!(a.value.is_none() && a.jets == 1, "probe {k}: a jet, no value");
+            } else {
+                assert_eq!(a.value, Some(1000.0 * (k % 7) as f64 + k as f64), "probe {k}");
+            }
+            assert_eq!((a.value, a.jets), (b.value, b.jets), "probe {k}: as unsorted");
+        }
+        // Sorted: a batch per piece per chunk at most (2000 points: 8 chunks,
+        // 7 pieces); unsorted, every point is a batch of its own.
+        let points = sorted.iter().filter(|p| !p.wants_segment).count();
+        assert_eq!(sorted_calls.iter().sum::<usize>(), points);
+        assert!(sorted_calls.len() <= 8 + 7, "{} calls", sorted_calls.len());
+        assert_eq!(unsorted_calls.len(), points);
+    }
 }
