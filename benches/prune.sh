@@ -3,7 +3,8 @@
 # per file at 512x384: evaluations per pixel, time, mean tape length
 # evaluated, boxes pruned, and the time ratio pruned / unpruned.
 # Default files: a few examples, a generated ring of 640 parts (4 802 ops),
-# and ../shared/models/prospero.vm when present (bounds [-1, 1]^3, L = 2.2).
+# and ../shared/models/prospero.vm when present (bounds [-1, 1]^3, its
+# automatic bound: 14.5, which `imp check` confirms by sampling).
 # Usage: benches/prune.sh [FILES...]   (SIZE=WxH to change the size)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -34,10 +35,8 @@ PY
 fi
 printf '%-16s | %8s %8s %9s | %8s %8s %9s %7s | %7s\n' file "ev/px" time_s tape "ev/px" time_s tape prunes "time x"
 for f in "${files[@]}"; do
-  extra=()
-  case "$f" in *.vm) extra=(--lipschitz 2.2) ;; esac
-  "$bin" render "$f" -o "$tmp/a.png" --size "$size" --bound global "${extra[@]}" --no-prune --stats "$tmp/off.json" 2>/dev/null
-  "$bin" render "$f" -o "$tmp/b.png" --size "$size" --bound global "${extra[@]}" --stats "$tmp/on.json" 2>/dev/null
+  "$bin" render "$f" -o "$tmp/a.png" --size "$size" --bound global --no-prune --stats "$tmp/off.json" 2>/dev/null
+  "$bin" render "$f" -o "$tmp/b.png" --size "$size" --bound global --stats "$tmp/on.json" 2>/dev/null
   python3 - "$f" "$tmp" <<'PY'
 import json, sys
 f, tmp = sys.argv[1], sys.argv[2]

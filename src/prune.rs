@@ -11,11 +11,7 @@
 //! sample's view volume, and its children prune the result further.
 //!
 //! Interval arithmetic encloses an op's values only where no NaN arises on
-//! the way (the interval square root drops the negative part of its
-//! argument, and `min`/`max` ignore a NaN operand), so only *sound* values
-//! decide: an op is sound when its interval is finite, it cannot make a NaN
-//! itself (a square root of a possibly negative value), and its inputs are
-//! sound.
+//! the way, so only *sound* values ([`SoundInterval`]) decide.
 //!
 //! Not pruned: noise octaves. An octave's value is never exactly zero, so
 //! dropping one would change f; a pruned tape here is always exact.
@@ -24,9 +20,9 @@
 //! the same terms in another order (and, for Blinn blobs, truncate
 //! differently).
 
-use crate::eval::run;
+use crate::eval::{run, SoundInterval};
 use crate::interval::Interval;
-use crate::tape::{BinaryOp, BlendOp, Op, Reg, Registers, Tape, UnaryOp};
+use crate::tape::{BinaryOp, BlendOp, Op, Reg, Registers, Tape};
 
 /// What pruning found over a box.
 #[derive(Debug)]
@@ -58,7 +54,7 @@ fn pick(choices: [(bool, Fate); 2]) -> Fate {
 /// Reusable scratch space for pruning tapes (one per thread).
 #[derive(Default)]
 pub struct Pruner {
-    regs: Vec<Interval>,
+    regs: Vec<SoundInterval>,
     values: Vec<Interval>,
     sound: Vec<bool>,
     /// Per op, the op numbers of its inputs (`u32::MAX` past the last).
@@ -81,17 +77,15 @@ impl Pruner {
         let n = tape.len();
         self.number_inputs(tape);
         self.values.clear();
-        let inputs = [0, 1, 2].map(|a| Interval::new(lo[a], hi[a]));
-        let values = &mut self.values;
-        run(tape, &mut self.regs, inputs, |_, v| values.push(*v));
         self.sound.clear();
+        let inputs = [0, 1, 2].map(|a| Interval::new(lo[a], hi[a]));
+        let (values, sound) = (&mut self.values, &mut self.sound);
+        run(tape, &mut self.regs, inputs, |_, v: &SoundInterval| {
+            values.push(v.v);
+            sound.push(v.sound);
+        });
         self.fate.clear();
         for (i, op) in tape.ops().iter().enumerate() {
-            let v = self.values[i];
-            let args_sound = self.inputs_of(i).all(|a| self.sound[a]);
-            let makes_nan = matches!(op, Op::Unary { op: UnaryOp::Sqrt, .. }) && self.value(i, 0).lo < 0.0;
-            self.sound
-                .push(args_sound && !makes_nan && v.lo.is_finite() && v.hi.is_finite());
             let fate = self.decide(tape, i, op);
             self.fate.push(fate);
         }

@@ -92,6 +92,67 @@ impl TapeValue for Interval {
     }
 }
 
+/// An interval that also says whether it is *sound*: finite, with no NaN on
+/// the way to it anywhere in the box. Interval arithmetic encloses an op's
+/// values only where no NaN arises: the interval square root drops the
+/// negative part of its argument, and an op may turn a NaN back into a
+/// number (a blob set at NaN coordinates is 0), so `b([sqrt(x), y, z])`
+/// where `x < 0` need not lie in its interval. Only a sound interval proves
+/// where f is or is not 0. An op is
+/// sound when its inputs are, it cannot make a NaN itself (a square root of
+/// a possibly negative value; a quotient by an interval holding 0 is the
+/// whole line, not finite) and its interval is finite.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SoundInterval {
+    /// The enclosure (of f's values where no NaN arises).
+    pub v: Interval,
+    /// Whether it is sound.
+    pub sound: bool,
+}
+
+impl SoundInterval {
+    fn of(v: Interval, inputs_sound: bool) -> SoundInterval {
+        SoundInterval {
+            v,
+            sound: inputs_sound && v.lo.is_finite() && v.hi.is_finite(),
+        }
+    }
+
+    /// True when f surely keeps one sign (is never 0) all over the box.
+    pub fn one_signed(self) -> bool {
+        self.sound && (self.v.lo > 0.0 || self.v.hi < 0.0)
+    }
+}
+
+impl TapeValue for SoundInterval {
+    type Input = Interval;
+    fn constant(v: f64) -> SoundInterval {
+        SoundInterval::of(Interval::point(v), true)
+    }
+    fn input(v: Interval, _axis: usize) -> SoundInterval {
+        SoundInterval::of(v, true)
+    }
+    fn unary(self, op: UnaryOp) -> SoundInterval {
+        let makes_nan = matches!(op, UnaryOp::Sqrt) && self.v.lo < 0.0;
+        SoundInterval::of(op.apply_interval(self.v), self.sound && !makes_nan)
+    }
+    fn binary(self, op: BinaryOp, b: SoundInterval) -> SoundInterval {
+        SoundInterval::of(op.apply_interval(self.v, b.v), self.sound && b.sound)
+    }
+    fn blend(self, op: BlendOp, b: SoundInterval, k: f64) -> SoundInterval {
+        SoundInterval::of(op.apply_interval(self.v, b.v, k), self.sound && b.sound)
+    }
+    fn noise(noise: &Noise, args: [SoundInterval; 3]) -> SoundInterval {
+        SoundInterval::of(Interval::noise(noise, args.map(|a| a.v)), args.iter().all(|a| a.sound))
+    }
+    fn blobs(set: &BlobSet, args: [SoundInterval; 3]) -> SoundInterval {
+        SoundInterval::of(Interval::blobs(set, args.map(|a| a.v)), args.iter().all(|a| a.sound))
+    }
+    fn box_sdf(h: [f64; 3], args: [SoundInterval; 3]) -> SoundInterval {
+        SoundInterval::of(Interval::box_sdf(h, args.map(|a| a.v)), args.iter().all(|a| a.sound))
+    }
+}
+
 impl<'a> IntervalEval<'a> {
     /// An evaluator for `tape`.
     pub fn new(tape: &'a Tape) -> Self {

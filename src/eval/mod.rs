@@ -22,6 +22,6 @@ mod value;
 pub use batch::{eval_with_registers, BatchEval, BATCH};
 pub use grad::{eval_grad_with_registers, Grad, GradEval};
 pub(crate) use interval::box_interval;
-pub use interval::IntervalEval;
+pub use interval::{IntervalEval, SoundInterval};
 pub use point::PointEval;
 pub use value::{run, run_lanes, TapeValue};

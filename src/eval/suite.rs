@@ -2,7 +2,7 @@
 //! a surface in the language and the same function written in Rust.
 //! Property tests then do the same over random expressions.
 
-use super::{BatchEval, GradEval, IntervalEval, PointEval};
+use super::{run, BatchEval, GradEval, IntervalEval, PointEval, SoundInterval};
 use crate::compile::compile_source;
 use crate::interval::Interval;
 use crate::lipschitz::{global_bound, Jet, JetEval, Rng, SearchOptions};
@@ -171,6 +171,10 @@ fn check_interval_and_jet(tape: &Tape, rng: &mut Rng) {
     for _ in 0..60 {
         let (lo, hi) = box_of(rng);
         let range = iv.eval(lo, hi);
+        let inputs = [0, 1, 2].map(|a| Interval::new(lo[a], hi[a]));
+        let sound: SoundInterval = run(tape, &mut Vec::new(), inputs, |_, _| {});
+        let ends = |i: Interval| (i.lo.to_bits(), i.hi.to_bits());
+        assert_eq!(ends(sound.v), ends(range), "a sound interval is the interval");
         let jet = jets.eval(lo, hi).jet;
         let centred = jets.eval_centred(lo, hi).jet;
         boxes.push((lo, hi));
@@ -186,10 +190,17 @@ fn check_interval_and_jet(tape: &Tape, rng: &mut Rng) {
             }
             // Intervals enclose f where every op is defined (a square root
             // only of its argument's non-negative part); a point outside that
-            // domain can still have a finite f, since min and max ignore a
-            // NaN operand. Such boxes are those whose jet is unbounded.
+            // domain can still have a finite f, since an op may turn a NaN
+            // into a number (a blob set). Such boxes are those whose jet is
+            // unbounded, and whose sound interval is not sound.
             let holds = |i: Interval| !jet.k.is_finite() || i.contains(r.v);
             assert!(holds(range), "value {} outside {range} in {lo:?}..{hi:?}", r.v);
+            // A sound interval holds f wherever f is finite.
+            assert!(
+                !sound.sound || sound.v.contains(r.v),
+                "value {} outside sound {range}",
+                r.v
+            );
             assert!(holds(jet.v), "jet value {} outside {}", r.v, jet.v);
             assert!(holds(centred.v), "mean value form {} outside {}", r.v, centred.v);
             if r.d.iter().all(|d| d.is_finite()) {
@@ -240,6 +251,21 @@ fn intervals_and_jets_contain_samples() {
     }
 }
 
+#[test]
+fn an_interval_past_a_nan_is_not_sound() {
+    // Where x < 0, sqrt(x) is NaN and a blob set far from NaN coordinates
+    // is 0 there: f = -0.5, which the interval of the box (sqrt over x's
+    // non-negative part) does not hold.
+    let tape = compiled("blobs b { kernel wyvill; blob [0, 0, 0] radius 1; } surface b([sqrt(x), y, z]) - 0.5;");
+    let (y, z) = (Interval::new(-0.1, 0.1), Interval::new(-0.1, 0.1));
+    let v: SoundInterval = run(&tape, &mut Vec::new(), [Interval::new(-1.0, 0.01), y, z], |_, _| {});
+    assert!(v.v.lo > 0.0 && !v.sound && !v.one_signed(), "{v:?}");
+    assert_eq!(PointEval::new(&tape).eval([-0.5, 0.0, 0.0]), -0.5);
+    // Where the argument stays non-negative it is sound.
+    let v: SoundInterval = run(&tape, &mut Vec::new(), [Interval::new(0.0, 0.01), y, z], |_, _| {});
+    assert!(v.sound && v.one_signed(), "{v:?}");
+}
+
 /// Random expressions of x, y, z over every op the language lowers to.
 pub(crate) fn expr() -> impl Strategy<Value = String> {
     let leaf = prop_oneof![
@@ -264,6 +290,7 @@ pub(crate) fn expr() -> impl Strategy<Value = String> {
             inner.clone().prop_map(|a| format!("cos({a})")),
             inner.clone().prop_map(|a| format!("exp({a} / 4)")),
             inner.clone().prop_map(|a| format!("sqrt(1 + {a} ^ 2)")),
+            inner.clone().prop_map(|a| format!("sqrt({a})")),
             inner.clone().prop_map(|a| format!("({a}) ^ 3")),
             inner.clone().prop_map(|a| format!("-{a}")),
             (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("box([{a}, {b}, z], [0.4, 0.6, 0.8])")),

@@ -148,6 +148,7 @@ impl<'f> Ctx<'f> {
             mean_tape_len: self.field.mean_tape_len(),
             prunes: self.field.prunes(),
             segment_jets: self.field.segments(),
+            segment_intervals: self.field.segment_intervals(),
             capped_rays: self.mp.capped_rays(),
             passes,
             first_frame_s: first_frame_s.unwrap_or(total_s),

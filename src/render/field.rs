@@ -38,6 +38,14 @@ pub trait Field: Sync {
     fn segment_jets(&self, boxes: &[[DVec3; 2]], out: &mut [Jet]) -> bool {
         self.local_jets(boxes, out)
     }
+    /// Whether f surely keeps one sign (is never 0) over each box, into
+    /// `out`, from a sound interval ([`crate::eval::SoundInterval`]): the
+    /// cheap first look of the rays' segment tests (by default nothing is
+    /// known: all false).
+    fn one_signed(&self, boxes: &[[DVec3; 2]], out: &mut [bool]) {
+        let _ = boxes;
+        out.fill(false);
+    }
     /// The cost of one box of [`local_jets`](Self::local_jets), in units of
     /// the jet of one arithmetic op, for sizing the grid of local bounds.
     fn local_cost(&self) -> f64 {
@@ -59,13 +67,14 @@ pub trait Field: Sync {
 
 /// A [`Field`] wrapper that counts every point passed to `eval_batch` and
 /// `eval_grad` (and to pruned tapes), the ops those points ran, the boxes
-/// pruned and the rays' segment jets.
+/// pruned and the rays' segment tests.
 pub struct CountingField<'f> {
     inner: &'f dyn Field,
     count: AtomicU64,
     ops: AtomicU64,
     prunes: AtomicU64,
     segments: AtomicU64,
+    segment_intervals: AtomicU64,
 }
 
 impl<'f> CountingField<'f> {
@@ -77,12 +86,19 @@ impl<'f> CountingField<'f> {
             ops: AtomicU64::new(0),
             prunes: AtomicU64::new(0),
             segments: AtomicU64::new(0),
+            segment_intervals: AtomicU64::new(0),
         }
     }
 
     /// Segment jets so far (one interval jet of the field each).
     pub fn segments(&self) -> u64 {
         self.segments.load(Ordering::Relaxed)
+    }
+
+    /// Segment boxes given a sound interval so far (every segment test's
+    /// first look; those it leaves open get a jet too).
+    pub fn segment_intervals(&self) -> u64 {
+        self.segment_intervals.load(Ordering::Relaxed)
     }
 
     /// Points evaluated so far (batch points plus gradient points).
@@ -156,6 +172,12 @@ impl Field for CountingField<'_> {
         self.inner.segment_jets(boxes, out)
     }
 
+    /// Counted in [`segment_intervals`](Self::segment_intervals).
+    fn one_signed(&self, boxes: &[[DVec3; 2]], out: &mut [bool]) {
+        self.segment_intervals.fetch_add(boxes.len() as u64, Ordering::Relaxed);
+        self.inner.one_signed(boxes, out);
+    }
+
     fn local_cost(&self) -> f64 {
         self.inner.local_cost()
     }
@@ -191,10 +213,11 @@ pub(crate) trait Probe: Send + Sync {
         let _ = shared;
         None
     }
-    /// Consumes the jet over the box [`segment`](Self::segment) gave.
-    fn advance_jet(&mut self, jet: &Jet, shared: &Self::Shared) {
-        let _ = (jet, shared);
-        unreachable!("only a probe that asks for a segment gets a jet");
+    /// Consumes what the segment test over the box [`segment`](Self::segment)
+    /// gave found.
+    fn advance_segment(&mut self, fact: &SegmentFact, shared: &Self::Shared) {
+        let _ = (fact, shared);
+        unreachable!("only a probe that asks for a segment gets a segment test");
     }
     /// The pruned tape the probe evaluates ([`WHOLE`]: the field itself).
     fn piece(&self) -> PieceId {
@@ -205,7 +228,7 @@ pub(crate) trait Probe: Send + Sync {
 /// One round: every probe gets f at its query point. Points are gathered into
 /// structure-of-arrays batches of [`CHUNK`] and evaluated in parallel.
 pub(crate) fn eval_round<P: Probe>(field: &dyn Field, probes: &mut [P], shared: &P::Shared) {
-    let jets = |boxes: &[[DVec3; 2]], out: &mut [Jet]| field.segment_jets(boxes, out);
+    let jets = |boxes: &[[DVec3; 2]], out: &mut Vec<SegmentFact>| segment_facts(field, boxes, out);
     round_with(
         probes,
         shared,
@@ -222,7 +245,7 @@ pub(crate) fn eval_round_pieces<P: Probe>(
     probes: &mut [P],
     shared: &P::Shared,
 ) {
-    let jets = |boxes: &[[DVec3; 2]], out: &mut [Jet]| field.segment_jets(boxes, out);
+    let jets = |boxes: &[[DVec3; 2]], out: &mut Vec<SegmentFact>| segment_facts(field, boxes, out);
     let eval = |piece, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]| match pieces.tape(piece) {
         Some(tape) => field.eval_tape(tape, xs, ys, zs, out),
         None => field.eval_batch(xs, ys, zs, out),
@@ -237,8 +260,59 @@ pub(crate) fn eval_round_pieces<P: Probe>(
 /// Evaluates a batch of points of one piece.
 type PieceEval<'a> = dyn Fn(PieceId, &[f64], &[f64], &[f64], &mut [f64]) + Sync + 'a;
 
-/// Jets of f over boxes ([`Field::segment_jets`]).
-type JetsEval<'a> = dyn Fn(&[[DVec3; 2]], &mut [Jet]) -> bool + Sync + 'a;
+/// Segment tests of f over boxes ([`segment_facts`]).
+type JetsEval<'a> = dyn Fn(&[[DVec3; 2]], &mut Vec<SegmentFact>) + Sync + 'a;
+
+/// What a segment test found of f over a segment's box.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum SegmentFact {
+    /// f surely keeps one sign over the box (a sound interval says so).
+    OneSigned,
+    /// The jet of f over the box (unknown for a field without jets).
+    Jet(Jet),
+}
+
+/// The segment tests of `boxes` into `out` (cleared first): a sound interval
+/// over each box first, then one [`Field::segment_jets`] call for the boxes
+/// it leaves open. Ahead of a crawling ray most boxes keep one sign (about
+/// two thirds for 10 000 small blobs, 60 % for Clebsch's cubic), and an
+/// interval costs a quarter to a fifth of a jet; where the interval proves
+/// one sign, so would the jet (its value is the interval, narrowed).
+pub(crate) fn segment_facts(field: &dyn Field, boxes: &[[DVec3; 2]], out: &mut Vec<SegmentFact>) {
+    FACT_SCRATCH.with(|s| {
+        let FactScratch { signs, open, jets } = &mut *s.borrow_mut();
+        signs.clear();
+        signs.resize(boxes.len(), false);
+        field.one_signed(boxes, signs);
+        open.clear();
+        open.extend(boxes.iter().zip(signs.iter()).filter(|(_, &one)| !one).map(|(b, _)| *b));
+        // A field without jets leaves them unknown: the probes then fall back.
+        jets.clear();
+        jets.resize(open.len(), Jet::unknown());
+        if !open.is_empty() {
+            field.segment_jets(open, jets);
+        }
+        let mut jets = jets.iter();
+        out.clear();
+        out.extend(signs.iter().map(|&one| match one {
+            true => SegmentFact::OneSigned,
+            false => SegmentFact::Jet(*jets.next().expect("a jet per open box")),
+        }));
+    });
+}
+
+/// Scratch of [`segment_facts`].
+struct FactScratch {
+    signs: Vec<bool>,
+    open: Vec<[DVec3; 2]>,
+    jets: Vec<Jet>,
+}
+
+thread_local! {
+    /// One [`FactScratch`] per thread.
+    static FACT_SCRATCH: std::cell::RefCell<FactScratch> =
+        const { std::cell::RefCell::new(FactScratch { signs: Vec::new(), open: Vec::new(), jets: Vec::new() }) };
+}
 
 fn round_with<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &PieceEval, jets: &JetsEval) {
     if probes.len() <= CHUNK {
@@ -374,12 +448,9 @@ fn segment_round<P: Probe>(jets: &JetsEval, chunk: &mut [P], shared: &P::Shared)
                 s.boxes.push(b);
             }
         }
-        // A field without jets leaves them unknown: the probes then fall back.
-        s.jets.clear();
-        s.jets.resize(s.boxes.len(), Jet::unknown());
-        jets(&s.boxes, &mut s.jets);
-        for (&k, jet) in s.probes.iter().zip(&s.jets) {
-            chunk[k].advance_jet(jet, shared);
+        jets(&s.boxes, &mut s.facts);
+        for (&k, fact) in s.probes.iter().zip(&s.facts) {
+            chunk[k].advance_segment(fact, shared);
         }
     });
 }
@@ -390,14 +461,14 @@ struct Segments {
     probes: Vec<usize>,
     /// Their boxes.
     boxes: Vec<[DVec3; 2]>,
-    /// Their jets.
-    jets: Vec<Jet>,
+    /// What their tests found.
+    facts: Vec<SegmentFact>,
 }
 
 thread_local! {
     /// One [`Segments`] scratch per thread.
     static SEGMENTS: std::cell::RefCell<Segments> =
-        const { std::cell::RefCell::new(Segments { probes: Vec::new(), boxes: Vec::new(), jets: Vec::new() }) };
+        const { std::cell::RefCell::new(Segments { probes: Vec::new(), boxes: Vec::new(), facts: Vec::new() }) };
 }
 
 /// Gradients of f at many points, in parallel.
@@ -413,7 +484,57 @@ pub(crate) fn gradients(field: &dyn Field, points: &[DVec3]) -> Vec<DVec3> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::compile::compile_source;
+    use crate::lipschitz::Rng;
+    use crate::render::surface::TapeField;
     use std::sync::Mutex;
+
+    #[test]
+    fn segment_facts_are_intervals_first_then_jets() {
+        // A blob set past a square root of x (unsound where x < 0), and a
+        // plain quartic: boxes across the surface, off it, and across x = 0.
+        for src in [
+            "bounds [-2, -2, -2] .. [2, 2, 2]; blobs b { kernel wyvill; blob [0, 0, 0] radius 1; } surface b([sqrt(x), y, z]) - 0.5;",
+            "bounds [-2, -2, -2] .. [2, 2, 2]; surface x^4 + y^4 + z^4 - 1;",
+        ] {
+            let surface = compile_source(src).expect("compiles");
+            let field = TapeField::new(&surface);
+            let mut rng = Rng::new(3);
+            let mut boxes: Vec<[DVec3; 2]> = (0..300)
+                .map(|_| {
+                    let c = DVec3::from(rng.point([-1.5; 3], [1.5; 3]));
+                    let w = 0.02 + 0.3 * rng.unit();
+                    [c - w, c + w]
+                })
+                .collect();
+            // Across x = 0 near the blob's centre (f jumps from 0.4 to -0.5).
+            boxes.push([DVec3::new(-0.3, -0.1, -0.1), DVec3::new(0.01, 0.1, 0.1)]);
+            let mut facts = Vec::new();
+            segment_facts(&field, &boxes, &mut facts);
+            let mut jets = vec![Jet::unknown(); boxes.len()];
+            field.segment_jets(&boxes, &mut jets);
+            let (mut one_signed, mut open) = (0, 0);
+            for ((b, fact), jet) in boxes.iter().zip(&facts).zip(&jets) {
+                match fact {
+                    SegmentFact::OneSigned => {
+                        one_signed += 1;
+                        // f keeps one sign at every finite sample.
+                        let signs: Vec<bool> = (0..200)
+                            .map(|_| field.eval_grad(DVec3::from(rng.point(b[0].into(), b[1].into()))).0)
+                            .filter(|f| f.is_finite())
+                            .map(|f| f > 0.0)
+                            .collect();
+                        assert!(signs.windows(2).all(|w| w[0] == w[1]), "{src}: sign change in {b:?}");
+                    }
+                    SegmentFact::Jet(j) => {
+                        open += 1;
+                        assert_eq!(format!("{j:?}"), format!("{jet:?}"), "the jet of the box");
+                    }
+                }
+            }
+            assert!(one_signed > 0 && open > 0, "{src}: {one_signed} one-signed, {open} open");
+        }
+    }
 
     /// A probe on the x axis that records what it is given.
     struct Fake {
@@ -436,7 +557,7 @@ mod tests {
         fn segment(&self, _: &()) -> Option<[DVec3; 2]> {
             (self.wants_segment && self.jets == 0).then_some([DVec3::ZERO, DVec3::ONE])
         }
-        fn advance_jet(&mut self, _: &Jet, _: &()) {
+        fn advance_segment(&mut self, _: &SegmentFact, _: &()) {
             self.jets += 1;
         }
         fn piece(&self) -> PieceId {
@@ -466,9 +587,9 @@ mod tests {
                 *o = 1000.0 * f64::from(piece) + x;
             }
         };
-        let jets = |_: &[[DVec3; 2]], out: &mut [Jet]| {
-            out.fill(Jet::default());
-            true
+        let jets = |boxes: &[[DVec3; 2]], out: &mut Vec<SegmentFact>| {
+            out.clear();
+            out.resize(boxes.len(), SegmentFact::OneSigned);
         };
         let mut sorted = probes();
         round_by_piece(&mut sorted, &(), &eval, &jets);

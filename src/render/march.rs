@@ -13,7 +13,7 @@
 //! `|f|/L` below a tolerance is never, by itself, a hit.
 
 use super::camera::box_corners;
-use super::field::{eval_round, Field, Probe};
+use super::field::{eval_round, Field, Probe, SegmentFact};
 use super::hood::Hood;
 use super::local::LocalBounds;
 use super::pieces::{PieceId, WHOLE};
@@ -445,13 +445,13 @@ impl RayMarch {
         self.crawl >= mp.segment_cost
     }
 
-    /// Takes the jet over the segment test's box ([`segment_free`]) and
-    /// steps by the better of its distance and the point bounds' `d`; the
+    /// Takes the distance `free` the segment test proved free of zeros (of
+    /// `len` tested: all of it where f keeps one sign, else [`segment_free`])
+    /// and steps by the better of it and the point bounds' `d`; the
     /// next test is twice as long after a whole segment passed, else between
     /// what this one reached and its length, and follows at once if this one
     /// saved more steps than it cost.
-    fn take_segment(&mut self, jet: &Jet, len: f64, d: f64, mp: &MarchParams) {
-        let free = segment_free(jet, self.last_f, self.dir, len, mp.lipschitz());
+    fn take_segment(&mut self, free: f64, len: f64, d: f64, mp: &MarchParams) {
         let paid = free >= f64::from(mp.segment_cost) * d;
         self.seg_len = if free >= len {
             2.0 * len
@@ -654,12 +654,16 @@ impl Probe for RayMarch {
         }
     }
 
-    fn advance_jet(&mut self, jet: &Jet, mp: &MarchParams) {
+    fn advance_segment(&mut self, fact: &SegmentFact, mp: &MarchParams) {
         let Phase::Segment { len, d } = self.phase else {
-            unreachable!("a jet is only asked for in a segment test");
+            unreachable!("a segment test is only asked for in the segment phase");
         };
         self.steps = self.steps.saturating_add(1);
-        self.take_segment(jet, len, d, mp);
+        let free = match fact {
+            SegmentFact::OneSigned => len,
+            SegmentFact::Jet(jet) => segment_free(jet, self.last_f, self.dir, len, mp.lipschitz()),
+        };
+        self.take_segment(free, len, d, mp);
         self.cap(mp);
     }
 }

@@ -32,9 +32,12 @@ pub struct Stats {
     pub mean_tape_len: Option<f64>,
     /// Boxes over which the tape was pruned (one interval evaluation each).
     pub prunes: u64,
-    /// Segment tests of crawling rays (one jet of f over a box each; not in
-    /// `evaluations`).
+    /// Segment tests of crawling rays that took a jet of f over their box
+    /// (not in `evaluations`): those the interval left open.
     pub segment_jets: u64,
+    /// Segment tests of crawling rays (one sound interval of f over a box
+    /// each, not in `evaluations`).
+    pub segment_intervals: u64,
     /// Rays that reached the step cap and were called misses (0 unless the
     /// bound is far too loose; each may be a hole).
     pub capped_rays: u64,
@@ -57,8 +60,9 @@ impl Stats {
 
     /// A JSON object with exactly the keys `method, width, height,
     /// lipschitz, bound, bound_build_s, local_cells, local_refine,
-    /// refined_cells, evaluations, mean_tape_len, prunes, segment_jets, capped_rays,
-    /// passes, first_frame_s, total_s, complete` (non-finite or unknown
+    /// refined_cells, evaluations, mean_tape_len, prunes, segment_jets,
+    /// segment_intervals, capped_rays, passes, first_frame_s, total_s,
+    /// complete` (non-finite or unknown
     /// numbers as null); `imp render --stats` adds its own keys to it.
     pub fn to_json_value(&self) -> Json {
         Json::obj([
@@ -75,6 +79,7 @@ impl Stats {
             ("mean_tape_len", Json::opt(self.mean_tape_len)),
             ("prunes", Json::Num(self.prunes as f64)),
             ("segment_jets", Json::Num(self.segment_jets as f64)),
+            ("segment_intervals", Json::Num(self.segment_intervals as f64)),
             ("capped_rays", Json::Num(self.capped_rays as f64)),
             ("passes", Json::Num(self.passes as f64)),
             ("first_frame_s", Json::Num(self.first_frame_s)),
@@ -109,6 +114,7 @@ mod tests {
             mean_tape_len: Some(12.5),
             prunes: 7,
             segment_jets: 5,
+            segment_intervals: 6,
             capped_rays: 2,
             passes: 3,
             first_frame_s: 0.25,
@@ -119,7 +125,7 @@ mod tests {
             s.to_json(),
             "{\"method\": \"raycast\", \"width\": 4, \"height\": 2, \"lipschitz\": 1.5, \"bound\": \"local\", \
              \"bound_build_s\": 0.5, \"local_cells\": 16, \"local_refine\": 4, \"refined_cells\": 9, \"evaluations\": 80, \
-             \"mean_tape_len\": 12.5, \"prunes\": 7, \"segment_jets\": 5, \"capped_rays\": 2, \"passes\": 3, \"first_frame_s\": 0.25, \
+             \"mean_tape_len\": 12.5, \"prunes\": 7, \"segment_jets\": 5, \"segment_intervals\": 6, \"capped_rays\": 2, \"passes\": 3, \"first_frame_s\": 0.25, \
              \"total_s\": null, \"complete\": true}"
         );
         assert_eq!(s.evaluations_per_pixel(), 10.0);

@@ -2,7 +2,8 @@
 
 use super::{Camera, Field, Light, Scene};
 use crate::compile::Surface;
-use crate::eval::{eval_grad_with_registers, eval_with_registers, run_lanes, Grad};
+use crate::eval::{eval_grad_with_registers, eval_with_registers, run_lanes, Grad, SoundInterval, TapeValue};
+use crate::interval::Interval;
 use crate::lipschitz::{Jet, JetEval, JetLanes};
 use crate::prune::{Pruned, Pruner};
 use crate::tape::Tape;
@@ -20,6 +21,16 @@ thread_local! {
     static PRUNER: RefCell<Pruner> = RefCell::new(Pruner::new());
     /// One scratch space of jets over boxes per thread.
     static JET_LANES: RefCell<JetLanes> = RefCell::new(JetLanes::default());
+    /// One scratch space of sound intervals over boxes per thread.
+    static SIGN_LANES: RefCell<SignLanes> = const { RefCell::new(SignLanes { regs: Vec::new(), boxes: Vec::new(), values: Vec::new() }) };
+}
+
+/// Scratch of [`TapeField::one_signed`]: registers of all lanes, the boxes
+/// and the results.
+struct SignLanes {
+    regs: Vec<SoundInterval>,
+    boxes: Vec<[Interval; 3]>,
+    values: Vec<SoundInterval>,
 }
 
 /// Scratch of [`TapeField::eval_grads`]: registers of all lanes, the points
@@ -97,6 +108,29 @@ impl Field for TapeField<'_> {
 
     fn local_cost(&self) -> f64 {
         JetEval::cost(self.tape)
+    }
+
+    /// Sound intervals over all boxes at once, op by op ([`run_lanes`]).
+    fn one_signed(&self, boxes: &[[DVec3; 2]], out: &mut [bool]) {
+        SIGN_LANES.with(|l| {
+            let SignLanes {
+                regs,
+                boxes: ivs,
+                values,
+            } = &mut *l.borrow_mut();
+            ivs.clear();
+            ivs.extend(
+                boxes
+                    .iter()
+                    .map(|[lo, hi]| [0, 1, 2].map(|a| Interval::new(lo[a], hi[a]))),
+            );
+            values.clear();
+            values.resize(boxes.len(), <SoundInterval as TapeValue>::constant(0.0));
+            run_lanes(self.tape, regs, ivs, values);
+            for (o, v) in out.iter_mut().zip(values.iter()) {
+                *o = v.one_signed();
+            }
+        });
     }
 
     fn prune(&self, within: Option<&Tape>, lo: DVec3, hi: DVec3) -> Option<Pruned> {
