@@ -198,7 +198,7 @@ impl Field for CountingField<'_> {
 pub(crate) const CHUNK: usize = 256;
 
 /// Something that marches: it asks for f at one point per round and
-/// consumes the value, or for a jet of f over a box.
+/// consumes the value, or for a segment test of f over a box.
 pub(crate) trait Probe: Send + Sync {
     /// Extra data every probe of a round shares.
     type Shared: Sync;
@@ -228,12 +228,12 @@ pub(crate) trait Probe: Send + Sync {
 /// One round: every probe gets f at its query point. Points are gathered into
 /// structure-of-arrays batches of [`CHUNK`] and evaluated in parallel.
 pub(crate) fn eval_round<P: Probe>(field: &dyn Field, probes: &mut [P], shared: &P::Shared) {
-    let jets = |boxes: &[[DVec3; 2]], out: &mut Vec<SegmentFact>| segment_facts(field, boxes, out);
+    let tests = |boxes: &[[DVec3; 2]], out: &mut Vec<SegmentFact>| segment_facts(field, boxes, out);
     round_with(
         probes,
         shared,
         &|_, xs, ys, zs, out| field.eval_batch(xs, ys, zs, out),
-        &jets,
+        &tests,
     );
 }
 
@@ -245,15 +245,15 @@ pub(crate) fn eval_round_pieces<P: Probe>(
     probes: &mut [P],
     shared: &P::Shared,
 ) {
-    let jets = |boxes: &[[DVec3; 2]], out: &mut Vec<SegmentFact>| segment_facts(field, boxes, out);
+    let tests = |boxes: &[[DVec3; 2]], out: &mut Vec<SegmentFact>| segment_facts(field, boxes, out);
     let eval = |piece, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]| match pieces.tape(piece) {
         Some(tape) => field.eval_tape(tape, xs, ys, zs, out),
         None => field.eval_batch(xs, ys, zs, out),
     };
     if pieces.is_empty() || probes.len() <= CHUNK {
-        round_with(probes, shared, &eval, &jets);
+        round_with(probes, shared, &eval, &tests);
     } else {
-        round_by_piece(probes, shared, &eval, &jets);
+        round_by_piece(probes, shared, &eval, &tests);
     }
 }
 
@@ -261,7 +261,7 @@ pub(crate) fn eval_round_pieces<P: Probe>(
 type PieceEval<'a> = dyn Fn(PieceId, &[f64], &[f64], &[f64], &mut [f64]) + Sync + 'a;
 
 /// Segment tests of f over boxes ([`segment_facts`]).
-type JetsEval<'a> = dyn Fn(&[[DVec3; 2]], &mut Vec<SegmentFact>) + Sync + 'a;
+type SegmentsEval<'a> = dyn Fn(&[[DVec3; 2]], &mut Vec<SegmentFact>) + Sync + 'a;
 
 /// What a segment test found of f over a segment's box.
 #[derive(Clone, Copy, Debug)]
@@ -276,8 +276,8 @@ pub(crate) enum SegmentFact {
 /// over each box first, then one [`Field::segment_jets`] call for the boxes
 /// it leaves open. Ahead of a crawling ray most boxes keep one sign (about
 /// two thirds for 10 000 small blobs, 60 % for Clebsch's cubic), and an
-/// interval costs a quarter to a fifth of a jet; where the interval proves
-/// one sign, so would the jet (its value is the interval, narrowed).
+/// interval costs a quarter to a fifth of a jet; where it proves one sign the
+/// whole segment is free, all that the jet could have shown there.
 pub(crate) fn segment_facts(field: &dyn Field, boxes: &[[DVec3; 2]], out: &mut Vec<SegmentFact>) {
     FACT_SCRATCH.with(|s| {
         let FactScratch { signs, open, jets } = &mut *s.borrow_mut();
@@ -314,14 +314,14 @@ thread_local! {
         const { std::cell::RefCell::new(FactScratch { signs: Vec::new(), open: Vec::new(), jets: Vec::new() }) };
 }
 
-fn round_with<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &PieceEval, jets: &JetsEval) {
+fn round_with<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &PieceEval, tests: &SegmentsEval) {
     if probes.len() <= CHUNK {
         // One batch: not worth a trip through the thread pool.
-        eval_chunk(eval, jets, probes, shared);
+        eval_chunk(eval, tests, probes, shared);
     } else {
         probes
             .par_chunks_mut(CHUNK)
-            .for_each(|chunk| eval_chunk(eval, jets, chunk, shared));
+            .for_each(|chunk| eval_chunk(eval, tests, chunk, shared));
     }
 }
 
@@ -333,7 +333,7 @@ fn round_with<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &PieceEval, 
 /// call, which on long tapes ate most of what pruning saved. Every point is
 /// evaluated on its own, so the values are the same bits as unsorted; the
 /// probes then advance chunk by chunk as in [`eval_chunk`].
-fn round_by_piece<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &PieceEval, jets: &JetsEval) {
+fn round_by_piece<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &PieceEval, tests: &SegmentsEval) {
     let mut order: Vec<(PieceId, u32)> = probes
         .iter()
         .enumerate()
@@ -385,15 +385,15 @@ fn round_by_piece<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &PieceEv
                 }
             }
             if segments {
-                segment_round(jets, chunk, shared);
+                segment_round(tests, chunk, shared);
             }
         });
 }
 
 /// Gathers the query points of at most [`CHUNK`] probes into arrays,
 /// evaluates each run of probes of one piece in one call and hands the
-/// values back; probes that want a segment get their jets in one call.
-fn eval_chunk<P: Probe>(eval: &PieceEval, jets: &JetsEval, chunk: &mut [P], shared: &P::Shared) {
+/// values back; probes that want a segment get their tests in one call.
+fn eval_chunk<P: Probe>(eval: &PieceEval, tests: &SegmentsEval, chunk: &mut [P], shared: &P::Shared) {
     let mut xs = [0.0; CHUNK];
     let mut ys = [0.0; CHUNK];
     let mut zs = [0.0; CHUNK];
@@ -432,12 +432,12 @@ fn eval_chunk<P: Probe>(eval: &PieceEval, jets: &JetsEval, chunk: &mut [P], shar
         chunk[usize::from(k)].advance(f, shared);
     }
     if segments {
-        segment_round(jets, chunk, shared);
+        segment_round(tests, chunk, shared);
     }
 }
 
-/// The jets of a chunk's probes that want a segment, in one call.
-fn segment_round<P: Probe>(jets: &JetsEval, chunk: &mut [P], shared: &P::Shared) {
+/// The segment tests of a chunk's probes that want one, in one call.
+fn segment_round<P: Probe>(tests: &SegmentsEval, chunk: &mut [P], shared: &P::Shared) {
     SEGMENTS.with(|s| {
         let s = &mut *s.borrow_mut();
         s.probes.clear();
@@ -448,7 +448,7 @@ fn segment_round<P: Probe>(jets: &JetsEval, chunk: &mut [P], shared: &P::Shared)
                 s.boxes.push(b);
             }
         }
-        jets(&s.boxes, &mut s.facts);
+        tests(&s.boxes, &mut s.facts);
         for (&k, fact) in s.probes.iter().zip(&s.facts) {
             chunk[k].advance_segment(fact, shared);
         }
@@ -542,7 +542,7 @@ mod tests {
         x: f64,
         wants_segment: bool,
         value: Option<f64>,
-        jets: u32,
+        tests: u32,
     }
 
     impl Probe for Fake {
@@ -555,10 +555,10 @@ mod tests {
             self.value = Some(f);
         }
         fn segment(&self, _: &()) -> Option<[DVec3; 2]> {
-            (self.wants_segment && self.jets == 0).then_some([DVec3::ZERO, DVec3::ONE])
+            (self.wants_segment && self.tests == 0).then_some([DVec3::ZERO, DVec3::ONE])
         }
         fn advance_segment(&mut self, _: &SegmentFact, _: &()) {
-            self.jets += 1;
+            self.tests += 1;
         }
         fn piece(&self) -> PieceId {
             self.piece
@@ -573,7 +573,7 @@ mod tests {
                 x: k as f64,
                 wants_segment: k % 13 == 0,
                 value: None,
-                jets: 0,
+                tests: 0,
             })
             .collect()
     }
@@ -587,23 +587,23 @@ mod tests {
                 *o = 1000.0 * f64::from(piece) + x;
             }
         };
-        let jets = |boxes: &[[DVec3; 2]], out: &mut Vec<SegmentFact>| {
+        let tests = |boxes: &[[DVec3; 2]], out: &mut Vec<SegmentFact>| {
             out.clear();
             out.resize(boxes.len(), SegmentFact::OneSigned);
         };
         let mut sorted = probes();
-        round_by_piece(&mut sorted, &(), &eval, &jets);
+        round_by_piece(&mut sorted, &(), &eval, &tests);
         let sorted_calls = std::mem::take(&mut *calls.lock().unwrap());
         let mut unsorted = probes();
-        round_with(&mut unsorted, &(), &eval, &jets);
+        round_with(&mut unsorted, &(), &eval, &tests);
         let unsorted_calls = calls.into_inner().unwrap();
         for (k, (a, b)) in sorted.iter().zip(&unsorted).enumerate() {
             if a.wants_segment {
-                assert!(a.value.is_none() && a.jets == 1, "probe {k}: a jet, no value");
+                assert!(a.value.is_none() && a.tests == 1, "probe {k}: a test, no value");
             } else {
                 assert_eq!(a.value, Some(1000.0 * (k % 7) as f64 + k as f64), "probe {k}");
             }
-            assert_eq!((a.value, a.jets), (b.value, b.jets), "probe {k}: as unsorted");
+            assert_eq!((a.value, a.tests), (b.value, b.tests), "probe {k}: as unsorted");
         }
         // Sorted: a batch per piece per chunk at most (2000 points: 8 chunks,
         // 7 pieces); unsorted, every point is a batch of its own.
