@@ -136,6 +136,7 @@
 
 use crate::interval::Interval;
 use std::fmt;
+use std::ops::ControlFlow;
 
 /// Smallest cutoff of the Blinn kernel, in units of `R` (see the module docs).
 pub const BLINN_MIN_CUTOFF: f64 = 4.0;
@@ -1084,6 +1085,19 @@ impl BlobSet {
     /// visited exactly once: its centre lies within the level's largest
     /// support radius of the box, and cell coordinates are monotone.
     fn visit(&self, lo: [f64; 3], hi: [f64; 3], mut f: impl FnMut(usize, [Interval; 3], Interval)) {
+        self.visit_until(lo, hi, |k, x, s| {
+            f(k, x, s);
+            ControlFlow::Continue(())
+        });
+    }
+
+    /// [`visit`](Self::visit) until `f` breaks; true if it did.
+    fn visit_until(
+        &self,
+        lo: [f64; 3],
+        hi: [f64; 3],
+        mut f: impl FnMut(usize, [Interval; 3], Interval) -> ControlFlow<()>,
+    ) -> bool {
         let bx: [Interval; 3] = std::array::from_fn(|a| Interval::new(lo[a], hi[a]));
         for lv in &self.levels {
             let elo = lo.map(|x| (x - lv.reach).next_down());
@@ -1111,13 +1125,14 @@ impl BlobSet {
                             .add(x[1].square())
                             .add(x[2].square())
                             .mul(self.exact[k].inv_r2);
-                        if s.lo < self.s_cut {
-                            f(k, x, s);
+                        if s.lo < self.s_cut && f(k, x, s).is_break() {
+                            return true;
                         }
                     }
                 }
             }
         }
+        false
     }
 
     /// Sound enclosure of `B` over the box `[lo, hi]`: the sum over blobs
@@ -1280,6 +1295,16 @@ impl BlobSet {
         }
         let g = gb.components();
         (gb.value, g, norm_up(g).min(gb.slope_sum.hi).min(gb.vertex_bound()))
+    }
+
+    /// Whether some blob's support meets the box `[lo, hi]`: exactly when
+    /// [`blobs_meeting`](Self::blobs_meeting) would list one, found without
+    /// listing them (the first one ends the search).
+    pub fn meets_any(&self, lo: [f64; 3], hi: [f64; 3]) -> bool {
+        if !box_ok(lo, hi) {
+            return !self.is_empty();
+        }
+        self.visit_until(lo, hi, |_, _, _| ControlFlow::Break(()))
     }
 
     /// Writes into `out` (cleared first), in increasing order, the indices
@@ -1600,6 +1625,7 @@ mod tests {
             assert_eq!(g, set.grad_range(lo, hi));
             assert_eq!(lip.to_bits(), set.lipschitz(lo, hi).to_bits(), "{k:?}");
             assert!(lip < 1e-15 && v.mag() < 1e-15);
+            assert!(!set.meets_any(lo, hi) && set.meets_any([-0.1; 3], [0.1; 3]));
         }
     }
 
@@ -1876,6 +1902,7 @@ mod tests {
             let mut ids = Vec::new();
             set.blobs_meeting(lo, hi, &mut ids);
             prop_assert!(ids.windows(2).all(|w| w[0] < w[1]));
+            prop_assert_eq!(set.meets_any(lo, hi), !ids.is_empty());
             for (i, b) in set.blobs().iter().enumerate() {
                 let d2: f64 = (0..3)
                     .map(|a| (lo[a] - b.center[a]).max(b.center[a] - hi[a]).max(0.0).powi(2))

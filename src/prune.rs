@@ -63,7 +63,6 @@ pub struct Pruner {
     /// Per op, the op whose value it is once choices are followed.
     same: Vec<u32>,
     live: Vec<bool>,
-    blobs: Vec<u32>,
 }
 
 impl Pruner {
@@ -195,9 +194,8 @@ impl Pruner {
             Op::Blobs { index, .. } if (0..3).all(sound) => {
                 let lo = [0, 1, 2].map(|k| self.value(i, k).lo);
                 let hi = [0, 1, 2].map(|k| self.value(i, k).hi);
-                tape.blob_sets()[index as usize].blobs_meeting(lo, hi, &mut self.blobs);
                 // No support meets the box: the sum is 0 at every point of it.
-                if self.blobs.is_empty() {
+                if !tape.blob_sets()[index as usize].meets_any(lo, hi) {
                     Fate::Const(0.0)
                 } else {
                     Fate::Keep
