@@ -49,60 +49,14 @@ impl Grad {
     /// `op(self)`. Where the derivative is undefined (abs at 0, sqrt at 0)
     /// a one-sided value is taken.
     pub fn unary(self, op: UnaryOp) -> Grad {
-        let a = self.v;
-        let v = op.apply(a);
-        let slope = match op {
-            UnaryOp::Neg => -1.0,
-            UnaryOp::Abs => {
-                if a < 0.0 {
-                    -1.0
-                } else {
-                    1.0
-                }
-            }
-            UnaryOp::Sqrt => 0.5 / v,
-            UnaryOp::Square => 2.0 * a,
-            UnaryOp::Exp => v,
-            UnaryOp::Sin => a.cos(),
-            UnaryOp::Cos => -a.sin(),
-        };
-        self.chain(v, slope)
+        let v = op.apply(self.v);
+        self.chain(v, unary_slope(op, self.v, v))
     }
 
     /// `op(self, b)`. At ties of min/max the first operand's gradient is taken.
     pub fn binary(self, op: BinaryOp, b: Grad) -> Grad {
-        let (x, y) = (self.v, b.v);
-        let v = op.apply(x, y);
-        let (sa, sb) = match op {
-            BinaryOp::Add => (1.0, 1.0),
-            BinaryOp::Sub => (1.0, -1.0),
-            BinaryOp::Mul => (y, x),
-            BinaryOp::Div => (1.0 / y, -x / (y * y)),
-            BinaryOp::Min => {
-                if x <= y {
-                    (1.0, 0.0)
-                } else {
-                    (0.0, 1.0)
-                }
-            }
-            BinaryOp::Max => {
-                if x >= y {
-                    (1.0, 0.0)
-                } else {
-                    (0.0, 1.0)
-                }
-            }
-            BinaryOp::Hypot => {
-                // f64::hypot does not underflow where x * x does.
-                let h = x.hypot(y);
-                if h > 0.0 {
-                    (x / h, y / h)
-                } else {
-                    (0.0, 0.0)
-                }
-            }
-        };
-        Grad::combine(v, self, sa, b, sb)
+        let (sa, sb) = binary_slopes(op, self.v, b.v);
+        Grad::combine(op.apply(self.v, b.v), self, sa, b, sb)
     }
 
     /// `op(self, b, k)`.
@@ -117,6 +71,63 @@ impl Grad {
         Grad {
             v,
             d: [0, 1, 2].map(|i| dg[0] * args[0].d[i] + dg[1] * args[1].d[i] + dg[2] * args[2].d[i]),
+        }
+    }
+}
+
+/// The slope of `op` at `a`, where `v = op(a)`: one-sided where the
+/// derivative is undefined (abs and sqrt at 0). Shared by [`Grad`] and the
+/// batch gradient evaluator, so they agree bit for bit.
+#[inline(always)]
+pub(crate) fn unary_slope(op: UnaryOp, a: f64, v: f64) -> f64 {
+    match op {
+        UnaryOp::Neg => -1.0,
+        UnaryOp::Abs => {
+            if a < 0.0 {
+                -1.0
+            } else {
+                1.0
+            }
+        }
+        UnaryOp::Sqrt => 0.5 / v,
+        UnaryOp::Square => 2.0 * a,
+        UnaryOp::Exp => v,
+        UnaryOp::Sin => a.cos(),
+        UnaryOp::Cos => -a.sin(),
+    }
+}
+
+/// The slopes of `op(x, y)` in `x` and in `y` (at ties of min/max, the
+/// first operand's). Shared as [`unary_slope`] is.
+#[inline(always)]
+pub(crate) fn binary_slopes(op: BinaryOp, x: f64, y: f64) -> (f64, f64) {
+    match op {
+        BinaryOp::Add => (1.0, 1.0),
+        BinaryOp::Sub => (1.0, -1.0),
+        BinaryOp::Mul => (y, x),
+        BinaryOp::Div => (1.0 / y, -x / (y * y)),
+        BinaryOp::Min => {
+            if x <= y {
+                (1.0, 0.0)
+            } else {
+                (0.0, 1.0)
+            }
+        }
+        BinaryOp::Max => {
+            if x >= y {
+                (1.0, 0.0)
+            } else {
+                (0.0, 1.0)
+            }
+        }
+        BinaryOp::Hypot => {
+            // f64::hypot does not underflow where x * x does.
+            let h = x.hypot(y);
+            if h > 0.0 {
+                (x / h, y / h)
+            } else {
+                (0.0, 0.0)
+            }
         }
     }
 }

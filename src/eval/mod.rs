@@ -13,6 +13,7 @@
 
 mod batch;
 mod grad;
+mod grad_batch;
 mod interval;
 mod point;
 #[cfg(test)]
@@ -21,6 +22,7 @@ mod value;
 
 pub use batch::{eval_with_registers, BatchEval, BATCH};
 pub use grad::{eval_grad_with_registers, Grad, GradEval};
+pub use grad_batch::{eval_grads_with_registers, GradRegisters};
 pub(crate) use interval::box_interval;
 pub use interval::{IntervalEval, SoundInterval};
 pub use point::PointEval;

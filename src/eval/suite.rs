@@ -2,7 +2,9 @@
 //! a surface in the language and the same function written in Rust.
 //! Property tests then do the same over random expressions.
 
-use super::{run, BatchEval, GradEval, IntervalEval, PointEval, SoundInterval};
+use super::{
+    eval_grads_with_registers, run, BatchEval, GradEval, GradRegisters, IntervalEval, PointEval, SoundInterval,
+};
 use crate::compile::compile_source;
 use crate::interval::Interval;
 use crate::lipschitz::{global_bound, Jet, JetEval, Rng, SearchOptions};
@@ -160,6 +162,38 @@ fn check_grad(tape: &Tape, rng: &mut Rng, tolerance: f64) {
             assert_eq!(bits(r.d[i]), bits(o.d[i]), "partial {i} at {p:?}");
         }
     }
+    check_grad_batch_equals_point(tape, rng);
+}
+
+/// The batch gradient evaluator gives the point form's bits, over more
+/// points than a batch.
+fn check_grad_batch_equals_point(tape: &Tape, rng: &mut Rng) {
+    let mut g = GradEval::new(tape);
+    let pts: Vec<[f64; 3]> = (0..600).map(|_| rng.point([-1.9; 3], [1.9; 3])).collect();
+    let [xs, ys, zs] = [0, 1, 2].map(|i| pts.iter().map(|p| p[i]).collect::<Vec<_>>());
+    let mut out = vec![super::Grad::default(); pts.len()];
+    eval_grads_with_registers(tape, &mut GradRegisters::default(), &xs, &ys, &zs, &mut out);
+    let bits = |x: f64| if x.is_nan() { u64::MAX } else { x.to_bits() };
+    for (p, o) in pts.iter().zip(&out) {
+        let r = g.eval(*p);
+        assert_eq!(bits(r.v), bits(o.v), "value at {p:?}");
+        for i in 0..3 {
+            assert_eq!(bits(r.d[i]), bits(o.d[i]), "partial {i} at {p:?}");
+        }
+    }
+}
+
+#[test]
+fn batch_gradients_of_noise_blobs_and_boxes_match_the_point_form() {
+    let mut rng = Rng::new(11);
+    for src in [
+        "surface 0.3 * noise(p * 2) + fbm(p, 3) * 0.1 + length(p) - 1;",
+        "blobs b { kernel wyvill; blob [0, 0, 0] radius 1; blob [0.6, 0.2, 0] radius 0.7 strength -0.5; } surface 0.3 - b(p * 1.5);",
+        "blobs b { kernel blinn; blob [0.2, 0, 0] radius 0.8; } surface 0.2 - b(rotate_y(p, 20));",
+        "surface box(p - [0.1, 0, 0], [0.5, 0.4, 0.3]) - 0.05;",
+    ] {
+        check_grad_batch_equals_point(&compiled(src), &mut rng);
+    }
 }
 
 fn check_interval_and_jet(tape: &Tape, rng: &mut Rng) {
@@ -306,6 +340,7 @@ proptest! {
         let tape = compiled(&format!("surface {e};"));
         let mut rng = Rng::new(seed);
         check_batch_equals_point(&tape, &mut rng, 300);
+        check_grad_batch_equals_point(&tape, &mut rng);
         check_interval_and_jet(&tape, &mut rng);
     }
 

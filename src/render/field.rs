@@ -125,11 +125,11 @@ impl<'f> CountingField<'f> {
         super::surface::eval_tape_batch(tape, xs, ys, zs, out);
     }
 
-    /// f and its gradient at `p` by a tape that [`Field::prune`] returned
-    /// for a box holding `p`, counted as one point.
-    pub(crate) fn grad_tape(&self, tape: &Tape, p: DVec3) -> DVec3 {
-        self.record(1, Some(tape.len()));
-        super::surface::eval_tape_grad(tape, p).1
+    /// The gradients of f at `points` by a tape that [`Field::prune`]
+    /// returned for a box holding them, counted as one point each.
+    pub(crate) fn grads_tape(&self, tape: &Tape, points: &[DVec3], out: &mut [DVec3]) {
+        self.record(points.len(), Some(tape.len()));
+        super::surface::eval_tape_grads(tape, points, out);
     }
 
     /// Counts `points` evaluated by a tape of `len` ops (unknown: not a tape).

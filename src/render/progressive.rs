@@ -8,7 +8,7 @@ use super::finish::{ensure_normals, hit_point, is_flat, shade_final, Pixels};
 use super::frame::{to_image, Frame, RenderOutput};
 use super::march::{Outcome, RayMarch, GRAZE_FRACTION};
 use super::options::{Method, Rect, RenderOptions};
-use super::pieces::Pieces;
+use super::pieces::{PieceId, Pieces};
 use super::scene::Scene;
 use super::shade::{facing_normal, srgb8, ShadePoint};
 use super::stats::Stats;
@@ -358,20 +358,52 @@ impl<'f> ProgressiveRender<'f> {
     /// Shading normals of the hits of `rays` that evaluated a pruned tape,
     /// by that tape (it equals f about the hit), while it is still held:
     /// gradients of long tapes are the dearest evaluations of a render.
+    /// The hits are sorted by tape, so each tape's gradients are evaluated
+    /// in batches (`GRAD_CHUNK` points).
     fn normals_by_piece(&mut self, rays: &[RayMarch]) {
+        const GRAD_CHUNK: usize = 64;
         let (ctx, field, pieces, eye) = (&self.ctx, &self.ctx.field, &self.pieces, self.ctx.view.eye);
-        let normals: Vec<(usize, DVec3)> = rays
-            .par_iter()
-            .with_min_len(16)
+        // (piece, pixel, hit point, ray direction) of the hits on pruned tapes.
+        let mut hits: Vec<(PieceId, usize, DVec3, DVec3)> = rays
+            .iter()
             .filter_map(|r| {
                 let Some(Outcome::Hit(t)) = r.outcome() else {
                     return None;
                 };
-                let tape = pieces.tape(r.piece_at(t))?;
-                let p = eye + r.dir() * t;
-                let g = field.grad_tape(tape, p);
+                let piece = r.piece_at(t);
+                pieces.tape(piece)?;
+                Some((piece, r.id, eye + r.dir() * t, r.dir()))
+            })
+            .collect();
+        hits.sort_unstable_by_key(|h| (h.0, h.1));
+        // Runs of one piece, cut into chunks.
+        let mut runs = Vec::new();
+        let mut start = 0;
+        while start < hits.len() {
+            let piece = hits[start].0;
+            let end = start
+                + hits[start..]
+                    .iter()
+                    .take_while(|h| h.0 == piece)
+                    .count()
+                    .min(GRAD_CHUNK);
+            runs.push(start..end);
+            start = end;
+        }
+        let normals: Vec<(usize, DVec3)> = runs
+            .par_iter()
+            .flat_map_iter(|run| {
+                let hits = &hits[run.clone()];
+                let tape = pieces.tape(hits[0].0).expect("only hits on held tapes");
+                let points: Vec<DVec3> = hits.iter().map(|h| h.2).collect();
+                let mut grads = vec![DVec3::ZERO; points.len()];
+                field.grads_tape(tape, &points, &mut grads);
                 // A flat gradient is left to `ensure_normals`, which knows the neighbours.
-                (!is_flat(ctx, g, p)).then(|| (r.id, facing_normal(g, r.dir())))
+                hits.iter()
+                    .zip(grads)
+                    .filter(|(h, g)| !is_flat(ctx, *g, h.2))
+                    .map(|(h, g)| (h.1, facing_normal(g, h.3)))
+                    .collect::<Vec<_>>()
             })
             .collect();
         for (i, n) in normals {

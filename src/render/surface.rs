@@ -2,7 +2,10 @@
 
 use super::{Camera, Field, Light, Scene};
 use crate::compile::Surface;
-use crate::eval::{eval_grad_with_registers, eval_with_registers, run_lanes, Grad, SoundInterval, TapeValue};
+use crate::eval::{
+    eval_grad_with_registers, eval_grads_with_registers, eval_with_registers, run_lanes, Grad, GradRegisters,
+    SoundInterval, TapeValue,
+};
 use crate::interval::Interval;
 use crate::lipschitz::{Jet, JetEval, JetLanes};
 use crate::prune::{Pruned, Pruner};
@@ -15,8 +18,14 @@ thread_local! {
     static BATCH_REGS: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
     /// One gradient register file per thread.
     static GRAD_REGS: RefCell<Vec<Grad>> = const { RefCell::new(Vec::new()) };
-    /// One lane-batched gradient evaluation's scratch per thread.
-    static GRAD_LANES: RefCell<GradLanes> = const { RefCell::new(GradLanes { regs: Vec::new(), inputs: Vec::new(), grads: Vec::new() }) };
+    /// One batch gradient evaluation's scratch per thread.
+    static GRAD_BATCH: RefCell<GradBatch> = RefCell::new(GradBatch {
+        regs: GradRegisters::default(),
+        xs: Vec::new(),
+        ys: Vec::new(),
+        zs: Vec::new(),
+        grads: Vec::new(),
+    });
     /// One pruner's scratch space per thread.
     static PRUNER: RefCell<Pruner> = RefCell::new(Pruner::new());
     /// One scratch space of jets over boxes per thread.
@@ -33,11 +42,13 @@ struct SignLanes {
     values: Vec<SoundInterval>,
 }
 
-/// Scratch of [`TapeField::eval_grads`]: registers of all lanes, the points
-/// and the results.
-struct GradLanes {
-    regs: Vec<Grad>,
-    inputs: Vec<[f64; 3]>,
+/// Scratch of [`eval_tape_grads`]: registers, the points by axis and the
+/// results.
+struct GradBatch {
+    regs: GradRegisters,
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    zs: Vec<f64>,
     grads: Vec<Grad>,
 }
 
@@ -45,6 +56,32 @@ struct GradLanes {
 pub(crate) fn eval_tape_grad(tape: &Tape, p: DVec3) -> (f64, DVec3) {
     let g = GRAD_REGS.with(|r| eval_grad_with_registers(tape, &mut r.borrow_mut(), p.to_array()));
     (g.v, DVec3::from(g.d))
+}
+
+/// The gradients of `tape` at `points` into `out`, by the batch gradient
+/// evaluator in the calling thread's scratch (in chunks of 64 points, 2x to
+/// 4x as fast as the op-by-op lanes of [`Grad`] on polynomial and CSG tapes
+/// and Prospero, 1.4x on noise and blob sets: `GradRegisters`).
+pub(crate) fn eval_tape_grads(tape: &Tape, points: &[DVec3], out: &mut [DVec3]) {
+    GRAD_BATCH.with(|l| {
+        let GradBatch {
+            regs,
+            xs,
+            ys,
+            zs,
+            grads,
+        } = &mut *l.borrow_mut();
+        for (a, v) in [&mut *xs, &mut *ys, &mut *zs].into_iter().enumerate() {
+            v.clear();
+            v.extend(points.iter().map(|p| p[a]));
+        }
+        grads.clear();
+        grads.resize(points.len(), Grad::default());
+        eval_grads_with_registers(tape, regs, xs, ys, zs, grads);
+        for (o, g) in out.iter_mut().zip(grads.iter()) {
+            *o = DVec3::from(g.d);
+        }
+    });
 }
 
 /// Evaluates `tape` at the points in the calling thread's register file.
@@ -83,20 +120,11 @@ impl Field for TapeField<'_> {
         eval_tape_grad(self.tape, p)
     }
 
-    /// All at once, op by op ([`run_lanes`]): the same values as
-    /// [`eval_grad`](Field::eval_grad), 1.45x as fast in chunks of 64 (the
-    /// torus, tangle cube and Clebsch tapes at 80 000 points).
+    /// All at once, by the batch gradient evaluator
+    /// ([`eval_grads_with_registers`]): the same values as
+    /// [`eval_grad`](Field::eval_grad).
     fn eval_grads(&self, points: &[DVec3], out: &mut [DVec3]) {
-        GRAD_LANES.with(|l| {
-            let GradLanes { regs, inputs, grads } = &mut *l.borrow_mut();
-            inputs.clear();
-            inputs.extend(points.iter().map(|p| p.to_array()));
-            grads.resize(points.len(), Grad::default());
-            run_lanes(self.tape, regs, inputs, grads);
-            for (o, g) in out.iter_mut().zip(grads.iter()) {
-                *o = DVec3::from(g.d);
-            }
-        });
+        eval_tape_grads(self.tape, points, out);
     }
 
     /// Interval jets ([`JetEval`]) over each box: sound bounds of |grad f|.
