@@ -1,9 +1,10 @@
 //! Batch evaluation: the tape interpreter against hand-written Rust closures
-//! of the same functions, in points per second (`cargo bench --bench eval`).
+//! of the same functions, in points per second, and the two gradient
+//! evaluators side by side (`cargo bench --bench eval`).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use imp::compile::compile_source;
-use imp::eval::BatchEval;
+use imp::eval::{eval_grads_with_registers, BatchEval, Grad, GradEval, GradRegisters};
 use imp::noise::Noise;
 
 const PHI: f64 = 1.618_033_988_749_895;
@@ -91,6 +92,44 @@ fn compare<F: Fn([f64; 3]) -> f64>(c: &mut Criterion, name: &str, src: &str, clo
     group.finish();
 }
 
+/// Gradients of the tape on 4096 points: the op-by-op lanes of `Grad`
+/// (`GradEval::eval_slice`) against the batch gradient evaluator, both in
+/// chunks of 64 points as the renderer's shading asks for them.
+fn gradients(c: &mut Criterion, name: &str, src: &str) {
+    let tape = compile_source(src).expect("bench surface compiles").tape;
+    let mut group = c.benchmark_group(format!("{name}_gradients"));
+    let n = 4096;
+    let [xs, ys, zs] = points(n);
+    let mut out = vec![Grad::default(); n];
+    group.throughput(Throughput::Elements(n as u64));
+    let mut lanes = GradEval::new(&tape);
+    group.bench_function("lanes", |b| {
+        b.iter(|| {
+            for k in (0..n).step_by(64) {
+                let r = k..k + 64;
+                lanes.eval_slice(&xs[r.clone()], &ys[r.clone()], &zs[r.clone()], &mut out[r]);
+            }
+        })
+    });
+    let mut regs = GradRegisters::default();
+    group.bench_function("batch", |b| {
+        b.iter(|| {
+            for k in (0..n).step_by(64) {
+                let r = k..k + 64;
+                eval_grads_with_registers(
+                    &tape,
+                    &mut regs,
+                    &xs[r.clone()],
+                    &ys[r.clone()],
+                    &zs[r.clone()],
+                    &mut out[r],
+                );
+            }
+        })
+    });
+    group.finish();
+}
+
 fn bench(c: &mut Criterion) {
     let barth_src = format!(
         "let phi = {PHI}; surface 4 * (phi^2 * x^2 - y^2) * (phi^2 * y^2 - z^2) * (phi^2 * z^2 - x^2) - (1 + 2 * phi) * (x^2 + y^2 + z^2 - 1)^2;"
@@ -109,6 +148,14 @@ fn bench(c: &mut Criterion) {
     compare(c, "noisy_sphere", "surface length(p) - 1 + 0.2 * fbm(p * 2, 4);", |p| {
         noisy(&noise, p)
     });
+    gradients(c, "barth_sextic", &barth_src);
+    gradients(c, "blobs_12", &blobs_source());
+    gradients(c, "noisy_sphere", "surface length(p) - 1 + 0.2 * fbm(p * 2, 4);");
+    gradients(
+        c,
+        "csg",
+        "surface smin(max(abs(x) - 1, abs(y) - 0.5), sphere(p - [0.5, 0, 0], 0.7), 0.3) - 0.01 * box(p, [0.3, 0.3, 0.3]);",
+    );
 }
 
 criterion_group!(benches, bench);

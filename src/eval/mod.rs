@@ -6,6 +6,8 @@
 //! | [`BatchEval`] | slices of x, y, z | f per point (the tracers' hot path) |
 //! | [`IntervalEval`] | a box | an interval holding f over the box |
 //! | [`GradEval`] | one point, or slices | f and its gradient (forward mode) |
+//! | [`eval_grads_with_registers`] | slices of x, y, z | f and its gradient per point, in batches (shading normals) |
+//! | [`SoundInterval`] (through [`run`]) | a box | an interval holding f, and whether it is sound |
 //!
 //! All of them share the per-op semantics of [`crate::tape`] (`apply`) or of
 //! the number types ([`Interval`](crate::interval::Interval), [`Grad`]), so the
