@@ -666,7 +666,8 @@ struct GradBounds {
 impl GradBounds {
     /// The direct enclosure intersected with the mean-value one.
     fn components(&self) -> [Interval; 3] {
-        if !self.centered {
+        // With no blob met the centred form adds nothing to the tails.
+        if !self.centered || !self.met {
             return self.naive;
         }
         std::array::from_fn(|j| {
@@ -677,6 +678,17 @@ impl GradBounds {
             // Both contain every gradient component on the box: they meet.
             Interval::new(n.lo.max(mv.lo), n.hi.min(mv.hi))
         })
+    }
+
+    /// [`BlobSet::lipschitz`] from these bounds, given their `components`:
+    /// the least of the three bounds. With no blob met only the Blinn
+    /// tails remain (`[-t, t]` per component, slope sum `t`, vertex bound
+    /// `sqrt 3 t`), and the slope sum is the answer without the vertices.
+    fn lipschitz(&self, components: [Interval; 3]) -> f64 {
+        if !self.met {
+            return self.slope_sum.hi;
+        }
+        norm_up(components).min(self.slope_sum.hi).min(self.vertex_bound())
     }
 
     /// The mean-value vertex bound of [`BlobSet::lipschitz`].
@@ -1276,7 +1288,7 @@ impl BlobSet {
             return f64::INFINITY;
         }
         let gb = self.grad_bounds(lo, hi);
-        norm_up(gb.components()).min(gb.slope_sum.hi).min(gb.vertex_bound())
+        gb.lipschitz(gb.components())
     }
 
     /// [`range`](Self::range), [`grad_range`](Self::grad_range) and
@@ -1288,13 +1300,8 @@ impl BlobSet {
             return (Interval::entire(), [Interval::entire(); 3], f64::INFINITY);
         }
         let gb = self.grad_bounds(lo, hi);
-        if !gb.met {
-            // Only the Blinn tails: the sums are `[-t, t]` in each component
-            // and the slope sum is `t`, below the other two bounds (`sqrt 3 t`).
-            return (gb.value, gb.naive, gb.slope_sum.hi);
-        }
         let g = gb.components();
-        (gb.value, g, norm_up(g).min(gb.slope_sum.hi).min(gb.vertex_bound()))
+        (gb.value, g, gb.lipschitz(g))
     }
 
     /// Whether some blob's support meets the box `[lo, hi]`: exactly when
@@ -1609,9 +1616,9 @@ mod tests {
 
     #[test]
     fn boxes_out_of_every_support_take_the_short_path() {
-        // `box_bounds` returns early when no support meets the box; the
-        // answer must be what the three separate bounds give (with the Blinn
-        // tails nonzero).
+        // No support meets the box: the short path of the gradient bounds
+        // must give what the full one would (with the Blinn tails nonzero),
+        // the same from `box_bounds` as from the three separate bounds.
         let blobs = vec![Blob {
             center: [0.0; 3],
             radius: 0.5,
@@ -1624,6 +1631,17 @@ mod tests {
             assert_eq!(v, set.range(lo, hi));
             assert_eq!(g, set.grad_range(lo, hi));
             assert_eq!(lip.to_bits(), set.lipschitz(lo, hi).to_bits(), "{k:?}");
+            // What the full path gives: the tails, and the least of the
+            // bounds `t` (norm and vertex bound `sqrt 3 t`).
+            let (vt, t) = set.truncation();
+            let tail = |t: f64| {
+                if t > 0.0 {
+                    Interval::new(-t, t)
+                } else {
+                    Interval::point(0.0)
+                }
+            };
+            assert_eq!((v, g, lip), (tail(vt), [tail(t); 3], t), "{k:?}");
             assert!(lip < 1e-15 && v.mag() < 1e-15);
             assert!(!set.meets_any(lo, hi) && set.meets_any([-0.1; 3], [0.1; 3]));
         }

@@ -137,11 +137,32 @@ fn binary_imm(op: BinaryOp, left: bool, o: &mut Lanes, a: &Lanes, c: f64, n: usi
     }
 }
 
-/// Dispatches `f` with `$op` as a constant of each variant of the enum.
-macro_rules! each {
-    ($op:expr, $ty:ident { $($v:ident),* }, $f:expr) => {
+/// Calls `f` with the unary op `$op` as a constant of its variant.
+macro_rules! each_unary {
+    ($op:expr, $f:expr) => {
         match $op {
-            $($ty::$v => $f($ty::$v),)*
+            UnaryOp::Neg => $f(UnaryOp::Neg),
+            UnaryOp::Abs => $f(UnaryOp::Abs),
+            UnaryOp::Sqrt => $f(UnaryOp::Sqrt),
+            UnaryOp::Square => $f(UnaryOp::Square),
+            UnaryOp::Exp => $f(UnaryOp::Exp),
+            UnaryOp::Sin => $f(UnaryOp::Sin),
+            UnaryOp::Cos => $f(UnaryOp::Cos),
+        }
+    };
+}
+
+/// Calls `f` with the binary op `$op` as a constant of its variant.
+macro_rules! each_binary {
+    ($op:expr, $f:expr) => {
+        match $op {
+            BinaryOp::Add => $f(BinaryOp::Add),
+            BinaryOp::Sub => $f(BinaryOp::Sub),
+            BinaryOp::Mul => $f(BinaryOp::Mul),
+            BinaryOp::Div => $f(BinaryOp::Div),
+            BinaryOp::Min => $f(BinaryOp::Min),
+            BinaryOp::Max => $f(BinaryOp::Max),
+            BinaryOp::Hypot => $f(BinaryOp::Hypot),
         }
     };
 }
@@ -167,35 +188,11 @@ fn eval_chunk(tape: &Tape, regs: &mut [Lanes], inputs: [&[f64]; 3]) {
             }
             Op::Unary { op, out, a } => {
                 let (o, [a]) = split(regs, out as usize, [a]);
-                each!(
-                    op,
-                    UnaryOp {
-                        Neg,
-                        Abs,
-                        Sqrt,
-                        Square,
-                        Exp,
-                        Sin,
-                        Cos
-                    },
-                    |op| unary(op, o, a, n)
-                );
+                each_unary!(op, |op| unary(op, o, a, n));
             }
             Op::Binary { op, out, a, b } => {
                 let (o, [a, b]) = split(regs, out as usize, [a, b]);
-                each!(
-                    op,
-                    BinaryOp {
-                        Add,
-                        Sub,
-                        Mul,
-                        Div,
-                        Min,
-                        Max,
-                        Hypot
-                    },
-                    |op| binary(op, o, a, b, n)
-                );
+                each_binary!(op, |op| binary(op, o, a, b, n));
             }
             Op::BinaryImm {
                 op,
@@ -205,19 +202,7 @@ fn eval_chunk(tape: &Tape, regs: &mut [Lanes], inputs: [&[f64]; 3]) {
                 imm,
             } => {
                 let (o, [a]) = split(regs, out as usize, [a]);
-                each!(
-                    op,
-                    BinaryOp {
-                        Add,
-                        Sub,
-                        Mul,
-                        Div,
-                        Min,
-                        Max,
-                        Hypot
-                    },
-                    |op| binary_imm(op, imm_left, o, a, imm, n)
-                );
+                each_binary!(op, |op| binary_imm(op, imm_left, o, a, imm, n));
             }
             Op::Blend { op, out, a, b, k } => {
                 let (o, [a, b]) = split(regs, out as usize, [a, b]);

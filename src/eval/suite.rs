@@ -154,15 +154,20 @@ fn check_grad(tape: &Tape, rng: &mut Rng, tolerance: f64) {
     let [xs, ys, zs] = [0, 1, 2].map(|i| pts.iter().map(|p| p[i]).collect::<Vec<_>>());
     let mut out = vec![super::Grad::default(); pts.len()];
     g.eval_slice(&xs, &ys, &zs, &mut out);
+    assert_point_grads(&mut g, &pts, &out);
+    check_grad_batch_equals_point(tape, rng);
+}
+
+/// `out[i]` is, bit for bit, the point form's f and gradient at `pts[i]`.
+fn assert_point_grads(g: &mut GradEval, pts: &[[f64; 3]], out: &[super::Grad]) {
     let bits = |x: f64| if x.is_nan() { u64::MAX } else { x.to_bits() };
-    for (p, o) in pts.iter().zip(&out) {
+    for (p, o) in pts.iter().zip(out) {
         let r = g.eval(*p);
         assert_eq!(bits(r.v), bits(o.v), "value at {p:?}");
         for i in 0..3 {
             assert_eq!(bits(r.d[i]), bits(o.d[i]), "partial {i} at {p:?}");
         }
     }
-    check_grad_batch_equals_point(tape, rng);
 }
 
 /// The batch gradient evaluator gives the point form's bits, over more
@@ -173,14 +178,7 @@ fn check_grad_batch_equals_point(tape: &Tape, rng: &mut Rng) {
     let [xs, ys, zs] = [0, 1, 2].map(|i| pts.iter().map(|p| p[i]).collect::<Vec<_>>());
     let mut out = vec![super::Grad::default(); pts.len()];
     eval_grads_with_registers(tape, &mut GradRegisters::default(), &xs, &ys, &zs, &mut out);
-    let bits = |x: f64| if x.is_nan() { u64::MAX } else { x.to_bits() };
-    for (p, o) in pts.iter().zip(&out) {
-        let r = g.eval(*p);
-        assert_eq!(bits(r.v), bits(o.v), "value at {p:?}");
-        for i in 0..3 {
-            assert_eq!(bits(r.d[i]), bits(o.d[i]), "partial {i} at {p:?}");
-        }
-    }
+    assert_point_grads(&mut g, &pts, &out);
 }
 
 #[test]

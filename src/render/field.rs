@@ -353,19 +353,8 @@ fn round_by_piece<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &PieceEv
                 let p = probes[k as usize].query(shared);
                 (xs[j], ys[j], zs[j]) = (p.x, p.y, p.z);
             }
-            let mut start = 0;
-            while start < order.len() {
-                let piece = order[start].0;
-                let end = start + order[start..].iter().take_while(|o| o.0 == piece).count();
-                eval(
-                    piece,
-                    &xs[start..end],
-                    &ys[start..end],
-                    &zs[start..end],
-                    &mut out[start..end],
-                );
-                start = end;
-            }
+            let n = order.len();
+            eval_runs(eval, |j| order[j].0, &xs[..n], &ys[..n], &zs[..n], out);
         });
     // Each probe's value at its index (NaN for probes that want a segment).
     let mut by_probe = vec![f64::NAN; probes.len()];
@@ -411,14 +400,32 @@ fn eval_chunk<P: Probe>(eval: &PieceEval, tests: &SegmentsEval, chunk: &mut [P],
         (xs[n], ys[n], zs[n], slot[n]) = (p.x, p.y, p.z, k as u16);
         n += 1;
     }
+    let piece_of = |j: usize| chunk[usize::from(slot[j])].piece();
+    eval_runs(eval, piece_of, &xs[..n], &ys[..n], &zs[..n], &mut out[..n]);
+    for (&k, &f) in slot[..n].iter().zip(&out[..n]) {
+        chunk[usize::from(k)].advance(f, shared);
+    }
+    if segments {
+        segment_round(tests, chunk, shared);
+    }
+}
+
+/// Evaluates the points in runs of one piece (`piece_of(j)` is point `j`'s),
+/// one `eval` call per run.
+fn eval_runs(
+    eval: &PieceEval,
+    piece_of: impl Fn(usize) -> PieceId,
+    xs: &[f64],
+    ys: &[f64],
+    zs: &[f64],
+    out: &mut [f64],
+) {
     let mut start = 0;
-    while start < n {
-        let piece = chunk[usize::from(slot[start])].piece();
-        let end = start
-            + slot[start..n]
-                .iter()
-                .take_while(|&&k| chunk[usize::from(k)].piece() == piece)
-                .count();
+    while start < xs.len() {
+        let piece = piece_of(start);
+        let end = (start + 1..xs.len())
+            .find(|&j| piece_of(j) != piece)
+            .unwrap_or(xs.len());
         eval(
             piece,
             &xs[start..end],
@@ -427,12 +434,6 @@ fn eval_chunk<P: Probe>(eval: &PieceEval, tests: &SegmentsEval, chunk: &mut [P],
             &mut out[start..end],
         );
         start = end;
-    }
-    for (&k, &f) in slot[..n].iter().zip(&out[..n]) {
-        chunk[usize::from(k)].advance(f, shared);
-    }
-    if segments {
-        segment_round(tests, chunk, shared);
     }
 }
 
