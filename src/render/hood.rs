@@ -145,24 +145,31 @@ pub(crate) fn hoods_of_boxes(
 }
 
 /// Writes into `out` the merge of `prev` over `[i - r, i + r]` along `axis`
-/// of an `n^3` grid, given the merge over `[i - r/2, i + r/2]` (`step = r/2`,
-/// or 1 from single cells): three taps per cell, clipped to the grid.
+/// of an `n^3` grid (x fastest), given the merge over `[i - r/2, i + r/2]`
+/// (`step = r/2`, or 1 from single cells): three taps per cell, clipped to
+/// the grid. In parallel by z-slabs, walking each slab's rows, so a cell's
+/// coordinate along the axis is counted, not divided out (the division per
+/// cell and a work item per cell cost more than the merges).
 pub(crate) fn widen(prev: &[Hood], out: &mut [Hood], n: usize, step: usize, axis: usize) {
     let stride = [1, n, n * n][axis];
-    out.par_iter_mut().enumerate().for_each(|(c, o)| {
-        let i = (c / stride) % n;
-        let mut h = prev[c];
-        if i >= step {
-            h = h.merge(prev[c - step * stride]);
-        } else if i > 0 {
-            h = h.merge(prev[c - i * stride]);
+    out.par_chunks_mut(n * n).enumerate().for_each(|(z, slab)| {
+        for y in 0..n {
+            for x in 0..n {
+                let i = [x, y, z][axis];
+                let c = (z * n + y) * n + x;
+                let mut h = prev[c];
+                // The taps: `step` cells away, or the grid's last cell short of that.
+                let below = i.min(step);
+                let above = (n - 1 - i).min(step);
+                if below > 0 {
+                    h = h.merge(prev[c - below * stride]);
+                }
+                if above > 0 {
+                    h = h.merge(prev[c + above * stride]);
+                }
+                slab[y * n + x] = h;
+            }
         }
-        if i + step < n {
-            h = h.merge(prev[c + step * stride]);
-        } else if i + 1 < n {
-            h = h.merge(prev[c + (n - 1 - i) * stride]);
-        }
-        *o = h;
     });
 }
 

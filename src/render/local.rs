@@ -132,8 +132,7 @@ impl LocalBounds {
         let size = (hi - lo) / n as f64;
         let box_of = |i: usize| grid_cell_box(lo, hi, n, i);
         let count = n * n * n;
-        // Built level after level (`by_level[j * count + cell]`), level 0 the cells.
-        let mut by_level = hoods_of_boxes(field, lipschitz, count, BUILD_CHUNK, box_of, cancelled)?;
+        let cells = hoods_of_boxes(field, lipschitz, count, BUILD_CHUNK, box_of, cancelled)?;
         // Neighbourhoods by separable three-tap merges: reach 1, then doubling.
         let mut reach = vec![0];
         while reach[reach.len() - 1] < n {
@@ -141,22 +140,30 @@ impl LocalBounds {
             reach.push(r + r.max(1));
         }
         let levels = reach.len();
-        by_level.reserve_exact((levels - 1) * count);
-        let (mut a, mut b) = (vec![by_level[0]; count], vec![by_level[0]; count]);
+        // Looked up cell after cell: a cell's levels side by side, each
+        // level written in as soon as it is merged (first all the cell's
+        // own, in parallel: touching fresh pages is a large part of the
+        // build).
+        let mut hoods: Vec<Hood> = (0..levels * count).into_par_iter().map(|k| cells[k / levels]).collect();
+        let set_level = |hoods: &mut [Hood], j: usize, level: &[Hood]| {
+            hoods
+                .par_chunks_mut(levels * BUILD_CHUNK)
+                .zip(level.par_chunks(BUILD_CHUNK))
+                .for_each(|(h, level)| {
+                    for (h, l) in h.chunks_exact_mut(levels).zip(level) {
+                        h[j] = *l;
+                    }
+                });
+        };
+        let (mut prev, mut a) = (cells.clone(), cells.clone());
         for j in 1..levels {
             let step = reach[j - 1].max(1);
-            widen(&by_level[(j - 1) * count..], &mut a, n, step, 0);
-            widen(&a, &mut b, n, step, 1);
-            widen(&b, &mut a, n, step, 2);
-            by_level.extend_from_slice(&a);
+            widen(&prev, &mut a, n, step, 0);
+            widen(&a, &mut prev, n, step, 1);
+            widen(&prev, &mut a, n, step, 2);
+            std::mem::swap(&mut prev, &mut a);
+            set_level(&mut hoods, j, &prev);
         }
-        // Looked up cell after cell: a cell's levels side by side.
-        let mut hoods = vec![by_level[0]; levels * count];
-        hoods.par_chunks_mut(levels).enumerate().for_each(|(c, h)| {
-            for (j, h) in h.iter_mut().enumerate() {
-                *h = by_level[j * count + c];
-            }
-        });
         let quiet = hoods
             .par_chunks(levels)
             .map(|h| h.iter().take_while(|h| !h.may_vanish).count() as u8)
@@ -165,7 +172,7 @@ impl LocalBounds {
             lo,
             hi,
             n,
-            cells: &by_level[..count],
+            cells: &cells,
         };
         let fine = Fine::build(
             field,
