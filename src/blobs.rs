@@ -983,6 +983,27 @@ impl BlobSet {
             .sum()
     }
 
+    /// How many blobs' supports a box of `size` meets, on average over the
+    /// boxes of that size tiling a region of `volume` that holds the blobs:
+    /// a blob whose support spans `2 rho` meets about
+    /// `prod_a (size_a + 2 rho) / size_a` of them. Unlike
+    /// [`mean_visits`](Self::mean_visits) (a query near the blobs), this
+    /// counts the empty boxes too, and shrinks with the boxes: the blob
+    /// set's share of what a grid of local bounds costs. At most the number
+    /// of blobs; `mean_visits` where `volume` is not positive.
+    pub fn visits_per_box(&self, size: [f64; 3], volume: f64) -> f64 {
+        if volume.is_nan() || volume <= 0.0 {
+            return self.mean_visits();
+        }
+        let s = self.s_cut.sqrt();
+        let met: f64 = self
+            .blobs
+            .iter()
+            .map(|b| size.iter().map(|&h| h + 2.0 * s * b.radius).product::<f64>())
+            .sum();
+        (met / volume).min(self.len() as f64)
+    }
+
     /// The blobs tested for a point in `cell` of `lv`.
     #[inline(always)]
     fn list(lv: &Level, cell: usize) -> &[u32] {

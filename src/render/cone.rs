@@ -214,6 +214,10 @@ impl Probe for Cone {
     /// an empty radius about `q` (`|f(q)|/L` or a local one), the ball of radius
     /// `d = sqrt(e^2 + d_q^2)` about `c` holds no surface of the box; the shell up to
     /// `r' = r cos a + sqrt(d^2 - r^2 sin^2 a)` lies in it when `d > 2 r sin(a/2)`.
+    /// Inside the box the local bounds may do better by the slope of f along
+    /// the axis ([`MarchParams::cone_free`]): the front moves to the farther
+    /// of the two, and the cone splits when the ball leaves its front
+    /// uncovered and the slope does not move it by its split radius either.
     fn advance(&mut self, f: f64, mp: &MarchParams) {
         self.steps = self.steps.saturating_add(1);
         if !f.is_finite() {
@@ -225,12 +229,27 @@ impl Probe for Cone {
         let q = mp.clamp(c);
         let d = c.distance(q).hypot(mp.empty_radius(q, f)) * (1.0 - SAFETY);
         self.d = d;
-        if d <= self.split_radius() * (1.0 + SAFETY) {
+        let split = self.split_radius() * (1.0 + SAFETY);
+        // Inside the box, the local bounds may know the slope along the
+        // axis; a step shorter than the split radius is not worth having
+        // (the ball's rule then decides, as without local bounds).
+        let along = if c == q {
+            mp.cone_free(q, self.axis, self.r, (self.sin_a, self.cos_a), f) * (1.0 - SAFETY)
+        } else {
+            0.0
+        };
+        let along = if along > split { along } else { 0.0 };
+        if d <= split && along == 0.0 {
             self.state = ConeState::Split;
             return;
         }
         let rs = self.r * self.sin_a;
-        self.r = self.r * self.cos_a + (d * d - rs * rs).max(0.0).sqrt();
+        let ball = if d > split {
+            self.r * self.cos_a + (d * d - rs * rs).max(0.0).sqrt()
+        } else {
+            self.r
+        };
+        self.r = ball.max(self.r + along);
         if self.r > self.r_bg {
             self.state = ConeState::Background;
         } else if self.steps >= mp.max_steps {

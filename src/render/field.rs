@@ -51,6 +51,13 @@ pub trait Field: Sync {
     fn local_cost(&self) -> f64 {
         1.0
     }
+    /// The cost of all the boxes of a grid of `cells^3` over the bounds box
+    /// (in the units of [`local_cost`](Self::local_cost)), for choosing its
+    /// size: by default `cells^3` times `local_cost`; less where the cost
+    /// of a box falls as it shrinks (a blob set meets fewer blobs).
+    fn grid_cost(&self, cells: u32) -> f64 {
+        f64::from(cells).powi(3) * self.local_cost()
+    }
     /// The field's tape pruned to the box `[lo, hi]` ([`crate::prune`]):
     /// `within` is a tape this method returned for a box holding this one
     /// (`None`: the whole field). `None` (the default) when the field is not
@@ -180,6 +187,10 @@ impl Field for CountingField<'_> {
 
     fn local_cost(&self) -> f64 {
         self.inner.local_cost()
+    }
+
+    fn grid_cost(&self, cells: u32) -> f64 {
+        self.inner.grid_cost(cells)
     }
 
     /// Counted in [`prunes`](Self::prunes), not as point evaluations.

@@ -37,10 +37,9 @@ pub struct Plan {
 /// rays). Depends on the field and the image only, so a render evaluates
 /// the same points on every machine.
 pub fn plan(field: &dyn Field, max: u32, pixels: usize, lipschitz: f64) -> Plan {
-    let cost = field.local_cost();
     let fits = |budget: f64| {
         let mut n = max.max(1);
-        while n > 4 && f64::from(n).powi(3) * cost > budget {
+        while n > 4 && field.grid_cost(n) > budget {
             n /= 2;
         }
         Plan { cells: n, budget }

@@ -15,7 +15,9 @@
 //! partials' enclosures bound from below and above over `N` (mean value
 //! theorem for the Clarke gradient, which the enclosures hold): stepping
 //! toward a zero needs the slope's sign, and grazing rays, whose slope is far
-//! below |grad f|, step much further ([`LocalBounds::ray_free`]).
+//! below |grad f|, step much further ([`LocalBounds::ray_free`]). A cone
+//! steps the same way along its axis, less its width times the bound of
+//! |grad f| ([`LocalBounds::cone_free`]).
 //!
 //! The radius is the best over the neighbourhoods, a handful of lookups
 //! (neighbourhoods nest, so of those where f keeps one sign only the widest
@@ -433,6 +435,128 @@ impl LocalBounds {
             }
         }
         best
+    }
+
+    /// A distance `s` such that no surface of the box lies in the cone of
+    /// half-angle `a` (`sin_a`, `cos_a`) about the unit `axis` from its apex
+    /// at distance `r` before `p` (a point of the box, where f is `value`)
+    /// between distances `r` and `r + s` from the apex. Each point `x` there
+    /// is `p + alpha axis + lambda` with `-r (1 - cos a) <= alpha <= s` and
+    /// `lambda` across the axis, `|lambda| <= (r + s) sin a`; within a
+    /// neighbourhood holding the segment from `p` to `x` (mean value theorem),
+    /// `|f(x)| >= |value| - S alpha - B (-alpha) - K |lambda|` for `alpha` of
+    /// either sign, with `S` (`B`) the steepest slope toward 0 along (against)
+    /// the axis and `K` the bound of |grad f| there. So `s` may grow while
+    /// `|value| - B r (1 - cos a) - K r sin a > (S + K sin a) s` and the
+    /// frustum stays inside the neighbourhood; the best over the
+    /// neighbourhoods of `p`'s cell (and fine cell), as in
+    /// [`ray_free`](Self::ray_free). 0 where the front's cross-section itself
+    /// is not covered. A grazing cone, whose axis is almost across the
+    /// gradient, steps much further than the ball about `p` allows.
+    pub fn cone_free(&self, p: DVec3, axis: DVec3, r: f64, (sin_a, cos_a): (f64, f64), value: f64) -> f64 {
+        if value.is_nan() || value == 0.0 {
+            return 0.0;
+        }
+        let cone = ConeFront {
+            axis,
+            behind: r * (1.0 - cos_a),
+            r,
+            sin_a,
+        };
+        let (u, cell) = self.locate(p);
+        let coarse = Place::new(u, cell, self.n, self.size);
+        let (reach, hoods) = self.hoods_of(cell);
+        let mut best = self.cone_over(&coarse, reach, hoods, &cone, value);
+        if let Some((place, hoods)) = self.fine_place(u, cell) {
+            best = best.max(self.cone_over(&place, &FINE_REACH, hoods, &cone, value));
+        }
+        best
+    }
+
+    /// [`cone_free`](Self::cone_free) over the nested neighbourhoods
+    /// (`reach[j]` cells on each side, facts `hoods[j]`) of the cell `place`
+    /// lies in.
+    fn cone_over(&self, place: &Place, reach: &[usize], hoods: &[Hood], cone: &ConeFront, value: f64) -> f64 {
+        let toward_zero = if value > 0.0 { -cone.axis } else { cone.axis };
+        let v = value.abs();
+        let mut best = 0.0f64;
+        for (&reach, hood) in reach.iter().zip(hoods) {
+            let Some(exit) = cone.exit(place, reach, self.diag) else {
+                continue;
+            };
+            if !hood.may_vanish {
+                best = best.max(exit);
+                continue;
+            }
+            let k = hood.bound(self.lipschitz);
+            let ahead = hood.max_slope(toward_zero, self.lipschitz).max(0.0);
+            let back = hood.max_slope(-toward_zero, self.lipschitz).max(0.0);
+            let margin = v - back * cone.behind - k * cone.r * cone.sin_a;
+            if margin <= 0.0 {
+                // Wider neighbourhoods have larger bounds: no better distance.
+                break;
+            }
+            let per = ahead + k * cone.sin_a;
+            let free = if per > 0.0 { margin / per } else { f64::INFINITY };
+            best = best.max(exit.min(free));
+            if free <= exit {
+                break;
+            }
+        }
+        best
+    }
+}
+
+/// The front of a cone as [`LocalBounds::cone_free`] sees it.
+struct ConeFront {
+    /// Unit axis.
+    axis: DVec3,
+    /// How far the front's cap reaches back along the axis behind its
+    /// point on the axis, `r (1 - cos a)`.
+    behind: f64,
+    /// Distance from the apex.
+    r: f64,
+    /// Sine of the half-angle.
+    sin_a: f64,
+}
+
+impl ConeFront {
+    /// The longest `s` for which the cone between `r` and `r + s` stays
+    /// inside the neighbourhood of `reach` cells about `place`'s cell (walls
+    /// on the box's faces aside: beyond them is no surface of the box), at
+    /// most `diag`; `None` if the front itself sticks out. Along axis `i`
+    /// the points reach `s max(u_i, 0) + behind max(-u_i, 0) + (r + s) sin a
+    /// sqrt(1 - u_i^2)` beyond the front's axis point (the part across the
+    /// axis has `|lambda_i| <= |lambda| sqrt(1 - u_i^2)`), and as far the
+    /// other way with `-u_i`.
+    fn exit(&self, place: &Place, reach: usize, diag: f64) -> Option<f64> {
+        let r = reach as f64;
+        let mut exit = diag;
+        for a in 0..3 {
+            let (u, across) = (
+                self.axis[a],
+                self.sin_a * (1.0 - self.axis[a] * self.axis[a]).max(0.0).sqrt(),
+            );
+            let walls = [
+                (reach < place.above[a], place.up[a], u),
+                (reach < place.below[a], place.down[a], -u),
+            ];
+            for (inside, offset, along) in walls {
+                if !inside {
+                    continue;
+                }
+                let wall = (offset + r).max(0.0) * place.size[a];
+                let front = self.behind * (-along).max(0.0) + self.r * across;
+                if front > wall {
+                    return None;
+                }
+                let per = along.max(0.0) + across;
+                if per > 0.0 {
+                    exit = exit.min((wall - front) / per);
+                }
+            }
+        }
+        Some(exit)
     }
 }
 

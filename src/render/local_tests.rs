@@ -397,6 +397,59 @@ proptest::proptest! {
         proptest::prop_assert!(longer > 0, "no ray went further than its ball");
     }
 
+    /// The empty distance of a cone (any apex distance `r`, any half-angle up
+    /// to 0.6 rad, any axis) holds no sign change of f at points sampled all
+    /// over it between `r` and `r + s` from the apex (its front's cap, its
+    /// rim, its inside), where they lie in the box; with half-angle 0 it is
+    /// a ray's; and sometimes it goes further than the ball about the front.
+    #[test]
+    fn cone_free_distances_hold_no_surface(
+        a in 0.1f64..3.0, b in -2.0f64..2.0, c in 0.0f64..2.0, d in 0.5f64..6.0,
+        cells in 1u32..40, refine in 1u32..5, seed in 0u64..1000,
+    ) {
+        let (s, _, local) = random_case(a, b, c, d, cells, refine);
+        let (lo, hi) = (DVec3::from(s.bounds.lo), DVec3::from(s.bounds.hi));
+        let mut f = PointEval::new(&s.tape);
+        let mut rng = Rng::new(seed);
+        let mut longer = 0;
+        for k in 0..40 {
+            let p = DVec3::from(rng.point(s.bounds.lo, s.bounds.hi));
+            let axis = DVec3::from(rng.point([-1.0; 3], [1.0; 3])).normalize_or(DVec3::X);
+            let r = [0.01, 1.0, 10.0][k % 3] * rng.unit();
+            let half = [0.02, 0.2, 0.6][(k / 3) % 3] * rng.unit();
+            let fp = f.eval(p.to_array());
+            let ray = local.ray_free(p, axis, fp);
+            let along = local.cone_free(p, axis, 0.0, (0.0, 1.0), fp);
+            proptest::prop_assert!((along - ray).abs() <= 1e-9 * ray.max(1.0), "a cone of angle 0 is a ray: {along} vs {ray}");
+            let free = local.cone_free(p, axis, r, half.sin_cos(), fp);
+            longer += usize::from(free > local.empty_radius(p, fp.abs()) * 1.01);
+            if free == 0.0 {
+                // Nothing claimed, not even of the front's cap.
+                continue;
+            }
+            let apex = p - axis * r;
+            let across = axis.any_orthonormal_pair();
+            for j in 0..=300 {
+                // The rim, the axis, and between; from the front's cap to the far end.
+                let theta = half * [1.0, 0.0, rng.unit()][j % 3];
+                let phi = std::f64::consts::TAU * rng.unit();
+                let dir = axis * theta.cos() + (across.0 * phi.cos() + across.1 * phi.sin()) * theta.sin();
+                let t = r + free * [0.0, 1.0, rng.unit()][(j / 3) % 3];
+                let q = apex + dir * t;
+                if q.cmplt(lo).any() || q.cmpgt(hi).any() {
+                    continue;
+                }
+                let fq = f.eval(q.to_array());
+                proptest::prop_assert!(
+                    fq * fp > 0.0,
+                    "f({:?}) = {} vs f({:?}) = {}, axis {:?}, r {}, half-angle {}, free {}", q, fq, p, fp, axis, r, half, free
+                );
+            }
+        }
+        // Slopes along the axis must sometimes beat the ball, or the test shows nothing of them.
+        proptest::prop_assert!(longer > 0, "no cone went further than its ball");
+    }
+
     /// The slope bounds along a segment hold the slope of f along it at
     /// sampled points (by the gradient), for segments within a cell, across
     /// a few cells and across many.
@@ -463,6 +516,60 @@ fn grids_are_sized_by_the_cost_of_a_cell_and_the_image() {
     assert!(super::grid_size::plan(&cheap, DEFAULT_CELLS, 64 * 48, 1e3).cells < n);
     assert_eq!(super::grid_size::plan(&noisy, DEFAULT_CELLS, 1, 1e3).cells, 4);
     assert_eq!(super::grid_size::plan(&cheap, 8, usize::MAX / 2, 1e3).cells, 8);
+}
+
+/// A cone in a cell where f is constant, heading along the cell's long
+/// side past a wall just beside it, beyond which f falls steeply to 0: its
+/// empty distance ends where its widening rim reaches the wall, not at the
+/// cell's far end.
+#[test]
+fn a_widening_cone_stops_at_the_wall_beside_it() {
+    let s = surface("bounds [-4, -1, -1] .. [4, 1, 1]; surface 1 - 50 * max(y - 0.5, 0);");
+    let local = LocalBounds::build(&TapeField::new(&s), 50.0, 4, &|_| 1, &|| false).expect("local bounds");
+    assert!(!local.cell(0, 2, 2).may_vanish, "f is 1 all over the cell");
+    let (p, a, r) = (DVec3::new(-3.9, 0.45, 0.25), 0.1f64, 0.1);
+    let free = local.cone_free(p, DVec3::X, r, a.sin_cos(), 1.0);
+    assert!(free > 0.3, "{free}: the ball about p reaches only the wall, 0.05 away");
+    // The rim's highest point at the end stays below the wall at y = 0.5.
+    let apex = p - DVec3::X * r;
+    let top = apex + DVec3::new(a.cos(), a.sin(), 0.0) * (r + free);
+    assert!(top.y <= 0.5 + 1e-9, "{top:?} beyond the wall ({free})");
+}
+
+/// A blob set's cells cost less as they shrink (each meets fewer blobs), so
+/// many small blobs get a finer grid than their cost near one box alone
+/// would afford; a few wide blobs meet every cell whatever its size.
+#[test]
+fn blob_grids_are_costed_by_the_blobs_their_cells_meet() {
+    let beads: String = (0..400)
+        .map(|i| {
+            let t = f64::from(i) * std::f64::consts::TAU / 400.0;
+            format!("blob [{:.4}, 0, {:.4}] radius 0.08;", 1.2 * t.cos(), 1.2 * t.sin())
+        })
+        .collect();
+    let small = surface(&format!(
+        "bounds [-1.5, -0.5, -1.5] .. [1.5, 0.5, 1.5]; blobs b {{ kernel wyvill; {beads} }} surface 0.3 - b(p);"
+    ));
+    let wide = surface(
+        "bounds [-1, -1, -1] .. [1, 1, 1];
+         blobs b { kernel blinn; blob [-0.3, 0, 0] radius 1; blob [0.3, 0, 0] radius 1; } surface 0.3 - b(p);",
+    );
+    let (small, wide) = (TapeField::new(&small), TapeField::new(&wide));
+    let per_cell = |f: &TapeField, n: u32| f.grid_cost(n) / f64::from(n).powi(3);
+    // Small blobs: cheaper cells as they shrink, and cheaper than near the blobs.
+    assert!(
+        per_cell(&small, 32) < per_cell(&small, 16),
+        "{} vs {}",
+        per_cell(&small, 32),
+        per_cell(&small, 16)
+    );
+    assert!(per_cell(&small, 16) < small.local_cost());
+    // Wide ones: every cell meets both, whatever its size.
+    assert!((per_cell(&wide, 32) - per_cell(&wide, 8)).abs() < 1e-9 * per_cell(&wide, 8));
+    // A field without blobs costs its cells alike.
+    let torus = surface(TORUS);
+    let torus = TapeField::new(&torus);
+    assert_eq!(torus.grid_cost(16), 4096.0 * torus.local_cost());
 }
 
 #[test]

@@ -138,6 +138,17 @@ impl MarchParams {
         }
     }
 
+    /// How far beyond its front at `p` (a point of the box, where f is `f`)
+    /// the cone about the unit `axis` with its apex `r` before `p` and
+    /// half-angle `a` (`sin_cos_a`) surely holds no surface of the box, from
+    /// the local bounds ([`LocalBounds::cone_free`]); 0 without them (the
+    /// ball of radius `|f| / L` is as good then).
+    pub fn cone_free(&self, p: DVec3, axis: DVec3, r: f64, sin_cos_a: (f64, f64), f: f64) -> f64 {
+        self.local
+            .as_ref()
+            .map_or(0.0, |local| local.cone_free(p, axis, r, sin_cos_a, f))
+    }
+
     /// Bounds of the slope of f along the unit direction `dir` over the
     /// segment from `a` to `b` (points of the box), from the local bounds;
     /// `None` without them.

@@ -138,6 +138,11 @@ impl Field for TapeField<'_> {
         JetEval::cost(self.tape)
     }
 
+    fn grid_cost(&self, cells: u32) -> f64 {
+        let (lo, hi) = self.bounds();
+        f64::from(cells).powi(3) * JetEval::grid_cost(self.tape, cells, lo.to_array(), hi.to_array())
+    }
+
     /// Sound intervals over all boxes at once, op by op ([`run_lanes`]).
     fn one_signed(&self, boxes: &[[DVec3; 2]], out: &mut [bool]) {
         SIGN_LANES.with(|l| {
