@@ -257,6 +257,40 @@ fn bench_json_reports_costs() {
     }
 }
 
+/// A constant f has the automatic bound 0 (exact), which no tracer can
+/// step by: the render takes a positive one and draws what there is.
+#[test]
+fn constant_surfaces_render() {
+    for (name, value, hits) in [("none", "0.5", false), ("all", "0", true)] {
+        let f = TempFile::new(
+            &format!("constant_{name}.imp"),
+            &format!("bounds [-1, -1, -1] .. [1, 1, 1];\nsurface {value};\n"),
+        );
+        let dir = std::path::Path::new(f.path()).parent().unwrap();
+        let (png, stats) = (
+            dir.join(format!("constant_{name}.png")),
+            dir.join(format!("constant_{name}.json")),
+        );
+        let args = [
+            "render",
+            f.path(),
+            "-o",
+            png.to_str().unwrap(),
+            "--size",
+            "32x24",
+            "--stats",
+            stats.to_str().unwrap(),
+        ];
+        let o = imp(&args, "");
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let j = std::fs::read_to_string(&stats).unwrap();
+        let hit = json_number(&j, "hit_pixels").expect("hit_pixels");
+        assert_eq!(hit > 0.0, hits, "{j}");
+        let o = imp(&["check", f.path(), "--json"], "");
+        assert!(stdout(&o).contains("\"lipschitz\": 0"), "{}", stdout(&o));
+    }
+}
+
 #[test]
 fn render_bound_flag_and_stats() {
     let f = TempFile::new(

@@ -203,7 +203,7 @@ fn choose_bound(
         return Ok((l, "declared", 0.0));
     }
     let b = auto();
-    match b.value {
+    match b.for_tracing() {
         Some(v) => Ok((v, "automatic", t.elapsed().as_secs_f64())),
         None => {
             let at = b.culprit.map_or(String::new(), |(_, span)| {

@@ -60,6 +60,16 @@ pub struct Bound {
     pub converged: bool,
 }
 
+impl Bound {
+    /// The bound a tracer can step by: `value`, but 1 where that is 0. A
+    /// bound of 0 is exact for a constant f (no surface unless f is 0
+    /// everywhere), but the tracers divide by the bound, and any positive
+    /// number bounds a gradient of 0.
+    pub fn for_tracing(&self) -> Option<f64> {
+        self.value.map(|v| if v > 0.0 { v } else { 1.0 })
+    }
+}
+
 #[derive(Clone, Copy, Debug)]
 struct Cell {
     upper: f64,

@@ -99,7 +99,7 @@ pub fn load_text(name: &str, text: &str, bounds: Option<Bounds>, cache: &mut Bou
         ..SearchOptions::default()
     };
     let b = global_bound(&surface.tape, surface.bounds.lo, surface.bounds.hi, opts);
-    match b.value {
+    match b.for_tracing() {
         Some(l) => {
             *cache = BoundCache { key, lipschitz: l };
             Ok(Loaded {
