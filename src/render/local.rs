@@ -457,12 +457,7 @@ impl LocalBounds {
         if value.is_nan() || value == 0.0 {
             return 0.0;
         }
-        let cone = ConeFront {
-            axis,
-            behind: r * (1.0 - cos_a),
-            r,
-            sin_a,
-        };
+        let cone = ConeFront::new(axis, r, (sin_a, cos_a));
         let (u, cell) = self.locate(p);
         let coarse = Place::new(u, cell, self.n, self.size);
         let (reach, hoods) = self.hoods_of(cell);
@@ -507,7 +502,8 @@ impl LocalBounds {
     }
 }
 
-/// The front of a cone as [`LocalBounds::cone_free`] sees it.
+/// The front of a cone as [`LocalBounds::cone_free`] sees it, with what
+/// its walls' tests need worked out once for all the neighbourhoods.
 struct ConeFront {
     /// Unit axis.
     axis: DVec3,
@@ -518,41 +514,59 @@ struct ConeFront {
     r: f64,
     /// Sine of the half-angle.
     sin_a: f64,
+    /// Per axis, toward the upper wall then the lower one: how far beyond
+    /// the front's axis point the front itself reaches, and the reciprocal
+    /// of how much further each unit of `s` takes the cone (0: no further).
+    walls: [[(f64, f64); 2]; 3],
 }
 
 impl ConeFront {
-    /// The longest `s` for which the cone between `r` and `r + s` stays
-    /// inside the neighbourhood of `reach` cells about `place`'s cell (walls
-    /// on the box's faces aside: beyond them is no surface of the box), at
-    /// most `diag`; `None` if the front itself sticks out. Along axis `i`
-    /// the points reach `s max(u_i, 0) + behind max(-u_i, 0) + (r + s) sin a
+    /// The front at distance `r` from the apex of the cone about the unit
+    /// `axis` of half-angle `a`. Along axis `i` the cone between `r` and
+    /// `r + s` reaches `s max(u_i, 0) + behind max(-u_i, 0) + (r + s) sin a
     /// sqrt(1 - u_i^2)` beyond the front's axis point (the part across the
     /// axis has `|lambda_i| <= |lambda| sqrt(1 - u_i^2)`), and as far the
     /// other way with `-u_i`.
+    fn new(axis: DVec3, r: f64, (sin_a, cos_a): (f64, f64)) -> ConeFront {
+        let behind = r * (1.0 - cos_a);
+        let walls = std::array::from_fn(|a| {
+            let across = sin_a * (1.0 - axis[a] * axis[a]).max(0.0).sqrt();
+            [axis[a], -axis[a]].map(|along| {
+                let per = along.max(0.0) + across;
+                (behind * (-along).max(0.0) + r * across, if per > 0.0 { 1.0 / per } else { 0.0 })
+            })
+        });
+        ConeFront {
+            axis,
+            behind,
+            r,
+            sin_a,
+            walls,
+        }
+    }
+
+    /// The longest `s` for which the cone between `r` and `r + s` stays
+    /// inside the neighbourhood of `reach` cells about `place`'s cell (walls
+    /// on the box's faces aside: beyond them is no surface of the box), at
+    /// most `diag`; `None` if the front itself sticks out.
     fn exit(&self, place: &Place, reach: usize, diag: f64) -> Option<f64> {
         let r = reach as f64;
         let mut exit = diag;
         for a in 0..3 {
-            let (u, across) = (
-                self.axis[a],
-                self.sin_a * (1.0 - self.axis[a] * self.axis[a]).max(0.0).sqrt(),
-            );
-            let walls = [
-                (reach < place.above[a], place.up[a], u),
-                (reach < place.below[a], place.down[a], -u),
+            let sides = [
+                (reach < place.above[a], place.up[a]),
+                (reach < place.below[a], place.down[a]),
             ];
-            for (inside, offset, along) in walls {
+            for ((inside, offset), (front, inv_per)) in sides.into_iter().zip(self.walls[a]) {
                 if !inside {
                     continue;
                 }
                 let wall = (offset + r).max(0.0) * place.size[a];
-                let front = self.behind * (-along).max(0.0) + self.r * across;
                 if front > wall {
                     return None;
                 }
-                let per = along.max(0.0) + across;
-                if per > 0.0 {
-                    exit = exit.min((wall - front) / per);
+                if inv_per > 0.0 {
+                    exit = exit.min((wall - front) * inv_per);
                 }
             }
         }
