@@ -533,7 +533,10 @@ impl ConeFront {
             let across = sin_a * (1.0 - axis[a] * axis[a]).max(0.0).sqrt();
             [axis[a], -axis[a]].map(|along| {
                 let per = along.max(0.0) + across;
-                (behind * (-along).max(0.0) + r * across, if per > 0.0 { 1.0 / per } else { 0.0 })
+                (
+                    behind * (-along).max(0.0) + r * across,
+                    if per > 0.0 { 1.0 / per } else { 0.0 },
+                )
             })
         });
         ConeFront {
