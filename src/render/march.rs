@@ -325,14 +325,19 @@ impl RayMarch {
             near_end: f64::NEG_INFINITY,
         };
         match mp.box_span(spec.origin, spec.dir) {
-            Some((t0, t1)) if spec.steps < mp.max_steps => {
+            Some((t0, t1)) => {
                 ray.t = ray.t.max(t0);
                 ray.t_exit = t1.min(spec.t_end);
                 if ray.t.is_nan() || ray.t > ray.t_exit {
                     ray.phase = Phase::Done(Outcome::Miss);
+                } else if spec.steps >= mp.max_steps {
+                    // The samples it carries on from spent the cap: a miss,
+                    // counted as one the ray reached itself.
+                    mp.capped.fetch_add(1, Ordering::Relaxed);
+                    ray.phase = Phase::Done(Outcome::Miss);
                 }
             }
-            _ => ray.phase = Phase::Done(Outcome::Miss),
+            None => ray.phase = Phase::Done(Outcome::Miss),
         }
         ray
     }
@@ -864,6 +869,23 @@ mod tests {
         let (o, rounds, capped) = march_capped(&sphere, 1e3, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z, 50);
         assert_eq!((o, rounds), (Outcome::Miss, 50));
         assert_eq!(capped, 1, "the capped ray is counted");
+        // A ray born with its cap spent (its cone's steps) is a counted miss too.
+        let mp = params(1.0, 50);
+        let spec = |steps| RaySpec {
+            origin: DVec3::new(0.0, 0.0, 5.0),
+            dir: DVec3::NEG_Z,
+            t_start: 0.0,
+            t_end: f64::INFINITY,
+            footprint: Footprint {
+                per_unit: 0.01,
+                min: 1e-6,
+            },
+            steps,
+        };
+        assert_eq!(RayMarch::new(0, spec(50), &mp).outcome(), Some(Outcome::Miss));
+        assert_eq!(mp.capped_rays(), 1);
+        assert_eq!(RayMarch::new(0, spec(49), &mp).outcome(), None);
+        assert_eq!(mp.capped_rays(), 1);
         // L so large that the empty radius is below 1e-3 footprints at once: the
         // graze rule ends the ray at its first point, once the probes of the
         // next footprints (0.03 each) find no sign change (the sphere is 1 away).
