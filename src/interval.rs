@@ -285,6 +285,50 @@ impl Interval {
         Interval::new(down(self.lo.max(0.0).sqrt(), 1).max(0.0), hi)
     }
 
+    /// The sign of `self - o` ([`crate::tape::compare`]): -1, 0 or 1 at
+    /// every pair of points, so the hull of those the difference allows.
+    pub fn compare(self, o: Interval) -> Interval {
+        let d = self.sub(o);
+        if d.is_nan() {
+            return Interval::new(f64::NAN, f64::NAN);
+        }
+        let lo = if d.lo < 0.0 {
+            -1.0
+        } else if d.lo == 0.0 {
+            0.0
+        } else {
+            1.0
+        };
+        let hi = if d.hi > 0.0 {
+            1.0
+        } else if d.hi == 0.0 {
+            0.0
+        } else {
+            -1.0
+        };
+        Interval::new(lo, hi)
+    }
+
+    /// Natural logarithm: NaN where all of it is below 0; over the rest,
+    /// from minus infinity where it reaches 0 (the part below 0 has no
+    /// value, which [`crate::eval::SoundInterval`] tracks).
+    pub fn ln(self) -> Interval {
+        if self.is_nan() || self.hi < 0.0 {
+            return Interval::new(f64::NAN, f64::NAN);
+        }
+        let lo = if self.lo <= 0.0 {
+            f64::NEG_INFINITY
+        } else {
+            down(self.lo.ln(), LIBM_ULPS)
+        };
+        let hi = if self.hi == 0.0 {
+            f64::NEG_INFINITY
+        } else {
+            up(self.hi.ln(), LIBM_ULPS)
+        };
+        Interval::new(lo, hi)
+    }
+
     /// Exponential.
     pub fn exp(self) -> Interval {
         Interval::new(down(self.lo.exp(), LIBM_ULPS).max(0.0), up(self.hi.exp(), LIBM_ULPS))
@@ -345,6 +389,31 @@ impl fmt::Display for Interval {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn logarithms_hold_every_point_and_know_their_domain() {
+        for (lo, hi) in [
+            (0.5, 2.0),
+            (1e-300, 1e300),
+            (0.0, 1.0),
+            (-1.0, 3.0),
+            (-2.0, 0.0),
+            (-3.0, -1.0),
+            (1.0, 1.0),
+        ] {
+            let i = Interval::new(lo, hi).ln();
+            if hi < 0.0 {
+                assert!(i.is_nan(), "{lo}..{hi}: {i:?}");
+                continue;
+            }
+            for k in 0..=100 {
+                let x = lo.max(0.0) + (hi - lo.max(0.0)) * f64::from(k) / 100.0;
+                let v = x.ln();
+                assert!(i.lo <= v && v <= i.hi, "ln {x} = {v} outside {i:?}");
+            }
+            assert_eq!(i.lo == f64::NEG_INFINITY, lo <= 0.0, "{lo}..{hi}: {i:?}");
+        }
+    }
     use super::*;
     use proptest::prelude::*;
 

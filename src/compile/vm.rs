@@ -73,7 +73,7 @@ pub fn compile_vm(source: &str) -> Result<Surface, Diagnostic> {
                 want(0)?;
                 g.input(opcode.as_bytes()[4] - b'x', span)
             }
-            "neg" | "abs" | "sqrt" | "square" | "sin" | "cos" | "exp" => {
+            "neg" | "abs" | "sqrt" | "square" | "sin" | "cos" | "exp" | "ln" => {
                 want(1)?;
                 let op = match opcode {
                     "neg" => UnaryOp::Neg,
@@ -82,12 +82,13 @@ pub fn compile_vm(source: &str) -> Result<Surface, Diagnostic> {
                     "square" => UnaryOp::Square,
                     "sin" => UnaryOp::Sin,
                     "cos" => UnaryOp::Cos,
+                    "ln" => UnaryOp::Ln,
                     _ => UnaryOp::Exp,
                 };
                 let a = arg(0)?;
                 g.unary(op, a, span)
             }
-            "add" | "sub" | "mul" | "div" | "min" | "max" => {
+            "add" | "sub" | "mul" | "div" | "min" | "max" | "compare" => {
                 want(2)?;
                 let op = match opcode {
                     "add" => BinaryOp::Add,
@@ -95,13 +96,13 @@ pub fn compile_vm(source: &str) -> Result<Surface, Diagnostic> {
                     "mul" => BinaryOp::Mul,
                     "div" => BinaryOp::Div,
                     "min" => BinaryOp::Min,
+                    "compare" => BinaryOp::Compare,
                     _ => BinaryOp::Max,
                 };
                 let (a, b) = (arg(0)?, arg(1)?);
                 g.binary(op, a, b, span)
             }
-            "floor" | "ceil" | "round" | "tan" | "asin" | "acos" | "atan" | "ln" | "not" | "atan2" | "compare"
-            | "mod" | "and" | "or" => {
+            "floor" | "ceil" | "round" | "tan" | "asin" | "acos" | "atan" | "not" | "atan2" | "mod" | "and" | "or" => {
                 return Err(Diagnostic::new(
                     op_span,
                     format!("unsupported opcode `{opcode}`: imp has no Lipschitz rule for it"),
@@ -151,6 +152,15 @@ mod tests {
         let e = compile_vm(src).unwrap_err().locate("m.vm", src);
         assert_eq!((e.line, e.column), (2, 3));
         assert!(e.message.contains("floor"));
+    }
+
+    #[test]
+    fn logarithms_compile() {
+        let src = "x var-x\nc const 1.5\ns add x c\nl ln s\n";
+        let s = compile_vm(src).unwrap();
+        let v = PointEval::new(&s.tape).eval([0.5, 0.0, 0.0]);
+        assert!((v - 2.0f64.ln()).abs() < 1e-15);
+        assert!(s.tape.disassemble().contains("ln"), "{}", s.tape.disassemble());
     }
 
     #[test]

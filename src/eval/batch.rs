@@ -4,7 +4,7 @@
 //! and then runs a tight loop over the batch that the compiler vectorises.
 //! That pays the interpreter's dispatch cost once per op per `BATCH` points.
 
-use crate::tape::{box_distance, max_nan, min_nan, BinaryOp, Op, Tape};
+use crate::tape::{box_distance, compare, max_nan, min_nan, BinaryOp, Op, Tape};
 
 /// Points per batch. 256 f64 registers of 2 KiB each keep the register file
 /// of typical tapes in L1/L2 while amortising dispatch.
@@ -147,6 +147,7 @@ fn binary(op: BinaryOp, o: &mut [f64], a: &[f64], b: &[f64]) {
         BinaryOp::Min => map2(o, a, b, min_nan),
         BinaryOp::Max => map2(o, a, b, max_nan),
         BinaryOp::Hypot => map2(o, a, b, |x, y| (x * x + y * y).sqrt()),
+        BinaryOp::Compare => map2(o, a, b, compare),
     }
 }
 
@@ -162,6 +163,8 @@ fn binary_imm(op: BinaryOp, imm_left: bool, o: &mut [f64], a: &[f64], c: f64) {
         (BinaryOp::Sub, true) => map1(o, a, |x| c - x),
         (BinaryOp::Div, false) => map1(o, a, |x| x / c),
         (BinaryOp::Div, true) => map1(o, a, |x| c / x),
+        (BinaryOp::Compare, false) => map1(o, a, |x| compare(x, c)),
+        (BinaryOp::Compare, true) => map1(o, a, |x| compare(c, x)),
     }
 }
 

@@ -92,6 +92,7 @@ pub(crate) fn unary_slope(op: UnaryOp, a: f64, v: f64) -> f64 {
         UnaryOp::Sqrt => 0.5 / v,
         UnaryOp::Square => 2.0 * a,
         UnaryOp::Exp => v,
+        UnaryOp::Ln => 1.0 / a,
         UnaryOp::Sin => a.cos(),
         UnaryOp::Cos => -a.sin(),
     }
@@ -120,6 +121,9 @@ pub(crate) fn binary_slopes(op: BinaryOp, x: f64, y: f64) -> (f64, f64) {
                 (0.0, 1.0)
             }
         }
+        // A step: flat on either side (its jump has no slope; the jets and
+        // the bounds say so).
+        BinaryOp::Compare => (0.0, 0.0),
         BinaryOp::Hypot => {
             // f64::hypot does not underflow where x * x does.
             let h = x.hypot(y);

@@ -146,6 +146,7 @@ macro_rules! each_unary {
             UnaryOp::Sqrt => $f(UnaryOp::Sqrt),
             UnaryOp::Square => $f(UnaryOp::Square),
             UnaryOp::Exp => $f(UnaryOp::Exp),
+            UnaryOp::Ln => $f(UnaryOp::Ln),
             UnaryOp::Sin => $f(UnaryOp::Sin),
             UnaryOp::Cos => $f(UnaryOp::Cos),
         }
@@ -163,6 +164,7 @@ macro_rules! each_binary {
             BinaryOp::Min => $f(BinaryOp::Min),
             BinaryOp::Max => $f(BinaryOp::Max),
             BinaryOp::Hypot => $f(BinaryOp::Hypot),
+            BinaryOp::Compare => $f(BinaryOp::Compare),
         }
     };
 }

@@ -21,6 +21,7 @@ impl UnaryOp {
             UnaryOp::Sqrt => a.sqrt(),
             UnaryOp::Square => a.square(),
             UnaryOp::Exp => a.exp(),
+            UnaryOp::Ln => a.ln(),
             UnaryOp::Sin => a.sin(),
             UnaryOp::Cos => a.cos(),
         }
@@ -38,6 +39,7 @@ impl BinaryOp {
             BinaryOp::Min => a.min(b),
             BinaryOp::Max => a.max(b),
             BinaryOp::Hypot => a.square().add(b.square()).sqrt(),
+            BinaryOp::Compare => a.compare(b),
         }
     }
 }
@@ -133,7 +135,7 @@ impl TapeValue for SoundInterval {
         SoundInterval::of(v, true)
     }
     fn unary(self, op: UnaryOp) -> SoundInterval {
-        let makes_nan = matches!(op, UnaryOp::Sqrt) && self.v.lo < 0.0;
+        let makes_nan = matches!(op, UnaryOp::Sqrt | UnaryOp::Ln) && self.v.lo < 0.0;
         SoundInterval::of(op.apply_interval(self.v), self.sound && !makes_nan)
     }
     fn binary(self, op: BinaryOp, b: SoundInterval) -> SoundInterval {

@@ -283,6 +283,96 @@ fn intervals_and_jets_contain_samples() {
     }
 }
 
+/// `ln`, which only `.vm` files spell (fidget's models blend with
+/// `-ln(exp(-k a) + exp(-k b)) / k`): every evaluator agrees with the
+/// point form, intervals and jets hold the samples, the jets' bound holds
+/// the sampled gradients, and a logarithm of a possibly negative value is
+/// not sound (below 0 it is NaN, and a later op may hide that).
+#[test]
+fn logarithms_agree_across_evaluators() {
+    let blend = "x var-x\ny var-y\nz var-z\nk const 4\nmk const -4\nr const 0.5\n\
+        x2 square x\ny2 square y\nz2 square z\ns add x2 y2\nt add s z2\nu sqrt t\na sub u r\n\
+        b sub z r\nka mul mk a\nkb mul mk b\nea exp ka\neb exp kb\ne add ea eb\nl ln e\nn neg l\nout div n k\n";
+    let wide = "x var-x\ny var-y\nx2 square x\nc const 0.25\ns add x2 c\nl ln s\nout add l y\n";
+    let negative = "x var-x\ny var-y\nl ln x\nout sub l y\n";
+    let mut rng = Rng::new(11);
+    for src in [blend, wide, negative] {
+        let tape = crate::compile::compile_vm(src).expect("compiles").tape;
+        check_batch_equals_point(&tape, &mut rng, 300);
+        check_grad_batch_equals_point(&tape, &mut rng);
+        check_interval_and_jet(&tape, &mut rng);
+        check_grad(&tape, &mut rng, 1e-4);
+    }
+    // Sampled gradients stay below the automatic bound of the blend.
+    let tape = crate::compile::compile_vm(blend).expect("compiles").tape;
+    let (lo, hi) = ([-1.0; 3], [1.0; 3]);
+    let l = global_bound(&tape, lo, hi, SearchOptions::default())
+        .value
+        .expect("bounded");
+    let mut g = GradEval::new(&tape);
+    for _ in 0..2000 {
+        let n = g.eval(rng.point(lo, hi)).norm();
+        assert!(n <= l, "|grad| {n} above the bound {l}");
+    }
+    // ln of [-1, 1]: the part below 0 has no value.
+    let tape = crate::compile::compile_vm(negative).expect("compiles").tape;
+    let y = Interval::new(-0.1, 0.1);
+    let v: SoundInterval = run(&tape, &mut Vec::new(), [Interval::new(-1.0, 1.0), y, y], |_, _| {});
+    assert!(!v.sound, "{v:?}");
+    let v: SoundInterval = run(&tape, &mut Vec::new(), [Interval::new(0.5, 1.0), y, y], |_, _| {});
+    assert!(v.sound && v.v.hi < 0.2, "{v:?}");
+}
+
+/// `compare` (the `.vm` opcode: the sign of `a - b`), which models
+/// multiply by a distance that vanishes where it jumps (a signed distance
+/// from an unsigned one): every evaluator agrees with the point form,
+/// intervals and jets hold the samples; across the jump the automatic
+/// bound is unbounded and names the op, away from it the step is a
+/// constant.
+#[test]
+fn comparisons_agree_across_evaluators() {
+    let signed = "x var-x\ny var-y\nc const 0.2\nh const 0.5\ns compare x c\nd sub x c\na abs d\n\
+        m mul s a\nt mul y h\nout sub m t\n";
+    let far = "x var-x\ny var-y\nc const 5\ns compare x c\nd sub x c\nm mul s d\nout add m y\n";
+    let mut rng = Rng::new(12);
+    for src in [signed, far] {
+        let tape = crate::compile::compile_vm(src).expect("compiles").tape;
+        check_batch_equals_point(&tape, &mut rng, 300);
+        check_grad_batch_equals_point(&tape, &mut rng);
+        check_interval_and_jet(&tape, &mut rng);
+        check_grad(&tape, &mut rng, 1e-4);
+    }
+    let (lo, hi) = ([-1.0; 3], [1.0; 3]);
+    let tape = crate::compile::compile_vm(signed).expect("compiles").tape;
+    let b = global_bound(&tape, lo, hi, SearchOptions::default());
+    assert!(b.value.is_none(), "{b:?}");
+    let culprit = b.culprit.expect("a culprit").0;
+    assert!(
+        tape.ops()[culprit].to_string().contains("compare"),
+        "{}",
+        tape.ops()[culprit]
+    );
+    // Where x < 5 all over the box, compare is -1 and f = 5 - x + y.
+    let tape = crate::compile::compile_vm(far).expect("compiles").tape;
+    let l = global_bound(&tape, lo, hi, SearchOptions::default())
+        .value
+        .expect("bounded");
+    assert!(l < 1.5, "{l}");
+    assert_eq!(PointEval::new(&tape).eval([0.5, 0.25, 0.0]), 4.75);
+    // The step's values and its interval.
+    assert_eq!(
+        [(1.0, 2.0), (2.0, 1.0), (1.0, 1.0)].map(|(a, b)| crate::tape::compare(a, b)),
+        [-1.0, 1.0, 0.0]
+    );
+    assert!(crate::tape::compare(f64::NAN, 1.0).is_nan());
+    let i = Interval::new(-1.0, 1.0).compare(Interval::point(0.0));
+    assert_eq!((i.lo, i.hi), (-1.0, 1.0));
+    let i = Interval::new(0.0, 1.0).compare(Interval::point(0.0));
+    assert_eq!((i.lo, i.hi), (0.0, 1.0));
+    let i = Interval::new(2.0, 3.0).compare(Interval::new(0.0, 1.0));
+    assert_eq!((i.lo, i.hi), (1.0, 1.0));
+}
+
 #[test]
 fn an_interval_past_a_nan_is_not_sound() {
     // Where x < 0, sqrt(x) is NaN and a blob set far from NaN coordinates

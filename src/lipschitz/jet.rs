@@ -125,6 +125,13 @@ impl Jet {
                 self.scaled(v, slope, up(self.k / (2.0 * v.lo)))
             }
             UnaryOp::Exp => self.scaled(v, v, up(v.hi * self.k)),
+            UnaryOp::Ln => {
+                if a.lo.is_nan() || a.lo <= 0.0 {
+                    return Jet::infinite(v);
+                }
+                let slope = Interval::point(1.0).div(a);
+                self.scaled(v, slope, up(self.k / a.lo))
+            }
             UnaryOp::Sin => {
                 let c = a.cos();
                 self.scaled(v, c, up(c.mag() * self.k))
@@ -215,6 +222,15 @@ impl Jet {
                     v,
                     g: zip(|x, y, _, _| x.hull(y)),
                     k: a.k.max(b.k),
+                }
+            }
+            // Constant where `a - b` keeps one sign (or is 0 all over);
+            // across a jump, no bound.
+            BinaryOp::Compare => {
+                if v.lo == v.hi {
+                    Jet::constant(v.lo)
+                } else {
+                    Jet::infinite(v)
                 }
             }
             BinaryOp::Hypot => {
@@ -606,7 +622,7 @@ fn op_cost(tape: &Tape, op: &Op) -> f64 {
         Op::Noise { .. } => 300.0,
         Op::Blobs { index, .. } => BLOB_BASE + BLOB_VISIT * tape.blob_sets()[*index as usize].mean_visits(),
         Op::Unary {
-            op: UnaryOp::Sin | UnaryOp::Cos,
+            op: UnaryOp::Sin | UnaryOp::Cos | UnaryOp::Ln,
             ..
         } => 3.0,
         Op::Binary {

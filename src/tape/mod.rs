@@ -7,7 +7,7 @@
 mod op;
 mod regalloc;
 
-pub use op::{box_distance, box_gradient, max_nan, min_nan, BinaryOp, BlendOp, Op, Reg, UnaryOp};
+pub use op::{box_distance, box_gradient, compare, max_nan, min_nan, BinaryOp, BlendOp, Op, Reg, UnaryOp};
 pub(crate) use regalloc::Registers;
 
 use crate::blobs::BlobSet;

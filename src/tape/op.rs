@@ -18,6 +18,9 @@ pub enum UnaryOp {
     Square,
     /// `e^a`
     Exp,
+    /// `ln(a)`, the natural logarithm (NaN below 0, minus infinity at 0;
+    /// the `.vm` opcode `ln`)
+    Ln,
     /// `sin(a)` (radians)
     Sin,
     /// `cos(a)` (radians)
@@ -42,6 +45,10 @@ pub enum BinaryOp {
     /// `sqrt(a^2 + b^2)`, 1-Lipschitz in (a, b): the Euclidean norm that
     /// `length`, `hypot` and sums of squares under a square root lower to.
     Hypot,
+    /// The sign of `a - b`: -1, 0 or 1 (NaN if either is NaN; the `.vm`
+    /// opcode `compare`). A step, so no Lipschitz bound holds across
+    /// `a = b`: models multiply it by a distance that vanishes there.
+    Compare,
 }
 
 /// Polynomial smooth minimum and maximum with a constant blend width.
@@ -247,6 +254,7 @@ impl UnaryOp {
             UnaryOp::Sqrt => a.sqrt(),
             UnaryOp::Square => a * a,
             UnaryOp::Exp => a.exp(),
+            UnaryOp::Ln => a.ln(),
             UnaryOp::Sin => a.sin(),
             UnaryOp::Cos => a.cos(),
         }
@@ -260,6 +268,7 @@ impl UnaryOp {
             UnaryOp::Sqrt => "sqrt",
             UnaryOp::Square => "square",
             UnaryOp::Exp => "exp",
+            UnaryOp::Ln => "ln",
             UnaryOp::Sin => "sin",
             UnaryOp::Cos => "cos",
         }
@@ -278,12 +287,13 @@ impl BinaryOp {
             BinaryOp::Min => min_nan(a, b),
             BinaryOp::Max => max_nan(a, b),
             BinaryOp::Hypot => (a * a + b * b).sqrt(),
+            BinaryOp::Compare => compare(a, b),
         }
     }
 
     /// True when `op(a, b) == op(b, a)`.
     pub fn commutes(self) -> bool {
-        !matches!(self, BinaryOp::Sub | BinaryOp::Div)
+        !matches!(self, BinaryOp::Sub | BinaryOp::Div | BinaryOp::Compare)
     }
 
     /// Lower-case name used by the disassembler.
@@ -296,6 +306,7 @@ impl BinaryOp {
             BinaryOp::Min => "min",
             BinaryOp::Max => "max",
             BinaryOp::Hypot => "hypot",
+            BinaryOp::Compare => "compare",
         }
     }
 }
@@ -327,6 +338,20 @@ impl BlendOp {
             BlendOp::SMin => "smin",
             BlendOp::SMax => "smax",
         }
+    }
+}
+
+/// The sign of `a - b` as `-1`, `0` or `1`; NaN if either is NaN.
+#[inline(always)]
+pub fn compare(a: f64, b: f64) -> f64 {
+    if a < b {
+        -1.0
+    } else if a > b {
+        1.0
+    } else if a == b {
+        0.0
+    } else {
+        f64::NAN
     }
 }
 
