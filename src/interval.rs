@@ -309,6 +309,37 @@ impl Interval {
         Interval::new(lo, hi)
     }
 
+    /// Whether `atan2` is continuous over the box `y x x` (`self` is `y`):
+    /// it misses the cut `x <= 0, y = 0` (the origin included), across
+    /// which the angle jumps by `2 pi`.
+    pub fn atan2_continuous(self, x: Interval) -> bool {
+        !(self.is_nan() || x.is_nan() || (self.lo <= 0.0 && self.hi >= 0.0 && x.lo <= 0.0))
+    }
+
+    /// `atan2(y, x)` over the box `y x x` (`self` is `y`): off the cut the
+    /// hull of its corners' angles (over a convex set away from the origin
+    /// the angle is extreme at its corners), else all of `[-pi, pi]`.
+    pub fn atan2(self, x: Interval) -> Interval {
+        if self.is_nan() || x.is_nan() {
+            return Interval::new(f64::NAN, f64::NAN);
+        }
+        let pi = std::f64::consts::PI.next_up();
+        if !self.atan2_continuous(x) || !(self.is_finite() && x.is_finite()) {
+            return Interval::new(-pi, pi);
+        }
+        let c = [
+            self.lo.atan2(x.lo),
+            self.lo.atan2(x.hi),
+            self.hi.atan2(x.lo),
+            self.hi.atan2(x.hi),
+        ];
+        let (lo, hi) = (
+            c.iter().copied().fold(f64::INFINITY, f64::min),
+            c.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        );
+        Interval::new(down(lo, LIBM_ULPS).max(-pi), up(hi, LIBM_ULPS).min(pi))
+    }
+
     /// Natural logarithm: NaN where all of it is below 0; over the rest,
     /// from minus infinity where it reaches 0 (the part below 0 has no
     /// value, which [`crate::eval::SoundInterval`] tracks).

@@ -88,7 +88,7 @@ pub fn compile_vm(source: &str) -> Result<Surface, Diagnostic> {
                 let a = arg(0)?;
                 g.unary(op, a, span)
             }
-            "add" | "sub" | "mul" | "div" | "min" | "max" | "compare" => {
+            "add" | "sub" | "mul" | "div" | "min" | "max" | "compare" | "atan2" => {
                 want(2)?;
                 let op = match opcode {
                     "add" => BinaryOp::Add,
@@ -97,12 +97,13 @@ pub fn compile_vm(source: &str) -> Result<Surface, Diagnostic> {
                     "div" => BinaryOp::Div,
                     "min" => BinaryOp::Min,
                     "compare" => BinaryOp::Compare,
+                    "atan2" => BinaryOp::Atan2,
                     _ => BinaryOp::Max,
                 };
                 let (a, b) = (arg(0)?, arg(1)?);
                 g.binary(op, a, b, span)
             }
-            "floor" | "ceil" | "round" | "tan" | "asin" | "acos" | "atan" | "not" | "atan2" | "mod" | "and" | "or" => {
+            "floor" | "ceil" | "round" | "tan" | "asin" | "acos" | "atan" | "not" | "mod" | "and" | "or" => {
                 return Err(Diagnostic::new(
                     op_span,
                     format!("unsupported opcode `{opcode}`: imp has no Lipschitz rule for it"),

@@ -148,6 +148,7 @@ fn binary(op: BinaryOp, o: &mut [f64], a: &[f64], b: &[f64]) {
         BinaryOp::Max => map2(o, a, b, max_nan),
         BinaryOp::Hypot => map2(o, a, b, |x, y| (x * x + y * y).sqrt()),
         BinaryOp::Compare => map2(o, a, b, compare),
+        BinaryOp::Atan2 => map2(o, a, b, f64::atan2),
     }
 }
 
@@ -165,6 +166,8 @@ fn binary_imm(op: BinaryOp, imm_left: bool, o: &mut [f64], a: &[f64], c: f64) {
         (BinaryOp::Div, true) => map1(o, a, |x| c / x),
         (BinaryOp::Compare, false) => map1(o, a, |x| compare(x, c)),
         (BinaryOp::Compare, true) => map1(o, a, |x| compare(c, x)),
+        (BinaryOp::Atan2, false) => map1(o, a, |x| x.atan2(c)),
+        (BinaryOp::Atan2, true) => map1(o, a, |x| c.atan2(x)),
     }
 }
 

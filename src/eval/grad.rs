@@ -124,6 +124,15 @@ pub(crate) fn binary_slopes(op: BinaryOp, x: f64, y: f64) -> (f64, f64) {
         // A step: flat on either side (its jump has no slope; the jets and
         // the bounds say so).
         BinaryOp::Compare => (0.0, 0.0),
+        // d atan2(y, x) = (x dy - y dx) / (x^2 + y^2); none at the origin.
+        BinaryOp::Atan2 => {
+            let r2 = x * x + y * y;
+            if r2 > 0.0 {
+                (y / r2, -x / r2)
+            } else {
+                (0.0, 0.0)
+            }
+        }
         BinaryOp::Hypot => {
             // f64::hypot does not underflow where x * x does.
             let h = x.hypot(y);

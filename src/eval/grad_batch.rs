@@ -165,6 +165,7 @@ macro_rules! each_binary {
             BinaryOp::Max => $f(BinaryOp::Max),
             BinaryOp::Hypot => $f(BinaryOp::Hypot),
             BinaryOp::Compare => $f(BinaryOp::Compare),
+            BinaryOp::Atan2 => $f(BinaryOp::Atan2),
         }
     };
 }

@@ -40,6 +40,7 @@ impl BinaryOp {
             BinaryOp::Max => a.max(b),
             BinaryOp::Hypot => a.square().add(b.square()).sqrt(),
             BinaryOp::Compare => a.compare(b),
+            BinaryOp::Atan2 => a.atan2(b),
         }
     }
 }

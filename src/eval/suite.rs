@@ -373,6 +373,54 @@ fn comparisons_agree_across_evaluators() {
     assert_eq!((i.lo, i.hi), (1.0, 1.0));
 }
 
+/// `atan2` (the `.vm` opcode; fidget's geode turns points about an axis
+/// with `sin(atan2(y, x) + c) r`): every evaluator agrees with the point
+/// form, intervals and jets hold the samples (also across the cut, where
+/// the jets are unbounded), and a polar rotation away from the axis has a
+/// bound that holds the sampled gradients.
+#[test]
+fn angles_agree_across_evaluators() {
+    let turned = "x var-x\ny var-y\nz var-z\nc const 0.7\na atan2 y x\nt add a c\ns sin t\n\
+        x2 square x\ny2 square y\nr2 add x2 y2\nr sqrt r2\nu mul s r\nh const 0.3\nout sub u h\n";
+    let angle = "x var-x\ny var-y\nz var-z\na atan2 y x\nout sub a z\n";
+    let mut rng = Rng::new(13);
+    for src in [turned, angle] {
+        let tape = crate::compile::compile_vm(src).expect("compiles").tape;
+        check_batch_equals_point(&tape, &mut rng, 300);
+        check_grad_batch_equals_point(&tape, &mut rng);
+        check_interval_and_jet(&tape, &mut rng);
+        check_grad(&tape, &mut rng, 1e-4);
+    }
+    // Off the axis (x in [0.5, 1.5]: no cut), the bound holds the samples.
+    let tape = crate::compile::compile_vm(turned).expect("compiles").tape;
+    let (lo, hi) = ([0.5, -1.0, -1.0], [1.5, 1.0, 1.0]);
+    let l = global_bound(&tape, lo, hi, SearchOptions::default())
+        .value
+        .expect("bounded");
+    let mut g = GradEval::new(&tape);
+    for _ in 0..2000 {
+        let n = g.eval(rng.point(lo, hi)).norm();
+        assert!(n <= l, "|grad| {n} above the bound {l}");
+    }
+    // Across the cut the angle jumps: unbounded, at the atan2.
+    let tape = crate::compile::compile_vm(angle).expect("compiles").tape;
+    let b = global_bound(&tape, [-1.0; 3], [1.0; 3], SearchOptions::default());
+    assert!(b.value.is_none() && tape.ops()[b.culprit.expect("culprit").0].to_string().contains("atan2"));
+    // Intervals of the angle hold every sampled angle, on and off the cut.
+    for _ in 0..2000 {
+        let (p, q) = (rng.point([-2.0; 3], [2.0; 3]), rng.point([-2.0; 3], [2.0; 3]));
+        let (y, x) = (
+            Interval::new(p[0].min(q[0]), p[0].max(q[0])),
+            Interval::new(p[1].min(q[1]), p[1].max(q[1])),
+        );
+        let i = y.atan2(x);
+        for _ in 0..20 {
+            let s = rng.point([y.lo, x.lo, 0.0], [y.hi, x.hi, 0.0]);
+            assert!(i.contains(s[0].atan2(s[1])), "atan2({}, {}) outside {i:?}", s[0], s[1]);
+        }
+    }
+}
+
 #[test]
 fn an_interval_past_a_nan_is_not_sound() {
     // Where x < 0, sqrt(x) is NaN and a blob set far from NaN coordinates

@@ -233,6 +233,23 @@ impl Jet {
                     Jet::infinite(v)
                 }
             }
+            // Where the box of (a, b) misses the origin and the cut, the
+            // slopes are b / r^2 in a and -a / r^2 in b, and
+            // |grad| <= |(grad a, grad b)| / r <= (k_a + k_b) / r_min.
+            BinaryOp::Atan2 => {
+                if !Interval::atan2_continuous(a.v, b.v) {
+                    return Jet::infinite(v);
+                }
+                let r2 = a.v.square().add(b.v.square());
+                let (sa, sb) = (b.v.div(r2), a.v.neg().div(r2));
+                let g = [0, 1, 2].map(|i| a.g[i].mul(sa).add(b.g[i].mul(sb)));
+                Jet {
+                    v,
+                    g,
+                    k: up((a.k + b.k) / r2.lo.sqrt()),
+                }
+                .tighten()
+            }
             BinaryOp::Hypot => {
                 // |d hypot / dx_i| <= sqrt(da_i^2 + db_i^2) (Cauchy-Schwarz).
                 let mut g = zip(|x, y, _, _| {

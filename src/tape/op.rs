@@ -49,6 +49,10 @@ pub enum BinaryOp {
     /// opcode `compare`). A step, so no Lipschitz bound holds across
     /// `a = b`: models multiply it by a distance that vanishes there.
     Compare,
+    /// `atan2(a, b)`, the angle of the point `(b, a)` in `(-pi, pi]` (the
+    /// `.vm` opcode `atan2`): |gradient| `1 / hypot(a, b)`, and a jump of
+    /// `2 pi` across `b < 0, a = 0`.
+    Atan2,
 }
 
 /// Polynomial smooth minimum and maximum with a constant blend width.
@@ -288,12 +292,16 @@ impl BinaryOp {
             BinaryOp::Max => max_nan(a, b),
             BinaryOp::Hypot => (a * a + b * b).sqrt(),
             BinaryOp::Compare => compare(a, b),
+            BinaryOp::Atan2 => a.atan2(b),
         }
     }
 
     /// True when `op(a, b) == op(b, a)`.
     pub fn commutes(self) -> bool {
-        !matches!(self, BinaryOp::Sub | BinaryOp::Div | BinaryOp::Compare)
+        !matches!(
+            self,
+            BinaryOp::Sub | BinaryOp::Div | BinaryOp::Compare | BinaryOp::Atan2
+        )
     }
 
     /// Lower-case name used by the disassembler.
@@ -307,6 +315,7 @@ impl BinaryOp {
             BinaryOp::Max => "max",
             BinaryOp::Hypot => "hypot",
             BinaryOp::Compare => "compare",
+            BinaryOp::Atan2 => "atan2",
         }
     }
 }
