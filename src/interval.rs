@@ -324,7 +324,7 @@ impl Interval {
             return Interval::new(f64::NAN, f64::NAN);
         }
         let pi = std::f64::consts::PI.next_up();
-        if !self.atan2_continuous(x) || !(self.is_finite() && x.is_finite()) {
+        if !(self.atan2_continuous(x) && self.is_finite() && x.is_finite()) {
             return Interval::new(-pi, pi);
         }
         let c = [
