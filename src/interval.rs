@@ -340,6 +340,131 @@ impl Interval {
         Interval::new(down(lo, LIBM_ULPS).max(-pi), up(hi, LIBM_ULPS).min(pi))
     }
 
+    /// Tangent: increasing between its poles at `pi/2 + k pi`; the whole
+    /// line over an interval that may hold one (or is not finite).
+    pub fn tan(self) -> Interval {
+        if self.is_nan() {
+            return Interval::new(f64::NAN, f64::NAN);
+        }
+        let pi = std::f64::consts::PI;
+        // Generous slack: a pole within rounding of an end counts as inside.
+        let k_lo = ((self.lo - 0.5 * pi) / pi - 1e-9).ceil();
+        let k_hi = ((self.hi - 0.5 * pi) / pi + 1e-9).floor();
+        // Far out, a float's ulp is no longer small against pi.
+        if !(self.lo.abs() < 1e12 && self.hi.abs() < 1e12) || k_lo <= k_hi {
+            return Interval::entire();
+        }
+        Interval::new(down(self.lo.tan(), LIBM_ULPS), up(self.hi.tan(), LIBM_ULPS))
+    }
+
+    /// Arc sine over the part of the interval in [-1, 1] (NaN if none is;
+    /// the part outside has no value, which [`crate::eval::SoundInterval`]
+    /// tracks).
+    pub fn asin(self) -> Interval {
+        let (lo, hi) = (self.lo.max(-1.0), self.hi.min(1.0));
+        if self.is_nan() || lo > hi {
+            return Interval::new(f64::NAN, f64::NAN);
+        }
+        let h = std::f64::consts::FRAC_PI_2.next_up();
+        Interval::new(down(lo.asin(), LIBM_ULPS).max(-h), up(hi.asin(), LIBM_ULPS).min(h))
+    }
+
+    /// Arc cosine (decreasing) over the part of the interval in [-1, 1], as
+    /// [`asin`](Self::asin).
+    pub fn acos(self) -> Interval {
+        let (lo, hi) = (self.lo.max(-1.0), self.hi.min(1.0));
+        if self.is_nan() || lo > hi {
+            return Interval::new(f64::NAN, f64::NAN);
+        }
+        let p = std::f64::consts::PI.next_up();
+        Interval::new(down(hi.acos(), LIBM_ULPS).max(0.0), up(lo.acos(), LIBM_ULPS).min(p))
+    }
+
+    /// Arc tangent (increasing, within +-pi/2).
+    pub fn atan(self) -> Interval {
+        if self.is_nan() {
+            return Interval::new(f64::NAN, f64::NAN);
+        }
+        let h = std::f64::consts::FRAC_PI_2.next_up();
+        Interval::new(
+            down(self.lo.atan(), LIBM_ULPS).max(-h),
+            up(self.hi.atan(), LIBM_ULPS).min(h),
+        )
+    }
+
+    /// A nondecreasing step function `f` (floor, ceil, round, exact on
+    /// floats) over the interval: from `f(lo)` to `f(hi)`.
+    pub fn step(self, f: impl Fn(f64) -> f64) -> Interval {
+        if self.is_nan() {
+            return Interval::new(f64::NAN, f64::NAN);
+        }
+        Interval::new(f(self.lo), f(self.hi))
+    }
+
+    /// `1` where the value is 0, else `0`, over the interval.
+    pub fn not(self) -> Interval {
+        if self.is_nan() {
+            return Interval::new(f64::NAN, f64::NAN);
+        }
+        match (self.lo == 0.0 && self.hi == 0.0, self.contains(0.0)) {
+            (true, _) => Interval::point(1.0),
+            (false, true) => Interval::new(0.0, 1.0),
+            (false, false) => Interval::point(0.0),
+        }
+    }
+
+    /// Whether `rem_euclid(a, b)` (`self` is `a`) is continuous over the
+    /// box: `b` a nonzero point and `a` within one period `[k |b|, (k + 1) |b|)`.
+    pub fn rem_euclid_continuous(self, b: Interval) -> bool {
+        let m = b.lo.abs();
+        if !(b.lo == b.hi && m > 0.0 && m.is_finite() && self.is_finite()) {
+            return false;
+        }
+        // Periods counted with slack: an end within rounding of a jump counts as on it.
+        let (k_lo, k_hi) = ((self.lo / m).floor(), (self.hi / m).floor());
+        k_lo == k_hi && self.lo - k_lo * m > 1e-12 * m && (k_lo + 1.0) * m - self.hi > 1e-12 * m
+    }
+
+    /// `rem_euclid(a, b)` over the box (`self` is `a`): within one period
+    /// of a constant `b`, `a` shifted by the period's start; else every
+    /// remainder `[0, max |b|]` allows.
+    pub fn rem_euclid(self, b: Interval) -> Interval {
+        if self.is_nan() || b.is_nan() {
+            return Interval::new(f64::NAN, f64::NAN);
+        }
+        if self.rem_euclid_continuous(b) {
+            let m = b.lo.abs();
+            let start = Interval::point((self.lo / m).floor()).mul(Interval::point(m));
+            return self.sub(start).max(Interval::point(0.0)).min(Interval::point(m));
+        }
+        Interval::new(0.0, b.mag())
+    }
+
+    /// `and(a, b)` (`self` is `a`): `a` where it is 0, else `b` (also
+    /// where `a` is NaN, which is not 0).
+    pub fn and(self, b: Interval) -> Interval {
+        if self.is_nan() {
+            return b;
+        }
+        match (self.lo == 0.0 && self.hi == 0.0, self.contains(0.0)) {
+            (true, _) => self,
+            (false, true) => b.hull(Interval::point(0.0)),
+            (false, false) => b,
+        }
+    }
+
+    /// `or(a, b)` (`self` is `a`): `a` where it is not 0, else `b`.
+    pub fn or(self, b: Interval) -> Interval {
+        if self.is_nan() {
+            return self;
+        }
+        match (self.lo == 0.0 && self.hi == 0.0, self.contains(0.0)) {
+            (true, _) => b,
+            (false, true) => self.hull(b),
+            (false, false) => self,
+        }
+    }
+
     /// Natural logarithm: NaN where all of it is below 0; over the rest,
     /// from minus infinity where it reaches 0 (the part below 0 has no
     /// value, which [`crate::eval::SoundInterval`] tracks).

@@ -225,11 +225,11 @@ fn vm_files_are_accepted_everywhere() {
     );
     let l = json_number(&j, "lipschitz").unwrap();
     assert!((1.0..1.01).contains(&l), "a norm is 1-Lipschitz: {j}");
-    let bad = TempFile::new("bad.vm", "x var-x\nf floor x\n");
+    let bad = TempFile::new("bad.vm", "x var-x\nf frob x\n");
     let b = imp(&["check", bad.path()], "");
     assert_eq!(b.status.code(), Some(2));
     assert!(
-        stderr(&b).contains("bad.vm:2:3") && stderr(&b).contains("floor"),
+        stderr(&b).contains("bad.vm:2:3") && stderr(&b).contains("frob"),
         "{}",
         stderr(&b)
     );

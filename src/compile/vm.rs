@@ -73,7 +73,8 @@ pub fn compile_vm(source: &str) -> Result<Surface, Diagnostic> {
                 want(0)?;
                 g.input(opcode.as_bytes()[4] - b'x', span)
             }
-            "neg" | "abs" | "sqrt" | "square" | "sin" | "cos" | "exp" | "ln" => {
+            "neg" | "abs" | "sqrt" | "square" | "sin" | "cos" | "exp" | "ln" | "tan" | "asin" | "acos" | "atan"
+            | "floor" | "ceil" | "round" | "not" => {
                 want(1)?;
                 let op = match opcode {
                     "neg" => UnaryOp::Neg,
@@ -83,12 +84,20 @@ pub fn compile_vm(source: &str) -> Result<Surface, Diagnostic> {
                     "sin" => UnaryOp::Sin,
                     "cos" => UnaryOp::Cos,
                     "ln" => UnaryOp::Ln,
+                    "tan" => UnaryOp::Tan,
+                    "asin" => UnaryOp::Asin,
+                    "acos" => UnaryOp::Acos,
+                    "atan" => UnaryOp::Atan,
+                    "floor" => UnaryOp::Floor,
+                    "ceil" => UnaryOp::Ceil,
+                    "round" => UnaryOp::Round,
+                    "not" => UnaryOp::Not,
                     _ => UnaryOp::Exp,
                 };
                 let a = arg(0)?;
                 g.unary(op, a, span)
             }
-            "add" | "sub" | "mul" | "div" | "min" | "max" | "compare" | "atan2" => {
+            "add" | "sub" | "mul" | "div" | "min" | "max" | "compare" | "atan2" | "mod" | "and" | "or" => {
                 want(2)?;
                 let op = match opcode {
                     "add" => BinaryOp::Add,
@@ -98,16 +107,13 @@ pub fn compile_vm(source: &str) -> Result<Surface, Diagnostic> {
                     "min" => BinaryOp::Min,
                     "compare" => BinaryOp::Compare,
                     "atan2" => BinaryOp::Atan2,
+                    "mod" => BinaryOp::Mod,
+                    "and" => BinaryOp::And,
+                    "or" => BinaryOp::Or,
                     _ => BinaryOp::Max,
                 };
                 let (a, b) = (arg(0)?, arg(1)?);
                 g.binary(op, a, b, span)
-            }
-            "floor" | "ceil" | "round" | "tan" | "asin" | "acos" | "atan" | "not" | "mod" | "and" | "or" => {
-                return Err(Diagnostic::new(
-                    op_span,
-                    format!("unsupported opcode `{opcode}`: imp has no Lipschitz rule for it"),
-                ))
             }
             other => return Err(Diagnostic::new(op_span, format!("unknown opcode `{other}`"))),
         };
@@ -148,11 +154,30 @@ mod tests {
     }
 
     #[test]
-    fn unsupported_opcodes_name_the_line() {
-        let src = "x var-x\nf floor x\n";
+    fn unknown_opcodes_name_the_line() {
+        let src = "x var-x\nf frob x\n";
         let e = compile_vm(src).unwrap_err().locate("m.vm", src);
         assert_eq!((e.line, e.column), (2, 3));
-        assert!(e.message.contains("floor"));
+        assert!(e.message.contains("frob"));
+    }
+
+    #[test]
+    fn every_opcode_of_the_format_compiles() {
+        let unary = "neg abs sqrt square floor ceil round sin cos tan asin acos atan exp ln not";
+        let binary = "add sub mul div min max atan2 compare mod and or";
+        for op in unary.split(' ') {
+            let src = format!("x var-x\nf {op} x\n");
+            let s = compile_vm(&src).unwrap_or_else(|e| panic!("{op}: {}", e.message));
+            assert!(
+                s.tape.disassemble().contains(op) || op == "neg" || op == "square",
+                "{op}"
+            );
+        }
+        for op in binary.split(' ') {
+            let src = format!("x var-x\ny var-y\nf {op} x y\n");
+            let s = compile_vm(&src).unwrap_or_else(|e| panic!("{op}: {}", e.message));
+            assert!(s.tape.disassemble().contains(op), "{op}: {}", s.tape.disassemble());
+        }
     }
 
     #[test]

@@ -149,6 +149,7 @@ fn binary(op: BinaryOp, o: &mut [f64], a: &[f64], b: &[f64]) {
         BinaryOp::Hypot => map2(o, a, b, |x, y| (x * x + y * y).sqrt()),
         BinaryOp::Compare => map2(o, a, b, compare),
         BinaryOp::Atan2 => map2(o, a, b, f64::atan2),
+        BinaryOp::Mod | BinaryOp::And | BinaryOp::Or => map2(o, a, b, |x, y| op.apply(x, y)),
     }
 }
 
@@ -168,6 +169,8 @@ fn binary_imm(op: BinaryOp, imm_left: bool, o: &mut [f64], a: &[f64], c: f64) {
         (BinaryOp::Compare, true) => map1(o, a, |x| compare(c, x)),
         (BinaryOp::Atan2, false) => map1(o, a, |x| x.atan2(c)),
         (BinaryOp::Atan2, true) => map1(o, a, |x| c.atan2(x)),
+        (BinaryOp::Mod | BinaryOp::And | BinaryOp::Or, false) => map1(o, a, |x| op.apply(x, c)),
+        (BinaryOp::Mod | BinaryOp::And | BinaryOp::Or, true) => map1(o, a, |x| op.apply(c, x)),
     }
 }
 

@@ -95,6 +95,12 @@ pub(crate) fn unary_slope(op: UnaryOp, a: f64, v: f64) -> f64 {
         UnaryOp::Ln => 1.0 / a,
         UnaryOp::Sin => a.cos(),
         UnaryOp::Cos => -a.sin(),
+        UnaryOp::Tan => 1.0 + v * v,
+        UnaryOp::Asin => 1.0 / (1.0 - a * a).sqrt(),
+        UnaryOp::Acos => -1.0 / (1.0 - a * a).sqrt(),
+        UnaryOp::Atan => 1.0 / (1.0 + a * a),
+        // Steps: flat between their jumps (which the jets and bounds see).
+        UnaryOp::Floor | UnaryOp::Ceil | UnaryOp::Round | UnaryOp::Not => 0.0,
     }
 }
 
@@ -124,6 +130,22 @@ pub(crate) fn binary_slopes(op: BinaryOp, x: f64, y: f64) -> (f64, f64) {
         // A step: flat on either side (its jump has no slope; the jets and
         // the bounds say so).
         BinaryOp::Compare => (0.0, 0.0),
+        // a - |b| floor(a / |b|) off the jumps (rem_euclid's convention).
+        BinaryOp::Mod => (1.0, -(x / y.abs()).floor() * y.signum()),
+        BinaryOp::And => {
+            if x == 0.0 {
+                (1.0, 0.0)
+            } else {
+                (0.0, 1.0)
+            }
+        }
+        BinaryOp::Or => {
+            if x != 0.0 {
+                (1.0, 0.0)
+            } else {
+                (0.0, 1.0)
+            }
+        }
         // d atan2(y, x) = (x dy - y dx) / (x^2 + y^2); none at the origin.
         BinaryOp::Atan2 => {
             let r2 = x * x + y * y;

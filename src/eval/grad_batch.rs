@@ -149,6 +149,14 @@ macro_rules! each_unary {
             UnaryOp::Ln => $f(UnaryOp::Ln),
             UnaryOp::Sin => $f(UnaryOp::Sin),
             UnaryOp::Cos => $f(UnaryOp::Cos),
+            UnaryOp::Tan => $f(UnaryOp::Tan),
+            UnaryOp::Asin => $f(UnaryOp::Asin),
+            UnaryOp::Acos => $f(UnaryOp::Acos),
+            UnaryOp::Atan => $f(UnaryOp::Atan),
+            UnaryOp::Floor => $f(UnaryOp::Floor),
+            UnaryOp::Ceil => $f(UnaryOp::Ceil),
+            UnaryOp::Round => $f(UnaryOp::Round),
+            UnaryOp::Not => $f(UnaryOp::Not),
         }
     };
 }
@@ -166,6 +174,9 @@ macro_rules! each_binary {
             BinaryOp::Hypot => $f(BinaryOp::Hypot),
             BinaryOp::Compare => $f(BinaryOp::Compare),
             BinaryOp::Atan2 => $f(BinaryOp::Atan2),
+            BinaryOp::Mod => $f(BinaryOp::Mod),
+            BinaryOp::And => $f(BinaryOp::And),
+            BinaryOp::Or => $f(BinaryOp::Or),
         }
     };
 }

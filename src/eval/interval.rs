@@ -24,6 +24,12 @@ impl UnaryOp {
             UnaryOp::Ln => a.ln(),
             UnaryOp::Sin => a.sin(),
             UnaryOp::Cos => a.cos(),
+            UnaryOp::Tan => a.tan(),
+            UnaryOp::Asin => a.asin(),
+            UnaryOp::Acos => a.acos(),
+            UnaryOp::Atan => a.atan(),
+            UnaryOp::Floor | UnaryOp::Ceil | UnaryOp::Round => a.step(|x| self.apply(x)),
+            UnaryOp::Not => a.not(),
         }
     }
 }
@@ -41,6 +47,9 @@ impl BinaryOp {
             BinaryOp::Hypot => a.square().add(b.square()).sqrt(),
             BinaryOp::Compare => a.compare(b),
             BinaryOp::Atan2 => a.atan2(b),
+            BinaryOp::Mod => a.rem_euclid(b),
+            BinaryOp::And => a.and(b),
+            BinaryOp::Or => a.or(b),
         }
     }
 }
@@ -136,7 +145,11 @@ impl TapeValue for SoundInterval {
         SoundInterval::of(v, true)
     }
     fn unary(self, op: UnaryOp) -> SoundInterval {
-        let makes_nan = matches!(op, UnaryOp::Sqrt | UnaryOp::Ln) && self.v.lo < 0.0;
+        let makes_nan = match op {
+            UnaryOp::Sqrt | UnaryOp::Ln => self.v.lo < 0.0,
+            UnaryOp::Asin | UnaryOp::Acos => self.v.lo < -1.0 || self.v.hi > 1.0,
+            _ => false,
+        };
         SoundInterval::of(op.apply_interval(self.v), self.sound && !makes_nan)
     }
     fn binary(self, op: BinaryOp, b: SoundInterval) -> SoundInterval {

@@ -8,7 +8,7 @@ use super::{
 use crate::compile::compile_source;
 use crate::interval::Interval;
 use crate::lipschitz::{global_bound, Jet, JetEval, Rng, SearchOptions};
-use crate::tape::Tape;
+use crate::tape::{BinaryOp, Tape, UnaryOp};
 use proptest::prelude::*;
 
 type Reference = fn([f64; 3]) -> f64;
@@ -417,6 +417,87 @@ fn angles_agree_across_evaluators() {
         for _ in 0..20 {
             let s = rng.point([y.lo, x.lo, 0.0], [y.hi, x.hi, 0.0]);
             assert!(i.contains(s[0].atan2(s[1])), "atan2({}, {}) outside {i:?}", s[0], s[1]);
+        }
+    }
+}
+
+/// The rest of the `.vm` opcodes: `tan asin acos atan` (smooth where
+/// defined), the steps `floor ceil round not`, and `mod and or` (fidget's
+/// semantics: the least non-negative remainder; `and` gives `a` where it
+/// is 0, else `b`; `or` gives `a` where it is not 0, else `b`). Every
+/// evaluator agrees with the point form, and intervals and jets hold the
+/// samples (where a step may jump inside a box the jets are unbounded).
+#[test]
+fn the_other_vm_opcodes_agree_across_evaluators() {
+    let head = "x var-x\ny var-y\nz var-z\nh const 0.5\nt const 3\nq const 0.9\n";
+    let bodies = [
+        "a mul x h\nb tan a\nc mul y q\nd asin c\ne mul z q\nf acos e\ng mul x t\nk atan g\n\
+         s add b d\nu add f k\nout sub s u\n",
+        "a mul x t\nb floor a\nc ceil a\nd round a\ne not b\ns add b c\nu add d e\nv add s u\nout sub v y\n",
+        "a mod x h\nb sub a y\nm mod y x\nout add b m\n",
+        "a floor x\nb and a y\nc or a z\nd and x y\ne or x z\ns add b c\nu add d e\nout add s u\n",
+    ];
+    let mut rng = Rng::new(14);
+    for body in bodies {
+        let tape = crate::compile::compile_vm(&format!("{head}{body}"))
+            .expect("compiles")
+            .tape;
+        check_batch_equals_point(&tape, &mut rng, 300);
+        check_grad_batch_equals_point(&tape, &mut rng);
+        check_interval_and_jet(&tape, &mut rng);
+        check_grad(&tape, &mut rng, 1e-4);
+    }
+    // Point values of the semantics.
+    let apply = |op: BinaryOp, a: f64, b: f64| op.apply(a, b);
+    assert_eq!(apply(BinaryOp::Mod, -0.25, 1.0), 0.75);
+    assert_eq!(apply(BinaryOp::Mod, 2.5, -1.0), 0.5);
+    assert_eq!(
+        (apply(BinaryOp::And, 0.0, 3.0), apply(BinaryOp::And, 2.0, 3.0)),
+        (0.0, 3.0)
+    );
+    assert_eq!(
+        (apply(BinaryOp::Or, 0.0, 3.0), apply(BinaryOp::Or, 2.0, 3.0)),
+        (3.0, 2.0)
+    );
+    assert_eq!((UnaryOp::Not.apply(0.0), UnaryOp::Not.apply(-2.0)), (1.0, 0.0));
+    assert_eq!((UnaryOp::Round.apply(2.5), UnaryOp::Round.apply(-2.5)), (3.0, -3.0));
+    // Sampled intervals of each op over random intervals hold its values.
+    let unary = [
+        UnaryOp::Tan,
+        UnaryOp::Asin,
+        UnaryOp::Acos,
+        UnaryOp::Atan,
+        UnaryOp::Floor,
+        UnaryOp::Ceil,
+        UnaryOp::Round,
+        UnaryOp::Not,
+    ];
+    let binary = [BinaryOp::Mod, BinaryOp::And, BinaryOp::Or];
+    for _ in 0..3000 {
+        let [p, q] = [0, 1].map(|_| rng.point([-4.0; 3], [4.0; 3]));
+        let a = Interval::new(p[0].min(q[0]), p[0].max(q[0]));
+        let b = if p[2] > 0.0 {
+            Interval::point(p[1].round() * 0.5)
+        } else {
+            Interval::new(p[1].min(q[1]), p[1].max(q[1]))
+        };
+        let s = rng.point([a.lo, b.lo, 0.0], [a.hi, b.hi, 0.0]);
+        for op in unary {
+            let (i, v) = (op.apply_interval(a), op.apply(s[0]));
+            assert!(
+                !v.is_finite() || i.contains(v),
+                "{op:?}({}) = {v} outside {i:?} of {a:?}",
+                s[0]
+            );
+        }
+        for op in binary {
+            let (i, v) = (op.apply_interval(a, b), op.apply(s[0], s[1]));
+            assert!(
+                !v.is_finite() || i.contains(v),
+                "{op:?}({}, {}) = {v} outside {i:?}",
+                s[0],
+                s[1]
+            );
         }
     }
 }

@@ -136,6 +136,35 @@ impl Jet {
                 let c = a.cos();
                 self.scaled(v, c, up(c.mag() * self.k))
             }
+            UnaryOp::Tan => {
+                if !v.is_finite() {
+                    return Jet::infinite(v);
+                }
+                let slope = v.square().add(Interval::point(1.0));
+                self.scaled(v, slope, up(slope.hi * self.k))
+            }
+            UnaryOp::Asin | UnaryOp::Acos => {
+                // 1 / sqrt(1 - a^2), unbounded toward |a| = 1.
+                let rest = Interval::point(1.0).sub(a.square());
+                if a.is_nan() || rest.lo <= 0.0 {
+                    return Jet::infinite(v);
+                }
+                let slope = Interval::point(1.0).div(rest.sqrt());
+                let slope = if op == UnaryOp::Acos { slope.neg() } else { slope };
+                self.scaled(v, slope, up(self.k / rest.lo.sqrt()))
+            }
+            UnaryOp::Atan => {
+                let slope = Interval::point(1.0).div(a.square().add(Interval::point(1.0)));
+                self.scaled(v, slope, up(self.k * slope.hi.min(1.0)))
+            }
+            // A step is a constant over a box it does not jump in.
+            UnaryOp::Floor | UnaryOp::Ceil | UnaryOp::Round | UnaryOp::Not => {
+                if v.lo == v.hi {
+                    Jet::constant(v.lo)
+                } else {
+                    Jet::infinite(v)
+                }
+            }
             UnaryOp::Cos => {
                 let s = a.sin().neg();
                 self.scaled(v, s, up(s.mag() * self.k))
@@ -236,6 +265,25 @@ impl Jet {
             // Where the box of (a, b) misses the origin and the cut, the
             // slopes are b / r^2 in a and -a / r^2 in b, and
             // |grad| <= |(grad a, grad b)| / r <= (k_a + k_b) / r_min.
+            // Within one period of a constant divisor, `a` less a constant:
+            // its slopes; anywhere else, no bound (a jump may lie inside).
+            BinaryOp::Mod => {
+                if b.k == 0.0 && a.v.rem_euclid_continuous(b.v) {
+                    Jet { v, g: a.g, k: a.k }
+                } else {
+                    Jet::infinite(v)
+                }
+            }
+            // Where `a` surely is or is not 0, the one operand chosen.
+            BinaryOp::And | BinaryOp::Or => {
+                let zero = a.v.lo == 0.0 && a.v.hi == 0.0;
+                let nonzero = !a.v.contains(0.0) && !a.v.is_nan();
+                match (op, zero, nonzero) {
+                    (BinaryOp::And, true, _) | (BinaryOp::Or, _, true) => Jet { v, ..a },
+                    (_, true, _) | (_, _, true) => Jet { v, ..b },
+                    _ => Jet::infinite(v),
+                }
+            }
             BinaryOp::Atan2 => {
                 if !Interval::atan2_continuous(a.v, b.v) {
                     return Jet::infinite(v);
@@ -639,7 +687,7 @@ fn op_cost(tape: &Tape, op: &Op) -> f64 {
         Op::Noise { .. } => 300.0,
         Op::Blobs { index, .. } => BLOB_BASE + BLOB_VISIT * tape.blob_sets()[*index as usize].mean_visits(),
         Op::Unary {
-            op: UnaryOp::Sin | UnaryOp::Cos | UnaryOp::Ln,
+            op: UnaryOp::Sin | UnaryOp::Cos | UnaryOp::Ln | UnaryOp::Tan | UnaryOp::Asin | UnaryOp::Acos | UnaryOp::Atan,
             ..
         } => 3.0,
         Op::Binary {

@@ -25,6 +25,23 @@ pub enum UnaryOp {
     Sin,
     /// `cos(a)` (radians)
     Cos,
+    /// `tan(a)` (radians; the `.vm` opcode)
+    Tan,
+    /// `asin(a)` (NaN outside [-1, 1]; the `.vm` opcode)
+    Asin,
+    /// `acos(a)` (NaN outside [-1, 1]; the `.vm` opcode)
+    Acos,
+    /// `atan(a)`, 1-Lipschitz (the `.vm` opcode)
+    Atan,
+    /// `floor(a)`, a step at each integer (the `.vm` opcode)
+    Floor,
+    /// `ceil(a)`, a step at each integer (the `.vm` opcode)
+    Ceil,
+    /// `round(a)`, half away from zero: a step at each half integer (the
+    /// `.vm` opcode)
+    Round,
+    /// `1` where `a == 0`, else `0` (the `.vm` opcode `not`)
+    Not,
 }
 
 /// Two-argument operations.
@@ -53,6 +70,14 @@ pub enum BinaryOp {
     /// `.vm` opcode `atan2`): |gradient| `1 / hypot(a, b)`, and a jump of
     /// `2 pi` across `b < 0, a = 0`.
     Atan2,
+    /// The least non-negative remainder of `a` by `b` (`a.rem_euclid(b)`;
+    /// the `.vm` opcode `mod`): slope 1 in `a` between its jumps at the
+    /// multiples of `b`.
+    Mod,
+    /// `a` where `a == 0`, else `b` (the `.vm` opcode `and`).
+    And,
+    /// `a` where `a != 0`, else `b` (the `.vm` opcode `or`).
+    Or,
 }
 
 /// Polynomial smooth minimum and maximum with a constant blend width.
@@ -261,6 +286,14 @@ impl UnaryOp {
             UnaryOp::Ln => a.ln(),
             UnaryOp::Sin => a.sin(),
             UnaryOp::Cos => a.cos(),
+            UnaryOp::Tan => a.tan(),
+            UnaryOp::Asin => a.asin(),
+            UnaryOp::Acos => a.acos(),
+            UnaryOp::Atan => a.atan(),
+            UnaryOp::Floor => a.floor(),
+            UnaryOp::Ceil => a.ceil(),
+            UnaryOp::Round => a.round(),
+            UnaryOp::Not => f64::from(u8::from(a == 0.0)),
         }
     }
 
@@ -275,6 +308,14 @@ impl UnaryOp {
             UnaryOp::Ln => "ln",
             UnaryOp::Sin => "sin",
             UnaryOp::Cos => "cos",
+            UnaryOp::Tan => "tan",
+            UnaryOp::Asin => "asin",
+            UnaryOp::Acos => "acos",
+            UnaryOp::Atan => "atan",
+            UnaryOp::Floor => "floor",
+            UnaryOp::Ceil => "ceil",
+            UnaryOp::Round => "round",
+            UnaryOp::Not => "not",
         }
     }
 }
@@ -293,6 +334,21 @@ impl BinaryOp {
             BinaryOp::Hypot => (a * a + b * b).sqrt(),
             BinaryOp::Compare => compare(a, b),
             BinaryOp::Atan2 => a.atan2(b),
+            BinaryOp::Mod => a.rem_euclid(b),
+            BinaryOp::And => {
+                if a == 0.0 {
+                    a
+                } else {
+                    b
+                }
+            }
+            BinaryOp::Or => {
+                if a != 0.0 {
+                    a
+                } else {
+                    b
+                }
+            }
         }
     }
 
@@ -300,7 +356,13 @@ impl BinaryOp {
     pub fn commutes(self) -> bool {
         !matches!(
             self,
-            BinaryOp::Sub | BinaryOp::Div | BinaryOp::Compare | BinaryOp::Atan2
+            BinaryOp::Sub
+                | BinaryOp::Div
+                | BinaryOp::Compare
+                | BinaryOp::Atan2
+                | BinaryOp::Mod
+                | BinaryOp::And
+                | BinaryOp::Or
         )
     }
 
@@ -316,6 +378,9 @@ impl BinaryOp {
             BinaryOp::Hypot => "hypot",
             BinaryOp::Compare => "compare",
             BinaryOp::Atan2 => "atan2",
+            BinaryOp::Mod => "mod",
+            BinaryOp::And => "and",
+            BinaryOp::Or => "or",
         }
     }
 }
