@@ -213,8 +213,14 @@ fn choose_bound(
                         .locate(&loaded.name, &loaded.text)
                 )
             });
+            // A `.vm` tape has no statement to declare one in.
+            let advice = if loaded.name.ends_with(".vm") {
+                "pass --lipschitz"
+            } else {
+                "add a `lipschitz` statement or pass --lipschitz"
+            };
             Err(CliError::Usage(format!(
-                "the automatic Lipschitz bound of {} is unbounded: add a `lipschitz` statement or pass --lipschitz{at}",
+                "the automatic Lipschitz bound of {} is unbounded: {advice}{at}",
                 loaded.name
             )))
         }

@@ -14,6 +14,11 @@ pub struct ViewArgs {
     /// Window size, WxH.
     #[arg(long, default_value = "640x480", value_parser = parse_size)]
     size: (u32, u32),
+    /// Use this Lipschitz bound instead of the file's or the automatic one
+    /// (which a `.vm` file with a step or a division by a coordinate may not
+    /// have).
+    #[arg(long)]
+    lipschitz: Option<f64>,
     /// Close the window after this many seconds (for scripted demos and tests).
     #[arg(long)]
     quit_after: Option<f64>,
@@ -38,9 +43,17 @@ pub fn run(a: ViewArgs) -> Result<u8, CliError> {
         }
         t => t.map(Duration::from_secs_f64),
     };
+    if let Some(l) = a.lipschitz {
+        if !(l.is_finite() && l > 0.0) {
+            return Err(CliError::Usage(format!(
+                "--lipschitz must be a positive number, found {l}"
+            )));
+        }
+    }
     let opts = ViewOptions {
         path: PathBuf::from(&a.surface.file),
         bounds: a.surface.bounds,
+        lipschitz: a.lipschitz,
         width: a.size.0,
         height: a.size.1,
         quit_after,

@@ -11,11 +11,22 @@ use std::time::{Duration, Instant};
 /// from a save to the first new preview low.
 const BOUND_BUDGET: Duration = Duration::from_millis(40);
 
+/// What the command line sets over the file's own choices.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Overrides {
+    /// The bounds box (`--bounds`).
+    pub bounds: Option<Bounds>,
+    /// The Lipschitz bound (`--lipschitz`): before the file's and the
+    /// automatic one, as for `imp render` (a `.vm` file cannot declare one).
+    pub lipschitz: Option<f64>,
+}
+
 /// A compiled surface ready to render.
 pub struct Loaded {
     /// The surface.
     pub surface: Surface,
-    /// The Lipschitz bound used to render it: the declared one, else the automatic one.
+    /// The Lipschitz bound used to render it: `--lipschitz`, else the
+    /// declared one, else the automatic one.
     pub lipschitz: f64,
     /// Seconds spent compiling.
     pub compile_s: f64,
@@ -59,22 +70,22 @@ pub struct BoundCache {
 }
 
 /// Reads `path` and loads it with [`load_text`].
-pub fn load_file(path: &Path, bounds: Option<Bounds>, cache: &mut BoundCache) -> Result<Loaded, LoadError> {
+pub fn load_file(path: &Path, over: Overrides, cache: &mut BoundCache) -> Result<Loaded, LoadError> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| LoadError::plain(format!("{name}: {e}")))?;
-    load_text(&name, &text, bounds, cache)
+    load_text(&name, &text, over, cache)
 }
 
 /// Compiles `text` (the `.vm` format when `name` ends in `.vm`, else the `.imp`
-/// language), applies the `bounds` override and chooses the bound.
-pub fn load_text(name: &str, text: &str, bounds: Option<Bounds>, cache: &mut BoundCache) -> Result<Loaded, LoadError> {
+/// language), applies the overrides and chooses the bound.
+pub fn load_text(name: &str, text: &str, over: Overrides, cache: &mut BoundCache) -> Result<Loaded, LoadError> {
     let start = Instant::now();
     let mut surface = compile_named(name, text).map_err(|d| LoadError::at(name, text, &d))?;
-    if let Some(b) = bounds {
+    if let Some(b) = over.bounds {
         surface.bounds = b;
     }
     let compile_s = start.elapsed().as_secs_f64();
-    if let Some(l) = surface.lipschitz {
+    if let Some(l) = over.lipschitz.or(surface.lipschitz) {
         return Ok(Loaded {
             surface,
             lipschitz: l,
@@ -110,11 +121,12 @@ pub fn load_text(name: &str, text: &str, bounds: Option<Bounds>, cache: &mut Bou
             })
         }
         None => {
-            let what = "the automatic Lipschitz bound is unbounded here: add a `lipschitz` statement";
+            let what =
+                "the automatic Lipschitz bound is unbounded here: add a `lipschitz` statement or pass --lipschitz";
             Err(match b.culprit {
                 Some((_, span)) => LoadError::at(name, text, &Diagnostic::new(span, what)),
                 None => LoadError::plain(format!(
-                    "{name}: the automatic Lipschitz bound is unbounded: add a `lipschitz` statement"
+                    "{name}: the automatic Lipschitz bound is unbounded: add a `lipschitz` statement or pass --lipschitz"
                 )),
             })
         }
@@ -128,9 +140,21 @@ mod tests {
     #[test]
     fn a_good_file_loads_with_a_bound() {
         let mut cache = BoundCache::default();
-        let l = load_text("s.imp", "surface x^2 + y^2 + z^2 - 1;", None, &mut cache).unwrap();
+        let l = load_text(
+            "s.imp",
+            "surface x^2 + y^2 + z^2 - 1;",
+            Overrides::default(),
+            &mut cache,
+        )
+        .unwrap();
         assert!(l.lipschitz.is_finite() && l.lipschitz >= 2.0 * 3f64.sqrt() * 2.0 * 0.99);
-        let l = load_text("s.imp", "surface length(p) - 1; lipschitz 1;", None, &mut cache).unwrap();
+        let l = load_text(
+            "s.imp",
+            "surface length(p) - 1; lipschitz 1;",
+            Overrides::default(),
+            &mut cache,
+        )
+        .unwrap();
         assert_eq!(l.lipschitz, 1.0);
     }
 
@@ -138,10 +162,18 @@ mod tests {
     fn the_bound_is_reused_only_for_the_same_function_and_box() {
         let mut cache = BoundCache::default();
         let sphere = "surface x^2 + y^2 + z^2 - 1;";
-        let first = load_text("s.imp", sphere, None, &mut cache).unwrap().lipschitz;
+        let first = load_text("s.imp", sphere, Overrides::default(), &mut cache)
+            .unwrap()
+            .lipschitz;
         assert_eq!(cache.lipschitz, first);
         cache.lipschitz = 123.0;
-        let mut load = |text: &str, b: Option<Bounds>| load_text("s.imp", text, b, &mut cache).unwrap().lipschitz;
+        let mut load = |text: &str, bounds: Option<Bounds>| {
+            let over = Overrides {
+                bounds,
+                lipschitz: None,
+            };
+            load_text("s.imp", text, over, &mut cache).unwrap().lipschitz
+        };
         assert_eq!(load(&format!("{sphere} color [1, 0, 0]; # new colour"), None), 123.0);
         let wider = Bounds {
             lo: [-4.0; 3],
@@ -153,16 +185,43 @@ mod tests {
     }
 
     #[test]
-    fn errors_point_at_the_source() {
-        let e = load_text("bad.imp", "surface x +;\n", None, &mut BoundCache::default())
+    fn a_lipschitz_override_comes_first() {
+        let mut cache = BoundCache::default();
+        let over = Overrides {
+            bounds: None,
+            lipschitz: Some(3.5),
+        };
+        let l = load_text("s.imp", "surface length(p) - 1; lipschitz 1;", over, &mut cache).unwrap();
+        assert_eq!((l.lipschitz, l.bound_s), (3.5, 0.0));
+        // A .vm field whose automatic bound is unbounded (a step) loads with one, and not without.
+        let step = "x var-x\ny var-y\nf floor x\ng add f y\n";
+        assert_eq!(load_text("s.vm", step, over, &mut cache).unwrap().lipschitz, 3.5);
+        let e = load_text("s.vm", step, Overrides::default(), &mut cache)
             .err()
-            .unwrap();
+            .expect("unbounded");
+        assert!(e.message.contains("--lipschitz"), "{}", e.message);
+    }
+
+    #[test]
+    fn errors_point_at_the_source() {
+        let e = load_text(
+            "bad.imp",
+            "surface x +;\n",
+            Overrides::default(),
+            &mut BoundCache::default(),
+        )
+        .err()
+        .unwrap();
         assert!(e.message.starts_with("bad.imp:1:"), "{}", e.message);
         assert!(e.message.contains('^'), "{}", e.message);
         assert!(e.line.starts_with("bad.imp:1:") && !e.line.contains('\n'), "{}", e.line);
-        let e = load_file(Path::new("/nonexistent/x.imp"), None, &mut BoundCache::default())
-            .err()
-            .unwrap();
+        let e = load_file(
+            Path::new("/nonexistent/x.imp"),
+            Overrides::default(),
+            &mut BoundCache::default(),
+        )
+        .err()
+        .unwrap();
         assert!(e.line.contains("/nonexistent/x.imp"));
     }
 }

@@ -29,6 +29,8 @@ pub struct ViewOptions {
     pub path: PathBuf,
     /// Overrides the file's bounds box.
     pub bounds: Option<Bounds>,
+    /// Overrides the file's (or the automatic) Lipschitz bound.
+    pub lipschitz: Option<f64>,
     /// Window (and image) width.
     pub width: u32,
     /// Window (and image) height.

@@ -1,8 +1,7 @@
 //! Following the file: polling its modification time, and loading new
 //! versions on a thread of their own so that the window never waits.
 
-use super::load::{load_file, BoundCache, LoadError, Loaded};
-use crate::compile::Bounds;
+use super::load::{load_file, BoundCache, LoadError, Loaded, Overrides};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::thread::JoinHandle;
@@ -60,9 +59,9 @@ pub struct Loader {
 }
 
 impl Loader {
-    /// Starts the thread for `path` with the `bounds` override, and the bound
-    /// of the version already loaded.
-    pub fn spawn(path: &Path, bounds: Option<Bounds>, mut cache: BoundCache) -> std::io::Result<Self> {
+    /// Starts the thread for `path` with the command line's overrides, and
+    /// the bound of the version already loaded.
+    pub fn spawn(path: &Path, over: Overrides, mut cache: BoundCache) -> std::io::Result<Self> {
         let (tx, requests) = channel::<SystemTime>();
         let (results, rx) = channel();
         let path = path.to_path_buf();
@@ -74,7 +73,7 @@ impl Loader {
                     while let Ok(s) = requests.try_recv() {
                         saved = s;
                     }
-                    let result = load_file(&path, bounds, &mut cache);
+                    let result = load_file(&path, over, &mut cache);
                     // An error in a version already replaced (e.g. read while being
                     // written) is not worth reporting: the newer one comes next.
                     if result.is_err() && stamp(&path).is_some_and(|s| s.0 != saved) {
@@ -130,7 +129,7 @@ mod tests {
         std::fs::write(&path, "surface length(p) - 1.5; lipschitz 1;\n").unwrap();
         let saved = w.poll().expect("a change");
         assert_eq!(w.poll(), None);
-        let loader = Loader::spawn(&path, None, BoundCache::default()).unwrap();
+        let loader = Loader::spawn(&path, Overrides::default(), BoundCache::default()).unwrap();
         loader.request(saved);
         let start = Instant::now();
         let r = loop {

@@ -1,6 +1,6 @@
 //! The window loop: shows the latest frame, follows the file, handles input.
 
-use super::load::{load_file, BoundCache, Loaded};
+use super::load::{load_file, BoundCache, Loaded, Overrides};
 use super::orbit::{Orbit, DRAG_DEG_PER_PIXEL, KEY_STEP_DEG};
 use super::regions::Regions;
 use super::reload::{Loader, Watcher};
@@ -62,7 +62,11 @@ struct Viewer {
 /// Opens the window and runs until it is closed (or `quit_after` passes).
 pub fn run(opts: ViewOptions) -> Result<(), ViewError> {
     let mut cache = BoundCache::default();
-    let loaded = load_file(&opts.path, opts.bounds, &mut cache).map_err(|e| ViewError::Load(e.message))?;
+    let over = Overrides {
+        bounds: opts.bounds,
+        lipschitz: opts.lipschitz,
+    };
+    let loaded = load_file(&opts.path, over, &mut cache).map_err(|e| ViewError::Load(e.message))?;
     RenderOptions::new(opts.width, opts.height, loaded.lipschitz)
         .validate()
         .map_err(|e| ViewError::Usage(e.to_string()))?;
@@ -77,7 +81,7 @@ pub fn run(opts: ViewOptions) -> Result<(), ViewError> {
     window.set_target_fps(TARGET_FPS);
     let spawn_error = |e: std::io::Error| ViewError::Window(format!("cannot start a thread: {e}"));
     let worker = Worker::spawn().map_err(spawn_error)?;
-    let loader = Loader::spawn(&opts.path, opts.bounds, cache).map_err(spawn_error)?;
+    let loader = Loader::spawn(&opts.path, over, cache).map_err(spawn_error)?;
     let mut watcher = Watcher::new(&opts.path);
     let file_scene = scene_of(&loaded.surface, opts.width, opts.height);
     let mut v = Viewer {
