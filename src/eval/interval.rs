@@ -111,9 +111,10 @@ impl TapeValue for Interval {
 /// number (a blob set at NaN coordinates is 0), so `b([sqrt(x), y, z])`
 /// where `x < 0` need not lie in its interval. Only a sound interval proves
 /// where f is or is not 0. An op is
-/// sound when its inputs are, it cannot make a NaN itself (a square root of
-/// a possibly negative value; a quotient by an interval holding 0 is the
-/// whole line, not finite) and its interval is finite.
+/// sound when its inputs are, it cannot make a NaN itself (a square root,
+/// logarithm, arc sine or arc cosine of a value possibly outside its
+/// domain, a remainder by a divisor possibly 0; a quotient by an interval
+/// holding 0 is the whole line, not finite) and its interval is finite.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SoundInterval {
     /// The enclosure (of f's values where no NaN arises).
@@ -153,7 +154,9 @@ impl TapeValue for SoundInterval {
         SoundInterval::of(op.apply_interval(self.v), self.sound && !makes_nan)
     }
     fn binary(self, op: BinaryOp, b: SoundInterval) -> SoundInterval {
-        SoundInterval::of(op.apply_interval(self.v, b.v), self.sound && b.sound)
+        // A remainder by 0 is NaN.
+        let makes_nan = op == BinaryOp::Mod && b.v.contains(0.0);
+        SoundInterval::of(op.apply_interval(self.v, b.v), self.sound && b.sound && !makes_nan)
     }
     fn blend(self, op: BlendOp, b: SoundInterval, k: f64) -> SoundInterval {
         SoundInterval::of(op.apply_interval(self.v, b.v, k), self.sound && b.sound)

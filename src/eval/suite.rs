@@ -461,6 +461,25 @@ fn the_other_vm_opcodes_agree_across_evaluators() {
     );
     assert_eq!((UnaryOp::Not.apply(0.0), UnaryOp::Not.apply(-2.0)), (1.0, 0.0));
     assert_eq!((UnaryOp::Round.apply(2.5), UnaryOp::Round.apply(-2.5)), (3.0, -3.0));
+    // A remainder by a divisor that may be 0 (NaN there) is not sound.
+    let tape = crate::compile::compile_vm("x var-x\ny var-y\nm mod x y\n")
+        .expect("compiles")
+        .tape;
+    let z = Interval::point(0.0);
+    let v: SoundInterval = run(
+        &tape,
+        &mut Vec::new(),
+        [Interval::new(0.0, 1.0), Interval::new(-1.0, 1.0), z],
+        |_, _| {},
+    );
+    assert!(!v.sound, "{v:?}");
+    let v: SoundInterval = run(
+        &tape,
+        &mut Vec::new(),
+        [Interval::new(0.0, 1.0), Interval::new(2.0, 3.0), z],
+        |_, _| {},
+    );
+    assert!(v.sound, "{v:?}");
     // Sampled intervals of each op over random intervals hold its values.
     let unary = [
         UnaryOp::Tan,
