@@ -91,6 +91,8 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             println!("ratio       {r:.4} (bound in force / sampled)");
         }
         match (in_force, sound) {
+            // A `.vm` tape has no statement to declare one in.
+            (None, _) if l.name.ends_with(".vm") => println!("sound       no bound: pass --lipschitz to render"),
             (None, _) => println!("sound       no bound: add a `lipschitz` statement or pass --lipschitz to render"),
             (Some(_), true) => println!("sound       yes"),
             (Some(_), false) => {
