@@ -59,6 +59,23 @@ fn json_number(json: &str, key: &str) -> Option<f64> {
     rest[..end].trim().parse().ok()
 }
 
+/// Renders `file` at `size` with `extra` flags into a PNG and a stats file
+/// beside it (named by `tag`), checks that it exits 0, and returns the
+/// stats JSON.
+fn render_stats(file: &str, tag: &str, size: &str, extra: &[&str]) -> String {
+    let dir = std::path::Path::new(file).parent().unwrap();
+    let (png, stats) = (dir.join(format!("{tag}.png")), dir.join(format!("{tag}.json")));
+    let mut args = vec!["render", file, "-o", png.to_str().unwrap(), "--size", size];
+    args.extend_from_slice(extra);
+    args.extend(["--stats", stats.to_str().unwrap()]);
+    let o = imp(&args, "");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let j = std::fs::read_to_string(&stats).unwrap();
+    let _ = std::fs::remove_file(&stats);
+    let _ = std::fs::remove_file(&png);
+    j
+}
+
 #[test]
 fn check_json_reports_a_sound_bound() {
     let f = TempFile::new("sphere.imp", "surface x^2 + y^2 + z^2 - 1;\n");
@@ -266,24 +283,7 @@ fn constant_surfaces_render() {
             &format!("constant_{name}.imp"),
             &format!("bounds [-1, -1, -1] .. [1, 1, 1];\nsurface {value};\n"),
         );
-        let dir = std::path::Path::new(f.path()).parent().unwrap();
-        let (png, stats) = (
-            dir.join(format!("constant_{name}.png")),
-            dir.join(format!("constant_{name}.json")),
-        );
-        let args = [
-            "render",
-            f.path(),
-            "-o",
-            png.to_str().unwrap(),
-            "--size",
-            "32x24",
-            "--stats",
-            stats.to_str().unwrap(),
-        ];
-        let o = imp(&args, "");
-        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-        let j = std::fs::read_to_string(&stats).unwrap();
+        let j = render_stats(f.path(), &format!("constant_{name}"), "32x24", &[]);
         let hit = json_number(&j, "hit_pixels").expect("hit_pixels");
         assert_eq!(hit > 0.0, hits, "{j}");
         let o = imp(&["check", f.path(), "--json"], "");
@@ -301,22 +301,7 @@ fn render_bound_flag_and_stats() {
     let png = dir.join("torus4.png");
     let mut evals = Vec::new();
     for bound in ["global", "local"] {
-        let stats = dir.join(format!("torus4_{bound}.json"));
-        let args = [
-            "render",
-            f.path(),
-            "-o",
-            png.to_str().unwrap(),
-            "--size",
-            "64x48",
-            "--bound",
-            bound,
-            "--stats",
-            stats.to_str().unwrap(),
-        ];
-        let o = imp(&args, "");
-        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-        let j = std::fs::read_to_string(&stats).unwrap();
+        let j = render_stats(f.path(), &format!("torus4_{bound}"), "64x48", &["--bound", bound]);
         assert!(j.contains(&format!("\"bound\": \"{bound}\"")), "{j}");
         let build = json_number(&j, "bound_build_s").expect("bound_build_s");
         assert!(if bound == "local" { build > 0.0 } else { build == 0.0 }, "{j}");
@@ -324,7 +309,6 @@ fn render_bound_flag_and_stats() {
         let cells = json_number(&j, "local_cells").expect("local_cells");
         assert!(if bound == "local" { cells >= 4.0 } else { cells == 0.0 }, "{j}");
         evals.push(json_number(&j, "evaluations").unwrap());
-        let _ = std::fs::remove_file(&stats);
     }
     assert!(evals[1] < 0.5 * evals[0], "{evals:?}");
     let o = imp(
@@ -334,35 +318,19 @@ fn render_bound_flag_and_stats() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("global or local"), "{}", stderr(&o));
     // --local-cells sets the grid (the stats say which), within 1..=256.
-    let stats = dir.join("torus4_cells.json");
-    let (png_s, stats_s) = (png.to_str().unwrap(), stats.to_str().unwrap());
-    let o = imp(
-        &[
-            "render",
-            f.path(),
-            "-o",
-            png_s,
-            "--size",
-            "64x48",
-            "--local-cells",
-            "8",
-            "--local-refine",
-            "2",
-            "--stats",
-            stats_s,
-        ],
-        "",
+    let j = render_stats(
+        f.path(),
+        "torus4_cells",
+        "64x48",
+        &["--local-cells", "8", "--local-refine", "2"],
     );
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let j = std::fs::read_to_string(&stats).unwrap();
     assert_eq!(json_number(&j, "local_cells"), Some(8.0), "{j}");
     // --local-refine splits the cells the surface may cross (the stats say how many).
     assert_eq!(json_number(&j, "local_refine"), Some(2.0), "{j}");
     assert!(json_number(&j, "refined_cells").is_some_and(|n| n > 0.0), "{j}");
     for bad in [["--local-cells", "0"], ["--local-refine", "0"], ["--local-refine", "9"]] {
-        let o = imp(&["render", f.path(), "-o", png_s, bad[0], bad[1]], "");
+        let o = imp(&["render", f.path(), "-o", png.to_str().unwrap(), bad[0], bad[1]], "");
         assert_eq!(o.status.code(), Some(2), "{bad:?}: {}", stderr(&o));
     }
-    let _ = std::fs::remove_file(&stats);
     let _ = std::fs::remove_file(&png);
 }

@@ -62,6 +62,40 @@ fn compiled(src: &str) -> Tape {
     compile_source(src).unwrap_or_else(|e| panic!("{src}: {e:?}")).tape
 }
 
+/// The tape of a `.vm` source.
+fn vm(src: &str) -> Tape {
+    crate::compile::compile_vm(src).expect("compiles").tape
+}
+
+/// Every evaluator against the point form, intervals and jets against
+/// samples, gradients against finite differences (and the batch form).
+fn check_evaluators(tape: &Tape, rng: &mut Rng) {
+    check_batch_equals_point(tape, rng, 300);
+    check_interval_and_jet(tape, rng);
+    check_grad(tape, rng, 1e-4);
+}
+
+/// The automatic bound of `tape` over `lo..hi`, after checking that it
+/// holds |grad f| at 2 000 sampled points.
+fn bound_holding_samples(tape: &Tape, lo: [f64; 3], hi: [f64; 3], rng: &mut Rng) -> f64 {
+    let l = global_bound(tape, lo, hi, SearchOptions::default())
+        .value
+        .expect("bounded");
+    let mut g = GradEval::new(tape);
+    for _ in 0..2000 {
+        let n = g.eval(rng.point(lo, hi)).norm();
+        assert!(n <= l, "|grad| {n} above the bound {l}");
+    }
+    l
+}
+
+/// The op the automatic bound of `tape` over `lo..hi` names as unbounded.
+fn unbounded_culprit(tape: &Tape, lo: [f64; 3], hi: [f64; 3]) -> String {
+    let b = global_bound(tape, lo, hi, SearchOptions::default());
+    assert!(b.value.is_none(), "{b:?}");
+    tape.ops()[b.culprit.expect("a culprit").0].to_string()
+}
+
 fn box_of(rng: &mut Rng) -> ([f64; 3], [f64; 3]) {
     let c = rng.point([-1.8; 3], [1.8; 3]);
     let w = 0.01 + rng.unit() * 0.5;
@@ -297,25 +331,12 @@ fn logarithms_agree_across_evaluators() {
     let negative = "x var-x\ny var-y\nl ln x\nout sub l y\n";
     let mut rng = Rng::new(11);
     for src in [blend, wide, negative] {
-        let tape = crate::compile::compile_vm(src).expect("compiles").tape;
-        check_batch_equals_point(&tape, &mut rng, 300);
-        check_grad_batch_equals_point(&tape, &mut rng);
-        check_interval_and_jet(&tape, &mut rng);
-        check_grad(&tape, &mut rng, 1e-4);
+        check_evaluators(&vm(src), &mut rng);
     }
     // Sampled gradients stay below the automatic bound of the blend.
-    let tape = crate::compile::compile_vm(blend).expect("compiles").tape;
-    let (lo, hi) = ([-1.0; 3], [1.0; 3]);
-    let l = global_bound(&tape, lo, hi, SearchOptions::default())
-        .value
-        .expect("bounded");
-    let mut g = GradEval::new(&tape);
-    for _ in 0..2000 {
-        let n = g.eval(rng.point(lo, hi)).norm();
-        assert!(n <= l, "|grad| {n} above the bound {l}");
-    }
+    bound_holding_samples(&vm(blend), [-1.0; 3], [1.0; 3], &mut rng);
     // ln of [-1, 1]: the part below 0 has no value.
-    let tape = crate::compile::compile_vm(negative).expect("compiles").tape;
+    let tape = vm(negative);
     let y = Interval::new(-0.1, 0.1);
     let v: SoundInterval = run(&tape, &mut Vec::new(), [Interval::new(-1.0, 1.0), y, y], |_, _| {});
     assert!(!v.sound, "{v:?}");
@@ -336,27 +357,14 @@ fn comparisons_agree_across_evaluators() {
     let far = "x var-x\ny var-y\nc const 5\ns compare x c\nd sub x c\nm mul s d\nout add m y\n";
     let mut rng = Rng::new(12);
     for src in [signed, far] {
-        let tape = crate::compile::compile_vm(src).expect("compiles").tape;
-        check_batch_equals_point(&tape, &mut rng, 300);
-        check_grad_batch_equals_point(&tape, &mut rng);
-        check_interval_and_jet(&tape, &mut rng);
-        check_grad(&tape, &mut rng, 1e-4);
+        check_evaluators(&vm(src), &mut rng);
     }
     let (lo, hi) = ([-1.0; 3], [1.0; 3]);
-    let tape = crate::compile::compile_vm(signed).expect("compiles").tape;
-    let b = global_bound(&tape, lo, hi, SearchOptions::default());
-    assert!(b.value.is_none(), "{b:?}");
-    let culprit = b.culprit.expect("a culprit").0;
-    assert!(
-        tape.ops()[culprit].to_string().contains("compare"),
-        "{}",
-        tape.ops()[culprit]
-    );
+    let culprit = unbounded_culprit(&vm(signed), lo, hi);
+    assert!(culprit.contains("compare"), "{culprit}");
     // Where x < 5 all over the box, compare is -1 and f = 5 - x + y.
-    let tape = crate::compile::compile_vm(far).expect("compiles").tape;
-    let l = global_bound(&tape, lo, hi, SearchOptions::default())
-        .value
-        .expect("bounded");
+    let tape = vm(far);
+    let l = bound_holding_samples(&tape, lo, hi, &mut rng);
     assert!(l < 1.5, "{l}");
     assert_eq!(PointEval::new(&tape).eval([0.5, 0.25, 0.0]), 4.75);
     // The step's values and its interval.
@@ -385,27 +393,12 @@ fn angles_agree_across_evaluators() {
     let angle = "x var-x\ny var-y\nz var-z\na atan2 y x\nout sub a z\n";
     let mut rng = Rng::new(13);
     for src in [turned, angle] {
-        let tape = crate::compile::compile_vm(src).expect("compiles").tape;
-        check_batch_equals_point(&tape, &mut rng, 300);
-        check_grad_batch_equals_point(&tape, &mut rng);
-        check_interval_and_jet(&tape, &mut rng);
-        check_grad(&tape, &mut rng, 1e-4);
+        check_evaluators(&vm(src), &mut rng);
     }
     // Off the axis (x in [0.5, 1.5]: no cut), the bound holds the samples.
-    let tape = crate::compile::compile_vm(turned).expect("compiles").tape;
-    let (lo, hi) = ([0.5, -1.0, -1.0], [1.5, 1.0, 1.0]);
-    let l = global_bound(&tape, lo, hi, SearchOptions::default())
-        .value
-        .expect("bounded");
-    let mut g = GradEval::new(&tape);
-    for _ in 0..2000 {
-        let n = g.eval(rng.point(lo, hi)).norm();
-        assert!(n <= l, "|grad| {n} above the bound {l}");
-    }
+    bound_holding_samples(&vm(turned), [0.5, -1.0, -1.0], [1.5, 1.0, 1.0], &mut rng);
     // Across the cut the angle jumps: unbounded, at the atan2.
-    let tape = crate::compile::compile_vm(angle).expect("compiles").tape;
-    let b = global_bound(&tape, [-1.0; 3], [1.0; 3], SearchOptions::default());
-    assert!(b.value.is_none() && tape.ops()[b.culprit.expect("culprit").0].to_string().contains("atan2"));
+    assert!(unbounded_culprit(&vm(angle), [-1.0; 3], [1.0; 3]).contains("atan2"));
     // Intervals of the angle hold every sampled angle, on and off the cut.
     for _ in 0..2000 {
         let (p, q) = (rng.point([-2.0; 3], [2.0; 3]), rng.point([-2.0; 3], [2.0; 3]));
@@ -439,13 +432,7 @@ fn the_other_vm_opcodes_agree_across_evaluators() {
     ];
     let mut rng = Rng::new(14);
     for body in bodies {
-        let tape = crate::compile::compile_vm(&format!("{head}{body}"))
-            .expect("compiles")
-            .tape;
-        check_batch_equals_point(&tape, &mut rng, 300);
-        check_grad_batch_equals_point(&tape, &mut rng);
-        check_interval_and_jet(&tape, &mut rng);
-        check_grad(&tape, &mut rng, 1e-4);
+        check_evaluators(&vm(&format!("{head}{body}")), &mut rng);
     }
     // Point values of the semantics.
     let apply = |op: BinaryOp, a: f64, b: f64| op.apply(a, b);
@@ -462,9 +449,7 @@ fn the_other_vm_opcodes_agree_across_evaluators() {
     assert_eq!((UnaryOp::Not.apply(0.0), UnaryOp::Not.apply(-2.0)), (1.0, 0.0));
     assert_eq!((UnaryOp::Round.apply(2.5), UnaryOp::Round.apply(-2.5)), (3.0, -3.0));
     // A remainder by a divisor that may be 0 (NaN there) is not sound.
-    let tape = crate::compile::compile_vm("x var-x\ny var-y\nm mod x y\n")
-        .expect("compiles")
-        .tape;
+    let tape = vm("x var-x\ny var-y\nm mod x y\n");
     let z = Interval::point(0.0);
     let v: SoundInterval = run(
         &tape,
