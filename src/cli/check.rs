@@ -92,7 +92,7 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
         }
         match (in_force, sound) {
             // A `.vm` tape has no statement to declare one in.
-            (None, _) if l.name.ends_with(".vm") => println!("sound       no bound: pass --lipschitz to render"),
+            (None, _) if crate::compile::is_vm(&l.name) => println!("sound       no bound: pass --lipschitz to render"),
             (None, _) => println!("sound       no bound: add a `lipschitz` statement or pass --lipschitz to render"),
             (Some(_), true) => println!("sound       yes"),
             (Some(_), false) => {

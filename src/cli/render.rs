@@ -214,7 +214,7 @@ fn choose_bound(
                 )
             });
             // A `.vm` tape has no statement to declare one in.
-            let advice = if loaded.name.ends_with(".vm") {
+            let advice = if crate::compile::is_vm(&loaded.name) {
                 "pass --lipschitz"
             } else {
                 "add a `lipschitz` statement or pass --lipschitz"

@@ -79,10 +79,16 @@ pub struct Surface {
     pub seed: u64,
 }
 
+/// Whether the file `name` is read as a `.vm` tape (which, unlike a `.imp`
+/// file, cannot declare a Lipschitz bound).
+pub fn is_vm(name: &str) -> bool {
+    name.ends_with(".vm")
+}
+
 /// Compiles a source text read from the file `name`: the `.vm` tape format
-/// when the name ends in `.vm`, else the `.imp` language.
+/// when [`is_vm`], else the `.imp` language.
 pub fn compile_named(name: &str, text: &str) -> Result<Surface, Diagnostic> {
-    if name.ends_with(".vm") {
+    if is_vm(name) {
         compile_vm(text)
     } else {
         compile_source(text)

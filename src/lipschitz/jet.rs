@@ -157,18 +157,21 @@ impl Jet {
                 let slope = Interval::point(1.0).div(a.square().add(Interval::point(1.0)));
                 self.scaled(v, slope, up(self.k * slope.hi.min(1.0)))
             }
-            // A step is a constant over a box it does not jump in.
-            UnaryOp::Floor | UnaryOp::Ceil | UnaryOp::Round | UnaryOp::Not => {
-                if v.lo == v.hi {
-                    Jet::constant(v.lo)
-                } else {
-                    Jet::infinite(v)
-                }
-            }
+            UnaryOp::Floor | UnaryOp::Ceil | UnaryOp::Round | UnaryOp::Not => Jet::step(v),
             UnaryOp::Cos => {
                 let s = a.sin().neg();
                 self.scaled(v, s, up(s.mag() * self.k))
             }
+        }
+    }
+
+    /// The jet of a step function whose values over the box are `v`: a
+    /// constant where it takes one value, else no bound (it may jump inside).
+    fn step(v: Interval) -> Jet {
+        if v.lo == v.hi {
+            Jet::constant(v.lo)
+        } else {
+            Jet::infinite(v)
         }
     }
 
@@ -253,18 +256,8 @@ impl Jet {
                     k: a.k.max(b.k),
                 }
             }
-            // Constant where `a - b` keeps one sign (or is 0 all over);
-            // across a jump, no bound.
-            BinaryOp::Compare => {
-                if v.lo == v.hi {
-                    Jet::constant(v.lo)
-                } else {
-                    Jet::infinite(v)
-                }
-            }
-            // Where the box of (a, b) misses the origin and the cut, the
-            // slopes are b / r^2 in a and -a / r^2 in b, and
-            // |grad| <= |(grad a, grad b)| / r <= (k_a + k_b) / r_min.
+            // Constant where `a - b` keeps one sign (or is 0 all over).
+            BinaryOp::Compare => Jet::step(v),
             // Within one period of a constant divisor, `a` less a constant:
             // its slopes; anywhere else, no bound (a jump may lie inside).
             BinaryOp::Mod => {
@@ -284,6 +277,9 @@ impl Jet {
                     _ => Jet::infinite(v),
                 }
             }
+            // Where the box of (a, b) misses the origin and the cut, the
+            // slopes are b / r^2 in a and -a / r^2 in b, and
+            // |grad| <= |(grad a, grad b)| / r <= (k_a + k_b) / r_min.
             BinaryOp::Atan2 => {
                 if !Interval::atan2_continuous(a.v, b.v) {
                     return Jet::infinite(v);
@@ -609,7 +605,7 @@ impl<'a> JetEval<'a> {
     /// the cells shrink (`cost` counts the blobs near one box, whatever its
     /// size). Blob coordinates are taken as the box's: under a transform
     /// this is an estimate, as `cost` is.
-    pub fn grid_cost(tape: &Tape, cells: u32, lo: [f64; 3], hi: [f64; 3]) -> f64 {
+    pub fn grid_cell_cost(tape: &Tape, cells: u32, lo: [f64; 3], hi: [f64; 3]) -> f64 {
         let n = f64::from(cells.max(1));
         let size: [f64; 3] = std::array::from_fn(|a| (hi[a] - lo[a]) / n);
         let volume: f64 = (0..3).map(|a| hi[a] - lo[a]).product();

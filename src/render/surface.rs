@@ -140,7 +140,7 @@ impl Field for TapeField<'_> {
 
     fn grid_cost(&self, cells: u32) -> f64 {
         let (lo, hi) = self.bounds();
-        f64::from(cells).powi(3) * JetEval::grid_cost(self.tape, cells, lo.to_array(), hi.to_array())
+        f64::from(cells).powi(3) * JetEval::grid_cell_cost(self.tape, cells, lo.to_array(), hi.to_array())
     }
 
     /// Sound intervals over all boxes at once, op by op ([`run_lanes`]).
