@@ -430,12 +430,20 @@ impl RayMarch {
             // zero it neared): step.
             return self.step_by(d);
         }
-        // Aim at the predicted crossing, unless a probe there kept the sign:
-        // then one footprint ahead.
-        let aimed = if self.probed_t > t {
-            t + w
-        } else {
-            self.probe_point(t, f, w)
+        // Aim just beyond the crossing the latest values predict when it
+        // lies within the footprint, so that a bracket found there is
+        // already narrow. When it lies beyond, a probe a footprint ahead
+        // would most likely keep the sign (a ray crawling toward a far
+        // crossing paid one such probe per step): step. With no prediction
+        // (or a wrong one: inside the empty stretch, or short of a probe
+        // that kept the sign), probe a footprint ahead.
+        let ahead = t + w;
+        let aimed = match self.predicted_root(t, f) {
+            Some(root) if root > ahead => return self.step_by(d),
+            Some(root) if root > t + d && root + PREDICT_BEYOND * w > self.probed_t => {
+                ahead.min(root + PREDICT_BEYOND * w)
+            }
+            _ => ahead,
         };
         let tp = aimed.min(self.t_exit);
         if tp <= t {
@@ -503,22 +511,22 @@ impl RayMarch {
         pf.is_finite() && (pf > 0.0) == (f > 0.0) && f.abs() > pf.abs()
     }
 
-    /// Where to probe from the front `t` (where f is `f`, the footprint `w`):
-    /// one footprint ahead, or just beyond the crossing that the line through
-    /// the last two values predicts if that is nearer, so that a bracket
-    /// found there is already narrow.
-    fn probe_point(&self, t: f64, f: f64, w: f64) -> f64 {
-        let ahead = t + w;
+    /// Where the line through the latest two values on the front's side
+    /// crosses 0 beyond the front `t` (where f is `f`), if it heads toward
+    /// 0: through a pending probe ahead that kept the sign, else through the
+    /// point behind.
+    fn predicted_root(&self, t: f64, f: f64) -> Option<f64> {
+        let toward = |far: f64| far.is_finite() && (far > 0.0) == (f > 0.0);
+        let (qt, qf) = (self.probed_t, self.probed_f);
         let (pt, pf) = (self.prev_t, self.prev_f);
-        if !(pf.is_finite() && pt < t && (pf > 0.0) == (f > 0.0) && f.abs() < pf.abs()) {
-            return ahead;
-        }
-        let root = t + f * (t - pt) / (pf - f);
-        if root.is_finite() && root > t {
-            ahead.min(root + PREDICT_BEYOND * w)
+        let root = if qt > t && toward(qf) && qf.abs() < f.abs() {
+            qt + qf * (qt - t) / (f - qf)
+        } else if pt < t && toward(pf) && f.abs() < pf.abs() {
+            t + f * (t - pt) / (pf - f)
         } else {
-            ahead
-        }
+            return None;
+        };
+        (root.is_finite() && root > t).then_some(root)
     }
 
     /// The `k`th probe after a graze at `hit` (`k` footprints beyond `lo`,
@@ -847,6 +855,19 @@ mod tests {
             let (o, _) = march(&sphere, l, DVec3::new(1.01, 0.0, 5.0), DVec3::NEG_Z);
             assert_eq!(o, Outcome::Miss, "L={l}");
         }
+    }
+
+    #[test]
+    fn a_ray_crawling_toward_a_far_crossing_does_not_probe_every_step() {
+        // f falls by 0.02 per unit toward its zero at t = 4, L = 1: each step
+        // is 2 % of the way, below a footprint (0.03 to 0.04) from the box
+        // face on, about 160 steps. A probe a footprint ahead at each of
+        // them would double that.
+        let plane = FnField::new(|p| 0.02 * (p.z - 1.0), DVec3::splat(-2.0), DVec3::splat(2.0));
+        let (o, rounds) = march(&plane, 1.0, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z);
+        let Outcome::Hit(t) = o else { panic!("miss") };
+        assert!((t - 4.0).abs() < 1e-9, "t={t}");
+        assert!((150..200).contains(&rounds), "{rounds} evaluations");
     }
 
     #[test]
