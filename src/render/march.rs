@@ -27,6 +27,9 @@ use std::sync::Arc;
 pub(crate) const GRAZE_FRACTION: f64 = 1e-3;
 /// Footprints probed ahead of a graze for a sign change.
 const GRAZE_PROBES: u32 = 4;
+/// The step, in footprints, of the differences that estimate |grad f| at a
+/// graze before it counts as a hit.
+const CONFIRM_STEP: f64 = 1.0 / 64.0;
 /// Refinement stops once the bracket is this fraction of the footprint.
 const BRACKET_FRACTION: f64 = 1.0 / 16.0;
 /// A probe aimed at a predicted crossing lands this fraction of the footprint beyond it.
@@ -238,6 +241,13 @@ enum Phase {
         lo: f64,
         f_lo: f64,
     },
+    /// The graze at the front found no sign change ahead: the `axis`th of
+    /// the evaluations a [`CONFIRM_STEP`] off it along each axis, whose
+    /// differences estimate |grad f| there (`sum_sq`: their squares so far).
+    Confirm {
+        axis: usize,
+        sum_sq: f64,
+    },
     /// A jet of f over the box around the segment `[t, t + len]` ahead is
     /// wanted (`d`: the empty distance the point bounds gave).
     Segment {
@@ -293,6 +303,9 @@ pub(crate) struct RayMarch {
     seg_len: f64,
     /// The pruned tape it evaluates beyond `near_end` (its cone's).
     pub piece: PieceId,
+    /// A graze may end the ray only where `|f|` is below this: a quarter of
+    /// its value at the last graze that was not confirmed (infinite before).
+    graze_below: f64,
     /// Its cone's tape pruned near the cone's front, valid up to `near_end`.
     pub near: PieceId,
     /// Distance up to which `near` holds.
@@ -320,6 +333,7 @@ impl RayMarch {
             steps: spec.steps,
             crawl: 0,
             seg_len: 0.0,
+            graze_below: f64::INFINITY,
             piece: WHOLE,
             near: WHOLE,
             near_end: f64::NEG_INFINITY,
@@ -404,7 +418,7 @@ impl RayMarch {
             return self.decide(tp, fp, self.free_ahead(tp, fp, mp), mp);
         }
         let w = self.footprint.at(t);
-        if d < GRAZE_FRACTION * w {
+        if d < GRAZE_FRACTION * w && f.abs() < self.graze_below {
             let (lo, f_lo) = if self.probed_t > t {
                 (self.probed_t, self.probed_f)
             } else {
@@ -535,9 +549,57 @@ impl RayMarch {
     fn graze(&mut self, hit: f64, lo: f64, f_lo: f64, k: u32) {
         let tp = (lo + self.footprint.at(lo)).min(self.t_exit);
         if k > GRAZE_PROBES || tp <= lo {
-            return self.finish(Outcome::Hit(hit));
+            return self.confirm(hit);
         }
         self.phase = Phase::Graze { tp, k, hit, lo, f_lo };
+    }
+
+    /// Starts the check of a graze at the front `hit` that found no sign
+    /// change: there `|f| / L` is below [`GRAZE_FRACTION`] of a footprint,
+    /// which puts the surface that near only where the bound `L` is near
+    /// |grad f| (a bound far above it, sound but loose, would make a hit of
+    /// every slow step and swell the surface).
+    fn confirm(&mut self, hit: f64) {
+        debug_assert_eq!(hit, self.t, "a graze starts at the front");
+        self.phase = Phase::Confirm { axis: 0, sum_sq: 0.0 };
+    }
+
+    /// The point [`CONFIRM_STEP`] off the front along `axis` (backward
+    /// where forward leaves the box).
+    fn confirm_point(&self, axis: usize, mp: &MarchParams) -> DVec3 {
+        let p = mp.clamp(self.origin + self.dir * self.t);
+        let h = CONFIRM_STEP * self.footprint.at(self.t);
+        let mut q = p;
+        q[axis] += h;
+        if mp.clamp(q) != q {
+            q[axis] = p[axis] - h;
+        }
+        q
+    }
+
+    /// Takes f at the `axis`th confirm point: once all three are in, the
+    /// graze is a hit if the first-order distance `|f| / |grad f|` to the
+    /// surface is within [`BRACKET_FRACTION`] of a footprint (the
+    /// tolerance of a bracketed hit), or if f was not finite there; else the
+    /// ray marches on by the bound's steps, and grazes again only once `|f|`
+    /// fell to a quarter (where f touches 0 without a sign change, as
+    /// `g^2` does, `|f| / |grad f|` halves as `|f|` quarters).
+    fn confirm_take(&mut self, axis: usize, sum_sq: f64, f: f64, mp: &MarchParams) {
+        let p = mp.clamp(self.origin + self.dir * self.t);
+        let h = (self.confirm_point(axis, mp) - p)[axis].abs();
+        let slope = (f - self.last_f) / h;
+        let sum_sq = sum_sq + slope * slope;
+        if !sum_sq.is_finite() {
+            return self.finish(Outcome::Hit(self.t));
+        }
+        if axis < 2 {
+            self.phase = Phase::Confirm { axis: axis + 1, sum_sq };
+        } else if self.last_f.abs() <= BRACKET_FRACTION * self.footprint.at(self.t) * sum_sq.sqrt() {
+            self.finish(Outcome::Hit(self.t));
+        } else {
+            self.graze_below = 0.25 * self.last_f.abs();
+            self.phase = Phase::Step;
+        }
     }
 
     /// A sound step of the empty radius `d` from the front.
@@ -603,6 +665,7 @@ impl RayMarch {
             Phase::Probe { tp, .. } => tp,
             Phase::Refine { at, .. } => at,
             Phase::Graze { tp, .. } => tp,
+            Phase::Confirm { .. } => self.t,
             Phase::Step | Phase::Segment { .. } | Phase::Done(_) => self.t,
         }
     }
@@ -662,7 +725,10 @@ impl Probe for RayMarch {
     }
 
     fn query(&self, mp: &MarchParams) -> DVec3 {
-        mp.clamp(self.origin + self.dir * self.query_t())
+        match self.phase {
+            Phase::Confirm { axis, .. } => self.confirm_point(axis, mp),
+            _ => mp.clamp(self.origin + self.dir * self.query_t()),
+        }
     }
 
     fn advance(&mut self, f: f64, mp: &MarchParams) {
@@ -747,7 +813,7 @@ impl RayMarch {
             }
             Phase::Graze { tp, k, hit, lo, f_lo } => {
                 if !f.is_finite() {
-                    return self.finish(Outcome::Hit(hit));
+                    return self.confirm(hit);
                 }
                 if f == 0.0 {
                     return self.finish(Outcome::Hit(tp));
@@ -757,6 +823,7 @@ impl RayMarch {
                 }
                 self.graze(hit, tp, f, k + 1);
             }
+            Phase::Confirm { axis, sum_sq } => self.confirm_take(axis, sum_sq, f, mp),
             Phase::Segment { .. } | Phase::Done(_) => {}
         }
     }
@@ -871,6 +938,29 @@ mod tests {
     }
 
     #[test]
+    fn a_loose_bound_makes_no_hit_where_f_keeps_its_sign() {
+        // 0.5 beside the sphere f >= 0.5; with L = 1e5 every step is below
+        // the graze fraction of a footprint, yet no probe changes sign.
+        let sphere = sdf_sphere(DVec3::ZERO, 1.0);
+        for l in [1e4, 1e5] {
+            let (o, _, _) = march_capped(&sphere, l, DVec3::new(1.5, 0.0, 5.0), DVec3::NEG_Z, 2_000);
+            assert_eq!(o, Outcome::Miss, "L={l}");
+        }
+    }
+
+    #[test]
+    fn a_surface_touched_without_a_sign_change_is_a_graze_hit() {
+        // f = (|p| - 1)^2 >= 0 touches 0 on the unit sphere; |grad f| <= 6
+        // over the box. Head on, the ray nears it by ever smaller steps and
+        // no probe changes sign: the graze is confirmed once |f| / |grad f|
+        // is within a sixteenth of a footprint (about 0.04 there).
+        let touching = FnField::new(|p| (p.length() - 1.0).powi(2), DVec3::splat(-2.0), DVec3::splat(2.0));
+        let (o, _) = march(&touching, 6.0, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z);
+        let Outcome::Hit(t) = o else { panic!("miss") };
+        assert!(t < 4.0 && t > 4.0 - 0.04 / 8.0, "t={t}");
+    }
+
+    #[test]
     fn too_small_bound_still_finds_the_crossing() {
         let sphere = sdf_sphere(DVec3::ZERO, 1.0);
         // The first step (2.5) jumps into the sphere: the sign change is still a hit.
@@ -907,11 +997,13 @@ mod tests {
         assert_eq!(mp.capped_rays(), 1);
         assert_eq!(RayMarch::new(0, spec(49), &mp).outcome(), None);
         assert_eq!(mp.capped_rays(), 1);
-        // L so large that the empty radius is below 1e-3 footprints at once: the
-        // graze rule ends the ray at its first point, once the probes of the
-        // next footprints (0.03 each) find no sign change (the sphere is 1 away).
-        let (o, rounds) = march(&sphere, 1e12, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z);
-        assert_eq!((o, rounds), (Outcome::Hit(3.0), 1 + u64::from(GRAZE_PROBES)));
+        // L so large that the empty radius is below 1e-3 footprints at once:
+        // the probes of the next footprints (0.03 each) find no sign change,
+        // and the graze is no hit either, since |f| = 2 is far from within a
+        // sixteenth of a footprint times |grad f| = 1 (the sphere is 1 away):
+        // the ray crawls on to the cap.
+        let (o, rounds, capped) = march_capped(&sphere, 1e12, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z, 50);
+        assert_eq!((o, rounds, capped), (Outcome::Miss, 50, 1));
     }
 
     #[test]
