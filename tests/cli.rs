@@ -1,6 +1,6 @@
 //! The `imp` command's contract: subcommands, flags, JSON keys, exit codes.
 
-use std::io::Write;
+use std::io::{Read, Write};
 use std::process::{Command, Output, Stdio};
 
 fn imp(args: &[&str], stdin: &str) -> Output {
@@ -193,6 +193,76 @@ fn a_ten_megabyte_file_compiles_or_fails_cleanly() {
         "{}",
         stderr(&o)
     );
+}
+
+/// Runs imp with its stdout (or stderr) closed by the reader at once; its
+/// exit code and what it wrote on the other stream.
+fn with_closed(args: &[&str], close_stdout: bool) -> (Option<i32>, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_imp"))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("imp runs");
+    let (closed, mut open): (Box<dyn std::io::Read>, Box<dyn std::io::Read>) = if close_stdout {
+        (
+            Box::new(child.stdout.take().unwrap()),
+            Box::new(child.stderr.take().unwrap()),
+        )
+    } else {
+        (
+            Box::new(child.stderr.take().unwrap()),
+            Box::new(child.stdout.take().unwrap()),
+        )
+    };
+    drop(closed);
+    let mut other = String::new();
+    open.read_to_string(&mut other).unwrap();
+    (child.wait().expect("imp finishes").code(), other)
+}
+
+#[test]
+fn a_closed_pipe_ends_the_output_quietly() {
+    // A tape whose listing is far beyond a pipe's buffer.
+    let terms: Vec<String> = (0..3000).map(|i| format!("sin(x + {i})")).collect();
+    let long = TempFile::new("closed_long.imp", &format!("surface {};", terms.join(" + ")));
+    let bad = TempFile::new("closed_bad.imp", "surface x +;");
+    let unbounded = TempFile::new("closed_unbounded.imp", "surface 1 / x;");
+    for (args, close_stdout, code) in [
+        (vec!["tape", long.path()], true, 0),
+        (vec!["check", unbounded.path(), "--samples", "100"], true, 1),
+        (vec!["check", bad.path()], false, 2),
+        (vec!["check", unbounded.path(), "--samples", "100"], false, 1),
+    ] {
+        let (got, other) = with_closed(&args, close_stdout);
+        assert_eq!(got, Some(code), "{args:?}: {other}");
+        assert!(!other.contains("panicked"), "{args:?}: {other}");
+    }
+}
+
+#[test]
+fn huge_numbers_in_flags_are_no_limit_or_clear_errors() {
+    let f = TempFile::new("huge.imp", "surface length(p) - 1;");
+    let png = TempFile::new("huge.png", "");
+    // Beyond what a duration holds: no time limit.
+    let o = imp(
+        &[
+            "render",
+            f.path(),
+            "-o",
+            png.path(),
+            "--size",
+            "8x6",
+            "--time-limit",
+            "1e300",
+        ],
+        "",
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let o = imp(&["bench", f.path(), "--points", "99999999999999"], "");
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--points must be from 1 to"), "{}", stderr(&o));
 }
 
 #[test]

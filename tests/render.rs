@@ -271,6 +271,30 @@ fn bad_render_requests_are_clear_errors() {
     let missing_dir = temp("no/such/dir/x.png");
     let o = imp(&["render", s, "-o", missing_dir.to_str().unwrap(), "--size", "16x16"]);
     assert_eq!(o.status.code(), Some(2));
+    // A depth or stats file that cannot be written fails the command before
+    // any output replaces what was there, and leaves no temporary file.
+    let (kept, kept_depth) = (temp("kept.png"), temp("kept_depth.png"));
+    for (flag, bad) in [("--depth", "d.png"), ("--stats", "s.json")] {
+        std::fs::write(&kept, "old").unwrap();
+        std::fs::write(&kept_depth, "old").unwrap();
+        let bad = temp(&format!("no/such/dir/{bad}"));
+        let mut a = vec!["render", s, "-o", kept.to_str().unwrap(), "--size", "16x16"];
+        if flag == "--stats" {
+            a.extend(["--depth", kept_depth.to_str().unwrap()]);
+        }
+        a.extend([flag, bad.to_str().unwrap()]);
+        let o = imp(&a);
+        assert_eq!(o.status.code(), Some(2), "{flag}");
+        assert_eq!(std::fs::read_to_string(&kept).unwrap(), "old", "{flag}");
+        assert_eq!(std::fs::read_to_string(&kept_depth).unwrap(), "old", "{flag}");
+    }
+    let dir = kept.parent().unwrap();
+    let left: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .collect();
+    assert!(left.is_empty(), "temporary files left: {left:?}");
 }
 
 #[test]

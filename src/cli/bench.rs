@@ -27,6 +27,12 @@ pub struct BenchArgs {
 /// Points per parallel task.
 const CHUNK: usize = 8192;
 
+/// Most points per run: their coordinates and values take 2 GB.
+const MAX_POINTS: usize = 1 << 26;
+
+/// Most worker threads.
+const MAX_THREADS: usize = 1024;
+
 /// A regular grid of about `n` points over the used axes of the box.
 fn grid(lo: [f64; 3], hi: [f64; 3], used: [bool; 3], n: usize) -> [Vec<f64>; 3] {
     let dims = used.iter().filter(|&&u| u).count().max(1);
@@ -59,8 +65,14 @@ fn grid(lo: [f64; 3], hi: [f64; 3], used: [bool; 3], n: usize) -> [Vec<f64>; 3] 
 
 /// Runs the benchmark.
 pub fn run(a: BenchArgs) -> Result<u8, CliError> {
-    if a.points == 0 {
-        return Err(CliError::Usage("--points must be at least 1".into()));
+    if !(1..=MAX_POINTS).contains(&a.points) {
+        return Err(CliError::Usage(format!(
+            "--points must be from 1 to {MAX_POINTS}, found {}",
+            a.points
+        )));
+    }
+    if a.threads.is_some_and(|t| t > MAX_THREADS) {
+        return Err(CliError::Usage(format!("--threads must be at most {MAX_THREADS}")));
     }
     let l = load(&a.surface.file, a.surface.bounds)?;
     let tape = &l.surface.tape;
@@ -112,18 +124,18 @@ pub fn run(a: BenchArgs) -> Result<u8, CliError> {
             ("runs", Json::Num(runs as f64)),
             ("checksum", Json::Num(checksum)),
         ]);
-        println!("{j}");
+        outln!("{j}");
     } else {
-        println!(
+        outln!(
             "{}: {} ops, {} points, {} thread(s), best of {runs} runs",
             l.name,
             tape.len(),
             n,
             threads
         );
-        println!("time        {:.3} ms", best * 1e3);
-        println!("throughput  {:.3e} points/s", points_per_s);
-        println!("cost        {:.4} ns per op per point", ns_per_op_point);
+        outln!("time        {:.3} ms", best * 1e3);
+        outln!("throughput  {:.3e} points/s", points_per_s);
+        outln!("cost        {:.4} ns per op per point", ns_per_op_point);
     }
     Ok(0)
 }

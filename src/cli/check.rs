@@ -60,12 +60,12 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             ("cells", Json::Num(bound.cells as f64)),
             ("converged", Json::Bool(bound.converged)),
         ]);
-        println!("{j}");
+        outln!("{j}");
     } else {
-        println!("{}: {} ops, {} registers", l.name, s.tape.len(), s.tape.registers());
-        println!("bounds      {:?} .. {:?}", lo, hi);
+        outln!("{}: {} ops, {} registers", l.name, s.tape.len(), s.tape.registers());
+        outln!("bounds      {:?} .. {:?}", lo, hi);
         match bound.value {
-            Some(v) => println!(
+            Some(v) => outln!(
                 "automatic   {v:.6} ({} cells{})",
                 bound.cells,
                 if bound.converged {
@@ -74,29 +74,29 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
                     ", budget reached"
                 }
             ),
-            None => println!("automatic   unbounded"),
+            None => outln!("automatic   unbounded"),
         }
         if let Some(c) = &culprit {
-            println!("{c}");
+            outln!("{c}");
         }
         match s.lipschitz {
-            Some(d) => println!("declared    {d}"),
-            None => println!("declared    none"),
+            Some(d) => outln!("declared    {d}"),
+            None => outln!("declared    none"),
         }
-        println!(
+        outln!(
             "sampled     {sampled:.6} (max |grad f| from {} samples + local refinement)",
             a.samples
         );
         if let Some(r) = ratio {
-            println!("ratio       {r:.4} (bound in force / sampled)");
+            outln!("ratio       {r:.4} (bound in force / sampled)");
         }
         match (in_force, sound) {
             // A `.vm` tape has no statement to declare one in.
-            (None, _) if crate::compile::is_vm(&l.name) => println!("sound       no bound: pass --lipschitz to render"),
-            (None, _) => println!("sound       no bound: add a `lipschitz` statement or pass --lipschitz to render"),
-            (Some(_), true) => println!("sound       yes"),
+            (None, _) if crate::compile::is_vm(&l.name) => outln!("sound       no bound: pass --lipschitz to render"),
+            (None, _) => outln!("sound       no bound: add a `lipschitz` statement or pass --lipschitz to render"),
+            (Some(_), true) => outln!("sound       yes"),
             (Some(_), false) => {
-                println!("sound       NO: the bound in force is below a sampled gradient; renders may have holes")
+                outln!("sound       NO: the bound in force is below a sampled gradient; renders may have holes")
             }
         }
     }

@@ -75,9 +75,11 @@ pub fn run(a: EvalArgs) -> Result<u8, CliError> {
         } else {
             writeln!(out, "{}", values.eval(p))
         };
-        r.map_err(|e| CliError::Io(format!("writing stdout: {e}")))?;
+        if let Err(e) = r {
+            return super::closed_pipe_is_done(e).map(|()| 0);
+        }
     }
-    out.flush().map_err(|e| CliError::Io(format!("writing stdout: {e}")))?;
+    out.flush().or_else(super::closed_pipe_is_done)?;
     Ok(0)
 }
 

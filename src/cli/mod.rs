@@ -1,5 +1,29 @@
 //! The `imp` command line: a thin layer over the library.
 
+/// `println!` for the commands' output: a closed pipe (a reader such as
+/// `head` that has read enough) ends the output quietly, any other failed
+/// write returns a [`CliError`] from the calling function.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::cli::write_stdout(format_args!("{}\n", format_args!($($arg)*)))?
+    };
+}
+
+/// `eprint!` for messages: stderr is the last place to report a failure,
+/// so a failed write there is dropped.
+macro_rules! errout {
+    ($($arg:tt)*) => {
+        $crate::cli::write_stderr(format_args!($($arg)*))
+    };
+}
+
+/// `eprintln!` for messages, as [`errout`].
+macro_rules! errln {
+    ($($arg:tt)*) => {
+        $crate::cli::write_stderr(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
 mod bench;
 mod check;
 mod eval;
@@ -10,6 +34,7 @@ mod view;
 use crate::compile::Bounds;
 use crate::lang::SourceError;
 use clap::{Parser, Subcommand};
+use std::io::Write;
 use std::process::ExitCode;
 
 /// Errors of the command line; each is printed to stderr with exit code 2.
@@ -69,6 +94,38 @@ struct TapeArgs {
     surface: SurfaceArgs,
 }
 
+/// Writes to stdout (see [`outln`]).
+pub(crate) fn write_stdout(text: std::fmt::Arguments) -> Result<(), CliError> {
+    std::io::stdout().lock().write_fmt(text).or_else(closed_pipe_is_done)
+}
+
+/// A failed write to stdout as an error, except a closed pipe: the reader
+/// wants no more, which is no failure of the command.
+pub(crate) fn closed_pipe_is_done(e: std::io::Error) -> Result<(), CliError> {
+    match e.kind() {
+        std::io::ErrorKind::BrokenPipe => Ok(()),
+        _ => Err(CliError::Io(format!("writing stdout: {e}"))),
+    }
+}
+
+/// Writes to stderr (see [`errout`]).
+pub(crate) fn write_stderr(text: std::fmt::Arguments) {
+    let _ = std::io::stderr().lock().write_fmt(text);
+}
+
+/// A flag's number of seconds as a time limit: non-negative, and past what
+/// a [`Duration`](std::time::Duration) holds (about 585 billion years),
+/// none at all.
+pub(crate) fn seconds_flag(flag: &str, value: Option<f64>) -> Result<Option<std::time::Duration>, CliError> {
+    match value {
+        Some(t) if t.is_nan() || t < 0.0 => Err(CliError::Usage(format!(
+            "{flag} must be a non-negative number of seconds, found {t}"
+        ))),
+        Some(t) => Ok(std::time::Duration::try_from_secs_f64(t).ok()),
+        None => Ok(None),
+    }
+}
+
 /// Runs the command line and returns the process exit code.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -86,7 +143,7 @@ pub fn main() -> ExitCode {
     match result {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
-            eprintln!("{e}");
+            errln!("{e}");
             ExitCode::from(2)
         }
     }
@@ -98,7 +155,7 @@ fn run(cli: Cli) -> Result<u8, CliError> {
         Command::Eval(a) => eval::run(a),
         Command::Tape(a) => {
             let l = input::load(&a.surface.file, a.surface.bounds)?;
-            print!("{}", l.surface.tape.disassemble());
+            write_stdout(format_args!("{}", l.surface.tape.disassemble()))?;
             Ok(0)
         }
         Command::Bench(a) => bench::run(a),

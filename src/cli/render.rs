@@ -5,10 +5,11 @@ use super::{CliError, SurfaceArgs};
 use crate::json::Json;
 use crate::lipschitz::{global_bound, SearchOptions};
 use crate::render::{
-    render, scene_of, write_depth_png, write_frame, write_png, BoundMode, Frame, Method, Rect, RenderOptions, TapeField,
+    render, scene_of, stage_depth_png, stage_png, stage_text, write_frame, BoundMode, Frame, Method, Rect, RenderError,
+    RenderOptions, TapeField,
 };
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -137,16 +138,6 @@ const GLOBAL_SEARCH: Duration = Duration::from_millis(1500);
 /// this factor (noise: the whole budget bought 0 to 4 %).
 const SEARCH_STALL: f64 = 1.01;
 
-/// `--time-limit`, checked.
-fn time_limit(a: &RenderArgs) -> Result<Option<Duration>, CliError> {
-    match a.time_limit {
-        Some(t) if !(t.is_finite() && t >= 0.0) => Err(CliError::Usage(format!(
-            "--time-limit must be a non-negative number of seconds, found {t}"
-        ))),
-        t => Ok(t.map(Duration::from_secs_f64)),
-    }
-}
-
 /// The automatic bound's search for a render of `pixels`: its budgets are
 /// set by the bound mode (and the size, with local bounds), and its time is
 /// at most half of the render's time limit.
@@ -192,7 +183,7 @@ fn choose_bound(
         }
         let b = auto();
         if b.value.is_none_or(|v| l < v) {
-            eprintln!(
+            errln!(
                 "warning: --lipschitz {l} is below the automatic bound ({}): a bound below the true one may leave holes",
                 b.value.map_or("unbounded".to_string(), |v| format!("{v:.6}"))
             );
@@ -229,7 +220,7 @@ fn choose_bound(
 
 /// Renders and writes the outputs; exit 0, or 2 on errors.
 pub fn run(a: RenderArgs) -> Result<u8, CliError> {
-    let time_limit = time_limit(&a)?;
+    let time_limit = super::seconds_flag("--time-limit", a.time_limit)?;
     let loaded = load(&a.surface.file, a.surface.bounds)?;
     let (lipschitz, source, bound_s) = choose_bound(&a, &loaded, time_limit)?;
     let (w, h) = a.size;
@@ -271,7 +262,7 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
             }
         }
         if progress {
-            eprint!(
+            errout!(
                 "\r  pass {:>5}  {:>7.2} s{}",
                 f.pass,
                 f.elapsed_s,
@@ -290,20 +281,23 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     if let Some(e) = frame_error {
         return Err(e);
     }
-    write_png(&a.output, &out.image).map_err(|e| CliError::Io(e.to_string()))?;
+    // Every output is staged before any replaces its path: a failure (a
+    // depth or stats path that cannot be written) leaves all as they were.
+    let io = |e: RenderError| CliError::Io(e.to_string());
+    let mut staged = vec![stage_png(&a.output, &out.image).map_err(io)?];
     if out.stats.capped_rays > 0 {
         let hint = match out.stats.bound {
             BoundMode::Global => "try --bound local, or a smaller --lipschitz if you know one",
             BoundMode::Local => "a smaller --lipschitz may help if you know one",
         };
-        eprintln!(
+        errln!(
             "warning: {} rays reached the step cap and were drawn as misses: the bound is far above \
              |grad f| where they went ({hint})",
             out.stats.capped_rays
         );
     }
     if let Some(d) = &a.depth {
-        write_depth_png(d, &out.depth, w, h).map_err(|e| CliError::Io(e.to_string()))?;
+        staged.push(stage_depth_png(d, &out.depth, w, h).map_err(io)?);
     }
     if let Some(p) = &a.stats {
         let s = &out.stats;
@@ -325,23 +319,15 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
             "mean_tape_len",
             Json::Num(s.mean_tape_len.unwrap_or(surface.tape.len() as f64)),
         );
-        write_text_atomic(p, &format!("{j}\n"))?;
+        staged.push(stage_text(p, &format!("{j}\n")).map_err(io)?);
+    }
+    for file in staged {
+        file.commit().map_err(io)?;
     }
     if !out.stats.complete {
-        eprintln!("stopped early: wrote the image so far to {}", a.output.display());
+        errln!("stopped early: wrote the image so far to {}", a.output.display());
     }
     Ok(0)
-}
-
-/// Writes a text file through a temporary file and a rename.
-fn write_text_atomic(path: &Path, text: &str) -> Result<(), CliError> {
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    std::fs::write(&tmp, text)
-        .and_then(|_| std::fs::rename(&tmp, path))
-        .map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            CliError::Io(format!("{}: {e}", path.display()))
-        })
 }
 
 #[cfg(test)]

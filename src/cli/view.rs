@@ -4,7 +4,6 @@ use super::render::parse_size;
 use super::{CliError, SurfaceArgs};
 use crate::view::{ViewError, ViewOptions};
 use std::path::PathBuf;
-use std::time::Duration;
 
 /// Arguments of `imp view`.
 #[derive(clap::Args, Debug)]
@@ -35,14 +34,7 @@ pub fn run(a: ViewArgs) -> Result<u8, CliError> {
             "imp view follows a file as it is edited: give a file name, not `-`".into(),
         ));
     }
-    let quit_after = match a.quit_after {
-        Some(t) if !(t.is_finite() && t >= 0.0) => {
-            return Err(CliError::Usage(format!(
-                "--quit-after must be a non-negative number of seconds, found {t}"
-            )))
-        }
-        t => t.map(Duration::from_secs_f64),
-    };
+    let quit_after = super::seconds_flag("--quit-after", a.quit_after)?;
     if let Some(l) = a.lipschitz {
         if !(l.is_finite() && l > 0.0) {
             return Err(CliError::Usage(format!(

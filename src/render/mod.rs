@@ -58,7 +58,9 @@ pub use local::{Active, LocalBounds, DEFAULT_CELLS};
 pub use options::{
     BoundMode, Method, Rect, RenderOptions, MAX_AA, MAX_DIMENSION, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE, MAX_PIXELS,
 };
-pub use output::{depth_to_gray16, write_depth_png, write_frame, write_png};
+pub use output::{
+    depth_to_gray16, stage_depth_png, stage_png, stage_text, write_depth_png, write_frame, write_png, Staged,
+};
 pub use progressive::{ProgressiveRender, SETTLE_STEPS};
 pub use scene::{Light, Scene};
 pub use stats::Stats;

@@ -1,5 +1,6 @@
-//! Writing results: colour PNG, 16-bit depth PNG and preview frames. Every file is
-//! written atomically: to a temporary file in the same directory, then renamed.
+//! Writing results: colour PNG, 16-bit depth PNG, text and preview frames.
+//! Every file is written atomically: to a temporary file in the same
+//! directory, then renamed; a command writing several stages them all first.
 
 use super::error::RenderError;
 use super::frame::Frame;
@@ -20,12 +21,41 @@ fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> RenderError + '_ {
     }
 }
 
-/// Writes `path` through a temporary sibling file and a rename, so readers never
-/// see a partial file; the temporary file is removed on failure.
-fn write_atomic(
+/// A file written in full to a temporary sibling of its path, waiting to
+/// replace it: [`commit`](Self::commit) renames it into place, so readers
+/// never see a partial file; dropped uncommitted, it is removed. Staging
+/// every output of a command before committing any lets a failure leave
+/// all of them as they were.
+#[must_use = "a staged file is removed unless committed"]
+pub struct Staged {
+    tmp: PathBuf,
+    path: PathBuf,
+    committed: bool,
+}
+
+impl Staged {
+    /// Renames the file into place.
+    pub fn commit(mut self) -> Result<(), RenderError> {
+        std::fs::rename(&self.tmp, &self.path).map_err(io_error(&self.path))?;
+        self.committed = true;
+        Ok(())
+    }
+}
+
+impl Drop for Staged {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Writes what `write` produces to a temporary sibling of `path` (synced
+/// to disk), to be committed there.
+fn stage(
     path: &Path,
     write: impl FnOnce(&mut BufWriter<File>) -> Result<(), RenderError>,
-) -> Result<(), RenderError> {
+) -> Result<Staged, RenderError> {
     let name = path.file_name().ok_or_else(|| RenderError::Io {
         path: path.to_path_buf(),
         source: std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file name"),
@@ -40,17 +70,18 @@ fn write_atomic(
         std::process::id(),
         TEMP_COUNTER.fetch_add(1, Ordering::Relaxed)
     ));
-    let result = (|| {
-        let mut out = BufWriter::new(File::create(&tmp).map_err(io_error(&tmp))?);
-        write(&mut out)?;
-        let file = out.into_inner().map_err(|e| io_error(&tmp)(e.into_error()))?;
-        file.sync_all().map_err(io_error(&tmp))?;
-        std::fs::rename(&tmp, path).map_err(io_error(path))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    // Errors name the path asked for: the temporary one is ours.
+    let mut out = BufWriter::new(File::create(&tmp).map_err(io_error(path))?);
+    // From here the guard removes the temporary file on any failure.
+    let staged = Staged {
+        tmp,
+        path: path.to_path_buf(),
+        committed: false,
+    };
+    write(&mut out)?;
+    let file = out.into_inner().map_err(|e| io_error(path)(e.into_error()))?;
+    file.sync_all().map_err(io_error(path))?;
+    Ok(staged)
 }
 
 fn encode(
@@ -70,9 +101,19 @@ fn encode(
 
 /// Writes an 8-bit sRGB PNG.
 pub fn write_png(path: &Path, image: &RgbImage) -> Result<(), RenderError> {
-    write_atomic(path, |out| {
+    stage_png(path, image)?.commit()
+}
+
+/// Stages an 8-bit sRGB PNG.
+pub fn stage_png(path: &Path, image: &RgbImage) -> Result<Staged, RenderError> {
+    stage(path, |out| {
         encode(path, out, image.as_raw(), image.dimensions(), ExtendedColorType::Rgb8)
     })
+}
+
+/// Stages a text file.
+pub fn stage_text(path: &Path, text: &str) -> Result<Staged, RenderError> {
+    stage(path, |out| out.write_all(text.as_bytes()).map_err(io_error(path)))
 }
 
 /// Maps depths to 16-bit grey: misses (non-finite) are 0; hits map linearly from
@@ -98,6 +139,11 @@ pub fn depth_to_gray16(depth: &[f64]) -> Vec<u16> {
 /// Writes per-pixel depths (row-major, `width x height`) as a 16-bit grayscale PNG
 /// with the mapping of [`depth_to_gray16`].
 pub fn write_depth_png(path: &Path, depth: &[f64], width: u32, height: u32) -> Result<(), RenderError> {
+    stage_depth_png(path, depth, width, height)?.commit()
+}
+
+/// Stages the depth PNG of [`write_depth_png`].
+pub fn stage_depth_png(path: &Path, depth: &[f64], width: u32, height: u32) -> Result<Staged, RenderError> {
     if depth.len() as u64 != u64::from(width) * u64::from(height) {
         return Err(RenderError::BadOption(format!(
             "{} depths for a {width}x{height} image",
@@ -105,7 +151,7 @@ pub fn write_depth_png(path: &Path, depth: &[f64], width: u32, height: u32) -> R
         )));
     }
     let bytes: Vec<u8> = depth_to_gray16(depth).into_iter().flat_map(u16::to_ne_bytes).collect();
-    write_atomic(path, |out| {
+    stage(path, |out| {
         encode(path, out, &bytes, (width, height), ExtendedColorType::L16)
     })
 }
@@ -163,6 +209,20 @@ mod tests {
             .collect();
         names.sort();
         assert_eq!(names, ["c.png", "d.png", "frame_00007.png"]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn staged_files_replace_their_paths_only_when_committed() {
+        let dir = temp_dir("staged");
+        let (kept, replaced) = (dir.join("kept.txt"), dir.join("replaced.txt"));
+        std::fs::write(&kept, "old").unwrap();
+        std::fs::write(&replaced, "old").unwrap();
+        drop(stage_text(&kept, "new").unwrap());
+        stage_text(&replaced, "new").unwrap().commit().unwrap();
+        assert_eq!(std::fs::read_to_string(&kept).unwrap(), "old");
+        assert_eq!(std::fs::read_to_string(&replaced).unwrap(), "new");
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2, "no temporary file left");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
