@@ -2,6 +2,7 @@
 
 use super::CliError;
 use crate::compile::{compile_named, Bounds, Surface};
+use crate::lang::decode_source;
 use std::io::Read;
 
 /// A loaded surface with the name and text it came from.
@@ -14,17 +15,18 @@ pub struct Loaded {
     pub text: String,
 }
 
-/// Reads `path` (`-` for stdin) as text.
+/// Reads `path` (`-` for stdin) as source text ([`decode_source`]).
 pub fn read_text(path: &str) -> Result<String, CliError> {
-    if path == "-" {
-        let mut s = String::new();
+    let bytes = if path == "-" {
+        let mut bytes = Vec::new();
         std::io::stdin()
-            .read_to_string(&mut s)
+            .read_to_end(&mut bytes)
             .map_err(|e| CliError::Io(format!("reading stdin: {e}")))?;
-        Ok(s)
+        bytes
     } else {
-        std::fs::read_to_string(path).map_err(|e| CliError::Io(format!("{path}: {e}")))
-    }
+        std::fs::read(path).map_err(|e| CliError::Io(format!("{path}: {e}")))?
+    };
+    decode_source(path, bytes).map_err(|e| CliError::Source(Box::new(e)))
 }
 
 /// Compiles `text`, read from `name`: the `.vm` format when the name ends in
@@ -59,12 +61,5 @@ pub fn parse_bounds(s: &str) -> Result<Bounds, String> {
             "bounds must be six finite numbers x0,y0,z0,x1,y1,z1, found `{s}`"
         ));
     }
-    let b = Bounds {
-        lo: [v[0], v[1], v[2]],
-        hi: [v[3], v[4], v[5]],
-    };
-    if (0..3).any(|i| b.lo[i] >= b.hi[i]) {
-        return Err("bounds: every lower coordinate must be below the upper one".into());
-    }
-    Ok(b)
+    Bounds::new([v[0], v[1], v[2]], [v[3], v[4], v[5]])
 }

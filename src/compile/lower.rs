@@ -254,6 +254,59 @@ impl<'a> Lowerer<'a> {
         }
     }
 
+    /// Checks that every name in the body of `fn name(params)`, statement
+    /// `order` of the file, is a parameter, a built-in, or a global defined
+    /// before it. A function is lowered only where it is called, so without
+    /// this a misspelt name in one never called would go unnoticed.
+    pub fn check_fn_names(&self, name: &str, params: &[Ident], body: &Expr, order: usize) -> Result<(), Diagnostic> {
+        let none = HashMap::new();
+        let scope = Scope {
+            params: &none,
+            visible_before: order,
+            in_fn: Some(name),
+        };
+        let is_param = |n: &str| params.iter().any(|p| p.name == n);
+        let mut todo = vec![body];
+        while let Some(e) = todo.pop() {
+            match &e.kind {
+                ExprKind::Num(_) => {}
+                ExprKind::Name(n) => {
+                    if !is_param(n) && !BUILTIN_NAMES.contains(&n.as_str()) {
+                        self.visible(n, e.span, &scope)?;
+                    }
+                }
+                ExprKind::Call { name: callee, args } => {
+                    if callee.name == name {
+                        return Err(Diagnostic::new(
+                            callee.span,
+                            format!("recursion is not allowed: `{name}` calls itself"),
+                        ));
+                    }
+                    if !is_param(&callee.name) && !super::builtins::is_builtin(&callee.name) {
+                        self.visible(&callee.name, callee.span, &scope)?;
+                    }
+                    todo.extend(args);
+                }
+                ExprKind::Vector(v) => todo.extend(v.iter()),
+                ExprKind::Sum(first, rest) => {
+                    todo.push(first);
+                    todo.extend(rest.iter().map(|(_, t)| t));
+                }
+                ExprKind::Product(first, rest) => {
+                    todo.push(first);
+                    todo.extend(rest.iter().map(|(_, t)| t));
+                }
+                ExprKind::Neg { operand, .. } => todo.push(operand),
+                ExprKind::Pow(base, exponents) => {
+                    todo.push(base);
+                    todo.extend(exponents);
+                }
+                ExprKind::Component(inner, _) => todo.push(inner),
+            }
+        }
+        Ok(())
+    }
+
     /// The closest known name, for "did you mean".
     fn suggest(&self, name: &str, scope: &Scope) -> Option<String> {
         let candidates = scope

@@ -36,6 +36,29 @@ pub struct Bounds {
     pub hi: [f64; 3],
 }
 
+impl Bounds {
+    /// Largest coordinate magnitude of a box: the squares of coordinates and
+    /// of distances across the box, which the camera and the tracer take,
+    /// stay finite (a box of +-5e307 drew hits everywhere).
+    pub const MAX_COORDINATE: f64 = 1e150;
+
+    /// The box `lo..hi`, if every lower coordinate is below the upper one
+    /// and none is beyond [`MAX_COORDINATE`](Self::MAX_COORDINATE) in size.
+    pub fn new(lo: [f64; 3], hi: [f64; 3]) -> Result<Bounds, String> {
+        // Written so that a NaN fails each test.
+        if (0..3).any(|i| lo[i].partial_cmp(&hi[i]) != Some(std::cmp::Ordering::Less)) {
+            return Err("bounds: every lower coordinate must be below the upper one".into());
+        }
+        if lo.iter().chain(&hi).any(|c| c.abs() > Self::MAX_COORDINATE) {
+            return Err(format!(
+                "bounds: coordinates must lie within +-{:e}",
+                Self::MAX_COORDINATE
+            ));
+        }
+        Ok(Bounds { lo, hi })
+    }
+}
+
 /// A `camera` statement.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CameraSpec {
@@ -134,6 +157,7 @@ pub fn compile(program: &Program) -> Result<Surface, Diagnostic> {
                         ));
                     }
                 }
+                l.check_fn_names(&name.name, params, body, order)?;
                 l.define(name, Def::Fn { params, body }, order)?;
             }
             StmtKind::Blobs { name, kernel, blobs } => {
@@ -243,13 +267,7 @@ impl Settings {
                 self.once("bounds", stmt.span)?;
                 let a = vector(l, lo, "the lower corner")?;
                 let b = vector(l, hi, "the upper corner")?;
-                if (0..3).any(|i| a[i] >= b[i]) {
-                    return Err(Diagnostic::new(
-                        stmt.span,
-                        "bounds: every lower coordinate must be below the upper one",
-                    ));
-                }
-                self.bounds = Some(Bounds { lo: a, hi: b });
+                self.bounds = Some(Bounds::new(a, b).map_err(|e| Diagnostic::new(stmt.span, e))?);
             }
             StmtKind::Lipschitz(e) => {
                 self.once("lipschitz", stmt.span)?;

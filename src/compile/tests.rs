@@ -199,6 +199,19 @@ fn error_unknown_function() {
 }
 
 #[test]
+fn names_in_a_function_never_called_are_checked() {
+    let e = err("fn f(a) = qq(a);\nsurface x;");
+    assert!(e.contains("t.imp:1:11: error: unknown name `qq`"), "{e}");
+    let e = err("fn f(a) = a + radus;\nlet radius = 1;\nsurface x;");
+    assert!(e.contains("t.imp:1:15: error: unknown name `radus`"), "{e}");
+    assert!(err("fn f(a) = f(a);\nsurface x;").contains("recursion is not allowed: `f` calls itself"));
+    // Parameters, built-ins, earlier globals and calls of them all pass.
+    let ok = "let k = 2; blobs b { blob [0, 0, 0] radius 1; } fn g(v) = v * k;\n\
+              fn f(q, s) = sphere(g(q), s) + b(q) + q.x * pi + x;\nsurface x;";
+    assert!(compile_source(ok).is_ok());
+}
+
+#[test]
 fn error_wrong_arity() {
     let e = err("surface sphere(p);");
     assert!(
@@ -263,6 +276,9 @@ fn error_constant_settings() {
     assert!(err("lipschitz x; surface x;").contains("must be a constant"));
     assert!(err("lipschitz -1; surface x;").contains("must be positive"));
     assert!(err("bounds [1, 0, 0] .. [0, 1, 1]; surface x;").contains("lower coordinate"));
+    assert!(err("bounds [-5e307, 0, 0] .. [5e307, 1, 1]; surface x;").contains("within +-1e150"));
+    assert!(Bounds::new([-1e150; 3], [1e150; 3]).is_ok());
+    assert!(Bounds::new([0.0; 3], [f64::NAN; 3]).is_err());
     assert!(err("seed 1.5; surface x;").contains("non-negative integer"));
     assert!(err("blobs b { blob [x, 0, 0] radius 1; } surface b(p);").contains("must be a constant"));
     assert!(err("blobs b { blob [0, 0, 0] radius 0; } surface b(p);").contains("must be positive"));

@@ -29,7 +29,9 @@ impl Grad {
 
     /// Euclidean norm of the gradient.
     pub fn norm(&self) -> f64 {
-        (self.d[0] * self.d[0] + self.d[1] * self.d[1] + self.d[2] * self.d[2]).sqrt()
+        // hypot: squares of components below 1e-154 or above 1e154 would
+        // underflow or overflow.
+        self.d[0].hypot(self.d[1]).hypot(self.d[2])
     }
 
     fn chain(self, v: f64, slope: f64) -> Grad {

@@ -51,16 +51,42 @@ impl Diagnostic {
             column: loc.column,
             line_text: loc.text.to_string(),
             caret_len: {
-                let rest = loc.text.len().saturating_sub(loc.byte_in_line);
-                let len = self.span.end.saturating_sub(self.span.start).min(rest);
-                loc.text[loc.byte_in_line..loc.byte_in_line + len]
-                    .chars()
+                // The characters starting within the span (it may end inside one).
+                let len = self.span.end.saturating_sub(self.span.start);
+                loc.text[loc.byte_in_line..]
+                    .char_indices()
+                    .take_while(|&(i, _)| i < len)
                     .count()
                     .max(1)
             },
             message: self.message.clone(),
         }
     }
+}
+
+/// The text of a source file read as `bytes`, without the byte-order mark
+/// some editors write first; not UTF-8 text is an error at the first byte
+/// that is not.
+pub fn decode_source(file: &str, bytes: Vec<u8>) -> Result<String, SourceError> {
+    match String::from_utf8(bytes) {
+        Ok(mut text) => {
+            if text.starts_with('\u{feff}') {
+                text.drain(..'\u{feff}'.len_utf8());
+            }
+            Ok(text)
+        }
+        Err(e) => {
+            let at = e.utf8_error().valid_up_to();
+            let shown = String::from_utf8_lossy(e.as_bytes());
+            Err(Diagnostic::new(Span::new(at, at + 1), "not UTF-8 text").locate(file, &shown))
+        }
+    }
+}
+
+/// Whether `b` ends a line: `\n`, or a `\r` not followed by `\n` (old Mac
+/// files); of `\r\n`, the `\n`.
+fn ends_line(source: &[u8], i: usize) -> bool {
+    source[i] == b'\n' || (source[i] == b'\r' && source.get(i + 1) != Some(&b'\n'))
 }
 
 /// Line, column and text of the line holding a byte offset.
@@ -77,12 +103,15 @@ impl<'a> Location<'a> {
         while !source.is_char_boundary(offset) {
             offset -= 1;
         }
-        let line_start = source[..offset].rfind('\n').map_or(0, |i| i + 1);
-        let line_end = source[offset..].find('\n').map_or(source.len(), |i| offset + i);
+        let bytes = source.as_bytes();
+        let line_start = (0..offset).rev().find(|&i| ends_line(bytes, i)).map_or(0, |i| i + 1);
+        let line_end = (offset..bytes.len())
+            .find(|&i| ends_line(bytes, i))
+            .unwrap_or(bytes.len());
         let text = source[line_start..line_end].trim_end_matches('\r');
         let byte_in_line = (offset - line_start).min(text.len());
         Location {
-            line: source[..line_start].matches('\n').count() + 1,
+            line: (0..line_start).filter(|&i| ends_line(bytes, i)).count() + 1,
             column: text[..byte_in_line].chars().count() + 1,
             byte_in_line,
             text,
@@ -123,7 +152,12 @@ impl fmt::Display for SourceError {
         let shown: String = chars[first..last].iter().collect();
         let prefix = if first > 0 { "..." } else { "" };
         writeln!(f, "  | {prefix}{shown}")?;
-        let pad = " ".repeat(prefix.len() + col - first);
+        // Tabs stay tabs under the line, so the caret lines up as it is shown.
+        let pad: String = " ".repeat(prefix.len())
+            + &chars[first..col.min(chars.len())]
+                .iter()
+                .map(|&c| if c == '\t' { '\t' } else { ' ' })
+                .collect::<String>();
         let carets = "^".repeat(self.caret_len.min(last.saturating_sub(col)).max(1));
         write!(f, "  | {pad}{carets}")
     }
@@ -142,6 +176,41 @@ mod tests {
         let text = e.to_string();
         assert!(text.starts_with("t.imp:2:9: error: unknown name `foo`"), "{text}");
         assert!(text.contains("  | surface foo + 1;\n  |         ^^^"), "{text}");
+    }
+
+    #[test]
+    fn carets_line_up_under_tabs_and_lines_end_any_way() {
+        let src = "\tsurface\tx +\t;";
+        let at = src.find(';').unwrap();
+        let e = Diagnostic::new(Span::new(at, at + 1), "expected an expression").locate("t.imp", src);
+        assert_eq!((e.line, e.column), (1, 14));
+        assert!(
+            e.to_string().ends_with("  | \tsurface\tx +\t;\n  | \t       \t   \t^"),
+            "{e}"
+        );
+        for src in [
+            "let a = 1;\nsurface q;\n",
+            "let a = 1;\r\nsurface q;\r\n",
+            "let a = 1;\rsurface q;\r",
+        ] {
+            let at = src.find('q').unwrap();
+            let e = Diagnostic::new(Span::new(at, at + 1), "unknown name").locate("t.imp", src);
+            assert_eq!(
+                (e.line, e.column, e.line_text.as_str()),
+                (2, 9, "surface q;"),
+                "{src:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn sources_are_utf8_without_a_byte_order_mark() {
+        assert_eq!(
+            decode_source("t.imp", b"\xef\xbb\xbfsurface x;".to_vec()).unwrap(),
+            "surface x;"
+        );
+        let e = decode_source("t.imp", b"# ok\n# caf\xe9\nsurface x;".to_vec()).unwrap_err();
+        assert_eq!((e.line, e.column, e.message.as_str()), (2, 6, "not UTF-8 text"));
     }
 
     #[test]

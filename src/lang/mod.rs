@@ -4,5 +4,5 @@ pub mod ast;
 mod diagnostic;
 mod parser;
 
-pub use diagnostic::{Diagnostic, SourceError, Span};
+pub use diagnostic::{decode_source, Diagnostic, SourceError, Span};
 pub use parser::parse;

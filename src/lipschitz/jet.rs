@@ -297,7 +297,7 @@ impl Jet {
             BinaryOp::Hypot => {
                 // |d hypot / dx_i| <= sqrt(da_i^2 + db_i^2) (Cauchy-Schwarz).
                 let mut g = zip(|x, y, _, _| {
-                    let m = up((x.mag() * x.mag() + y.mag() * y.mag()).sqrt());
+                    let m = norm_up([x.mag(), y.mag()]);
                     Interval::new(-m, m)
                 });
                 if v.lo > 0.0 {
@@ -312,13 +312,21 @@ impl Jet {
                 // |a grad a + b grad b|^2 <= (a^2 + b^2) (max(ka, kb)^2 + |grad a . grad b|)
                 // since 2|ab| <= a^2 + b^2: nested norms of orthogonal
                 // arguments (length(p) = hypot(hypot(x, y), z)) stay 1-Lipschitz.
-                let dot = (0..3).fold(Interval::point(0.0), |acc, i| acc.add(a.g[i].mul(b.g[i])));
+                // In units of kmax, whose square may underflow where kmax does not.
                 let kmax = a.k.max(b.k);
-                let ortho = up((kmax * kmax + dot.mag()).sqrt());
+                let ortho = if kmax > 0.0 && kmax.is_finite() {
+                    let unit = 1.0 / kmax;
+                    let dot = (0..3).fold(Interval::point(0.0), |acc, i| {
+                        acc.add(a.g[i].scale(unit).mul(b.g[i].scale(unit)))
+                    });
+                    up(kmax * up((1.0 + dot.mag()).sqrt()))
+                } else {
+                    kmax
+                };
                 Jet {
                     v,
                     g,
-                    k: up((a.k * a.k + b.k * b.k).sqrt()).min(sigma).min(ortho),
+                    k: norm_up([a.k, b.k]).min(sigma).min(ortho),
                 }
             }
         }
@@ -375,20 +383,19 @@ impl Jet {
 /// `sigma(J_mid) + |J_rad|_F` (Weyl), which is exact for affine maps such as
 /// the scalings and rotations that noise and blob arguments usually go through.
 fn jacobian_norm(args: &[Jet]) -> f64 {
-    let frob = up(args.iter().map(|a| a.k * a.k).sum::<f64>().sqrt());
+    let frob = norm_up(args.iter().map(|a| a.k));
     let mut mid = [[0.0; 3]; 3];
-    let mut rad2 = 0.0;
-    for (row, arg) in mid.iter_mut().zip(args) {
-        for (m, g) in row.iter_mut().zip(arg.g) {
+    let mut rad = [0.0; 9];
+    for (r, (row, arg)) in mid.iter_mut().zip(args).enumerate() {
+        for (c, (m, g)) in row.iter_mut().zip(arg.g).enumerate() {
             if !g.is_finite() {
                 return frob;
             }
             *m = g.mid();
-            let r = (g.hi - *m).max(*m - g.lo);
-            rad2 += r * r;
+            rad[3 * r + c] = (g.hi - *m).max(*m - g.lo);
         }
     }
-    let weyl = up(spectral_norm_bound(&mid) + up(rad2.sqrt()));
+    let weyl = up(spectral_norm_bound(&mid) + norm_up(rad));
     frob.min(weyl)
 }
 
@@ -396,6 +403,13 @@ fn jacobian_norm(args: &[Jet]) -> f64 {
 /// closed-form largest eigenvalue of `M^T M` with a margin for its rounding
 /// (and never above the trace, which always bounds it).
 pub(crate) fn spectral_norm_bound(m: &[[f64; 3]; 3]) -> f64 {
+    // In units of the largest entry, whose square may underflow or
+    // overflow where the entry does not.
+    let scale = m.iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()));
+    if scale == 0.0 || !scale.is_finite() {
+        return scale;
+    }
+    let m = m.map(|row| row.map(|v| v / scale));
     let mut s = [[0.0; 3]; 3];
     for i in 0..3 {
         for j in 0..3 {
@@ -408,7 +422,7 @@ pub(crate) fn spectral_norm_bound(m: &[[f64; 3]; 3]) -> f64 {
     }
     let lambda = largest_symmetric_eigenvalue(&s);
     let bound = (lambda + 1e-7 * tr).min(tr) * MARGIN;
-    bound.sqrt() * MARGIN
+    up(scale * up(bound.sqrt()))
 }
 
 /// Largest eigenvalue of a symmetric 3x3 matrix (trigonometric method).
@@ -429,8 +443,25 @@ fn largest_symmetric_eigenvalue(a: &[[f64; 3]; 3]) -> f64 {
 
 /// `sqrt(sum mag(g_i)^2)`, rounded up.
 fn norm_max(g: &[Interval; 3]) -> f64 {
-    let m = g.map(|i| i.mag());
-    up((m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt())
+    norm_up(g.map(|i| i.mag()))
+}
+
+/// `sqrt(sum x_i^2)` of non-negative `x_i`, rounded up, in units of the
+/// largest: squares of gradients below 1e-154 underflow to 0 (a bound of 0
+/// for `1e-170 x`), those above 1e154 overflow.
+fn norm_up(xs: impl IntoIterator<Item = f64> + Clone) -> f64 {
+    let mut scale = 0.0f64;
+    for x in xs.clone() {
+        if x.is_nan() {
+            return f64::NAN;
+        }
+        scale = scale.max(x);
+    }
+    if scale == 0.0 || !scale.is_finite() {
+        return scale;
+    }
+    let sum: f64 = xs.into_iter().map(|x| (x / scale) * (x / scale)).sum();
+    up(scale * up(sum.sqrt()))
 }
 
 fn up(x: f64) -> f64 {
@@ -727,6 +758,29 @@ mod tests {
                 let r = (mv[0] * mv[0] + mv[1] * mv[1] + mv[2] * mv[2]).sqrt() / n;
                 assert!(r <= bound, "{r} > {bound}");
             }
+        }
+    }
+
+    #[test]
+    fn tiny_and_huge_gradients_keep_their_bounds() {
+        // Norms square their terms: below 1e-154 the squares underflowed and
+        // the bound of `1e-170 x` was 0, above 1e154 they overflowed.
+        for scale in [1e-170, 1e-200, 1.0, 1e160] {
+            for (src, grad) in [
+                (format!("surface {scale:e} * x;"), scale),
+                (format!("surface {scale:e} * hypot(x, y);"), scale),
+                (format!("surface {scale:e} * length(rotate_y(p, 30));"), scale),
+                (format!("surface hypot({scale:e} * x, {scale:e} * z);"), scale),
+            ] {
+                let s = crate::compile::compile_source(&src).unwrap();
+                let k = JetEval::new(&s.tape).eval([0.5, 0.5, 0.5], [1.0, 1.0, 1.0]).jet.k;
+                assert!(k >= grad && k <= 2.0 * grad, "{src}: {k}");
+            }
+        }
+        let scaled = |m: f64| [[m, 0.0, 0.0], [0.0, 2.0 * m, 0.0], [0.0, 0.0, m]];
+        for m in [1e-170, 1e160] {
+            let s = spectral_norm_bound(&scaled(m));
+            assert!(s >= 2.0 * m && s <= 2.0 * m * (1.0 + 1e-6), "{m}: {s}");
         }
     }
 }

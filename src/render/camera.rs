@@ -13,9 +13,6 @@ pub(crate) fn box_corners(lo: DVec3, hi: DVec3) -> [DVec3; 8] {
     })
 }
 
-/// Smallest and largest vertical field of view accepted, in degrees; others are clamped.
-const FOV_RANGE: (f64, f64) = (0.01, 179.0);
-
 /// A pinhole camera: vertical field of view, up is +y, right-handed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Camera {
@@ -23,7 +20,8 @@ pub struct Camera {
     pub eye: DVec3,
     /// Point the camera looks at.
     pub target: DVec3,
-    /// Vertical field of view in degrees (clamped to 0.01..=179).
+    /// Vertical field of view in degrees, strictly between 0 and 180 (others
+    /// give [`Camera::DEFAULT_FOV`]).
     pub fov_deg: f64,
 }
 
@@ -64,10 +62,12 @@ impl Camera {
         Self::new(centre + from * dist, centre, Self::DEFAULT_FOV)
     }
 
-    /// The field of view actually used, in degrees.
-    pub fn fov_clamped(&self) -> f64 {
-        if self.fov_deg.is_finite() {
-            self.fov_deg.clamp(FOV_RANGE.0, FOV_RANGE.1)
+    /// The field of view used, in degrees: `fov_deg` strictly between 0
+    /// and 180 (all a file may give: a telephoto view of a thousandth of a
+    /// degree is as valid as a fisheye's 179.9), else the default.
+    pub fn fov_used(&self) -> f64 {
+        if self.fov_deg > 0.0 && self.fov_deg < 180.0 {
+            self.fov_deg
         } else {
             Self::DEFAULT_FOV
         }
@@ -113,7 +113,7 @@ impl View {
             forward,
             right,
             up,
-            tan_half: (camera.fov_clamped() * 0.5).to_radians().tan(),
+            tan_half: (camera.fov_used() * 0.5).to_radians().tan(),
             aspect: width / height,
             width,
             height,
@@ -177,7 +177,7 @@ mod tests {
         for aspect in [0.5, 1.0, 4.0 / 3.0, 2.5] {
             let cam = Camera::framing(lo, hi, aspect);
             let (f, r, u) = cam.basis();
-            let t = (cam.fov_clamped() * 0.5).to_radians().tan();
+            let t = (cam.fov_used() * 0.5).to_radians().tan();
             assert!(cam.eye.y > cam.target.y && cam.eye.z > cam.target.z && cam.eye.x > 0.0);
             for c in box_corners(lo, hi) {
                 let v = c - cam.eye;
@@ -198,5 +198,14 @@ mod tests {
         let right = view.dir(100.0, 25.0);
         assert!((right.x / -right.z - 2.0).abs() < 1e-12, "aspect 2 horizontally");
         assert!((view.pixel_angle() - 2.0 / 50.0).abs() < 1e-15);
+        // Any view a file may give is honoured, however narrow or wide.
+        for fov in [0.002, 179.9] {
+            let view = View::new(&Camera::new(DVec3::new(0.0, 0.0, 5.0), DVec3::ZERO, fov), 100, 50);
+            let tan_half = (0.5 * fov).to_radians().tan();
+            assert!(
+                (view.pixel_angle() / (2.0 * tan_half / 50.0) - 1.0).abs() < 1e-12,
+                "{fov}"
+            );
+        }
     }
 }

@@ -1,7 +1,7 @@
 //! Reading and compiling the viewed file, and choosing its Lipschitz bound.
 
 use crate::compile::{compile_named, Bounds, Surface};
-use crate::lang::Diagnostic;
+use crate::lang::{decode_source, Diagnostic, SourceError};
 use crate::lipschitz::{global_bound, SearchOptions};
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -52,7 +52,10 @@ impl LoadError {
     }
 
     fn at(name: &str, text: &str, d: &Diagnostic) -> Self {
-        let e = d.locate(name, text);
+        Self::of(&d.locate(name, text))
+    }
+
+    fn of(e: &SourceError) -> Self {
         Self {
             line: format!("{}:{}:{}: {}", e.file, e.line, e.column, e.message),
             message: e.to_string(),
@@ -72,7 +75,8 @@ pub struct BoundCache {
 /// Reads `path` and loads it with [`load_text`].
 pub fn load_file(path: &Path, over: Overrides, cache: &mut BoundCache) -> Result<Loaded, LoadError> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| LoadError::plain(format!("{name}: {e}")))?;
+    let bytes = std::fs::read(path).map_err(|e| LoadError::plain(format!("{name}: {e}")))?;
+    let text = decode_source(&name, bytes).map_err(|e| LoadError::of(&e))?;
     load_text(&name, &text, over, cache)
 }
 
