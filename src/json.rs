@@ -53,7 +53,7 @@ impl fmt::Display for Json {
         match self {
             Json::Null => write!(f, "null"),
             Json::Bool(b) => write!(f, "{b}"),
-            Json::Num(x) if x.is_finite() => write!(f, "{x}"),
+            Json::Num(x) if x.is_finite() => write!(f, "{}", Number(*x)),
             Json::Num(_) => write!(f, "null"),
             Json::Str(s) => {
                 write!(f, "\"")?;
@@ -92,6 +92,22 @@ impl fmt::Display for Json {
     }
 }
 
+/// A number written as the shortest text that reads back as it: plain
+/// digits for magnitudes from 1e-5 up to 1e16, beyond them with an
+/// exponent (plain `{}` writes 1e-300 with 300 digits).
+pub struct Number(pub f64);
+
+impl fmt::Display for Number {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let v = self.0;
+        if v == 0.0 || !v.is_finite() || (1e-5..1e16).contains(&v.abs()) {
+            write!(f, "{v}")
+        } else {
+            write!(f, "{v:e}")
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -113,5 +129,21 @@ mod tests {
         k.set("a", Json::Null);
         k.set("z", Json::Bool(false));
         assert_eq!(k.to_string(), r#"{"a": null, "z": false}"#);
+    }
+
+    #[test]
+    fn numbers_are_short_and_read_back() {
+        for (v, text) in [
+            (1e-300, "1e-300"),
+            (-2.5e200, "-2.5e200"),
+            (0.1, "0.1"),
+            (1e-5, "0.00001"),
+            (3.0, "3"),
+        ] {
+            assert_eq!(Number(v).to_string(), text);
+            assert_eq!(text.parse::<f64>().unwrap(), v);
+        }
+        let v = 0.1 + 0.2;
+        assert_eq!(Number(v).to_string().parse::<f64>().unwrap(), v);
     }
 }

@@ -129,7 +129,13 @@ fn check_unbounded_names_the_culprit() {
         j.contains("\"lipschitz\": null") && j.contains("\"unbounded\": true"),
         "{j}"
     );
-    assert!(j.contains("\"unbounded_at\": {\"line\": 2, \"column\": 9"), "{j}");
+    assert!(
+        j.contains(
+            "\"unbounded_at\": {\"line\": 2, \"column\": 9, \"end_line\": 2, \"end_column\": 16, \
+             \"text\": \"sqrt(a)\", \"line_text\": \"surface sqrt(a) - 1;\"}"
+        ),
+        "{j}"
+    );
     let t = imp(&["check", f.path()], "");
     let text = stdout(&t);
     assert!(

@@ -3,6 +3,7 @@
 use super::input::load;
 use super::{CliError, SurfaceArgs};
 use crate::json::Json;
+use crate::lang::{Diagnostic, Span};
 use crate::lipschitz::{empirical_max_gradient, global_bound, SearchOptions};
 
 /// Arguments of `imp check`.
@@ -31,9 +32,10 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
     // Sampled gradients carry float rounding: a bound equal to the true
     // maximum may sit an ulp or two below a sample.
     let sound = in_force.is_some_and(|l| l >= sampled * (1.0 - 1e-9));
-    let culprit = bound.culprit.map(|(_, span)| {
-        crate::lang::Diagnostic::new(span, "the automatic bound is unbounded here").locate(&l.name, &l.text)
-    });
+    let at = |span: Span, message: &str| Diagnostic::new(span, message).locate(&l.name, &l.text);
+    let culprit = bound
+        .culprit
+        .map(|(_, span)| (span, at(span, "the automatic bound is unbounded here")));
     if a.json {
         let j = Json::obj([
             ("file", Json::Str(l.name.clone())),
@@ -46,11 +48,19 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             ("unbounded", Json::Bool(bound.value.is_none())),
             (
                 "unbounded_at",
-                culprit.as_ref().map_or(Json::Null, |c| {
+                culprit.as_ref().map_or(Json::Null, |(span, c)| {
+                    // `end_column` is one past the span's last character.
+                    let end = at(Span::new(span.end, span.end), "");
                     Json::obj([
                         ("line", Json::Num(c.line as f64)),
                         ("column", Json::Num(c.column as f64)),
-                        ("text", Json::Str(c.line_text.clone())),
+                        ("end_line", Json::Num(end.line as f64)),
+                        ("end_column", Json::Num(end.column as f64)),
+                        (
+                            "text",
+                            Json::Str(l.text.get(span.start..span.end).unwrap_or_default().to_string()),
+                        ),
+                        ("line_text", Json::Str(c.line_text.clone())),
                     ])
                 }),
             ),
@@ -66,7 +76,8 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
         outln!("bounds      {:?} .. {:?}", lo, hi);
         match bound.value {
             Some(v) => outln!(
-                "automatic   {v:.6} ({} cells{})",
+                "automatic   {} ({} cells{})",
+                super::six_places(v),
                 bound.cells,
                 if bound.converged {
                     ", converged"
@@ -76,7 +87,7 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             ),
             None => outln!("automatic   unbounded"),
         }
-        if let Some(c) = &culprit {
+        if let Some((_, c)) = &culprit {
             outln!("{c}");
         }
         match s.lipschitz {
@@ -84,7 +95,8 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             None => outln!("declared    none"),
         }
         outln!(
-            "sampled     {sampled:.6} (max |grad f| from {} samples + local refinement)",
+            "sampled     {} (max |grad f| from {} samples + local refinement)",
+            super::six_places(sampled),
             a.samples
         );
         if let Some(r) = ratio {
@@ -92,7 +104,9 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
         }
         match (in_force, sound) {
             // A `.vm` tape has no statement to declare one in.
-            (None, _) if crate::compile::is_vm(&l.name) => outln!("sound       no bound: pass --lipschitz to render"),
+            (None, _) if crate::compile::is_vm(&l.name, &l.text) => {
+                outln!("sound       no bound: pass --lipschitz to render")
+            }
             (None, _) => outln!("sound       no bound: add a `lipschitz` statement or pass --lipschitz to render"),
             (Some(_), true) => outln!("sound       yes"),
             (Some(_), false) => {

@@ -3,6 +3,7 @@
 use super::input::{compile_text, read_text};
 use super::{CliError, SurfaceArgs};
 use crate::eval::{GradEval, PointEval};
+use crate::json::Number;
 use std::io::{BufWriter, Write};
 
 /// Arguments of `imp eval`.
@@ -71,9 +72,10 @@ pub fn run(a: EvalArgs) -> Result<u8, CliError> {
         })?;
         let r = if a.grad {
             let g = grads.eval(p);
-            writeln!(out, "{} {} {} {}", g.v, g.d[0], g.d[1], g.d[2])
+            let [gx, gy, gz] = g.d.map(Number);
+            writeln!(out, "{} {gx} {gy} {gz}", Number(g.v))
         } else {
-            writeln!(out, "{}", values.eval(p))
+            writeln!(out, "{}", Number(values.eval(p)))
         };
         if let Err(e) = r {
             return super::closed_pipe_is_done(e).map(|()| 0);

@@ -94,6 +94,16 @@ struct TapeArgs {
     surface: SurfaceArgs,
 }
 
+/// A bound or gradient for a person: six decimals, or six significant
+/// digits with an exponent where six decimals would show nothing or too much.
+pub(crate) fn six_places(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-3..1e12).contains(&v.abs()) {
+        format!("{v:.6}")
+    } else {
+        format!("{v:.6e}")
+    }
+}
+
 /// Writes to stdout (see [`outln`]).
 pub(crate) fn write_stdout(text: std::fmt::Arguments) -> Result<(), CliError> {
     std::io::stdout().lock().write_fmt(text).or_else(closed_pipe_is_done)

@@ -185,7 +185,7 @@ fn choose_bound(
         if b.value.is_none_or(|v| l < v) {
             errln!(
                 "warning: --lipschitz {l} is below the automatic bound ({}): a bound below the true one may leave holes",
-                b.value.map_or("unbounded".to_string(), |v| format!("{v:.6}"))
+                b.value.map_or("unbounded".to_string(), super::six_places)
             );
         }
         return Ok((l, "flag", t.elapsed().as_secs_f64()));
@@ -205,7 +205,7 @@ fn choose_bound(
                 )
             });
             // A `.vm` tape has no statement to declare one in.
-            let advice = if crate::compile::is_vm(&loaded.name) {
+            let advice = if crate::compile::is_vm(&loaded.name, &loaded.text) {
                 "pass --lipschitz"
             } else {
                 "add a `lipschitz` statement or pass --lipschitz"

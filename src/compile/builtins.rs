@@ -317,10 +317,18 @@ fn blend(
     span: Span,
 ) -> Result<NodeId, Diagnostic> {
     if let Some(kv) = l.graph.constant(k) {
+        if kv == 0.0 {
+            // The blend's limit as its width vanishes (the formula is 0 / 0).
+            let hard = match op {
+                BlendOp::SMin => BinaryOp::Min,
+                BlendOp::SMax => BinaryOp::Max,
+            };
+            return Ok(l.graph.binary(hard, a, b, span));
+        }
         if !(kv > 0.0 && kv.is_finite()) {
             return Err(Diagnostic::new(
                 k_span,
-                format!("a blend width must be positive, found {kv}"),
+                format!("a blend width must be positive (or 0: a plain min or max), found {kv}"),
             ));
         }
         return Ok(l.graph.blend(op, a, b, kv, span));

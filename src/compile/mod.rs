@@ -102,16 +102,17 @@ pub struct Surface {
     pub seed: u64,
 }
 
-/// Whether the file `name` is read as a `.vm` tape (which, unlike a `.imp`
-/// file, cannot declare a Lipschitz bound).
-pub fn is_vm(name: &str) -> bool {
-    name.ends_with(".vm")
+/// Whether `text`, read from the file `name`, is a `.vm` tape (which,
+/// unlike a `.imp` file, cannot declare a Lipschitz bound): by its name's
+/// ending, or from stdin (`-`) by its first line of code.
+pub fn is_vm(name: &str, text: &str) -> bool {
+    name.ends_with(".vm") || (name == "-" && vm::looks_like_vm(text))
 }
 
 /// Compiles a source text read from the file `name`: the `.vm` tape format
 /// when [`is_vm`], else the `.imp` language.
 pub fn compile_named(name: &str, text: &str) -> Result<Surface, Diagnostic> {
-    if is_vm(name) {
+    if is_vm(name, text) {
         compile_vm(text)
     } else {
         compile_source(text)
@@ -288,6 +289,12 @@ impl Settings {
                 };
                 let eye = vector(l, eye, "the camera eye")?;
                 let target = target.as_ref().map(|t| vector(l, t, "the camera target")).transpose()?;
+                if target == Some(eye) {
+                    return Err(Diagnostic::new(
+                        stmt.span,
+                        "the camera's eye and target are the same point: it would look nowhere",
+                    ));
+                }
                 let fov = match fov {
                     None => None,
                     Some(f) => {

@@ -278,12 +278,18 @@ fn error_constant_settings() {
     assert!(err("bounds [1, 0, 0] .. [0, 1, 1]; surface x;").contains("lower coordinate"));
     assert!(err("bounds [-5e307, 0, 0] .. [5e307, 1, 1]; surface x;").contains("within +-1e150"));
     assert!(Bounds::new([-1e150; 3], [1e150; 3]).is_ok());
+    assert!(err("camera eye [1, 2, 3] target [1, 2, 3]; surface x;").contains("the same point"));
     assert!(Bounds::new([0.0; 3], [f64::NAN; 3]).is_err());
     assert!(err("seed 1.5; surface x;").contains("non-negative integer"));
     assert!(err("blobs b { blob [x, 0, 0] radius 1; } surface b(p);").contains("must be a constant"));
     assert!(err("blobs b { blob [0, 0, 0] radius 0; } surface b(p);").contains("must be positive"));
     assert!(err("blobs b { kernel gauss; blob [0, 0, 0] radius 1; } surface b(p);").contains("unknown kernel"));
-    assert!(err("surface smin(x, y, 0);").contains("blend width must be positive"));
+    assert!(err("surface smin(x, y, -1);").contains("blend width must be positive"));
+    // Width 0: the hard min and max.
+    for (src, v) in [("surface smin(x, y, 0);", -1.0), ("surface smax(x, y, 0);", 2.0)] {
+        let s = compile_source(src).unwrap();
+        assert_eq!(PointEval::new(&s.tape).eval([-1.0, 2.0, 0.0]), v, "{src}");
+    }
     assert!(err("surface fbm(p, 0);").contains("octaves must be an integer"));
     assert!(err("surface x; color [1, 1, 1]; color [0, 0, 0];").contains("a second `color`"));
 }

@@ -16,6 +16,35 @@ pub const VM_BOUNDS: Bounds = Bounds {
     hi: [1.0; 3],
 };
 
+/// The opcodes of the format taking one argument.
+const UNARY: &[&str] = &[
+    "neg", "abs", "sqrt", "square", "floor", "ceil", "round", "sin", "cos", "tan", "asin", "acos", "atan", "exp", "ln",
+    "not",
+];
+/// The opcodes of the format taking two arguments.
+const BINARY: &[&str] = &[
+    "add", "sub", "mul", "div", "min", "max", "atan2", "compare", "mod", "and", "or",
+];
+
+/// Whether `text` (read from stdin, which has no name to tell) is a `.vm`
+/// tape: its first line of code is `NAME OPCODE ...`, which no `.imp`
+/// statement is (each starts with a keyword and ends with `;`).
+pub fn looks_like_vm(text: &str) -> bool {
+    let Some(code) = text
+        .lines()
+        .map(|l| l.split('#').next().unwrap_or(""))
+        .find(|c| !c.trim().is_empty())
+    else {
+        return false;
+    };
+    let words: Vec<&str> = code.split_whitespace().collect();
+    !code.contains(';')
+        && words.len() >= 2
+        && (["const", "var-x", "var-y", "var-z"].contains(&words[1])
+            || UNARY.contains(&words[1])
+            || BINARY.contains(&words[1]))
+}
+
 /// Compiles a `.vm` text.
 pub fn compile_vm(source: &str) -> Result<Surface, Diagnostic> {
     let mut g = Graph::new();
@@ -66,7 +95,9 @@ pub fn compile_vm(source: &str) -> Result<Surface, Diagnostic> {
                 let (text, sp) = args[0];
                 let v: f64 = text
                     .parse()
-                    .map_err(|_| Diagnostic::new(sp, format!("`{text}` is not a number")))?;
+                    .ok()
+                    .filter(|v: &f64| v.is_finite())
+                    .ok_or_else(|| Diagnostic::new(sp, format!("`{text}` is not a finite number")))?;
                 g.constant_node(v, span)
             }
             "var-x" | "var-y" | "var-z" => {
@@ -159,13 +190,17 @@ mod tests {
         let e = compile_vm(src).unwrap_err().locate("m.vm", src);
         assert_eq!((e.line, e.column), (2, 3));
         assert!(e.message.contains("frob"));
+        for c in ["nan", "inf", "1e999", "one"] {
+            let src = format!("x var-x\nc const {c}\n");
+            let e = compile_vm(&src).unwrap_err().locate("m.vm", &src);
+            assert_eq!((e.line, e.column), (2, 9), "{c}");
+            assert!(e.message.contains("is not a finite number"), "{c}: {}", e.message);
+        }
     }
 
     #[test]
     fn every_opcode_of_the_format_compiles() {
-        let unary = "neg abs sqrt square floor ceil round sin cos tan asin acos atan exp ln not";
-        let binary = "add sub mul div min max atan2 compare mod and or";
-        for op in unary.split(' ') {
+        for &op in UNARY {
             let src = format!("x var-x\nf {op} x\n");
             let s = compile_vm(&src).unwrap_or_else(|e| panic!("{op}: {}", e.message));
             assert!(
@@ -173,10 +208,30 @@ mod tests {
                 "{op}"
             );
         }
-        for op in binary.split(' ') {
+        for &op in BINARY {
             let src = format!("x var-x\ny var-y\nf {op} x y\n");
             let s = compile_vm(&src).unwrap_or_else(|e| panic!("{op}: {}", e.message));
             assert!(s.tape.disassemble().contains(op), "{op}: {}", s.tape.disassemble());
+        }
+    }
+
+    #[test]
+    fn tapes_are_told_from_imp_files_by_their_first_line() {
+        assert!(looks_like_vm("# a model\n\n_0 var-x\n_1 square _0\n"));
+        let examples = std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/examples")).unwrap();
+        for file in examples {
+            let path = file.unwrap().path();
+            assert!(!looks_like_vm(&std::fs::read_to_string(&path).unwrap()), "{path:?}");
+        }
+        for imp in [
+            "surface x;",
+            "# c\nlet a = x;\nsurface a;",
+            "surface\n  x;",
+            "let a =\n 1; surface a;",
+            "",
+            "# only",
+        ] {
+            assert!(!looks_like_vm(imp), "{imp:?}");
         }
     }
 

@@ -248,6 +248,15 @@ impl RenderOptions {
                 )));
             }
         }
+        if let Some(r) = self.regions.iter().find(|r| r.x >= width || r.y >= height) {
+            return Err(RenderError::BadOption(format!(
+                "the region {},{},{},{} lies outside the {width}x{height} image",
+                r.x,
+                r.y,
+                r.x + r.w,
+                r.y + r.h
+            )));
+        }
         for (name, value) in [
             ("max_steps", self.max_steps),
             ("initial_size", self.initial_size),
@@ -327,5 +336,9 @@ mod tests {
         assert!(with(&|o| o.local_refine = Some(0)).is_err());
         assert!(with(&|o| o.local_refine = Some(MAX_LOCAL_REFINE + 1)).is_err());
         assert!(with(&|o| o.local_refine = Some(MAX_LOCAL_REFINE)).is_ok());
+        let (w, h) = (ok.width, ok.height);
+        assert!(with(&|o| o.regions = vec![Rect::new(w - 1, h - 1, 50, 50)]).is_ok());
+        assert!(with(&|o| o.regions = vec![Rect::new(0, 0, 1, 1), Rect::new(w, 0, 1, 1)]).is_err());
+        assert!(with(&|o| o.regions = vec![Rect::new(0, h, 1, 1)]).is_err());
     }
 }
