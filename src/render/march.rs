@@ -232,12 +232,12 @@ enum Phase {
         /// Where f is evaluated next, inside `(lo, hi)`.
         at: f64,
     },
-    /// After a graze at `hit`: the `k`th probe, at `tp`, for a sign change
-    /// beyond `lo` (the last point known to have the front's sign, `f_lo`).
+    /// After a graze at the front: the `k`th probe, at `tp`, for a sign
+    /// change beyond `lo` (the last point known to have the front's sign,
+    /// `f_lo`).
     Graze {
         tp: f64,
         k: u32,
-        hit: f64,
         lo: f64,
         f_lo: f64,
     },
@@ -424,7 +424,7 @@ impl RayMarch {
             } else {
                 (t, f)
             };
-            return self.graze(t, lo, f_lo, 1);
+            return self.graze(lo, f_lo, 1);
         }
         if self.crawls(d, w, mp) {
             let len = if self.seg_len > 0.0 {
@@ -543,24 +543,23 @@ impl RayMarch {
         (root.is_finite() && root > t).then_some(root)
     }
 
-    /// The `k`th probe after a graze at `hit` (`k` footprints beyond `lo`,
-    /// the last point of the front's sign), or the hit at `hit` once
+    /// The `k`th probe after a graze at the front (`k` footprints beyond
+    /// `lo`, the last point of the front's sign), or its check once
     /// [`GRAZE_PROBES`] found no sign change.
-    fn graze(&mut self, hit: f64, lo: f64, f_lo: f64, k: u32) {
+    fn graze(&mut self, lo: f64, f_lo: f64, k: u32) {
         let tp = (lo + self.footprint.at(lo)).min(self.t_exit);
         if k > GRAZE_PROBES || tp <= lo {
-            return self.confirm(hit);
+            return self.confirm();
         }
-        self.phase = Phase::Graze { tp, k, hit, lo, f_lo };
+        self.phase = Phase::Graze { tp, k, lo, f_lo };
     }
 
-    /// Starts the check of a graze at the front `hit` that found no sign
-    /// change: there `|f| / L` is below [`GRAZE_FRACTION`] of a footprint,
-    /// which puts the surface that near only where the bound `L` is near
-    /// |grad f| (a bound far above it, sound but loose, would make a hit of
-    /// every slow step and swell the surface).
-    fn confirm(&mut self, hit: f64) {
-        debug_assert_eq!(hit, self.t, "a graze starts at the front");
+    /// Starts the check of a graze at the front that found no sign change:
+    /// there `|f| / L` is below [`GRAZE_FRACTION`] of a footprint, which
+    /// puts the surface that near only where the bound `L` is near |grad f|
+    /// (a bound far above it, sound but loose, would make a hit of every
+    /// slow step and swell the surface).
+    fn confirm(&mut self) {
         self.phase = Phase::Confirm { axis: 0, sum_sq: 0.0 };
     }
 
@@ -665,8 +664,7 @@ impl RayMarch {
             Phase::Probe { tp, .. } => tp,
             Phase::Refine { at, .. } => at,
             Phase::Graze { tp, .. } => tp,
-            Phase::Confirm { .. } => self.t,
-            Phase::Step | Phase::Segment { .. } | Phase::Done(_) => self.t,
+            Phase::Step | Phase::Confirm { .. } | Phase::Segment { .. } | Phase::Done(_) => self.t,
         }
     }
 }
@@ -811,9 +809,9 @@ impl RayMarch {
                     self.bracket(lo, f_lo, at, f, n + 1, mp);
                 }
             }
-            Phase::Graze { tp, k, hit, lo, f_lo } => {
+            Phase::Graze { tp, k, lo, f_lo } => {
                 if !f.is_finite() {
-                    return self.confirm(hit);
+                    return self.confirm();
                 }
                 if f == 0.0 {
                     return self.finish(Outcome::Hit(tp));
@@ -821,7 +819,7 @@ impl RayMarch {
                 if (f > 0.0) != (f_lo > 0.0) {
                     return self.bracket(lo, f_lo, tp, f, 0, mp);
                 }
-                self.graze(hit, tp, f, k + 1);
+                self.graze(tp, f, k + 1);
             }
             Phase::Confirm { axis, sum_sq } => self.confirm_take(axis, sum_sq, f, mp),
             Phase::Segment { .. } | Phase::Done(_) => {}
