@@ -199,6 +199,14 @@ impl Interval {
 
     /// Product. `0 * inf` is taken as 0 (the limit a bounded factor gives).
     pub fn mul(self, o: Interval) -> Interval {
+        // The common case first: four finite nonzero products, none of
+        // which underflowed to 0 or is NaN, widened by an ulp each way.
+        let (a, b, c, d) = (self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi);
+        let lo = a.min(b).min(c.min(d));
+        let hi = a.max(b).max(c.max(d));
+        if a * b * c * d != 0.0 && lo.is_finite() && hi.is_finite() && !(a + b + c + d).is_nan() {
+            return Interval::new(lo.next_down(), hi.next_up());
+        }
         if self.is_nan() || o.is_nan() {
             return Interval::new(f64::NAN, f64::NAN);
         }

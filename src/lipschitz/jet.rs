@@ -460,6 +460,11 @@ fn norm_up(xs: impl IntoIterator<Item = f64> + Clone) -> f64 {
     if scale == 0.0 || !scale.is_finite() {
         return scale;
     }
+    if (1e-140..1e140).contains(&scale) {
+        // Squares in range (a smaller term's square may go subnormal, off
+        // by at most 2.5e-324, nothing beside the largest's 1e-280).
+        return up(xs.into_iter().map(|x| x * x).sum::<f64>().sqrt());
+    }
     let sum: f64 = xs.into_iter().map(|x| (x / scale) * (x / scale)).sum();
     up(scale * up(sum.sqrt()))
 }
