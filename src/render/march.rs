@@ -30,6 +30,12 @@ const GRAZE_PROBES: u32 = 4;
 /// The step, in footprints, of the differences that estimate |grad f| at a
 /// graze before it counts as a hit.
 const CONFIRM_STEP: f64 = 1.0 / 64.0;
+/// A graze with no sign change ahead is a hit where `|f| / |grad f|` puts
+/// the surface within this fraction of the footprint: the pixel's footprint
+/// meets it. (Where f touches 0 to order k, as `g^k` does, `|f| / |grad f|`
+/// is a k-th of the distance: a sixteenth of a footprint left `g^2` and
+/// `g^4` surfaces to crawl to the step cap under loose bounds.)
+const GRAZE_HIT_FRACTION: f64 = 0.5;
 /// Refinement stops once the bracket is this fraction of the footprint.
 const BRACKET_FRACTION: f64 = 1.0 / 16.0;
 /// A probe aimed at a predicted crossing lands this fraction of the footprint beyond it.
@@ -448,12 +454,15 @@ impl RayMarch {
         // lies within the footprint, so that a bracket found there is
         // already narrow. When it lies beyond, a probe a footprint ahead
         // would most likely keep the sign (a ray crawling toward a far
-        // crossing paid one such probe per step): step. With no prediction
-        // (or a wrong one: inside the empty stretch, or short of a probe
-        // that kept the sign), probe a footprint ahead.
+        // crossing paid one such probe per step): step, while a probe that
+        // kept the sign lies half a footprint ahead or more, so that a
+        // wrong prediction (f curving toward 0) costs at most a probe per
+        // half footprint. With no prediction (or a wrong one: inside the
+        // empty stretch, or short of a probe that kept the sign), probe a
+        // footprint ahead.
         let ahead = t + w;
         let aimed = match self.predicted_root(t, f) {
-            Some(root) if root > ahead => return self.step_by(d),
+            Some(root) if root > ahead && self.probed_t >= t + 0.5 * w => return self.step_by(d),
             Some(root) if root > t + d && root + PREDICT_BEYOND * w > self.probed_t => {
                 ahead.min(root + PREDICT_BEYOND * w)
             }
@@ -578,8 +587,8 @@ impl RayMarch {
 
     /// Takes f at the `axis`th confirm point: once all three are in, the
     /// graze is a hit if the first-order distance `|f| / |grad f|` to the
-    /// surface is within [`BRACKET_FRACTION`] of a footprint (the
-    /// tolerance of a bracketed hit), or if f was not finite there; else the
+    /// surface is within [`GRAZE_HIT_FRACTION`] of a footprint, or if f was
+    /// not finite there; else the
     /// ray marches on by the bound's steps, and grazes again only once `|f|`
     /// fell to a quarter (where f touches 0 without a sign change, as
     /// `g^2` does, `|f| / |grad f|` halves as `|f|` quarters).
@@ -593,7 +602,7 @@ impl RayMarch {
         }
         if axis < 2 {
             self.phase = Phase::Confirm { axis: axis + 1, sum_sq };
-        } else if self.last_f.abs() <= BRACKET_FRACTION * self.footprint.at(self.t) * sum_sq.sqrt() {
+        } else if self.last_f.abs() <= GRAZE_HIT_FRACTION * self.footprint.at(self.t) * sum_sq.sqrt() {
             self.finish(Outcome::Hit(self.t));
         } else {
             self.graze_below = 0.25 * self.last_f.abs();
@@ -746,7 +755,9 @@ impl Probe for RayMarch {
         let Phase::Segment { len, d } = self.phase else {
             unreachable!("a segment test is only asked for in the segment phase");
         };
-        self.steps = self.steps.saturating_add(1);
+        // It counts what it costs toward the cap: a crawl where each test
+        // frees a little (a bound far above |grad f|) is capped by its work.
+        self.steps = self.steps.saturating_add(mp.segment_cost);
         let free = match fact {
             SegmentFact::OneSigned => len,
             SegmentFact::Jet(jet) => segment_free(jet, self.last_f, self.dir, len, mp.lipschitz()),
@@ -949,13 +960,44 @@ mod tests {
     #[test]
     fn a_surface_touched_without_a_sign_change_is_a_graze_hit() {
         // f = (|p| - 1)^2 >= 0 touches 0 on the unit sphere; |grad f| <= 6
-        // over the box. Head on, the ray nears it by ever smaller steps and
-        // no probe changes sign: the graze is confirmed once |f| / |grad f|
-        // is within a sixteenth of a footprint (about 0.04 there).
+        // over the box, and L = 60 is ten times that. Head on, the ray nears
+        // it by ever smaller steps and no probe changes sign. The first graze
+        // (|f| / L below a thousandth of a footprint, about 0.04 there) is
+        // 0.049 away, where |f| / |grad f| = 0.0245 is more than half a
+        // footprint: marching on, it grazes again once |f| quartered, at
+        // about 0.0245, which is a hit.
         let touching = FnField::new(|p| (p.length() - 1.0).powi(2), DVec3::splat(-2.0), DVec3::splat(2.0));
-        let (o, _) = march(&touching, 6.0, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z);
+        let (o, _) = march(&touching, 60.0, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z);
         let Outcome::Hit(t) = o else { panic!("miss") };
-        assert!(t < 4.0 && t > 4.0 - 0.04 / 8.0, "t={t}");
+        assert!(t < 4.0 && t > 4.0 - 0.04, "t={t}");
+    }
+
+    #[test]
+    fn a_segment_test_counts_its_cost_toward_the_cap() {
+        let (s, l) = &segment_surfaces()[0];
+        let field = crate::render::TapeField::new(s);
+        let local = LocalBounds::build(&field, *l, 8, &|_| 1, &|| false).expect("local bounds");
+        let eye = DVec3::new(0.0, 0.0, 5.0);
+        let mp = MarchParams::new(*l, field.bounds(), eye, 10_000)
+            .with_local(local)
+            .with_segments(50.0);
+        assert!(mp.segment_cost > 1);
+        let spec = RaySpec {
+            origin: eye,
+            dir: DVec3::NEG_Z,
+            t_start: 0.0,
+            t_end: f64::INFINITY,
+            footprint: Footprint {
+                per_unit: 0.01,
+                min: 1e-6,
+            },
+            steps: 0,
+        };
+        let mut ray = RayMarch::new(0, spec, &mp);
+        ray.last_f = 1.0;
+        ray.phase = Phase::Segment { len: 0.01, d: 0.001 };
+        ray.advance_segment(&SegmentFact::OneSigned, &mp);
+        assert_eq!(ray.steps, mp.segment_cost);
     }
 
     #[test]
