@@ -129,7 +129,8 @@ pub(crate) fn write_stderr(text: std::fmt::Arguments) {
 pub(crate) fn seconds_flag(flag: &str, value: Option<f64>) -> Result<Option<std::time::Duration>, CliError> {
     match value {
         Some(t) if t.is_nan() || t < 0.0 => Err(CliError::Usage(format!(
-            "{flag} must be a non-negative number of seconds, found {t}"
+            "{flag} must be a non-negative number of seconds, found {}",
+            crate::json::Number(t)
         ))),
         Some(t) => Ok(std::time::Duration::try_from_secs_f64(t).ok()),
         None => Ok(None),

@@ -178,13 +178,15 @@ fn choose_bound(
     if let Some(l) = a.lipschitz {
         if !(l.is_finite() && l > 0.0) {
             return Err(CliError::Usage(format!(
-                "--lipschitz must be a positive number, found {l}"
+                "--lipschitz must be a positive number, found {}",
+                crate::json::Number(l)
             )));
         }
         let b = auto();
         if b.value.is_none_or(|v| l < v) {
             errln!(
-                "warning: --lipschitz {l} is below the automatic bound ({}): a bound below the true one may leave holes",
+                "warning: --lipschitz {} is below the automatic bound ({}): a bound below the true one may leave holes",
+                crate::json::Number(l),
                 b.value.map_or("unbounded".to_string(), super::six_places)
             );
         }

@@ -38,7 +38,8 @@ pub fn run(a: ViewArgs) -> Result<u8, CliError> {
     if let Some(l) = a.lipschitz {
         if !(l.is_finite() && l > 0.0) {
             return Err(CliError::Usage(format!(
-                "--lipschitz must be a positive number, found {l}"
+                "--lipschitz must be a positive number, found {}",
+                crate::json::Number(l)
             )));
         }
     }

@@ -12,6 +12,7 @@ use super::graph::NodeId;
 use super::lower::{expect_arity, Lowerer};
 use super::value::Value;
 use crate::blobs::{Blob, BlobSet, Kernel};
+use crate::json::Number;
 use crate::lang::ast::Ident;
 use crate::lang::{Diagnostic, Span};
 use crate::tape::{BinaryOp, BlendOp, UnaryOp};
@@ -210,7 +211,7 @@ pub fn call(l: &mut Lowerer, name: &Ident, args: Args, span: Span) -> Result<Val
             if !(r > 0.0 && r.is_finite()) {
                 return Err(Diagnostic::new(
                     args[1].1,
-                    format!("a kernel radius must be positive, found {r}"),
+                    format!("a kernel radius must be positive, found {}", Number(r)),
                 ));
             }
             let kernel = Kernel::from_name(&name.name).expect("kernel names are built-ins");
@@ -328,7 +329,10 @@ fn blend(
         if !(kv > 0.0 && kv.is_finite()) {
             return Err(Diagnostic::new(
                 k_span,
-                format!("a blend width must be positive (or 0: a plain min or max), found {kv}"),
+                format!(
+                    "a blend width must be positive (or 0: a plain min or max), found {}",
+                    Number(kv)
+                ),
             ));
         }
         return Ok(l.graph.blend(op, a, b, kv, span));

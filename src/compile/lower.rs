@@ -4,6 +4,7 @@
 use super::graph::{Graph, NodeId};
 use super::value::Value;
 use crate::blobs::{Blob, BlobSet, Kernel};
+use crate::json::Number;
 use crate::lang::ast::{AddOp, BlobDef, Expr, ExprKind, Ident, MulOp};
 use crate::lang::{Diagnostic, Span};
 use crate::noise::Noise;
@@ -515,7 +516,7 @@ impl<'a> Lowerer<'a> {
             if !(radius > 0.0 && radius.is_finite()) {
                 return Err(Diagnostic::new(
                     d.radius.span,
-                    format!("a blob radius must be positive, found {radius}"),
+                    format!("a blob radius must be positive, found {}", Number(radius)),
                 ));
             }
             let strength = match &d.strength {

@@ -17,6 +17,7 @@ mod vm;
 
 pub use vm::compile_vm;
 
+use crate::json::Number;
 use crate::lang::ast::{Program, Stmt, StmtKind};
 use crate::lang::{self, Diagnostic, Span};
 use crate::tape::Tape;
@@ -225,7 +226,7 @@ fn find_seed(program: &Program) -> Result<u64, Diagnostic> {
             if !(s >= 0.0 && s.fract() == 0.0 && s < 9.007_199_254_740_992e15) {
                 return Err(Diagnostic::new(
                     e.span,
-                    format!("the seed must be a non-negative integer, found {s}"),
+                    format!("the seed must be a non-negative integer, found {}", Number(s)),
                 ));
             }
             seed = Some(s as u64);
@@ -277,7 +278,7 @@ impl Settings {
                 if !(k > 0.0 && k.is_finite()) {
                     return Err(Diagnostic::new(
                         e.span,
-                        format!("the Lipschitz bound must be positive, found {k}"),
+                        format!("the Lipschitz bound must be positive, found {}", Number(k)),
                     ));
                 }
                 self.lipschitz = Some((k, e.span));
@@ -303,7 +304,10 @@ impl Settings {
                         if !(d > 0.0 && d < 180.0) {
                             return Err(Diagnostic::new(
                                 f.span,
-                                format!("the field of view must be between 0 and 180 degrees, found {d}"),
+                                format!(
+                                    "the field of view must be between 0 and 180 degrees, found {}",
+                                    Number(d)
+                                ),
                             ));
                         }
                         Some(d)
@@ -321,7 +325,7 @@ impl Settings {
                         if !(k >= 0.0 && k.is_finite()) {
                             return Err(Diagnostic::new(
                                 e.span,
-                                format!("the light intensity must be non-negative, found {k}"),
+                                format!("the light intensity must be non-negative, found {}", Number(k)),
                             ));
                         }
                         k
