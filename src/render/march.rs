@@ -883,10 +883,10 @@ mod tests {
         (out, rounds)
     }
 
-    /// The outcome, the rounds run and the rays counted as capped.
-    fn march_capped(field: &FnField, l: f64, origin: DVec3, dir: DVec3, cap: u32) -> (Outcome, u64, u64) {
-        let mp = params(l, cap);
-        let spec = RaySpec {
+    /// A ray from `origin` along `dir` (normalized), a footprint of 0.01
+    /// per unit of distance, born with `steps` spent.
+    fn ray_spec(origin: DVec3, dir: DVec3, steps: u32) -> RaySpec {
+        RaySpec {
             origin,
             dir: dir.normalize(),
             t_start: 0.0,
@@ -895,8 +895,14 @@ mod tests {
                 per_unit: 0.01,
                 min: 1e-6,
             },
-            steps: 0,
-        };
+            steps,
+        }
+    }
+
+    /// The outcome, the rounds run and the rays counted as capped.
+    fn march_capped(field: &FnField, l: f64, origin: DVec3, dir: DVec3, cap: u32) -> (Outcome, u64, u64) {
+        let mp = params(l, cap);
+        let spec = ray_spec(origin, dir, 0);
         let mut out = Outcome::Miss;
         let (rounds, done) = run_rays(
             field,
@@ -982,18 +988,7 @@ mod tests {
             .with_local(local)
             .with_segments(50.0);
         assert!(mp.segment_cost > 1);
-        let spec = RaySpec {
-            origin: eye,
-            dir: DVec3::NEG_Z,
-            t_start: 0.0,
-            t_end: f64::INFINITY,
-            footprint: Footprint {
-                per_unit: 0.01,
-                min: 1e-6,
-            },
-            steps: 0,
-        };
-        let mut ray = RayMarch::new(0, spec, &mp);
+        let mut ray = RayMarch::new(0, ray_spec(eye, DVec3::NEG_Z, 0), &mp);
         ray.last_f = 1.0;
         ray.phase = Phase::Segment { len: 0.01, d: 0.001 };
         ray.advance_segment(&SegmentFact::OneSigned, &mp);
@@ -1022,17 +1017,7 @@ mod tests {
         assert_eq!(capped, 1, "the capped ray is counted");
         // A ray born with its cap spent (its cone's steps) is a counted miss too.
         let mp = params(1.0, 50);
-        let spec = |steps| RaySpec {
-            origin: DVec3::new(0.0, 0.0, 5.0),
-            dir: DVec3::NEG_Z,
-            t_start: 0.0,
-            t_end: f64::INFINITY,
-            footprint: Footprint {
-                per_unit: 0.01,
-                min: 1e-6,
-            },
-            steps,
-        };
+        let spec = |steps| ray_spec(DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z, steps);
         assert_eq!(RayMarch::new(0, spec(50), &mp).outcome(), Some(Outcome::Miss));
         assert_eq!(mp.capped_rays(), 1);
         assert_eq!(RayMarch::new(0, spec(49), &mp).outcome(), None);
