@@ -16,15 +16,44 @@ pub const VM_BOUNDS: Bounds = Bounds {
     hi: [1.0; 3],
 };
 
-/// The opcodes of the format taking one argument.
-const UNARY: &[&str] = &[
-    "neg", "abs", "sqrt", "square", "floor", "ceil", "round", "sin", "cos", "tan", "asin", "acos", "atan", "exp", "ln",
-    "not",
+/// The opcodes of the format taking one argument, and their ops.
+const UNARY: &[(&str, UnaryOp)] = &[
+    ("neg", UnaryOp::Neg),
+    ("abs", UnaryOp::Abs),
+    ("sqrt", UnaryOp::Sqrt),
+    ("square", UnaryOp::Square),
+    ("floor", UnaryOp::Floor),
+    ("ceil", UnaryOp::Ceil),
+    ("round", UnaryOp::Round),
+    ("sin", UnaryOp::Sin),
+    ("cos", UnaryOp::Cos),
+    ("tan", UnaryOp::Tan),
+    ("asin", UnaryOp::Asin),
+    ("acos", UnaryOp::Acos),
+    ("atan", UnaryOp::Atan),
+    ("exp", UnaryOp::Exp),
+    ("ln", UnaryOp::Ln),
+    ("not", UnaryOp::Not),
 ];
-/// The opcodes of the format taking two arguments.
-const BINARY: &[&str] = &[
-    "add", "sub", "mul", "div", "min", "max", "atan2", "compare", "mod", "and", "or",
+/// The opcodes of the format taking two arguments, and their ops.
+const BINARY: &[(&str, BinaryOp)] = &[
+    ("add", BinaryOp::Add),
+    ("sub", BinaryOp::Sub),
+    ("mul", BinaryOp::Mul),
+    ("div", BinaryOp::Div),
+    ("min", BinaryOp::Min),
+    ("max", BinaryOp::Max),
+    ("atan2", BinaryOp::Atan2),
+    ("compare", BinaryOp::Compare),
+    ("mod", BinaryOp::Mod),
+    ("and", BinaryOp::And),
+    ("or", BinaryOp::Or),
 ];
+
+/// The op of `opcode` in `table`.
+fn lookup<T: Copy>(table: &[(&str, T)], opcode: &str) -> Option<T> {
+    table.iter().find(|(name, _)| *name == opcode).map(|&(_, op)| op)
+}
 
 /// Whether `text` (read from stdin, which has no name to tell) is a `.vm`
 /// tape: its first line of code is `NAME OPCODE ...`, which no `.imp`
@@ -41,8 +70,8 @@ pub fn looks_like_vm(text: &str) -> bool {
     !code.contains(';')
         && words.len() >= 2
         && (["const", "var-x", "var-y", "var-z"].contains(&words[1])
-            || UNARY.contains(&words[1])
-            || BINARY.contains(&words[1]))
+            || lookup(UNARY, words[1]).is_some()
+            || lookup(BINARY, words[1]).is_some())
 }
 
 /// Compiles a `.vm` text.
@@ -104,49 +133,19 @@ pub fn compile_vm(source: &str) -> Result<Surface, Diagnostic> {
                 want(0)?;
                 g.input(opcode.as_bytes()[4] - b'x', span)
             }
-            "neg" | "abs" | "sqrt" | "square" | "sin" | "cos" | "exp" | "ln" | "tan" | "asin" | "acos" | "atan"
-            | "floor" | "ceil" | "round" | "not" => {
-                want(1)?;
-                let op = match opcode {
-                    "neg" => UnaryOp::Neg,
-                    "abs" => UnaryOp::Abs,
-                    "sqrt" => UnaryOp::Sqrt,
-                    "square" => UnaryOp::Square,
-                    "sin" => UnaryOp::Sin,
-                    "cos" => UnaryOp::Cos,
-                    "ln" => UnaryOp::Ln,
-                    "tan" => UnaryOp::Tan,
-                    "asin" => UnaryOp::Asin,
-                    "acos" => UnaryOp::Acos,
-                    "atan" => UnaryOp::Atan,
-                    "floor" => UnaryOp::Floor,
-                    "ceil" => UnaryOp::Ceil,
-                    "round" => UnaryOp::Round,
-                    "not" => UnaryOp::Not,
-                    _ => UnaryOp::Exp,
-                };
-                let a = arg(0)?;
-                g.unary(op, a, span)
+            opcode => {
+                if let Some(op) = lookup(UNARY, opcode) {
+                    want(1)?;
+                    let a = arg(0)?;
+                    g.unary(op, a, span)
+                } else if let Some(op) = lookup(BINARY, opcode) {
+                    want(2)?;
+                    let (a, b) = (arg(0)?, arg(1)?);
+                    g.binary(op, a, b, span)
+                } else {
+                    return Err(Diagnostic::new(op_span, format!("unknown opcode `{opcode}`")));
+                }
             }
-            "add" | "sub" | "mul" | "div" | "min" | "max" | "compare" | "atan2" | "mod" | "and" | "or" => {
-                want(2)?;
-                let op = match opcode {
-                    "add" => BinaryOp::Add,
-                    "sub" => BinaryOp::Sub,
-                    "mul" => BinaryOp::Mul,
-                    "div" => BinaryOp::Div,
-                    "min" => BinaryOp::Min,
-                    "compare" => BinaryOp::Compare,
-                    "atan2" => BinaryOp::Atan2,
-                    "mod" => BinaryOp::Mod,
-                    "and" => BinaryOp::And,
-                    "or" => BinaryOp::Or,
-                    _ => BinaryOp::Max,
-                };
-                let (a, b) = (arg(0)?, arg(1)?);
-                g.binary(op, a, b, span)
-            }
-            other => return Err(Diagnostic::new(op_span, format!("unknown opcode `{other}`"))),
         };
         names.insert(name, id);
         last = Some(id);
@@ -200,7 +199,7 @@ mod tests {
 
     #[test]
     fn every_opcode_of_the_format_compiles() {
-        for &op in UNARY {
+        for &(op, _) in UNARY {
             let src = format!("x var-x\nf {op} x\n");
             let s = compile_vm(&src).unwrap_or_else(|e| panic!("{op}: {}", e.message));
             assert!(
@@ -208,7 +207,7 @@ mod tests {
                 "{op}"
             );
         }
-        for &op in BINARY {
+        for &(op, _) in BINARY {
             let src = format!("x var-x\ny var-y\nf {op} x y\n");
             let s = compile_vm(&src).unwrap_or_else(|e| panic!("{op}: {}", e.message));
             assert!(s.tape.disassemble().contains(op), "{op}: {}", s.tape.disassemble());
