@@ -137,6 +137,17 @@ pub(crate) fn seconds_flag(flag: &str, value: Option<f64>) -> Result<Option<std:
     }
 }
 
+/// Checks `--lipschitz`: a positive finite number, if given.
+pub(crate) fn check_lipschitz_flag(value: Option<f64>) -> Result<(), CliError> {
+    match value {
+        Some(l) if !(l.is_finite() && l > 0.0) => Err(CliError::Usage(format!(
+            "--lipschitz must be a positive number, found {}",
+            crate::json::Number(l)
+        ))),
+        _ => Ok(()),
+    }
+}
+
 /// Runs the command line and returns the process exit code.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();

@@ -175,13 +175,8 @@ fn choose_bound(
         let opts = search_options(a.bound, u64::from(a.size.0) * u64::from(a.size.1), time_limit);
         global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts)
     };
+    super::check_lipschitz_flag(a.lipschitz)?;
     if let Some(l) = a.lipschitz {
-        if !(l.is_finite() && l > 0.0) {
-            return Err(CliError::Usage(format!(
-                "--lipschitz must be a positive number, found {}",
-                crate::json::Number(l)
-            )));
-        }
         let b = auto();
         if b.value.is_none_or(|v| l < v) {
             errln!(

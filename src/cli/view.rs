@@ -35,14 +35,7 @@ pub fn run(a: ViewArgs) -> Result<u8, CliError> {
         ));
     }
     let quit_after = super::seconds_flag("--quit-after", a.quit_after)?;
-    if let Some(l) = a.lipschitz {
-        if !(l.is_finite() && l > 0.0) {
-            return Err(CliError::Usage(format!(
-                "--lipschitz must be a positive number, found {}",
-                crate::json::Number(l)
-            )));
-        }
-    }
+    super::check_lipschitz_flag(a.lipschitz)?;
     let opts = ViewOptions {
         path: PathBuf::from(&a.surface.file),
         bounds: a.surface.bounds,
