@@ -312,9 +312,12 @@ impl Jet {
                 // |a grad a + b grad b|^2 <= (a^2 + b^2) (max(ka, kb)^2 + |grad a . grad b|)
                 // since 2|ab| <= a^2 + b^2: nested norms of orthogonal
                 // arguments (length(p) = hypot(hypot(x, y), z)) stay 1-Lipschitz.
-                // In units of kmax, whose square may underflow where kmax does not.
+                // In units of kmax where its square may underflow or overflow.
                 let kmax = a.k.max(b.k);
-                let ortho = if kmax > 0.0 && kmax.is_finite() {
+                let ortho = if SQUARES_SAFE.contains(&kmax) {
+                    let dot = (0..3).fold(Interval::point(0.0), |acc, i| acc.add(a.g[i].mul(b.g[i])));
+                    up((kmax * kmax + dot.mag()).sqrt())
+                } else if kmax > 0.0 && kmax.is_finite() {
                     let unit = 1.0 / kmax;
                     let dot = (0..3).fold(Interval::point(0.0), |acc, i| {
                         acc.add(a.g[i].scale(unit).mul(b.g[i].scale(unit)))
@@ -403,13 +406,17 @@ fn jacobian_norm(args: &[Jet]) -> f64 {
 /// closed-form largest eigenvalue of `M^T M` with a margin for its rounding
 /// (and never above the trace, which always bounds it).
 pub(crate) fn spectral_norm_bound(m: &[[f64; 3]; 3]) -> f64 {
-    // In units of the largest entry, whose square may underflow or
-    // overflow where the entry does not.
-    let scale = m.iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()));
-    if scale == 0.0 || !scale.is_finite() {
-        return scale;
+    // In units of the largest entry where its square may underflow or
+    // overflow.
+    let largest = m.iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()));
+    if largest == 0.0 || !largest.is_finite() {
+        return largest;
     }
-    let m = m.map(|row| row.map(|v| v / scale));
+    let (scale, m) = if SQUARES_SAFE.contains(&largest) {
+        (1.0, *m)
+    } else {
+        (largest, m.map(|row| row.map(|v| v / largest)))
+    };
     let mut s = [[0.0; 3]; 3];
     for i in 0..3 {
         for j in 0..3 {
@@ -446,6 +453,10 @@ fn norm_max(g: &[Interval; 3]) -> f64 {
     norm_up(g.map(|i| i.mag()))
 }
 
+/// Magnitudes whose squares (and sums of a few) neither underflow nor
+/// overflow: norms of terms up to these need no scaling.
+const SQUARES_SAFE: std::ops::Range<f64> = 1e-140..1e140;
+
 /// `sqrt(sum x_i^2)` of non-negative `x_i`, rounded up, in units of the
 /// largest: squares of gradients below 1e-154 underflow to 0 (a bound of 0
 /// for `1e-170 x`), those above 1e154 overflow.
@@ -460,7 +471,7 @@ fn norm_up(xs: impl IntoIterator<Item = f64> + Clone) -> f64 {
     if scale == 0.0 || !scale.is_finite() {
         return scale;
     }
-    if (1e-140..1e140).contains(&scale) {
+    if SQUARES_SAFE.contains(&scale) {
         // Squares in range (a smaller term's square may go subnormal, off
         // by at most 2.5e-324, nothing beside the largest's 1e-280).
         return up(xs.into_iter().map(|x| x * x).sum::<f64>().sqrt());
