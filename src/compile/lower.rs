@@ -441,7 +441,8 @@ impl<'a> Lowerer<'a> {
             e = Some(val);
         }
         let Some(n) = e else { return Ok(Value::Scalar(b)) };
-        let exp_span = exps[0].span;
+        // The whole exponent, `2^0.5` of `x^2^0.5`.
+        let exp_span = exps[0].span.to(exps[exps.len() - 1].span);
         if !(n >= 0.0 && n.fract() == 0.0 && n <= 1e6) {
             return Err(Diagnostic::new(
                 exp_span,

@@ -243,6 +243,9 @@ fn error_non_integer_exponent() {
     assert!(err("surface x ^ 1.5;").contains("non-negative integer exponent"));
     assert!(err("surface x ^ y;").contains("constant non-negative integer exponent"));
     assert!(err("surface x ^ (0 - 2);").contains("non-negative integer exponent"));
+    // The caret covers the whole exponent of a tower, `2^0.5`.
+    let e = err("surface x^2^0.5;");
+    assert!(e.contains("| surface x^2^0.5;\n  |           ^^^^^"), "{e}");
 }
 
 #[test]
