@@ -91,6 +91,11 @@
 //! most `1e-18` at the cutoff spheres; the Lipschitz bound is that of the
 //! exact `B`.)
 //!
+//! [`BlobSet::untruncated`] (the language's kernel function `blinn(v, R)`,
+//! one blob) asks for errors of exactly 0 instead: its cutoff lies where
+//! `exp(-4 q^2)` and the slope bound underflow to 0 (`q_c = 13.75`), so it
+//! evaluates the kernel's formula everywhere.
+//!
 //! # Spatial index
 //!
 //! Blobs are binned into *levels* by support radius `rho = q_c R` (factors of
@@ -769,7 +774,9 @@ impl fmt::Debug for BlobSet {
 }
 
 /// Blinn cutoff and truncation bounds of a set (see the module docs).
-fn blinn_cutoff(blobs: &[Blob]) -> (f64, f64, f64) {
+/// The cutoff is the first whose error bounds are below `truncation`, or
+/// both exactly 0.
+fn blinn_cutoff(blobs: &[Blob], truncation: f64) -> (f64, f64, f64) {
     // Margin 1.001 covers the rounding of the sums and of `exp`.
     let sw: f64 = blobs.iter().map(|b| b.strength.abs()).sum::<f64>() * 1.001;
     let sg: f64 = blobs.iter().map(|b| b.strength.abs() / b.radius).sum::<f64>() * 1.001;
@@ -778,7 +785,7 @@ fn blinn_cutoff(blobs: &[Blob]) -> (f64, f64, f64) {
         let e = (-4.0 * q * q).exp();
         let (vt, gt) = (sw * e, sg * 8.0 * q * e);
         // exp underflows to 0 long before q = 40 for valid blobs.
-        if (vt < BLINN_TRUNCATION && gt < BLINN_TRUNCATION) || q >= 40.0 {
+        if (vt < truncation && gt < truncation) || (vt == 0.0 && gt == 0.0) || q >= 40.0 {
             return (q, vt, gt);
         }
         q += 0.25;
@@ -799,12 +806,27 @@ impl BlobSet {
     /// If a blob is not [`Blob::is_valid`] (callers validate first), or if
     /// there are more than `2^31` blobs or index entries.
     pub fn new(kernel: Kernel, blobs: Vec<Blob>) -> Self {
+        Self::truncated_at(kernel, blobs, BLINN_TRUNCATION)
+    }
+
+    /// As [`BlobSet::new`], but a Blinn term is dropped only where it is 0
+    /// in `f64` (`exp(-4 q^2)` underflows beyond `q` of about 13.7), so the
+    /// sum is the untruncated one. Fine for a few blobs (the kernel
+    /// functions `blinn(v, R)` of the language); a large set pays for the
+    /// longer reach in every lookup.
+    pub fn untruncated(kernel: Kernel, blobs: Vec<Blob>) -> Self {
+        Self::truncated_at(kernel, blobs, 0.0)
+    }
+
+    /// The set with a Blinn cutoff whose value and gradient errors are
+    /// below `truncation` (or exactly 0 when it is 0).
+    fn truncated_at(kernel: Kernel, blobs: Vec<Blob>, truncation: f64) -> Self {
         if let Some(b) = blobs.iter().find(|b| !b.is_valid()) {
             panic!("invalid blob {b:?}");
         }
         assert!(blobs.len() < 1 << 31, "too many blobs");
         let (cutoff, value_tail, grad_tail) = match kernel {
-            Kernel::Blinn => blinn_cutoff(&blobs),
+            Kernel::Blinn => blinn_cutoff(&blobs, truncation),
             Kernel::Wyvill | Kernel::Metaball => (1.0, 0.0, 0.0),
         };
         let reach = |b: &Blob| b.radius * cutoff * (1.0 + REACH_MARGIN);
@@ -1834,6 +1856,34 @@ mod tests {
         assert_eq!(set.value(p), 0.0);
         assert!(exact(&set, p).0 < vt);
         assert!(Kernel::Wyvill.support() == 1.0 && Kernel::Blinn.support() == 4.0);
+    }
+
+    #[test]
+    fn an_untruncated_blinn_is_its_formula_everywhere() {
+        let blob = Blob {
+            center: [0.5, 0.0, 0.0],
+            radius: 2.0,
+            strength: 1.0,
+        };
+        let set = BlobSet::untruncated(Kernel::Blinn, vec![blob]);
+        assert_eq!(set.truncation(), (0.0, 0.0));
+        // Beyond the usual cutoff (q = 4) the kernel is still exp(-4 q^2) > 0.
+        for q in [3.9f64, 4.0, 5.0, 9.0, 13.0, 13.6] {
+            let p = [0.5 + 2.0 * q, 0.0, 0.0];
+            let want = (-4.0 * q * q).exp();
+            assert!(want > 0.0);
+            assert!(
+                (set.value(p) - want).abs() <= 1e-12 * want,
+                "q {q}: {} vs {want}",
+                set.value(p)
+            );
+            let (v, g) = set.value_grad(p);
+            assert!(v > 0.0 && g[0] < 0.0, "q {q}: {v} {g:?}");
+        }
+        // Where exp underflows both are 0, and so is what the set computes.
+        assert_eq!(set.value([0.5 + 2.0 * 14.0, 0.0, 0.0]), 0.0);
+        // A set keeps its cheap cutoff.
+        assert_eq!(BlobSet::new(Kernel::Blinn, vec![blob]).cutoff(), 4.0);
     }
 
     #[test]

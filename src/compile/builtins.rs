@@ -215,7 +215,8 @@ pub fn call(l: &mut Lowerer, name: &Ident, args: Args, span: Span) -> Result<Val
                 ));
             }
             let kernel = Kernel::from_name(&name.name).expect("kernel names are built-ins");
-            let set = BlobSet::new(
+            // Untruncated: `blinn(v, R)` is never cut off (LANGUAGE.md).
+            let set = BlobSet::untruncated(
                 kernel,
                 vec![Blob {
                     center: [0.0; 3],
@@ -318,8 +319,10 @@ fn blend(
     span: Span,
 ) -> Result<NodeId, Diagnostic> {
     if let Some(kv) = l.graph.constant(k) {
-        if kv == 0.0 {
+        if kv == 0.0 || (kv > 0.0 && !(0.25 / kv).is_finite()) {
             // The blend's limit as its width vanishes (the formula is 0 / 0).
+            // So is a subnormal width whose `1 / (4k)` overflows (below
+            // 1.4e-309): the blend moves min or max by at most `k / 4`.
             let hard = match op {
                 BlendOp::SMin => BinaryOp::Min,
                 BlendOp::SMax => BinaryOp::Max,

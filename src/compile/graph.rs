@@ -142,6 +142,10 @@ impl Graph {
     /// `op(a, b)`, folded, simplified and with commutative operands ordered.
     pub fn binary(&mut self, op: BinaryOp, a: NodeId, b: NodeId, span: Span) -> NodeId {
         let (ca, cb) = (self.constant(a), self.constant(b));
+        // `e * 0` is 0 for every `e`, constant or not, defined or not.
+        if op == BinaryOp::Mul && (ca == Some(0.0) || cb == Some(0.0)) {
+            return self.constant_node(0.0, span);
+        }
         if let (Some(x), Some(y)) = (ca, cb) {
             return self.constant_node(op.apply(x, y), span);
         }
@@ -155,7 +159,6 @@ impl Graph {
             BinaryOp::Mul if ca == Some(1.0) => return b,
             BinaryOp::Mul if cb == Some(-1.0) => return self.unary(UnaryOp::Neg, a, span),
             BinaryOp::Mul if ca == Some(-1.0) => return self.unary(UnaryOp::Neg, b, span),
-            BinaryOp::Mul if ca == Some(0.0) || cb == Some(0.0) => return self.constant_node(0.0, span),
             BinaryOp::Mul if a == b => return self.unary(UnaryOp::Square, a, span),
             BinaryOp::Div if cb == Some(1.0) => return a,
             BinaryOp::Min | BinaryOp::Max if a == b => return a,

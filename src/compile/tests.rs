@@ -108,6 +108,39 @@ fn builtins_follow_the_contract() {
 }
 
 #[test]
+fn folding_takes_e_times_0_and_e_minus_e_as_0_for_every_e() {
+    // docs/language.md, "Exact meanings": the two folding exceptions to NaN.
+    let at = [-1.0, 2.0, 0.5];
+    for src in [
+        "surface sqrt(-1) * 0 + y;",
+        "surface 0 * (1 / 0) + y;",
+        "surface sqrt(x) * 0 + y;",
+        "surface sqrt(x) - sqrt(x) + y;",
+    ] {
+        assert_eq!(f(src, at), 2.0, "{src}");
+    }
+    // Everything else computed from an undefined value is undefined.
+    assert!(f("surface sqrt(x) * 2 + y;", at).is_nan());
+    assert!(f("surface sqrt(-1) * 2 + y;", at).is_nan());
+}
+
+#[test]
+fn a_blend_width_whose_reciprocal_overflows_is_a_hard_min_or_max() {
+    assert_eq!(f("surface smin(x, y, 1e-310);", [1.5, -2.0, 0.0]), -2.0);
+    assert_eq!(f("surface smax(x, y, 1e-310);", [1.5, -2.0, 0.0]), 1.5);
+    // Above, the blend itself: k / 4 below the min at a tie.
+    let got = f("surface smin(x, y, 1e-150);", [0.0, 0.0, 0.0]);
+    assert!((got + 0.25e-150).abs() < 1e-162, "{got}");
+}
+
+#[test]
+fn the_blinn_function_is_never_cut_off() {
+    // q = 5: exp(-100), where a blob set would drop the term (q >= 4).
+    let got = f("surface blinn(p, 2);", [10.0, 0.0, 0.0]);
+    assert!((got / (-100.0f64).exp() - 1.0).abs() < 1e-12, "{got}");
+}
+
+#[test]
 fn noise_functions_compile_and_vary() {
     for e in [
         "noise(p)",
