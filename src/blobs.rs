@@ -489,13 +489,27 @@ pub struct Blob {
     pub strength: f64,
 }
 
+/// The largest magnitude of a blob's centre coordinates, strength and
+/// radius, and the reciprocal of the smallest radius (so that `R^2`,
+/// `1/R^2` and all sums stay finite).
+pub const BLOB_LIMIT: f64 = 1e100;
+
 impl Blob {
     /// Whether [`BlobSet::new`] accepts the blob: centre coordinates and
-    /// strength finite with magnitude at most `1e100`, radius in
-    /// `[1e-100, 1e100]` (so that `R^2`, `1/R^2` and all sums stay finite).
+    /// strength finite with magnitude at most [`BLOB_LIMIT`], radius in
+    /// `[1 / BLOB_LIMIT, BLOB_LIMIT]`.
     pub fn is_valid(&self) -> bool {
-        let tame = |v: f64| v.is_finite() && v.abs() <= 1e100;
-        self.center.iter().all(|&c| tame(c)) && tame(self.strength) && (1e-100..=1e100).contains(&self.radius)
+        Self::tame(self.strength) && self.center.iter().all(|&c| Self::tame(c)) && Self::radius_ok(self.radius)
+    }
+
+    /// Whether `v` may be a centre coordinate or a strength.
+    pub fn tame(v: f64) -> bool {
+        v.is_finite() && v.abs() <= BLOB_LIMIT
+    }
+
+    /// Whether `r` may be a radius.
+    pub fn radius_ok(r: f64) -> bool {
+        (1.0 / BLOB_LIMIT..=BLOB_LIMIT).contains(&r)
     }
 }
 

@@ -247,6 +247,54 @@ fn a_time_limited_render_writes_a_valid_partial_image() {
 }
 
 #[test]
+fn a_signal_stops_a_render_which_writes_the_image_so_far() {
+    // A slow render: a loose bound (given, so no search) on a sextic.
+    let src = temp("slow.imp");
+    std::fs::write(
+        &src,
+        "surface 4 * (x^2 - y^2) * (y^2 - z^2) * (z^2 - x^2) - (x^2 + y^2 + z^2 - 1)^2;\n",
+    )
+    .unwrap();
+    for signal in ["INT", "TERM", "HUP"] {
+        let (png, stats) = (temp(&format!("sig{signal}.png")), temp(&format!("sig{signal}.json")));
+        let mut child = Command::new(env!("CARGO_BIN_EXE_imp"))
+            .args(["render", src.to_str().unwrap(), "-o", png.to_str().unwrap()])
+            .args([
+                "--size",
+                "640x480",
+                "--bound",
+                "global",
+                "--lipschitz",
+                "1e5",
+                "--time-limit",
+                "60",
+            ])
+            .args(["--stats", stats.to_str().unwrap()])
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("imp runs");
+        std::thread::sleep(std::time::Duration::from_millis(700));
+        let killed = Command::new("kill")
+            .args([format!("-{signal}"), child.id().to_string()])
+            .status();
+        assert!(killed.is_ok_and(|s| s.success()), "kill -{signal}");
+        let status = child.wait().unwrap();
+        assert_eq!(status.code(), Some(0), "SIG{signal}: {status:?}");
+        assert_eq!(image::open(&png).unwrap().width(), 640, "SIG{signal}");
+        assert!(
+            std::fs::read_to_string(&stats).unwrap().contains("\"complete\": false"),
+            "SIG{signal}"
+        );
+    }
+    let left: Vec<_> = std::fs::read_dir(src.parent().unwrap())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .collect();
+    assert!(left.is_empty(), "temporary files left: {left:?}");
+}
+
+#[test]
 fn bad_render_requests_are_clear_errors() {
     let src = temp("s.imp");
     std::fs::write(&src, "surface length(p) - 1;\n").unwrap();
@@ -287,6 +335,17 @@ fn bad_render_requests_are_clear_errors() {
         assert_eq!(o.status.code(), Some(2), "{flag}");
         assert_eq!(std::fs::read_to_string(&kept).unwrap(), "old", "{flag}");
         assert_eq!(std::fs::read_to_string(&kept_depth).unwrap(), "old", "{flag}");
+    }
+    // Two outputs naming one file: an error before anything is written.
+    std::fs::write(&kept, "old").unwrap();
+    let k = kept.to_str().unwrap();
+    let dotted = format!("{}/./{}", kept.parent().unwrap().display(), "kept.png");
+    for (flag, same) in [("--depth", k), ("--stats", dotted.as_str())] {
+        let o = imp(&["render", s, "-o", k, "--size", "16x16", flag, same]);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{flag}: {e}");
+        assert!(e.contains("name the same file"), "{flag}: {e}");
+        assert_eq!(std::fs::read_to_string(&kept).unwrap(), "old", "{flag}");
     }
     let dir = kept.parent().unwrap();
     let left: Vec<_> = std::fs::read_dir(dir)

@@ -9,7 +9,7 @@ use crate::render::{
     RenderOptions, TapeField,
 };
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -215,9 +215,51 @@ fn choose_bound(
     }
 }
 
+/// Refuses two outputs naming one file (the second would replace the first).
+fn distinct_outputs(a: &RenderArgs) -> Result<(), CliError> {
+    let named = [
+        ("--output", Some(&a.output)),
+        ("--depth", a.depth.as_ref()),
+        ("--stats", a.stats.as_ref()),
+    ];
+    let named: Vec<(&str, &PathBuf)> = named.into_iter().filter_map(|(f, p)| Some((f, p?))).collect();
+    for (i, (fa, pa)) in named.iter().enumerate() {
+        for (fb, pb) in &named[i + 1..] {
+            if same_file(pa, pb) {
+                return Err(CliError::Usage(format!(
+                    "{fa} and {fb} name the same file ({}): give each output its own path",
+                    pb.display()
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Whether `a` and `b` name one file: the same inode where both exist, else
+/// the same name in the same (canonical) directory.
+fn same_file(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    if let (Ok(ma), Ok(mb)) = (std::fs::metadata(a), std::fs::metadata(b)) {
+        return (ma.dev(), ma.ino()) == (mb.dev(), mb.ino());
+    }
+    let place = |p: &Path| {
+        let dir = match p.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => Path::new("."),
+        };
+        (
+            std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf()),
+            p.file_name().map(ToOwned::to_owned),
+        )
+    };
+    place(a) == place(b)
+}
+
 /// Renders and writes the outputs; exit 0, or 2 on errors.
 pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     let time_limit = super::seconds_flag("--time-limit", a.time_limit)?;
+    distinct_outputs(&a)?;
     let loaded = load(&a.surface.file, a.surface.bounds)?;
     let (lipschitz, source, bound_s) = choose_bound(&a, &loaded, time_limit)?;
     let (w, h) = a.size;
@@ -227,7 +269,8 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     let cancel = Arc::new(AtomicBool::new(false));
     {
         let c = cancel.clone();
-        // Ctrl-C stops refining; the image so far is still written.
+        // Ctrl-C (and SIGTERM, SIGHUP) stops refining; the image so far is
+        // still written, and no temporary file is left.
         let _ = ctrlc::set_handler(move || c.store(true, Ordering::SeqCst));
     }
     let mut opts = RenderOptions::new(w, h, lipschitz);

@@ -9,7 +9,7 @@
 //! (as in GLSL), with scalars broadcast.
 
 use super::graph::NodeId;
-use super::lower::{expect_arity, Lowerer};
+use super::lower::{expect_arity, radius_error, Lowerer};
 use super::value::Value;
 use crate::blobs::{Blob, BlobSet, Kernel};
 use crate::json::Number;
@@ -208,11 +208,8 @@ pub fn call(l: &mut Lowerer, name: &Ident, args: Args, span: Span) -> Result<Val
             expect_arity(name, args, &["v", "R"], span)?;
             let c = v(0, "the point of a kernel")?;
             let r = l.constant_scalar(args[1].0, args[1].1, "a kernel radius")?;
-            if !(r > 0.0 && r.is_finite()) {
-                return Err(Diagnostic::new(
-                    args[1].1,
-                    format!("a kernel radius must be positive, found {}", Number(r)),
-                ));
+            if !Blob::radius_ok(r) {
+                return Err(Diagnostic::new(args[1].1, radius_error("a kernel radius", r)));
             }
             let kernel = Kernel::from_name(&name.name).expect("kernel names are built-ins");
             // Untruncated: `blinn(v, R)` is never cut off (LANGUAGE.md).

@@ -3,7 +3,7 @@
 
 use super::graph::{Graph, NodeId};
 use super::value::Value;
-use crate::blobs::{Blob, BlobSet, Kernel};
+use crate::blobs::{Blob, BlobSet, Kernel, BLOB_LIMIT};
 use crate::json::Number;
 use crate::lang::ast::{AddOp, BlobDef, Expr, ExprKind, Ident, MulOp};
 use crate::lang::{Diagnostic, Span};
@@ -514,25 +514,36 @@ impl<'a> Lowerer<'a> {
             let center = self.constant_vector(c, d.center.span, "a blob centre")?;
             let r = self.expr(&d.radius, scope)?;
             let radius = self.constant_scalar(r, d.radius.span, "a blob radius")?;
-            if !(radius > 0.0 && radius.is_finite()) {
-                return Err(Diagnostic::new(
-                    d.radius.span,
-                    format!("a blob radius must be positive, found {}", Number(radius)),
-                ));
+            if !Blob::radius_ok(radius) {
+                return Err(Diagnostic::new(d.radius.span, radius_error("a blob radius", radius)));
             }
             let strength = match &d.strength {
                 None => 1.0,
                 Some(s) => {
                     let v = self.expr(s, scope)?;
                     let k = self.constant_scalar(v, s.span, "a blob strength")?;
-                    if !k.is_finite() {
-                        return Err(Diagnostic::new(s.span, "a blob strength must be finite"));
+                    if !Blob::tame(k) {
+                        return Err(Diagnostic::new(
+                            s.span,
+                            format!(
+                                "a blob strength must be finite and at most {} in magnitude, found {}",
+                                Number(BLOB_LIMIT),
+                                Number(k)
+                            ),
+                        ));
                     }
                     k
                 }
             };
-            if center.iter().any(|c| !c.is_finite()) {
-                return Err(Diagnostic::new(d.center.span, "a blob centre must be finite"));
+            if let Some(&c) = center.iter().find(|&&c| !Blob::tame(c)) {
+                return Err(Diagnostic::new(
+                    d.center.span,
+                    format!(
+                        "a blob centre's coordinates must be finite and at most {} in magnitude, found {}",
+                        Number(BLOB_LIMIT),
+                        Number(c)
+                    ),
+                ));
             }
             blobs.push(Blob {
                 center,
@@ -593,4 +604,18 @@ fn edit_distance(a: &str, b: &str) -> usize {
         prev = cur;
     }
     prev[b.len()]
+}
+
+/// The message for a blob or kernel radius `r` outside what a blob set takes.
+pub(super) fn radius_error(what: &str, r: f64) -> String {
+    if r > 0.0 && r.is_finite() {
+        format!(
+            "{what} must be between {} and {}, found {}",
+            Number(1.0 / BLOB_LIMIT),
+            Number(BLOB_LIMIT),
+            Number(r)
+        )
+    } else {
+        format!("{what} must be positive, found {}", Number(r))
+    }
 }

@@ -319,6 +319,32 @@ fn error_constant_settings() {
     assert!(err("seed 1.5; surface x;").contains("non-negative integer"));
     assert!(err("blobs b { blob [x, 0, 0] radius 1; } surface b(p);").contains("must be a constant"));
     assert!(err("blobs b { blob [0, 0, 0] radius 0; } surface b(p);").contains("must be positive"));
+    // Finite values a blob set cannot hold are errors at their span, not panics.
+    for (src, want) in [
+        (
+            "blobs b { blob [0, 0, 0] radius 1e150; } surface b(p);",
+            "1:33: error: a blob radius must be between 1e-100 and 1e100, found 1e150",
+        ),
+        (
+            "blobs b { blob [0, 0, 0] radius 1e-150; } surface b(p);",
+            "a blob radius must be between",
+        ),
+        (
+            "blobs b { blob [1e200, 0, 0] radius 1; } surface b(p);",
+            "1:16: error: a blob centre's coordinates must be finite and at most 1e100",
+        ),
+        (
+            "blobs b { blob [0, 0, 0] radius 1 strength -1e200; } surface b(p);",
+            "a blob strength must be finite and at most 1e100 in magnitude, found -1e200",
+        ),
+        (
+            "surface wyvill(p, 1e200);",
+            "1:19: error: a kernel radius must be between",
+        ),
+    ] {
+        let e = err(src);
+        assert!(e.contains(want), "{src}: {e}");
+    }
     assert!(err("blobs b { kernel gauss; blob [0, 0, 0] radius 1; } surface b(p);").contains("unknown kernel"));
     assert!(err("surface smin(x, y, -1);").contains("blend width must be positive"));
     // Width 0: the hard min and max.

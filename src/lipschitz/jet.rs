@@ -534,7 +534,7 @@ impl JetLanes {
         run_lanes(tape, &mut self.centres, &self.points, &mut self.values);
         for (i, (jet, v)) in out.iter_mut().zip(&self.values).enumerate() {
             let (lo, hi) = box_of(i);
-            *jet = centred(*jet, lo, hi, *v);
+            *jet = centred(*jet, lo, hi, *v, rounding_of(tape));
         }
     }
 }
@@ -688,7 +688,7 @@ impl<'a> JetEval<'a> {
     pub fn eval_centred(&mut self, lo: [f64; 3], hi: [f64; 3]) -> BoxBound {
         let mut b = self.eval(lo, hi);
         let c = [0, 1, 2].map(|i| 0.5 * (lo[i] + hi[i]));
-        b.jet = centred(b.jet, lo, hi, self.centre.eval(c, c));
+        b.jet = centred(b.jet, lo, hi, self.centre.eval(c, c), rounding_of(self.tape));
         b
     }
 
@@ -703,12 +703,23 @@ impl<'a> JetEval<'a> {
 
 /// `jet` over the box `[lo, hi]` with its value enclosure narrowed by the
 /// mean value form about the box's centre, where f is enclosed by `at_centre`.
-fn centred(mut jet: Jet, lo: [f64; 3], hi: [f64; 3], at_centre: Interval) -> Jet {
+///
+/// The form encloses f as the real function the ops define; f computed in
+/// floating point at a point of the box may lie a few roundings away, which
+/// a form as narrow as a point (`(y - 0.1) - y`, zero gradient) would not
+/// hold. So it is widened by `rounding` (about an epsilon per op) times the
+/// magnitude of the plain enclosure, the scale of the values rounded.
+fn centred(mut jet: Jet, lo: [f64; 3], hi: [f64; 3], at_centre: Interval, rounding: f64) -> Jet {
     let mut v = at_centre;
     for i in 0..3 {
         let c = 0.5 * (lo[i] + hi[i]);
         let offset = Interval::new(lo[i], hi[i]).sub(Interval::point(c));
         v = v.add(jet.g[i].mul(offset));
+    }
+    let scale = jet.v.lo.abs().max(jet.v.hi.abs());
+    if scale.is_finite() {
+        let slack = rounding * scale;
+        v = v.add(Interval::new(-slack, slack));
     }
     if !v.is_nan() && !jet.v.is_nan() {
         let (lo, hi) = (jet.v.lo.max(v.lo), jet.v.hi.min(v.hi));
@@ -717,6 +728,11 @@ fn centred(mut jet: Jet, lo: [f64; 3], hi: [f64; 3], at_centre: Interval) -> Jet
         }
     }
     jet
+}
+
+/// The relative rounding [`centred`] allows for a tape: two epsilons per op.
+fn rounding_of(tape: &Tape) -> f64 {
+    2.0 * f64::EPSILON * tape.len().max(1) as f64
 }
 
 /// A blob set's jet: the units it takes whatever it visits.

@@ -26,41 +26,91 @@ fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> RenderError + '_ {
 /// never see a partial file; dropped uncommitted, it is removed. Staging
 /// every output of a command before committing any lets a failure leave
 /// all of them as they were.
+///
+/// A path that is a symbolic link stages next to the file it names, which
+/// the link keeps naming. A path that is not a regular file (`/dev/null`, a
+/// FIFO, a terminal) cannot be replaced: its bytes are held in memory and
+/// written into it on commit, whose errors (`/dev/full`) are reported.
 #[must_use = "a staged file is removed unless committed"]
 pub struct Staged {
-    tmp: PathBuf,
     path: PathBuf,
-    committed: bool,
+    how: Pending,
+}
+
+/// Where a staged file's bytes wait.
+enum Pending {
+    /// In a temporary file beside the target, to be renamed over it.
+    Temp { tmp: PathBuf, committed: bool },
+    /// In memory, to be written into a target that is not a regular file.
+    Direct(Vec<u8>),
 }
 
 impl Staged {
-    /// Renames the file into place.
+    /// Renames the file into place (or writes it into a special file).
     pub fn commit(mut self) -> Result<(), RenderError> {
-        std::fs::rename(&self.tmp, &self.path).map_err(io_error(&self.path))?;
-        self.committed = true;
+        match &mut self.how {
+            Pending::Temp { tmp, committed } => {
+                std::fs::rename(&*tmp, &self.path).map_err(io_error(&self.path))?;
+                *committed = true;
+            }
+            Pending::Direct(bytes) => {
+                let mut out = std::fs::OpenOptions::new()
+                    .write(true)
+                    .open(&self.path)
+                    .map_err(io_error(&self.path))?;
+                out.write_all(bytes)
+                    .and_then(|()| out.flush())
+                    .map_err(io_error(&self.path))?;
+            }
+        }
         Ok(())
     }
 }
 
 impl Drop for Staged {
     fn drop(&mut self) {
-        if !self.committed {
-            let _ = std::fs::remove_file(&self.tmp);
+        if let Pending::Temp { tmp, committed: false } = &self.how {
+            let _ = std::fs::remove_file(tmp);
         }
     }
 }
 
+/// The file `path` names: itself, or what its chain of symbolic links
+/// leads to (which need not exist yet).
+fn resolve_links(path: &Path) -> PathBuf {
+    let mut p = path.to_path_buf();
+    // A bounded walk: a loop of links ends it, and creating the file then fails.
+    for _ in 0..40 {
+        match std::fs::read_link(&p) {
+            Ok(target) => {
+                let dir = p.parent().map(Path::to_path_buf).unwrap_or_default();
+                p = dir.join(target);
+            }
+            Err(_) => break,
+        }
+    }
+    p
+}
+
 /// Writes what `write` produces to a temporary sibling of `path` (synced
-/// to disk), to be committed there.
-fn stage(
-    path: &Path,
-    write: impl FnOnce(&mut BufWriter<File>) -> Result<(), RenderError>,
-) -> Result<Staged, RenderError> {
-    let name = path.file_name().ok_or_else(|| RenderError::Io {
+/// to disk), to be committed there; or, where `path` is not a regular
+/// file, to memory.
+fn stage(path: &Path, write: impl FnOnce(&mut dyn Write) -> Result<(), RenderError>) -> Result<Staged, RenderError> {
+    let target = resolve_links(path);
+    let existing = std::fs::metadata(&target).ok();
+    if existing.as_ref().is_some_and(|m| !m.is_file() && !m.is_dir()) {
+        let mut bytes = Vec::new();
+        write(&mut bytes)?;
+        return Ok(Staged {
+            path: target,
+            how: Pending::Direct(bytes),
+        });
+    }
+    let name = target.file_name().ok_or_else(|| RenderError::Io {
         path: path.to_path_buf(),
         source: std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file name"),
     })?;
-    let dir = match path.parent() {
+    let dir = match target.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
@@ -71,13 +121,17 @@ fn stage(
         TEMP_COUNTER.fetch_add(1, Ordering::Relaxed)
     ));
     // Errors name the path asked for: the temporary one is ours.
-    let mut out = BufWriter::new(File::create(&tmp).map_err(io_error(path))?);
+    let file = File::create(&tmp).map_err(io_error(path))?;
     // From here the guard removes the temporary file on any failure.
     let staged = Staged {
-        tmp,
-        path: path.to_path_buf(),
-        committed: false,
+        path: target,
+        how: Pending::Temp { tmp, committed: false },
     };
+    if let Some(m) = &existing {
+        // A replaced file keeps its permissions.
+        file.set_permissions(m.permissions()).map_err(io_error(path))?;
+    }
+    let mut out = BufWriter::new(file);
     write(&mut out)?;
     let file = out.into_inner().map_err(|e| io_error(path)(e.into_error()))?;
     file.sync_all().map_err(io_error(path))?;
@@ -86,12 +140,12 @@ fn stage(
 
 fn encode(
     path: &Path,
-    out: &mut BufWriter<File>,
+    out: &mut dyn Write,
     bytes: &[u8],
     (width, height): (u32, u32),
     color: ExtendedColorType,
 ) -> Result<(), RenderError> {
-    PngEncoder::new(out.by_ref())
+    PngEncoder::new(out)
         .write_image(bytes, width, height, color)
         .map_err(|e| RenderError::Encode {
             path: path.to_path_buf(),
@@ -223,6 +277,46 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&kept).unwrap(), "old");
         assert_eq!(std::fs::read_to_string(&replaced).unwrap(), "new");
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2, "no temporary file left");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_link_keeps_naming_the_replaced_file_which_keeps_its_mode() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = temp_dir("link");
+        let (file, link) = (dir.join("real.txt"), dir.join("link.txt"));
+        std::fs::write(&file, "old").unwrap();
+        std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o600)).unwrap();
+        std::os::unix::fs::symlink("real.txt", &link).unwrap();
+        stage_text(&link, "new").unwrap().commit().unwrap();
+        assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
+        assert_eq!(std::fs::read_to_string(&file).unwrap(), "new");
+        assert_eq!(std::fs::metadata(&file).unwrap().permissions().mode() & 0o777, 0o600);
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2, "no temporary file left");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_special_file_is_written_into_not_replaced() {
+        let dir = temp_dir("fifo");
+        let fifo = dir.join("pipe");
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+        if !made.is_ok_and(|s| s.success()) {
+            eprintln!("skipped: no mkfifo");
+            return;
+        }
+        let reader = {
+            let fifo = fifo.clone();
+            std::thread::spawn(move || std::fs::read_to_string(fifo).unwrap())
+        };
+        stage_text(&fifo, "through the pipe").unwrap().commit().unwrap();
+        assert_eq!(reader.join().unwrap(), "through the pipe");
+        let kind = std::fs::symlink_metadata(&fifo).unwrap().file_type();
+        assert!(
+            std::os::unix::fs::FileTypeExt::is_fifo(&kind),
+            "the FIFO is still there"
+        );
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1, "no temporary file left");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -44,7 +44,8 @@ pub struct LoadError {
 }
 
 impl LoadError {
-    fn plain(message: String) -> Self {
+    /// An error without a place in the source.
+    pub(super) fn plain(message: String) -> Self {
         Self {
             line: message.clone(),
             message,

@@ -73,7 +73,15 @@ impl Loader {
                     while let Ok(s) = requests.try_recv() {
                         saved = s;
                     }
-                    let result = load_file(&path, over, &mut cache);
+                    // A bug in loading must not stop the window following
+                    // the file: it is reported as this version's error.
+                    let load = std::panic::AssertUnwindSafe(|| load_file(&path, over, &mut cache));
+                    let result = std::panic::catch_unwind(load).unwrap_or_else(|_| {
+                        Err(LoadError::plain(format!(
+                            "{}: internal error while loading (a bug in imp; please report it)",
+                            path.display()
+                        )))
+                    });
                     // An error in a version already replaced (e.g. read while being
                     // written) is not worth reporting: the newer one comes next.
                     if result.is_err() && stamp(&path).is_some_and(|s| s.0 != saved) {
