@@ -269,6 +269,9 @@ fn huge_numbers_in_flags_are_no_limit_or_clear_errors() {
     let o = imp(&["bench", f.path(), "--points", "99999999999999"], "");
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--points must be from 1 to"), "{}", stderr(&o));
+    let o = imp(&["check", f.path(), "--samples", "18446744073709551615"], "");
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--samples must be at most"), "{}", stderr(&o));
 }
 
 #[test]

@@ -16,7 +16,7 @@ pub struct BenchArgs {
     /// (over the axes the surface depends on).
     #[arg(long, default_value_t = 1 << 20)]
     points: usize,
-    /// Worker threads (default: all cores).
+    /// Worker threads (default, or 0: all cores).
     #[arg(long)]
     threads: Option<usize>,
     /// Print one JSON object.
@@ -84,7 +84,7 @@ pub fn run(a: BenchArgs) -> Result<u8, CliError> {
     }
     let [xs, ys, zs] = grid(l.surface.bounds.lo, l.surface.bounds.hi, used, a.points);
     let n = xs.len();
-    let threads = a.threads.unwrap_or_else(rayon::current_num_threads).max(1);
+    let threads = a.threads.filter(|&t| t > 0).unwrap_or_else(rayon::current_num_threads);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()

@@ -14,14 +14,23 @@ pub struct CheckArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
-    /// Random samples for the empirical max |grad f|.
+    /// Random samples for the empirical max |grad f| (at most 2^26).
     #[arg(long, default_value_t = 10_000)]
     samples: usize,
 }
 
+/// Most `--samples`: a minute or so on a short tape.
+const MAX_SAMPLES: usize = 1 << 26;
+
 /// Exit 0 when the bound in force covers the sampled gradient, 1 when it
 /// does not (or there is none), 2 on errors.
 pub fn run(a: CheckArgs) -> Result<u8, CliError> {
+    if a.samples > MAX_SAMPLES {
+        return Err(CliError::Usage(format!(
+            "--samples must be at most {MAX_SAMPLES}, found {}",
+            a.samples
+        )));
+    }
     let l = load(&a.surface.file, a.surface.bounds)?;
     let s = &l.surface;
     let (lo, hi) = (s.bounds.lo, s.bounds.hi);

@@ -134,6 +134,16 @@ fn a_blend_width_whose_reciprocal_overflows_is_a_hard_min_or_max() {
 }
 
 #[test]
+fn a_long_fold_holds_a_few_values_at_a_time() {
+    // Every operand is made before the fold; emitted in creation order they
+    // would all wait in registers (over 65 536: an error).
+    let args: Vec<String> = (0..70_000).map(|i| format!("x - {i}")).collect();
+    let s = compile_source(&format!("surface max({});", args.join(", "))).expect("compiles");
+    assert!(s.tape.registers() <= 4, "{} registers", s.tape.registers());
+    assert_eq!(PointEval::new(&s.tape).eval([0.5, 0.0, 0.0]), 0.5);
+}
+
+#[test]
 fn the_blinn_function_is_never_cut_off() {
     // q = 5: exp(-100), where a blob set would drop the term (q >= 4).
     let got = f("surface blinn(p, 2);", [10.0, 0.0, 0.0]);

@@ -41,6 +41,33 @@ pub(crate) struct Ctx<'f> {
     pub stop: Stop,
 }
 
+/// Refuses a grid of local bounds larger than the memory the system has
+/// free (Linux's `MemAvailable`; no check where it is unknown): building
+/// it would be killed, or abort, part way.
+fn check_grid_memory(cells: u32) -> Result<(), RenderError> {
+    let need = LocalBounds::build_bytes(cells);
+    let Some(free) = available_memory() else {
+        return Ok(());
+    };
+    if need <= free {
+        return Ok(());
+    }
+    let gb = |b: u64| b as f64 / 1e9;
+    Err(RenderError::BadOption(format!(
+        "local_cells {cells} needs about {:.1} GB for its grid, and {:.1} GB of memory is available: use fewer cells",
+        gb(need),
+        gb(free)
+    )))
+}
+
+/// The memory available for new allocations, from `/proc/meminfo`.
+fn available_memory() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
 impl<'f> Ctx<'f> {
     /// Validates everything and starts the clock.
     pub fn new(field: &'f dyn Field, scene: &Scene, opts: &RenderOptions) -> Result<Self, RenderError> {
@@ -74,6 +101,7 @@ impl<'f> Ctx<'f> {
                 }
             };
             let cells = plan.cells;
+            check_grid_memory(cells)?;
             let cost = counting.local_cost();
             let refine = |active: &Active| {
                 opts.local_refine

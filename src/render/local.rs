@@ -200,6 +200,27 @@ impl LocalBounds {
         })
     }
 
+    /// Bytes a grid of `cells^3` cells takes while being built (its
+    /// neighbourhoods, their per-cell index and the merges' scratch), fine
+    /// cells aside.
+    pub fn build_bytes(cells: u32) -> u64 {
+        let n = u64::from(cells.max(1));
+        let mut levels = 1;
+        let mut reach = 0;
+        while reach < n {
+            reach += reach.max(1);
+            levels += 1;
+        }
+        let hood = std::mem::size_of::<Hood>() as u64;
+        n * n * n * ((levels + 3) * hood + 1)
+    }
+
+    /// How many neighbourhoods each cell has (for tests of [`Self::build_bytes`]).
+    #[cfg(test)]
+    pub(crate) fn levels(&self) -> usize {
+        self.reach.len()
+    }
+
     /// The bound of |grad f| over the cell of `p` (a point of the box).
     pub fn cell_bound(&self, p: DVec3) -> f64 {
         let (_, c) = self.locate(p);

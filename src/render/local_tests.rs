@@ -487,6 +487,23 @@ proptest::proptest! {
 }
 
 #[test]
+fn the_memory_estimate_counts_every_neighbourhood_of_the_grid() {
+    let s = surface("bounds [-2, -2, -2] .. [2, 2, 2]; surface x^2 + y^2 + z^2 - 1;");
+    for n in [1u32, 2, 3, 5, 8, 9, 17, 32] {
+        let local = LocalBounds::build(&TapeField::new(&s), global(&s), n, &|_| 1, &|| false).expect("local bounds");
+        let hood = std::mem::size_of::<Hood>() as u64;
+        let count = u64::from(n).pow(3);
+        assert_eq!(
+            LocalBounds::build_bytes(n),
+            count * ((local.levels() as u64 + 3) * hood + 1),
+            "{n}"
+        );
+    }
+    // The documented maximum takes about 7 GB (see --local-cells).
+    assert!((6.5e9..7.5e9).contains(&(LocalBounds::build_bytes(256) as f64)));
+}
+
+#[test]
 fn cells_away_from_the_surface_are_one_signed() {
     let s = surface("bounds [-2, -2, -2] .. [2, 2, 2]; surface x^2 + y^2 + z^2 - 1;");
     let local = LocalBounds::build(&TapeField::new(&s), global(&s), 8, &|_| 1, &|| false).expect("local bounds");
