@@ -106,8 +106,13 @@ impl Hood {
     }
 }
 
+/// The most jet units (see [`Field::local_cost`]) of one work item of
+/// [`hoods_of_boxes`]: 64 boxes of a 4096-op tape, some milliseconds.
+const CHUNK_UNITS: f64 = 64.0 * 4096.0;
+
 /// Each of `count` boxes' facts (`box_of(i)` is box `i`), from
 /// `field`'s jets capped by `lipschitz`, in parallel chunks of `chunk` boxes
+/// at most (fewer where the field is dear, by [`CHUNK_UNITS`])
 /// (so no more than a chunk of boxes and jets is held at once per thread);
 /// `None` if the field offers no local bounds, or once `cancelled()` says so
 /// (checked before each chunk: a time limit or Ctrl-C stops a long build).
@@ -119,6 +124,9 @@ pub(crate) fn hoods_of_boxes(
     box_of: impl Fn(usize) -> [DVec3; 2] + Sync,
     cancelled: &(dyn Fn() -> bool + Sync),
 ) -> Option<Vec<Hood>> {
+    // Fewer boxes per work item for dear fields (the same jets), so that a
+    // long tape's build still notices a cancel within milliseconds.
+    let chunk = chunk.min((CHUNK_UNITS / field.local_cost().max(1.0)) as usize).max(1);
     let mut hoods = vec![Hood::of_jet(&Jet::default(), lipschitz); count];
     let supported = hoods
         .par_chunks_mut(chunk)
@@ -177,6 +185,44 @@ pub(crate) fn widen(prev: &[Hood], out: &mut [Hood], n: usize, step: usize, axis
 mod tests {
     use super::*;
     use crate::lipschitz::Rng;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    /// A field whose jets are dear (as a long tape's), counting its boxes.
+    struct Dear {
+        boxes: AtomicUsize,
+    }
+
+    impl Field for Dear {
+        fn bounds(&self) -> (DVec3, DVec3) {
+            (DVec3::splat(-1.0), DVec3::splat(1.0))
+        }
+        fn eval_batch(&self, xs: &[f64], _: &[f64], _: &[f64], out: &mut [f64]) {
+            out.copy_from_slice(xs);
+        }
+        fn eval_grad(&self, p: DVec3) -> (f64, DVec3) {
+            (p.x, DVec3::X)
+        }
+        fn local_jets(&self, boxes: &[[DVec3; 2]], _: &mut [Jet]) -> bool {
+            self.boxes.fetch_add(boxes.len(), Ordering::SeqCst);
+            true
+        }
+        fn local_cost(&self) -> f64 {
+            1e6
+        }
+    }
+
+    #[test]
+    fn a_dear_field_notices_a_cancel_after_a_few_boxes() {
+        let field = Dear {
+            boxes: AtomicUsize::new(0),
+        };
+        let cancelled = || field.boxes.load(Ordering::SeqCst) > 0;
+        let got = hoods_of_boxes(&field, 1.0, 512, 64, |_| [DVec3::ZERO, DVec3::ONE], &cancelled);
+        assert!(got.is_none(), "cancelled");
+        // One box per work item: at most one per thread got under way.
+        let done = field.boxes.load(Ordering::SeqCst);
+        assert!(done <= rayon::current_num_threads(), "{done} boxes");
+    }
 
     #[test]
     fn max_slope_bounds_every_slope_the_enclosures_allow() {

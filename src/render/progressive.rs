@@ -490,10 +490,16 @@ impl<'f> ProgressiveRender<'f> {
     /// between its front and `end`: the whole rest of it (`whole`, which may
     /// make the cone background), or the near segment.
     fn prune_cones(&mut self, cones: &mut [Cone], jobs: Vec<usize>, end: impl Fn(&Cone) -> f64 + Sync, whole: bool) {
-        let (field, pieces, mp) = (&self.ctx.field, &self.pieces, &self.ctx.mp);
+        let (field, pieces, mp, stop) = (&self.ctx.field, &self.pieces, &self.ctx.mp, &self.ctx.stop);
         let results: Vec<_> = jobs
             .par_iter()
             .map(|&k| {
+                // A long tape's prunes take long: a stopped render ends
+                // them, and its cones keep their tapes (as where the field
+                // cannot prune).
+                if stop.should_stop() {
+                    return None;
+                }
                 let c = &cones[k];
                 let (lo, hi) = c.segment(end(c), mp);
                 field.prune(pieces.tape(c.piece), lo, hi)
@@ -501,7 +507,7 @@ impl<'f> ProgressiveRender<'f> {
             .collect();
         for (k, result) in jobs.into_iter().zip(results) {
             let Some(pruned) = result else {
-                self.pruning = false; // the field cannot prune
+                self.pruning = false; // the field cannot prune, or the render stopped
                 return;
             };
             let cone = &mut cones[k];
