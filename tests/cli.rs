@@ -120,6 +120,25 @@ fn check_text_output_and_bounds_override() {
 }
 
 #[test]
+fn check_json_reports_errors_as_json_too() {
+    let f = TempFile::new("bad_json.imp", "let a = 1;\nsurface x +;\n");
+    let o = imp(&["check", f.path(), "--json"], "");
+    assert_eq!(o.status.code(), Some(2));
+    let j = stdout(&o);
+    assert!(
+        j.contains("{\"error\": {\"message\": \"expected an expression, found `;`\"")
+            && j.contains("\"line\": 2, \"column\": 12, \"line_text\": \"surface x +;\"}}"),
+        "{j}"
+    );
+    assert!(stderr(&o).contains("bad_json.imp:2:12: error"), "{}", stderr(&o));
+    let o = imp(&["check", "/no/such/file.imp", "--json"], "");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stdout(&o).starts_with("{\"error\": {\"message\": "), "{}", stdout(&o));
+    // Without --json, errors go to stderr only.
+    assert!(stdout(&imp(&["check", f.path()], "")).is_empty());
+}
+
+#[test]
 fn check_unbounded_names_the_culprit() {
     let f = TempFile::new("root.imp", "let a = x + 2;\nsurface sqrt(a) - 1;\n");
     let o = imp(&["check", f.path(), "--json"], "");

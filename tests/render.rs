@@ -295,6 +295,39 @@ fn a_signal_stops_a_render_which_writes_the_image_so_far() {
 }
 
 #[test]
+fn a_bound_below_the_automatic_one_is_used_with_a_warning() {
+    let (declared, plain) = (temp("declared_low.imp"), temp("plain.imp"));
+    std::fs::write(&declared, "lipschitz 0.5;\nsurface length(p) - 1;\n").unwrap();
+    std::fs::write(&plain, "surface length(p) - 1;\n").unwrap();
+    let out = temp("low.png");
+    let o = out.to_str().unwrap();
+    for (file, extra, warned) in [
+        (
+            &declared,
+            None,
+            Some("the file's lipschitz 0.5 is below the automatic bound (1.0"),
+        ),
+        (
+            &plain,
+            Some("0.25"),
+            Some("--lipschitz 0.25 is below the automatic bound (1.0"),
+        ),
+        (&plain, Some("2"), None),
+        (&plain, None, None),
+    ] {
+        let mut a = vec!["render", file.to_str().unwrap(), "-o", o, "--size", "16x12"];
+        a.extend(extra.iter().flat_map(|l| ["--lipschitz", *l]));
+        let r = imp(&a);
+        let e = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(0), "{a:?}: {e}");
+        match warned {
+            Some(w) => assert!(e.contains(w), "{a:?}: {e}"),
+            None => assert!(!e.contains("warning"), "{a:?}: {e}"),
+        }
+    }
+}
+
+#[test]
 fn bad_render_requests_are_clear_errors() {
     let src = temp("s.imp");
     std::fs::write(&src, "surface length(p) - 1;\n").unwrap();

@@ -22,6 +22,22 @@ pub struct CheckArgs {
 /// Most `--samples`: a minute or so on a short tape.
 const MAX_SAMPLES: usize = 1 << 26;
 
+/// `{"error": {"message", and for a source error "file", "line", "column",
+/// "line_text"}}`.
+fn error_json(e: &CliError) -> Json {
+    let fields = match e {
+        CliError::Source(s) => vec![
+            ("message", Json::Str(s.message.clone())),
+            ("file", Json::Str(s.file.clone())),
+            ("line", Json::Num(s.line as f64)),
+            ("column", Json::Num(s.column as f64)),
+            ("line_text", Json::Str(s.line_text.clone())),
+        ],
+        CliError::Io(m) | CliError::Usage(m) | CliError::Message(m) => vec![("message", Json::Str(m.clone()))],
+    };
+    Json::obj([("error", Json::obj(fields))])
+}
+
 /// Exit 0 when the bound in force covers the sampled gradient, 1 when it
 /// does not (or there is none), 2 on errors.
 pub fn run(a: CheckArgs) -> Result<u8, CliError> {
@@ -31,7 +47,16 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             a.samples
         )));
     }
-    let l = load(&a.surface.file, a.surface.bounds)?;
+    let l = match load(&a.surface.file, a.surface.bounds) {
+        Ok(l) => l,
+        Err(e) => {
+            if a.json {
+                // Scripts reading the JSON get the error too (exit 2 still).
+                outln!("{}", error_json(&e));
+            }
+            return Err(e);
+        }
+    };
     let s = &l.surface;
     let (lo, hi) = (s.bounds.lo, s.bounds.hi);
     let bound = global_bound(&s.tape, lo, hi, SearchOptions::default());
@@ -100,7 +125,7 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             outln!("{c}");
         }
         match s.lipschitz {
-            Some(d) => outln!("declared    {d}"),
+            Some(d) => outln!("declared    {}", crate::json::Number(d)),
             None => outln!("declared    none"),
         }
         outln!(

@@ -141,7 +141,7 @@ pub(crate) fn seconds_flag(flag: &str, value: Option<f64>) -> Result<Option<std:
 pub(crate) fn check_lipschitz_flag(value: Option<f64>) -> Result<(), CliError> {
     match value {
         Some(l) if !(l.is_finite() && l > 0.0) => Err(CliError::Usage(format!(
-            "--lipschitz must be a positive number, found {}",
+            "--lipschitz must be a finite positive number, found {}",
             crate::json::Number(l)
         ))),
         _ => Ok(()),

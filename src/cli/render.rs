@@ -176,19 +176,23 @@ fn choose_bound(
         global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts)
     };
     super::check_lipschitz_flag(a.lipschitz)?;
-    if let Some(l) = a.lipschitz {
+    // A bound given by hand is used as given, with a warning where the
+    // automatic one is higher (the hand's may then be too low: holes).
+    let given = a
+        .lipschitz
+        .map(|l| (l, "flag", "--lipschitz"))
+        .or(s.lipschitz.map(|l| (l, "declared", "the file's lipschitz")));
+    if let Some((l, source, what)) = given {
         let b = auto();
         if b.value.is_none_or(|v| l < v) {
             errln!(
-                "warning: --lipschitz {} is below the automatic bound ({}): a bound below the true one may leave holes",
+                "warning: {what} {} is below the automatic bound ({}): a bound below the true one may leave holes",
                 crate::json::Number(l),
-                b.value.map_or("unbounded".to_string(), super::six_places)
+                b.value
+                    .map_or("unbounded".to_string(), |v| crate::json::Number(v).to_string())
             );
         }
-        return Ok((l, "flag", t.elapsed().as_secs_f64()));
-    }
-    if let Some(l) = s.lipschitz {
-        return Ok((l, "declared", 0.0));
+        return Ok((l, source, t.elapsed().as_secs_f64()));
     }
     let b = auto();
     match b.for_tracing() {

@@ -278,7 +278,7 @@ impl Settings {
                 if !(k > 0.0 && k.is_finite()) {
                     return Err(Diagnostic::new(
                         e.span,
-                        format!("the Lipschitz bound must be positive, found {}", Number(k)),
+                        format!("the Lipschitz bound must be finite and positive, found {}", Number(k)),
                     ));
                 }
                 self.lipschitz = Some((k, e.span));
