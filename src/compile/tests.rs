@@ -320,7 +320,8 @@ fn error_redefinition_and_builtin_names() {
 #[test]
 fn error_constant_settings() {
     assert!(err("lipschitz x; surface x;").contains("must be a constant"));
-    assert!(err("lipschitz -1; surface x;").contains("must be positive"));
+    assert!(err("lipschitz -1; surface x;").contains("must be finite and positive"));
+    assert!(err("lipschitz 1e308 * 10; surface x;").contains("must be finite and positive, found inf"));
     assert!(err("bounds [1, 0, 0] .. [0, 1, 1]; surface x;").contains("lower coordinate"));
     assert!(err("bounds [-5e307, 0, 0] .. [5e307, 1, 1]; surface x;").contains("within +-1e150"));
     assert!(Bounds::new([-1e150; 3], [1e150; 3]).is_ok());
