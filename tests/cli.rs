@@ -301,6 +301,18 @@ fn eval_prints_values_and_gradients() {
     assert_eq!(stdout(&o), "2\n0.25\n");
     let g = imp(&["eval", f.path(), "--grad"], "1 2 3\n");
     assert_eq!(stdout(&g), "2 2 2 -1\n");
+    // Where f is undefined, so is its gradient; and check samples none there.
+    let nan = TempFile::new("nan.imp", "surface sqrt(x) + y;\n");
+    let g = imp(&["eval", nan.path(), "--grad"], "-1 0 0\n");
+    assert_eq!(stdout(&g), "NaN NaN NaN NaN\n");
+    let everywhere = TempFile::new("nan_all.imp", "surface (1e308 * 1e308 - 1e308 * 1e308) + y;\n");
+    let c = imp(&["check", everywhere.path(), "--json"], "");
+    assert_eq!(
+        json_number(&stdout(&c), "empirical_max_gradient"),
+        Some(0.0),
+        "{}",
+        stdout(&c)
+    );
 }
 
 #[test]

@@ -72,7 +72,10 @@ pub fn run(a: EvalArgs) -> Result<u8, CliError> {
         })?;
         let r = if a.grad {
             let g = grads.eval(p);
-            let [gx, gy, gz] = g.d.map(Number);
+            // Where f is undefined, so is its gradient (the partials of
+            // the defined parts are not f's).
+            let d = if g.v.is_nan() { [f64::NAN; 3] } else { g.d };
+            let [gx, gy, gz] = d.map(Number);
             writeln!(out, "{} {gx} {gy} {gz}", Number(g.v))
         } else {
             writeln!(out, "{}", Number(values.eval(p)))

@@ -1,7 +1,7 @@
 //! Empirical max |grad f|: random samples plus local hill climbing. A lower
 //! bound of the true maximum, used to judge (never to make) a bound.
 
-use crate::eval::GradEval;
+use crate::eval::{Grad, GradEval};
 use crate::tape::Tape;
 
 /// A small deterministic generator (SplitMix64), so reports are repeatable.
@@ -34,10 +34,16 @@ impl Rng {
     }
 }
 
-/// |grad f| at `p`, with NaN (f undefined there) counted as 0.
+/// |grad f| at `p` (see [`sample_norm`]).
 fn grad_norm(eval: &mut GradEval, p: [f64; 3]) -> f64 {
-    let n = eval.eval(p).norm();
-    if n.is_finite() {
+    sample_norm(&eval.eval(p))
+}
+
+/// The |grad f| a sample counts: 0 where f or it is NaN or infinite (f is
+/// undefined there, and the partials of what is defined are not its).
+pub(crate) fn sample_norm(g: &Grad) -> f64 {
+    let n = g.norm();
+    if n.is_finite() && g.v.is_finite() {
         n
     } else {
         0.0

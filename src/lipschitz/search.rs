@@ -138,7 +138,7 @@ fn evaluate(tape: &Tape, boxes: &[([f64; 3], [f64; 3], u32)]) -> Vec<(Cell, f64)
             |(jets, grads), &(lo, hi, depth)| {
                 let b = jets.eval(lo, hi);
                 let centre = [0, 1, 2].map(|i| 0.5 * (lo[i] + hi[i]));
-                let g = grads.eval(centre).norm();
+                let g = super::sample::sample_norm(&grads.eval(centre));
                 let upper = if b.jet.k.is_nan() { f64::INFINITY } else { b.jet.k };
                 let cell = Cell {
                     upper,
@@ -147,7 +147,7 @@ fn evaluate(tape: &Tape, boxes: &[([f64; 3], [f64; 3], u32)]) -> Vec<(Cell, f64)
                     depth,
                     culprit: b.culprit,
                 };
-                (cell, if g.is_finite() { g } else { 0.0 })
+                (cell, g)
             },
         )
         .collect()
