@@ -340,6 +340,7 @@ fn bad_render_requests_are_clear_errors() {
         (vec!["--lipschitz", "-1"], "positive"),
         (vec!["--region", "5,5,1,1"], "x1 > x0"),
         (vec!["--method", "fast"], "progressive or raycast"),
+        (vec!["--depth", "d.JPG"], "PNG images only"),
     ] {
         let mut a = vec!["render", s, "-o", out.to_str().unwrap()];
         a.extend(args.iter());
@@ -349,6 +350,25 @@ fn bad_render_requests_are_clear_errors() {
         assert!(e.contains(want), "{args:?}: {e}");
         assert!(!out.exists(), "no image is written on an error");
     }
+    let jpeg = temp("x.jpeg");
+    let o = imp(&["render", s, "-o", jpeg.to_str().unwrap(), "--size", "16x16"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("PNG images only"));
+    assert!(!jpeg.exists());
+    let file = temp("a_file");
+    std::fs::write(&file, "").unwrap();
+    let o = imp(&[
+        "render",
+        s,
+        "-o",
+        out.to_str().unwrap(),
+        "--size",
+        "16x16",
+        "--frames",
+        file.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("is not a directory"));
     let missing_dir = temp("no/such/dir/x.png");
     let o = imp(&["render", s, "-o", missing_dir.to_str().unwrap(), "--size", "16x16"]);
     assert_eq!(o.status.code(), Some(2));

@@ -219,8 +219,29 @@ fn choose_bound(
     }
 }
 
-/// Refuses two outputs naming one file (the second would replace the first).
+/// Image formats imp does not write, by file extension: such a name would
+/// get PNG bytes.
+const NOT_PNG: [&str; 10] = ["jpg", "jpeg", "gif", "bmp", "tif", "tiff", "webp", "exr", "hdr", "ppm"];
+
+/// Refuses an image path whose extension names another format than PNG.
+fn png_path(flag: &str, path: &Path) -> Result<(), CliError> {
+    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match ext {
+        Some(e) if NOT_PNG.contains(&e.as_str()) => Err(CliError::Usage(format!(
+            "{flag} {}: imp writes PNG images only; name the file .png",
+            path.display()
+        ))),
+        _ => Ok(()),
+    }
+}
+
+/// Refuses two outputs naming one file (the second would replace the
+/// first), and image outputs named as another format than PNG.
 fn distinct_outputs(a: &RenderArgs) -> Result<(), CliError> {
+    png_path("--output", &a.output)?;
+    if let Some(d) = &a.depth {
+        png_path("--depth", d)?;
+    }
     let named = [
         ("--output", Some(&a.output)),
         ("--depth", a.depth.as_ref()),
@@ -295,7 +316,13 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     }
     opts.validate().map_err(|e| CliError::Usage(e.to_string()))?;
     if let Some(dir) = &a.frames {
-        std::fs::create_dir_all(dir).map_err(|e| CliError::Io(format!("{}: {e}", dir.display())))?;
+        if dir.exists() && !dir.is_dir() {
+            return Err(CliError::Usage(format!(
+                "--frames: {} is not a directory",
+                dir.display()
+            )));
+        }
+        std::fs::create_dir_all(dir).map_err(|e| CliError::Io(format!("--frames: {}: {e}", dir.display())))?;
     }
     let progress = std::io::stderr().is_terminal();
     let mut frame_error: Option<CliError> = None;
@@ -339,6 +366,12 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
              |grad f| where they went ({hint})",
             out.stats.capped_rays
         );
+    }
+    if let Some(m) = a.local_refine {
+        let got = out.stats.local_refine;
+        if out.stats.refined_cells > 0 && got < m {
+            errln!("warning: --local-refine {m} was reduced to {got}: the fine cells would have been too many");
+        }
     }
     if let Some(d) = &a.depth {
         staged.push(stage_depth_png(d, &out.depth, w, h).map_err(io)?);

@@ -116,7 +116,7 @@ impl<'a> Lowerer<'a> {
         if self.work > MAX_WORK {
             return Err(Diagnostic::new(
                 e.span,
-                "the surface is too large after inlining functions (over 20 million nodes)",
+                "the surface is too large: over 20 million nodes (counting each call of a function anew)",
             ));
         }
         self.depth += 1;

@@ -383,7 +383,7 @@ fn exponential_inlining_is_an_error_not_a_hang() {
     }
     src += "surface f39(x);\n";
     let start = std::time::Instant::now();
-    assert!(err(&src).contains("too large after inlining"));
+    assert!(err(&src).contains("too large: over 20 million nodes"));
     assert!(start.elapsed().as_secs() < 30);
 }
 
