@@ -220,14 +220,30 @@ fn render_writes_png_depth_stats_and_frames() {
     assert!(n >= 2, "{n} frames");
 }
 
-#[test]
-fn a_time_limited_render_writes_a_valid_partial_image() {
-    let src = temp("barthish.imp");
+/// A file `name` with a sextic that is slow to render under a loose bound.
+fn sextic(name: &str) -> std::path::PathBuf {
+    let src = temp(name);
     std::fs::write(
         &src,
         "surface 4 * (x^2 - y^2) * (y^2 - z^2) * (z^2 - x^2) - (x^2 + y^2 + z^2 - 1)^2;\n",
     )
     .unwrap();
+    src
+}
+
+/// Fails if `dir` holds a staged output's temporary file (`.NAME.tmp-...`).
+fn assert_no_temporary_files(dir: &std::path::Path) {
+    let left: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .collect();
+    assert!(left.is_empty(), "temporary files left: {left:?}");
+}
+
+#[test]
+fn a_time_limited_render_writes_a_valid_partial_image() {
+    let src = sextic("barthish.imp");
     let (png, stats) = (temp("partial.png"), temp("partial.json"));
     let o = imp(&[
         "render",
@@ -249,12 +265,7 @@ fn a_time_limited_render_writes_a_valid_partial_image() {
 #[test]
 fn a_signal_stops_a_render_which_writes_the_image_so_far() {
     // A slow render: a loose bound (given, so no search) on a sextic.
-    let src = temp("slow.imp");
-    std::fs::write(
-        &src,
-        "surface 4 * (x^2 - y^2) * (y^2 - z^2) * (z^2 - x^2) - (x^2 + y^2 + z^2 - 1)^2;\n",
-    )
-    .unwrap();
+    let src = sextic("slow.imp");
     for signal in ["INT", "TERM", "HUP"] {
         let (png, stats) = (temp(&format!("sig{signal}.png")), temp(&format!("sig{signal}.json")));
         let mut child = Command::new(env!("CARGO_BIN_EXE_imp"))
@@ -286,12 +297,7 @@ fn a_signal_stops_a_render_which_writes_the_image_so_far() {
             "SIG{signal}"
         );
     }
-    let left: Vec<_> = std::fs::read_dir(src.parent().unwrap())
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
-        .collect();
-    assert!(left.is_empty(), "temporary files left: {left:?}");
+    assert_no_temporary_files(src.parent().unwrap());
 }
 
 #[test]
@@ -400,13 +406,7 @@ fn bad_render_requests_are_clear_errors() {
         assert!(e.contains("name the same file"), "{flag}: {e}");
         assert_eq!(std::fs::read_to_string(&kept).unwrap(), "old", "{flag}");
     }
-    let dir = kept.parent().unwrap();
-    let left: Vec<_> = std::fs::read_dir(dir)
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
-        .collect();
-    assert!(left.is_empty(), "temporary files left: {left:?}");
+    assert_no_temporary_files(kept.parent().unwrap());
 }
 
 #[test]

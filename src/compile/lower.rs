@@ -523,14 +523,7 @@ impl<'a> Lowerer<'a> {
                     let v = self.expr(s, scope)?;
                     let k = self.constant_scalar(v, s.span, "a blob strength")?;
                     if !Blob::tame(k) {
-                        return Err(Diagnostic::new(
-                            s.span,
-                            format!(
-                                "a blob strength must be finite and at most {} in magnitude, found {}",
-                                Number(BLOB_LIMIT),
-                                Number(k)
-                            ),
-                        ));
+                        return Err(Diagnostic::new(s.span, magnitude_error("a blob strength", k)));
                     }
                     k
                 }
@@ -538,11 +531,7 @@ impl<'a> Lowerer<'a> {
             if let Some(&c) = center.iter().find(|&&c| !Blob::tame(c)) {
                 return Err(Diagnostic::new(
                     d.center.span,
-                    format!(
-                        "a blob centre's coordinates must be finite and at most {} in magnitude, found {}",
-                        Number(BLOB_LIMIT),
-                        Number(c)
-                    ),
+                    magnitude_error("a blob centre's coordinates", c),
                 ));
             }
             blobs.push(Blob {
@@ -604,6 +593,16 @@ fn edit_distance(a: &str, b: &str) -> usize {
         prev = cur;
     }
     prev[b.len()]
+}
+
+/// The message for a blob's strength or centre coordinate `v` outside what a
+/// blob set takes.
+fn magnitude_error(what: &str, v: f64) -> String {
+    format!(
+        "{what} must be finite and at most {} in magnitude, found {}",
+        Number(BLOB_LIMIT),
+        Number(v)
+    )
 }
 
 /// The message for a blob or kernel radius `r` outside what a blob set takes.

@@ -136,11 +136,7 @@ impl LocalBounds {
         let count = n * n * n;
         let cells = hoods_of_boxes(field, lipschitz, count, BUILD_CHUNK, box_of, cancelled)?;
         // Neighbourhoods by separable three-tap merges: reach 1, then doubling.
-        let mut reach = vec![0];
-        while reach[reach.len() - 1] < n {
-            let r = reach[reach.len() - 1];
-            reach.push(r + r.max(1));
-        }
+        let reach = reaches(n);
         let levels = reach.len();
         // Looked up cell after cell: a cell's levels side by side, each
         // level written in as soon as it is merged (first all the cell's
@@ -204,15 +200,10 @@ impl LocalBounds {
     /// neighbourhoods, their per-cell index and the merges' scratch), fine
     /// cells aside.
     pub fn build_bytes(cells: u32) -> u64 {
-        let n = u64::from(cells.max(1));
-        let mut levels = 1;
-        let mut reach = 0;
-        while reach < n {
-            reach += reach.max(1);
-            levels += 1;
-        }
+        let n = cells.max(1) as usize;
+        let levels = reaches(n).len() as u64;
         let hood = std::mem::size_of::<Hood>() as u64;
-        n * n * n * ((levels + 3) * hood + 1)
+        (n as u64).pow(3) * ((levels + 3) * hood + 1)
     }
 
     /// How many neighbourhoods each cell has (for tests of [`Self::build_bytes`]).
@@ -521,6 +512,17 @@ impl LocalBounds {
         }
         best
     }
+}
+
+/// The neighbourhood reaches of an `n`-cell grid, in cells per side: 0, 1,
+/// then doubling until one covers the grid.
+fn reaches(n: usize) -> Vec<usize> {
+    let mut reach = vec![0];
+    while reach[reach.len() - 1] < n {
+        let r = reach[reach.len() - 1];
+        reach.push(r + r.max(1));
+    }
+    reach
 }
 
 /// The front of a cone as [`LocalBounds::cone_free`] sees it, with what
