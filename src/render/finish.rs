@@ -69,31 +69,41 @@ pub(crate) fn hit_point(ctx: &Ctx, i: usize, t: f64, n: DVec3) -> ShadePoint {
 /// surface) and its gradient's direction is rounding and higher-order terms.
 const FLAT_GRADIENT: f64 = 1e-5;
 
+/// Pixels shaded together in the final pass: the per-hit temporaries
+/// (points, gradients, shading points of 80 bytes) stay a few megabytes
+/// however large the image (at 4096x4096 they took 1.3 GB at once, every
+/// page of it fresh from the system).
+const SHADE_CHUNK: usize = 1 << 16;
+
 /// Computes the normals of finished hits that lack one: the gradient's
 /// direction, or where the gradient is too small ([`FLAT_GRADIENT`]), the
-/// normal of the surface through the neighbouring pixels' hits.
+/// normal of the surface through the neighbouring pixels' hits. In chunks of
+/// [`SHADE_CHUNK`] pixels.
 pub(crate) fn ensure_normals(ctx: &Ctx, px: &mut Pixels) {
-    let todo: Vec<usize> = (0..ctx.len())
-        .into_par_iter()
-        .filter(|&i| px.is_hit(i) && px.normals[i].is_nan())
-        .collect();
-    let (dirs, points): (Vec<DVec3>, Vec<DVec3>) = todo
-        .par_iter()
-        .map(|&i| {
-            let d = ctx.camera_ray(i, 0.0, 0).dir;
-            (d, ctx.view.eye + d * px.hit_t[i])
-        })
-        .unzip();
-    let grads = gradients(&ctx.field, &points);
-    let normals: Vec<(DVec3, bool)> = (0..todo.len())
-        .into_par_iter()
-        .map(|k| (facing_normal(grads[k], dirs[k]), is_flat(ctx, grads[k], points[k])))
-        .collect();
     let mut flat = Vec::new();
-    for (&i, (n, is_flat)) in todo.iter().zip(normals) {
-        px.normals[i] = n;
-        if is_flat {
-            flat.push(i);
+    for start in (0..ctx.len()).step_by(SHADE_CHUNK) {
+        let end = (start + SHADE_CHUNK).min(ctx.len());
+        let todo: Vec<usize> = (start..end)
+            .into_par_iter()
+            .filter(|&i| px.is_hit(i) && px.normals[i].is_nan())
+            .collect();
+        let (dirs, points): (Vec<DVec3>, Vec<DVec3>) = todo
+            .par_iter()
+            .map(|&i| {
+                let d = ctx.camera_ray(i, 0.0, 0).dir;
+                (d, ctx.view.eye + d * px.hit_t[i])
+            })
+            .unzip();
+        let grads = gradients(&ctx.field, &points);
+        let normals: Vec<(DVec3, bool)> = (0..todo.len())
+            .into_par_iter()
+            .map(|k| (facing_normal(grads[k], dirs[k]), is_flat(ctx, grads[k], points[k])))
+            .collect();
+        for (&i, (n, is_flat)) in todo.iter().zip(normals) {
+            px.normals[i] = n;
+            if is_flat {
+                flat.push(i);
+            }
         }
     }
     for i in flat {
@@ -152,19 +162,40 @@ pub(crate) fn shade_points(ctx: &Ctx, pts: &[ShadePoint], shadows: bool) -> (Vec
     (colours, !shadows || lit.is_some())
 }
 
+/// Shades the hits into `colours`, [`SHADE_CHUNK`] pixels at a time, with
+/// shadows if asked; false (at once) if shadows were stopped.
+fn shade_hits(ctx: &Ctx, px: &Pixels, colours: &mut [DVec3], shadows: bool) -> bool {
+    for (k, chunk) in colours.chunks_mut(SHADE_CHUNK).enumerate() {
+        let start = k * SHADE_CHUNK;
+        let hits: Vec<usize> = (start..start + chunk.len())
+            .into_par_iter()
+            .filter(|&i| px.is_hit(i))
+            .collect();
+        let pts: Vec<ShadePoint> = hits
+            .par_iter()
+            .map(|&i| hit_point(ctx, i, px.hit_t[i], px.normals[i]))
+            .collect();
+        let (shaded, complete) = shade_points(ctx, &pts, shadows);
+        if !complete {
+            return false;
+        }
+        for (&i, c) in hits.iter().zip(shaded) {
+            chunk[i - start] = c;
+        }
+    }
+    true
+}
+
 /// Final linear colours of all pixels. With `extras`, adds shadows and
 /// anti-aliasing as the options ask; returns false if those were stopped.
 pub(crate) fn shade_final(ctx: &Ctx, px: &mut Pixels, extras: bool) -> (Vec<DVec3>, bool) {
     ensure_normals(ctx, px);
-    let hits: Vec<usize> = (0..ctx.len()).into_par_iter().filter(|&i| px.is_hit(i)).collect();
-    let pts: Vec<ShadePoint> = hits
-        .par_iter()
-        .map(|&i| hit_point(ctx, i, px.hit_t[i], px.normals[i]))
-        .collect();
-    let (shaded, mut complete) = shade_points(ctx, &pts, extras && ctx.opts.shadows);
     let mut colours = vec![ctx.lighting.background(); ctx.len()];
-    for (&i, c) in hits.iter().zip(shaded) {
-        colours[i] = c;
+    let shadows = extras && ctx.opts.shadows;
+    // Shadows that were stopped are left out of the whole image.
+    let mut complete = shade_hits(ctx, px, &mut colours, shadows);
+    if !complete {
+        shade_hits(ctx, px, &mut colours, false);
     }
     if extras && complete && ctx.opts.aa > 1 {
         complete = aa::antialias(ctx, px, &mut colours);
@@ -193,6 +224,25 @@ mod tests {
         }
     }
 
+    /// Pixels finished with the exact hits of the unit sphere seen from `eye`.
+    fn sphere_hits(ctx: &Ctx, eye: DVec3) -> Pixels {
+        let mut px = Pixels::new(ctx).expect("pixels");
+        for i in 0..ctx.len() {
+            let d = ctx.camera_ray(i, 0.0, 0).dir;
+            let b = eye.dot(d);
+            let disc = b * b - (eye.length_squared() - 1.0);
+            px.finish(
+                i,
+                if disc > 0.0 {
+                    Outcome::Hit(-b - disc.sqrt())
+                } else {
+                    Outcome::Miss
+                },
+            );
+        }
+        px
+    }
+
     #[test]
     fn flat_gradients_take_the_normal_of_the_neighbouring_hits() {
         let (w, h) = (120, 90);
@@ -200,16 +250,7 @@ mod tests {
         let scene = Scene::new(Camera::new(eye, DVec3::ZERO, 40.0));
         let field = FlatGradient(sdf_sphere(DVec3::ZERO, 1.0));
         let ctx = Ctx::new(&field, &scene, &RenderOptions::new(w, h, 1.0)).expect("context");
-        let mut px = Pixels::new(&ctx).expect("pixels");
-        for i in 0..ctx.len() {
-            let d = ctx.camera_ray(i, 0.0, 0).dir;
-            // The exact hit of the unit sphere.
-            let b = eye.dot(d);
-            let disc = b * b - (eye.length_squared() - 1.0);
-            if disc > 0.0 {
-                px.finish(i, Outcome::Hit(-b - disc.sqrt()));
-            }
-        }
+        let mut px = sphere_hits(&ctx, eye);
         ensure_normals(&ctx, &mut px);
         let mut checked = 0;
         for i in (0..ctx.len()).filter(|&i| px.is_hit(i)) {
@@ -227,5 +268,32 @@ mod tests {
             }
         }
         assert!(checked > 2000, "{checked}");
+    }
+
+    #[test]
+    fn the_final_pass_shades_every_pixel_across_its_chunks() {
+        // Over two chunks, the second one partial.
+        let (w, h) = (320, 250);
+        assert!(w * h > SHADE_CHUNK && w * h < 2 * SHADE_CHUNK);
+        let eye = DVec3::new(0.4, 0.7, 2.6);
+        let scene = Scene::new(Camera::new(eye, DVec3::ZERO, 60.0));
+        let field = sdf_sphere(DVec3::ZERO, 1.0);
+        let ctx = Ctx::new(&field, &scene, &RenderOptions::new(w as u32, h as u32, 1.0)).expect("context");
+        let mut px = sphere_hits(&ctx, eye);
+        let (colours, complete) = shade_final(&ctx, &mut px, true);
+        assert!(complete);
+        let mut hits = [0; 2];
+        for (i, c) in colours.iter().enumerate() {
+            let expected = if px.is_hit(i) {
+                hits[i / SHADE_CHUNK] += 1;
+                let p = eye + ctx.camera_ray(i, 0.0, 0).dir * px.hit_t[i];
+                let n = facing_normal(p, ctx.camera_ray(i, 0.0, 0).dir);
+                ctx.lighting.shade(&hit_point(&ctx, i, px.hit_t[i], n), |_| 1.0)
+            } else {
+                ctx.lighting.background()
+            };
+            assert!((*c - expected).length() < 1e-9, "pixel {i}: {c} against {expected}");
+        }
+        assert!(hits[0] > 1000 && hits[1] > 100, "{hits:?}");
     }
 }

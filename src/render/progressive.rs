@@ -79,6 +79,10 @@ pub struct ProgressiveRender<'f> {
     held_cones: Vec<Cone>,
     /// Cones spawned this round, not yet pruned.
     newborn: Vec<Cone>,
+    /// Scratch of a round: the cones that stopped marching.
+    moved: Vec<Cone>,
+    /// Scratch of a round: the rays that finished.
+    done: Vec<RayMarch>,
     /// The pruned tapes of live samples.
     pieces: Pieces,
     /// Whether new samples prune their tapes (the field can, and it was asked).
@@ -113,6 +117,8 @@ impl<'f> ProgressiveRender<'f> {
             cones,
             held_cones: Vec::new(),
             newborn: Vec::new(),
+            moved: Vec::new(),
+            done: Vec::new(),
             pieces: Pieces::default(),
             pruning: opts.prune,
             keep_pieces: field.tape_len().is_some_and(|n| n >= MIN_PRUNE_OPS),
@@ -336,23 +342,27 @@ impl<'f> ProgressiveRender<'f> {
             (true, false) => eval_round_pieces(field, pieces, &mut self.rays, mp),
             (true, true) => {}
         }
-        let moved = take_where(&mut self.cones, |c| c.state != ConeState::March);
-        for cone in moved {
+        let mut moved = std::mem::take(&mut self.moved);
+        take_where(&mut self.cones, |c| c.state != ConeState::March, &mut moved);
+        for cone in moved.drain(..) {
             match cone.state {
                 ConeState::Background => self.background(&cone),
                 _ => self.split(cone),
             }
         }
+        self.moved = moved;
         self.settle();
-        let done = take_where(&mut self.rays, |r| r.outcome().is_some());
+        let mut done = std::mem::take(&mut self.done);
+        take_where(&mut self.rays, |r| r.outcome().is_some(), &mut done);
         if !self.pieces.is_empty() {
             self.normals_by_piece(&done);
         }
-        for r in done {
+        for r in done.drain(..) {
             if let Some(o) = r.outcome() {
                 self.px.finish(r.id, o);
             }
         }
+        self.done = done;
     }
 
     /// Shading normals of the hits of `rays` that evaluated a pruned tape,
@@ -481,9 +491,10 @@ impl<'f> ProgressiveRender<'f> {
             let jobs = (0..newborn.len()).filter(|&k| near(&newborn[k])).collect();
             self.prune_cones(&mut newborn, jobs, |c| c.r + NEAR_DEPTH * c.width(), false);
         }
-        for cone in newborn {
+        for cone in newborn.drain(..) {
             self.add_cone(cone);
         }
+        self.newborn = newborn;
     }
 
     /// Prunes, for the cones numbered in `jobs`, their tape over the cone
@@ -619,13 +630,16 @@ impl<'f> ProgressiveRender<'f> {
     }
 }
 
-/// Removes and returns the elements of `v` for which `pred` holds, moving
-/// only those and the elements that fill their places (an order-keeping
-/// removal moves every live sample after the first removed one, each
-/// round); the rest change order, which nothing depends on. Measured on the
-/// tangle cube at 512x384: 21 % less CPU time, the same wall time.
-fn take_where<T>(v: &mut Vec<T>, pred: impl Fn(&T) -> bool) -> Vec<T> {
-    let mut taken = Vec::new();
+/// Moves the elements of `v` for which `pred` holds to the end of `taken`,
+/// moving only those and the elements that fill their places (an
+/// order-keeping removal moves every live sample after the first removed
+/// one, each round); the rest change order, which nothing depends on.
+/// Measured on the tangle cube at 512x384: 21 % less CPU time, the same
+/// wall time. `taken` is a buffer the caller keeps from round to round: a
+/// fresh vector each round got fresh pages from the system each time once
+/// it outgrew the allocator's cache (a 4096x4096 render spent more time in
+/// the kernel's page faults than in its own work).
+fn take_where<T>(v: &mut Vec<T>, pred: impl Fn(&T) -> bool, taken: &mut Vec<T>) {
     let mut i = 0;
     while i < v.len() {
         if pred(&v[i]) {
@@ -634,7 +648,6 @@ fn take_where<T>(v: &mut Vec<T>, pred: impl Fn(&T) -> bool) -> Vec<T> {
             i += 1;
         }
     }
-    taken
 }
 
 #[cfg(test)]
@@ -644,10 +657,11 @@ mod tests {
     #[test]
     fn take_where_splits_by_the_predicate() {
         let mut v: Vec<u32> = (0..20).collect();
-        let mut taken = take_where(&mut v, |x| x % 3 == 0);
+        let mut taken = vec![100];
+        take_where(&mut v, |x| x % 3 == 0, &mut taken);
         taken.sort_unstable();
         v.sort_unstable();
-        assert_eq!(taken, vec![0, 3, 6, 9, 12, 15, 18]);
+        assert_eq!(taken, vec![0, 3, 6, 9, 12, 15, 18, 100]);
         assert_eq!(v, (0..20).filter(|x| x % 3 != 0).collect::<Vec<_>>());
     }
     use crate::render::camera::Camera;
