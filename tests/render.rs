@@ -334,6 +334,50 @@ fn a_bound_below_the_automatic_one_is_used_with_a_warning() {
 }
 
 #[test]
+fn max_steps_sets_the_cap_on_evaluations_per_ray() {
+    // Under a bound 200 times |grad f|, rays crawl a thousand steps or so.
+    let src = temp("crawl.imp");
+    std::fs::write(&src, "lipschitz 200;\nsurface length(p) - 1;\n").unwrap();
+    let (out, stats) = (temp("crawl.png"), temp("crawl.json"));
+    let capped = |cap: &str| {
+        let mut a = vec!["render", src.to_str().unwrap(), "-o", out.to_str().unwrap()];
+        a.extend([
+            "--size",
+            "24x18",
+            "--bound",
+            "global",
+            "--stats",
+            stats.to_str().unwrap(),
+        ]);
+        a.extend(["--max-steps", cap]);
+        let o = imp(&a);
+        let e = String::from_utf8_lossy(&o.stderr).to_string();
+        assert_eq!(o.status.code(), Some(0), "{e}");
+        let json = std::fs::read_to_string(&stats).unwrap();
+        let n: u64 = json
+            .split("\"capped_rays\": ")
+            .nth(1)
+            .unwrap()
+            .split([',', '}'])
+            .next()
+            .unwrap()
+            .trim()
+            .parse()
+            .unwrap();
+        (n, e)
+    };
+    let (few, warned) = capped("200");
+    assert!(few > 20, "{few}");
+    assert!(
+        warned.contains("reached the step cap") && warned.contains("--max-steps"),
+        "{warned}"
+    );
+    let (none, quiet) = capped("10000");
+    assert_eq!(none, 0, "{quiet}");
+    assert!(!quiet.contains("warning"), "{quiet}");
+}
+
+#[test]
 fn bad_render_requests_are_clear_errors() {
     let src = temp("s.imp");
     std::fs::write(&src, "surface length(p) - 1;\n").unwrap();
@@ -347,6 +391,7 @@ fn bad_render_requests_are_clear_errors() {
         (vec!["--region", "5,5,1,1"], "x1 > x0"),
         (vec!["--method", "fast"], "progressive or raycast"),
         (vec!["--depth", "d.JPG"], "PNG images only"),
+        (vec!["--max-steps", "0"], "--max-steps"),
     ] {
         let mut a = vec!["render", s, "-o", out.to_str().unwrap()];
         a.extend(args.iter());

@@ -48,6 +48,10 @@ pub struct RenderArgs {
     /// Stop refining after this many seconds and write the image so far.
     #[arg(long, allow_hyphen_values = true)]
     time_limit: Option<f64>,
+    /// Cap on evaluations per ray (its cone's included): a ray that reaches
+    /// it is drawn as a miss, with a warning.
+    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u32).range(1..))]
+    max_steps: u32,
     /// An active region x0,y0,x1,y1 in pixels (repeatable): refined first.
     #[arg(long, value_parser = parse_region)]
     region: Vec<Rect>,
@@ -310,6 +314,7 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     opts.shadows = a.shadows;
     opts.prune = !a.no_prune;
     opts.segments = !a.no_segments;
+    opts.max_steps = a.max_steps;
     opts.cancel = Some(cancel);
     if a.frames.is_some() {
         opts.frame_interval = Duration::ZERO;
@@ -358,8 +363,8 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     let mut staged = vec![stage_png(&a.output, &out.image).map_err(io)?];
     if out.stats.capped_rays > 0 {
         let hint = match out.stats.bound {
-            BoundMode::Global => "try --bound local, or a smaller --lipschitz if you know one",
-            BoundMode::Local => "a smaller --lipschitz may help if you know one",
+            BoundMode::Global => "try --bound local, a larger --max-steps, or a smaller --lipschitz if you know one",
+            BoundMode::Local => "a larger --max-steps, or a smaller --lipschitz if you know one, may help",
         };
         errln!(
             "warning: {} rays reached the step cap and were drawn as misses: the bound is far above \
