@@ -1136,6 +1136,28 @@ mod tests {
     }
 
     #[test]
+    fn an_infinite_coordinate_counts_as_the_lattice_plane_255() {
+        let n = Noise::new(4);
+        let mut st = 5u64;
+        for _ in 0..50 {
+            let p = random_point(&mut st, 100.0);
+            for axis in 0..3 {
+                let mut plane = p;
+                plane[axis] = 255.0;
+                let (v, vg) = (n.value(plane), n.value_grad(plane));
+                for inf in [f64::INFINITY, f64::NEG_INFINITY] {
+                    let mut q = p;
+                    q[axis] = inf;
+                    assert_eq!(n.value(q), v, "{q:?}");
+                    assert_eq!(n.value_grad(q), vg, "{q:?}");
+                }
+            }
+            assert_eq!(n.value([f64::INFINITY, f64::NEG_INFINITY, p[2].floor()]), 0.0);
+        }
+        assert!(n.value([0.5, f64::NAN, 0.5]).is_nan());
+    }
+
+    #[test]
     fn continuous_across_cell_faces() {
         let mut st = 3u64;
         let n = Noise::new(9);

@@ -305,7 +305,7 @@ fn eval_prints_values_and_gradients() {
     let nan = TempFile::new("nan.imp", "surface sqrt(x) + y;\n");
     let g = imp(&["eval", nan.path(), "--grad"], "-1 0 0\n");
     assert_eq!(stdout(&g), "NaN NaN NaN NaN\n");
-    let everywhere = TempFile::new("nan_all.imp", "surface (1e308 * 1e308 - 1e308 * 1e308) + y;\n");
+    let everywhere = TempFile::new("nan_all.imp", "surface sqrt(-1 - x^2) + y;\n");
     let c = imp(&["check", everywhere.path(), "--json"], "");
     assert_eq!(
         json_number(&stdout(&c), "empirical_max_gradient"),

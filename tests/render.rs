@@ -302,9 +302,11 @@ fn a_signal_stops_a_render_which_writes_the_image_so_far() {
 
 #[test]
 fn a_bound_below_the_automatic_one_is_used_with_a_warning() {
-    let (declared, plain) = (temp("declared_low.imp"), temp("plain.imp"));
+    let (declared, plain, unbounded) = (temp("declared_low.imp"), temp("plain.imp"), temp("l4.imp"));
     std::fs::write(&declared, "lipschitz 0.5;\nsurface length(p) - 1;\n").unwrap();
     std::fs::write(&plain, "surface length(p) - 1;\n").unwrap();
+    // The L4 norm: 1-Lipschitz, which the automatic bound cannot show.
+    std::fs::write(&unbounded, "lipschitz 1;\nsurface sqrt(sqrt(x^4 + y^4 + z^4)) - 1;\n").unwrap();
     let out = temp("low.png");
     let o = out.to_str().unwrap();
     for (file, extra, warned) in [
@@ -319,6 +321,12 @@ fn a_bound_below_the_automatic_one_is_used_with_a_warning() {
             Some("--lipschitz 0.25 is below the automatic bound (1.0"),
         ),
         (&plain, Some("2"), None),
+        (&unbounded, None, None),
+        (
+            &unbounded,
+            Some("0.5"),
+            Some("--lipschitz 0.5 is below the largest sampled |grad f| (1"),
+        ),
         (&plain, None, None),
     ] {
         let mut a = vec!["render", file.to_str().unwrap(), "-o", o, "--size", "16x12"];

@@ -3,7 +3,7 @@
 use super::input::load;
 use super::{CliError, SurfaceArgs};
 use crate::json::Json;
-use crate::lipschitz::{global_bound, SearchOptions};
+use crate::lipschitz::{empirical_max_gradient, global_bound, SearchOptions};
 use crate::render::{
     render, scene_of, stage_depth_png, stage_png, stage_text, write_frame, BoundMode, Frame, Method, Rect, RenderError,
     RenderOptions, TapeField,
@@ -166,6 +166,10 @@ fn search_options(bound: BoundMode, pixels: u64, time_limit: Option<Duration>) -
     }
 }
 
+/// Random points at which a bound given by hand is checked where the
+/// automatic bound is unbounded (a few milliseconds on short tapes).
+const UNBOUNDED_SAMPLES: usize = 4096;
+
 /// Chooses the bound: `--lipschitz`, else the file's, else the automatic one.
 /// Returns the bound, where it came from, and the seconds spent computing it.
 fn choose_bound(
@@ -182,18 +186,28 @@ fn choose_bound(
     super::check_lipschitz_flag(a.lipschitz)?;
     // A bound given by hand is used as given, with a warning where the
     // automatic one is higher (the hand's may then be too low: holes).
+    // Where the automatic one is unbounded (which a render asks to fix by
+    // hand), only where sampled gradients exceed it (the L4 norm is
+    // 1-Lipschitz though no rule shows it; sqrt(abs(x)) is not).
     let given = a
         .lipschitz
         .map(|l| (l, "flag", "--lipschitz"))
         .or(s.lipschitz.map(|l| (l, "declared", "the file's lipschitz")));
     if let Some((l, source, what)) = given {
         let b = auto();
-        if b.value.is_none_or(|v| l < v) {
+        let (against, v) = match b.value {
+            Some(v) => ("the automatic bound", v),
+            None => {
+                let (lo, hi) = (s.bounds.lo, s.bounds.hi);
+                let sampled = empirical_max_gradient(&s.tape, lo, hi, UNBOUNDED_SAMPLES, 1).max(b.sampled);
+                ("the largest sampled |grad f|", sampled)
+            }
+        };
+        if l < v {
             errln!(
-                "warning: {what} {} is below the automatic bound ({}): a bound below the true one may leave holes",
+                "warning: {what} {} is below {against} ({}): a bound below the true one may leave holes",
                 crate::json::Number(l),
-                b.value
-                    .map_or("unbounded".to_string(), |v| crate::json::Number(v).to_string())
+                crate::json::Number(v)
             );
         }
         return Ok((l, source, t.elapsed().as_secs_f64()));

@@ -142,8 +142,8 @@ impl Graph {
     /// `op(a, b)`, folded, simplified and with commutative operands ordered.
     pub fn binary(&mut self, op: BinaryOp, a: NodeId, b: NodeId, span: Span) -> NodeId {
         let (ca, cb) = (self.constant(a), self.constant(b));
-        // `e * 0` is 0 for every `e`, constant or not, defined or not.
-        if op == BinaryOp::Mul && (ca == Some(0.0) || cb == Some(0.0)) {
+        // `e * 0` and `e - e` are 0 for every `e`, constant or not, defined or not.
+        if op == BinaryOp::Mul && (ca == Some(0.0) || cb == Some(0.0)) || op == BinaryOp::Sub && a == b {
             return self.constant_node(0.0, span);
         }
         if let (Some(x), Some(y)) = (ca, cb) {
@@ -154,7 +154,6 @@ impl Graph {
             BinaryOp::Add if ca == Some(0.0) => return b,
             BinaryOp::Sub if cb == Some(0.0) => return a,
             BinaryOp::Sub if ca == Some(0.0) => return self.unary(UnaryOp::Neg, b, span),
-            BinaryOp::Sub if a == b => return self.constant_node(0.0, span),
             BinaryOp::Mul if cb == Some(1.0) => return a,
             BinaryOp::Mul if ca == Some(1.0) => return b,
             BinaryOp::Mul if cb == Some(-1.0) => return self.unary(UnaryOp::Neg, a, span),

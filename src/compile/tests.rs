@@ -116,6 +116,9 @@ fn folding_takes_e_times_0_and_e_minus_e_as_0_for_every_e() {
         "surface 0 * (1 / 0) + y;",
         "surface sqrt(x) * 0 + y;",
         "surface sqrt(x) - sqrt(x) + y;",
+        "surface (1 / 0) - (1 / 0) + y;",
+        "surface exp(1000) - exp(1000) + y;",
+        "let a = sqrt(-1); surface a - a + y;",
     ] {
         assert_eq!(f(src, at), 2.0, "{src}");
     }

@@ -136,7 +136,7 @@ pub(super) fn syntax_error(src: &str, err: &pest::error::Error<Rule>) -> Diagnos
 }
 
 /// "expected X, found Y", at Y, or just after the previous token when Y is
-/// the end of the file or a missing `;` is followed by a line break.
+/// the end of the file or a missing `;` is followed by a line break or a `}`.
 pub(super) fn expected_error(src: &str, pos: usize, positives: &[Rule]) -> Diagnostic {
     let (found, len) = found_token(src, pos);
     let wanted = wanted_set(positives, &found);
@@ -148,8 +148,11 @@ pub(super) fn expected_error(src: &str, pos: usize, positives: &[Rule]) -> Diagn
     };
     let message = format!("{expected}, found {found}");
     let prev_end = previous_token_end(src, pos);
-    let missing_semi =
-        wanted.contains(&Wanted::Token(Rule::t_semi)) && src.get(prev_end..pos).is_some_and(|gap| gap.contains('\n'));
+    // A `;` wanted before a line break or a block's `}` is what is missing;
+    // before more on the same line, that may be the mistake.
+    let missing_semi = wanted.contains(&Wanted::Token(Rule::t_semi))
+        && (src.get(prev_end..pos).is_some_and(|gap| gap.contains('\n'))
+            || src.get(pos..).is_some_and(|rest| rest.starts_with('}')));
     if pos >= src.len() || missing_semi {
         Diagnostic::new(Span::new(prev_end, prev_end), message)
     } else {

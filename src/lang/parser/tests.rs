@@ -728,6 +728,17 @@ fn missing_semicolon_before_the_next_line() {
 }
 
 #[test]
+fn missing_semicolon_before_the_end_of_a_block() {
+    fails(
+        "blobs b { blob [0, 0, 0] radius 1 strength 2 }\nsurface b(p) - 0.5;",
+        1,
+        45,
+        "expected `;`, found `}`",
+        "  | blobs b { blob [0, 0, 0] radius 1 strength 2 }\n  |                                             ^",
+    );
+}
+
+#[test]
 fn junk_after_an_expression_on_the_same_line() {
     fails(
         "surface x y;",
