@@ -5,7 +5,7 @@ use super::context::Ctx;
 use super::field::gradients;
 use super::finish::{shade_points, Pixels};
 use super::march::{run_rays, Footprint, Outcome, RayMarch, RaySpec};
-use super::shade::{facing_normal, ShadePoint};
+use super::shade::{facing_normal, srgb8, ShadePoint};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -34,18 +34,19 @@ pub(crate) fn edge_pixels(hit_t: &[f64], width: usize, fp: &Footprint) -> Vec<us
 /// Sub-sample rays marched at once (bounds memory on huge images).
 const RAYS_PER_BATCH: usize = 1 << 20;
 
-/// Replaces the colours of edge pixels by the average of their sub-samples.
-/// Returns false if the render was stopped meanwhile (some colours then unchanged).
-pub(crate) fn antialias(ctx: &Ctx, px: &Pixels, colours: &mut [DVec3]) -> bool {
+/// Replaces the colours of edge pixels in `raw` (8-bit sRGB, 3 bytes a
+/// pixel) by the average of their sub-samples' linear colours. Returns
+/// false if the render was stopped meanwhile (some colours then unchanged).
+pub(crate) fn antialias(ctx: &Ctx, px: &Pixels, raw: &mut [u8]) -> bool {
     let n = ctx.opts.aa as usize;
     let edges = edge_pixels(&px.hit_t, ctx.opts.width as usize, &ctx.footprint);
     edges
         .chunks((RAYS_PER_BATCH / (n * n)).max(1))
-        .all(|batch| antialias_batch(ctx, px, batch, colours))
+        .all(|batch| antialias_batch(ctx, px, batch, raw))
 }
 
 /// Anti-aliases the pixels `edges`; false if stopped.
-fn antialias_batch(ctx: &Ctx, px: &Pixels, edges: &[usize], colours: &mut [DVec3]) -> bool {
+fn antialias_batch(ctx: &Ctx, px: &Pixels, edges: &[usize], raw: &mut [u8]) -> bool {
     let n = ctx.opts.aa as usize;
     let per_pixel = n * n;
     let footprint = Footprint {
@@ -111,7 +112,7 @@ fn antialias_batch(ctx: &Ctx, px: &Pixels, edges: &[usize], colours: &mut [DVec3
     }
     for (e, &i) in edges.iter().enumerate() {
         let sum: DVec3 = sub[e * per_pixel..(e + 1) * per_pixel].iter().sum();
-        colours[i] = sum / per_pixel as f64;
+        raw[3 * i..3 * i + 3].copy_from_slice(&srgb8(sum / per_pixel as f64));
     }
     true
 }

@@ -5,9 +5,10 @@ use super::context::Ctx;
 use super::error::RenderError;
 use super::field::gradients;
 use super::march::Outcome;
-use super::shade::{facing_normal, ShadePoint};
+use super::shade::{facing_normal, srgb8, ShadePoint};
 use super::shadow::visibility;
 use glam::DVec3;
+use image::RgbImage;
 use rayon::prelude::*;
 
 /// What the primary rays found, per pixel.
@@ -162,12 +163,13 @@ pub(crate) fn shade_points(ctx: &Ctx, pts: &[ShadePoint], shadows: bool) -> (Vec
     (colours, !shadows || lit.is_some())
 }
 
-/// Shades the hits into `colours`, [`SHADE_CHUNK`] pixels at a time, with
-/// shadows if asked; false (at once) if shadows were stopped.
-fn shade_hits(ctx: &Ctx, px: &Pixels, colours: &mut [DVec3], shadows: bool) -> bool {
-    for (k, chunk) in colours.chunks_mut(SHADE_CHUNK).enumerate() {
+/// Shades the hits into `raw` (8-bit sRGB, 3 bytes a pixel),
+/// [`SHADE_CHUNK`] pixels at a time, with shadows if asked; false (at once)
+/// if shadows were stopped.
+fn shade_hits(ctx: &Ctx, px: &Pixels, raw: &mut [u8], shadows: bool) -> bool {
+    for (k, chunk) in raw.chunks_mut(3 * SHADE_CHUNK).enumerate() {
         let start = k * SHADE_CHUNK;
-        let hits: Vec<usize> = (start..start + chunk.len())
+        let hits: Vec<usize> = (start..start + chunk.len() / 3)
             .into_par_iter()
             .filter(|&i| px.is_hit(i))
             .collect();
@@ -180,27 +182,35 @@ fn shade_hits(ctx: &Ctx, px: &Pixels, colours: &mut [DVec3], shadows: bool) -> b
             return false;
         }
         for (&i, c) in hits.iter().zip(shaded) {
-            chunk[i - start] = c;
+            let at = 3 * (i - start);
+            chunk[at..at + 3].copy_from_slice(&srgb8(c));
         }
     }
     true
 }
 
-/// Final linear colours of all pixels. With `extras`, adds shadows and
-/// anti-aliasing as the options ask; returns false if those were stopped.
-pub(crate) fn shade_final(ctx: &Ctx, px: &mut Pixels, extras: bool) -> (Vec<DVec3>, bool) {
+/// The final image (8-bit sRGB, no linear colour buffer: at 4096x4096 that
+/// took 400 MB). With `extras`, adds shadows and anti-aliasing as the
+/// options ask; returns false if those were stopped.
+pub(crate) fn shade_final(ctx: &Ctx, px: &mut Pixels, extras: bool) -> (RgbImage, bool) {
     ensure_normals(ctx, px);
-    let mut colours = vec![ctx.lighting.background(); ctx.len()];
+    let bg = srgb8(ctx.lighting.background());
+    let mut raw = vec![0; 3 * ctx.len()];
+    raw.par_chunks_mut(3).for_each(|c| c.copy_from_slice(&bg));
     let shadows = extras && ctx.opts.shadows;
     // Shadows that were stopped are left out of the whole image.
-    let mut complete = shade_hits(ctx, px, &mut colours, shadows);
+    let mut complete = shade_hits(ctx, px, &mut raw, shadows);
     if !complete {
-        shade_hits(ctx, px, &mut colours, false);
+        shade_hits(ctx, px, &mut raw, false);
     }
     if extras && complete && ctx.opts.aa > 1 {
-        complete = aa::antialias(ctx, px, &mut colours);
+        complete = aa::antialias(ctx, px, &mut raw);
     }
-    (colours, complete)
+    let (w, h) = (ctx.opts.width, ctx.opts.height);
+    (
+        RgbImage::from_raw(w, h, raw).unwrap_or_else(|| RgbImage::new(w, h)),
+        complete,
+    )
 }
 
 #[cfg(test)]
@@ -280,10 +290,10 @@ mod tests {
         let field = sdf_sphere(DVec3::ZERO, 1.0);
         let ctx = Ctx::new(&field, &scene, &RenderOptions::new(w as u32, h as u32, 1.0)).expect("context");
         let mut px = sphere_hits(&ctx, eye);
-        let (colours, complete) = shade_final(&ctx, &mut px, true);
+        let (image, complete) = shade_final(&ctx, &mut px, true);
         assert!(complete);
         let mut hits = [0; 2];
-        for (i, c) in colours.iter().enumerate() {
+        for (i, c) in image.pixels().enumerate() {
             let expected = if px.is_hit(i) {
                 hits[i / SHADE_CHUNK] += 1;
                 let p = eye + ctx.camera_ray(i, 0.0, 0).dir * px.hit_t[i];
@@ -292,7 +302,9 @@ mod tests {
             } else {
                 ctx.lighting.background()
             };
-            assert!((*c - expected).length() < 1e-9, "pixel {i}: {c} against {expected}");
+            // The gradient's normal and the exact one may round apart.
+            let off = c.0.iter().zip(srgb8(expected)).map(|(&a, b)| a.abs_diff(b)).max();
+            assert!(off <= Some(1), "pixel {i}: {:?} against {:?}", c.0, srgb8(expected));
         }
         assert!(hits[0] > 1000 && hits[1] > 100, "{hits:?}");
     }

@@ -1,10 +1,7 @@
 //! Images a render hands out: preview frames and the final output.
 
-use super::shade::srgb8;
 use super::stats::Stats;
-use glam::DVec3;
 use image::RgbImage;
-use rayon::prelude::*;
 
 /// A preview (or the final image) of a render in progress.
 #[derive(Clone, Debug)]
@@ -44,10 +41,4 @@ impl RenderOutput {
             stats,
         }
     }
-}
-
-/// An image from linear colours (row-major).
-pub(crate) fn to_image(width: u32, height: u32, colours: &[DVec3]) -> RgbImage {
-    let raw: Vec<u8> = colours.par_iter().flat_map_iter(|&c| srgb8(c)).collect();
-    RgbImage::from_raw(width, height, raw).unwrap_or_else(|| RgbImage::new(width, height))
 }

@@ -5,7 +5,7 @@ use super::context::Ctx;
 use super::error::RenderError;
 use super::field::{eval_round_pieces, gradients, Field, CHUNK};
 use super::finish::{ensure_normals, hit_point, is_flat, shade_final, Pixels};
-use super::frame::{to_image, Frame, RenderOutput};
+use super::frame::{Frame, RenderOutput};
 use super::march::{Outcome, RayMarch, GRAZE_FRACTION};
 use super::options::{Method, Rect, RenderOptions};
 use super::pieces::{PieceId, Pieces};
@@ -563,8 +563,7 @@ impl<'f> ProgressiveRender<'f> {
     }
 
     fn shading_pass(&mut self) {
-        let (colours, complete) = shade_final(&self.ctx, &mut self.px, true);
-        let image = to_image(self.ctx.opts.width, self.ctx.opts.height, &colours);
+        let (image, complete) = shade_final(&self.ctx, &mut self.px, true);
         self.stopped = !complete;
         self.finished = Some(Finished {
             image,

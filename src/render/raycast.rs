@@ -4,7 +4,7 @@ use super::context::Ctx;
 use super::error::RenderError;
 use super::field::Field;
 use super::finish::{shade_final, Pixels};
-use super::frame::{to_image, RenderOutput};
+use super::frame::RenderOutput;
 use super::march::{run_rays, RayMarch};
 use super::options::{Method, RenderOptions};
 use super::scene::Scene;
@@ -28,8 +28,7 @@ pub(crate) fn render(field: &dyn Field, scene: &Scene, opts: &RenderOptions) -> 
             .map(|i| RayMarch::new(i, ctx.camera_ray(i, 0.0, 0), &ctx.mp)),
     );
     let (rounds, finished) = run_rays(&ctx.field, rays, &ctx.mp, &ctx.stop, |i, o| px.finish(i, o));
-    let (colours, extras_done) = shade_final(&ctx, &mut px, finished);
-    let image = to_image(opts.width, opts.height, &colours);
+    let (image, extras_done) = shade_final(&ctx, &mut px, finished);
     let stats = ctx.stats(Method::Raycast, rounds, None, finished && extras_done);
     Ok(RenderOutput::new(image, px.hit_t, stats))
 }
