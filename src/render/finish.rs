@@ -7,7 +7,7 @@ use super::field::gradients;
 use super::march::Outcome;
 use super::shade::{facing_normal, srgb8, ShadePoint};
 use super::shadow::visibility;
-use glam::DVec3;
+use glam::{DVec3, Vec3};
 use image::RgbImage;
 use rayon::prelude::*;
 
@@ -19,9 +19,13 @@ pub(crate) struct Pixels {
     pub ray_start: Vec<f64>,
     /// Whether the pixel is finished.
     pub done: Vec<bool>,
-    /// Shading normal at the hit (NaN until computed).
-    pub normals: Vec<DVec3>,
-    /// Preview colour (sRGB, unshadowed) of a finished pixel, once computed.
+    /// Shading normal at the hit (NaN until computed), in `f32`: a unit
+    /// vector to 6e-8, far below what 8-bit shading shows, at half the
+    /// memory.
+    pub normals: Vec<Vec3>,
+    /// Preview colour (sRGB, unshadowed) of a finished pixel, once computed;
+    /// empty until the first preview (a render without previews never
+    /// pays for it).
     pub preview: Vec<Option<[u8; 3]>>,
 }
 
@@ -33,8 +37,8 @@ impl Pixels {
             hit_t: ctx.try_filled(n, f64::INFINITY)?,
             ray_start: ctx.try_filled(n, 0.0)?,
             done: ctx.try_filled(n, false)?,
-            normals: ctx.try_filled(n, DVec3::NAN)?,
-            preview: ctx.try_filled(n, None)?,
+            normals: ctx.try_filled(n, Vec3::NAN)?,
+            preview: Vec::new(),
         })
     }
 
@@ -101,7 +105,7 @@ pub(crate) fn ensure_normals(ctx: &Ctx, px: &mut Pixels) {
             .map(|k| (facing_normal(grads[k], dirs[k]), is_flat(ctx, grads[k], points[k])))
             .collect();
         for (&i, (n, is_flat)) in todo.iter().zip(normals) {
-            px.normals[i] = n;
+            px.normals[i] = n.as_vec3();
             if is_flat {
                 flat.push(i);
             }
@@ -109,7 +113,7 @@ pub(crate) fn ensure_normals(ctx: &Ctx, px: &mut Pixels) {
     }
     for i in flat {
         if let Some(n) = neighbours_normal(ctx, px, i) {
-            px.normals[i] = n;
+            px.normals[i] = n.as_vec3();
         }
     }
 }
@@ -175,7 +179,7 @@ fn shade_hits(ctx: &Ctx, px: &Pixels, raw: &mut [u8], shadows: bool) -> bool {
             .collect();
         let pts: Vec<ShadePoint> = hits
             .par_iter()
-            .map(|&i| hit_point(ctx, i, px.hit_t[i], px.normals[i]))
+            .map(|&i| hit_point(ctx, i, px.hit_t[i], px.normals[i].as_dvec3()))
             .collect();
         let (shaded, complete) = shade_points(ctx, &pts, shadows);
         if !complete {
@@ -267,7 +271,7 @@ mod tests {
             let p = eye + ctx.camera_ray(i, 0.0, 0).dir * px.hit_t[i];
             // Off the silhouette, where neighbours are on the sphere too.
             if p.normalize().dot((eye - p).normalize()) > 0.5 {
-                let angle = px.normals[i].dot(p.normalize()).clamp(-1.0, 1.0).acos();
+                let angle = px.normals[i].as_dvec3().dot(p.normalize()).clamp(-1.0, 1.0).acos();
                 assert!(
                     angle < 0.05,
                     "pixel {i}: normal {} against {}",

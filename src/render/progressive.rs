@@ -417,7 +417,7 @@ impl<'f> ProgressiveRender<'f> {
             })
             .collect();
         for (i, n) in normals {
-            self.px.normals[i] = n;
+            self.px.normals[i] = n.as_vec3();
         }
     }
 
@@ -575,6 +575,9 @@ impl<'f> ProgressiveRender<'f> {
     /// Shades the current state (no shadows).
     fn preview(&mut self) -> RgbImage {
         ensure_normals(&self.ctx, &mut self.px);
+        if self.px.preview.is_empty() {
+            self.px.preview = vec![None; self.ctx.len()];
+        }
         let ctx = &self.ctx;
         let bg = srgb8(ctx.lighting.background());
         let Pixels {
@@ -587,7 +590,10 @@ impl<'f> ProgressiveRender<'f> {
         preview.par_iter_mut().enumerate().for_each(|(i, c)| {
             if c.is_none() && done[i] {
                 *c = Some(match hit_t[i].is_finite() {
-                    true => srgb8(ctx.lighting.shade(&hit_point(ctx, i, hit_t[i], normals[i]), |_| 1.0)),
+                    true => srgb8(
+                        ctx.lighting
+                            .shade(&hit_point(ctx, i, hit_t[i], normals[i].as_dvec3()), |_| 1.0),
+                    ),
                     false => bg,
                 });
             }
