@@ -20,6 +20,13 @@ use rayon::prelude::*;
 /// radius is below this fraction of the cone's split radius.
 const SKIP_LEVEL: f64 = 0.5;
 
+/// Most pixel rays live at once. A cone whose children would be pixel rays
+/// waits (it has stopped marching) while there are as many: the rays of a
+/// large image's whole wavefront held 3 million rays of 232 bytes at once
+/// at 4096x4096. Each ray marches as it would anyway, so the image and the
+/// evaluations are the same.
+const RAY_CAP: usize = 1 << 20;
+
 /// Steps after which a first (coarsest) sample counts as settled for the preview.
 pub const SETTLE_STEPS: u32 = 8;
 
@@ -77,6 +84,11 @@ pub struct ProgressiveRender<'f> {
     regions_done: bool,
     cones: Vec<Cone>,
     held_cones: Vec<Cone>,
+    /// Cones that would split into pixel rays, waiting for fewer live rays
+    /// than `ray_cap`.
+    waiting: Vec<Cone>,
+    /// Most pixel rays live at once ([`RAY_CAP`]).
+    ray_cap: usize,
     /// Cones spawned this round, not yet pruned.
     newborn: Vec<Cone>,
     /// Scratch of a round: the cones that stopped marching.
@@ -116,6 +128,8 @@ impl<'f> ProgressiveRender<'f> {
             regions_done: opts.regions.is_empty(),
             cones,
             held_cones: Vec::new(),
+            waiting: Vec::new(),
+            ray_cap: RAY_CAP,
             newborn: Vec::new(),
             moved: Vec::new(),
             done: Vec::new(),
@@ -169,10 +183,13 @@ impl<'f> ProgressiveRender<'f> {
         }
         for _ in 0..self.ctx.opts.steps_per_pass {
             if self.cones.is_empty() && self.rays.is_empty() {
-                if self.held_cones.is_empty() && self.held_rays.is_empty() {
+                if !self.waiting.is_empty() {
+                    self.release_waiting();
+                } else if self.held_cones.is_empty() && self.held_rays.is_empty() {
                     break;
+                } else {
+                    self.release_held();
                 }
-                self.release_held();
             }
             if self.ctx.stop.should_stop() {
                 self.stopped = true;
@@ -185,6 +202,7 @@ impl<'f> ProgressiveRender<'f> {
                 .cones
                 .iter()
                 .chain(&self.held_cones)
+                .chain(&self.waiting)
                 .flat_map(|c| [c.piece, c.near]);
             let rays = self.rays.iter().chain(&self.held_rays).flat_map(|r| [r.piece, r.near]);
             self.pieces.retain(cones.chain(rays));
@@ -268,7 +286,7 @@ impl<'f> ProgressiveRender<'f> {
     }
 
     fn live(&self) -> usize {
-        self.cones.len() + self.held_cones.len() + self.rays.len() + self.held_rays.len()
+        self.cones.len() + self.held_cones.len() + self.waiting.len() + self.rays.len() + self.held_rays.len()
     }
 
     fn wanted(&self, rect: &Rect) -> bool {
@@ -347,6 +365,9 @@ impl<'f> ProgressiveRender<'f> {
         for cone in moved.drain(..) {
             match cone.state {
                 ConeState::Background => self.background(&cone),
+                _ if cone.rect.w <= 2 && cone.rect.h <= 2 && self.live_rays() >= self.ray_cap => {
+                    self.waiting.push(cone)
+                }
                 _ => self.split(cone),
             }
         }
@@ -363,6 +384,23 @@ impl<'f> ProgressiveRender<'f> {
             }
         }
         self.done = done;
+        self.release_waiting();
+    }
+
+    /// Pixel rays live (active or held).
+    fn live_rays(&self) -> usize {
+        self.rays.len() + self.held_rays.len()
+    }
+
+    /// Splits waiting cones into their pixel rays while fewer than
+    /// `ray_cap` rays live.
+    fn release_waiting(&mut self) {
+        while self.live_rays() < self.ray_cap {
+            let Some(cone) = self.waiting.pop() else {
+                return;
+            };
+            self.split(cone);
+        }
     }
 
     /// Shading normals of the hits of `rays` that evaluated a pruned tape,
@@ -605,6 +643,7 @@ impl<'f> ProgressiveRender<'f> {
             .cones
             .iter()
             .chain(&self.held_cones)
+            .chain(&self.waiting)
             .map(|c| (c.rect, c.point(mp.eye), c.axis))
             .chain(self.rays.iter().chain(&self.held_rays).map(|r| {
                 let (x, y) = ctx.pixel(r.id);
@@ -689,6 +728,29 @@ mod tests {
             .unwrap()
         });
         assert!(out.stats.complete && out.hit.iter().any(|&h| h));
+    }
+
+    #[test]
+    fn capped_live_rays_give_the_same_render() {
+        let field = sdf_sphere(DVec3::ZERO, 1.0);
+        let scene = Scene::new(Camera::new(DVec3::new(0.0, 0.3, 3.5), DVec3::ZERO, 40.0));
+        let mut opts = RenderOptions::new(96, 72, 1.0);
+        opts.steps_per_pass = 1;
+        let plain = crate::render::render(&field, &scene, &opts, None).unwrap();
+        let mut pr = ProgressiveRender::new(&field, &scene, &opts).unwrap();
+        pr.ray_cap = 40;
+        let mut waited = false;
+        while pr.step() {
+            // A split adds at most 4 rays, so the cap holds to within 3.
+            assert!(pr.live_rays() < pr.ray_cap + 4, "{} rays", pr.live_rays());
+            waited |= !pr.waiting.is_empty();
+        }
+        assert!(waited, "the cap never held a cone back");
+        let capped = pr.into_output();
+        assert!(capped.stats.complete);
+        assert_eq!(capped.hit, plain.hit);
+        assert_eq!(capped.image, plain.image);
+        assert_eq!(capped.stats.evaluations, plain.stats.evaluations);
     }
 
     #[test]
