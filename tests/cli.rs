@@ -327,6 +327,10 @@ fn eval_reads_the_surface_from_stdin() {
     let o = imp(&["eval", "-"], "surface x + y;\n1 2 0\n3 4 0\n");
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert_eq!(stdout(&o), "3\n7\n");
+    // Points named as stdin too: the same one stream.
+    let o = imp(&["eval", "-", "--points", "-"], "surface x + y;\n1 2 0\n3 4 0\n");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(stdout(&o), "3\n7\n");
 }
 
 #[test]

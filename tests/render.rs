@@ -216,6 +216,21 @@ fn render_writes_png_depth_stats_and_frames() {
         j.contains("\"complete\": true") && j.contains("\"method\": \"progressive\""),
         "{j}"
     );
+    // Every key written is one the README documents.
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let keys: Vec<&str> = j
+        .split('"')
+        .skip(1)
+        .step_by(2)
+        .filter(|k| j.contains(&format!("\"{k}\": ")))
+        .collect();
+    assert!(keys.len() > 20, "{keys:?}");
+    for key in keys {
+        assert!(
+            readme.contains(&format!("`{key}`")),
+            "--stats key {key} is not in README.md"
+        );
+    }
     let n = std::fs::read_dir(&frames).unwrap().count();
     assert!(n >= 2, "{n} frames");
 }
@@ -313,7 +328,7 @@ fn a_bound_below_the_automatic_one_is_used_with_a_warning() {
         (
             &declared,
             None,
-            Some("the file's lipschitz 0.5 is below the automatic bound (1.0"),
+            Some("declared_low.imp:1:11: warning: the file's lipschitz 0.5 is below the automatic bound (1.0"),
         ),
         (
             &plain,
@@ -400,6 +415,9 @@ fn bad_render_requests_are_clear_errors() {
         (vec!["--method", "fast"], "progressive or raycast"),
         (vec!["--depth", "d.JPG"], "PNG images only"),
         (vec!["--max-steps", "0"], "--max-steps"),
+        (vec!["--aa", "17"], "--aa"),
+        (vec!["--local-cells", "0"], "--local-cells"),
+        (vec!["--local-refine", "9"], "--local-refine"),
     ] {
         let mut a = vec!["render", s, "-o", out.to_str().unwrap()];
         a.extend(args.iter());

@@ -137,11 +137,10 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             outln!("ratio       {r:.4} (bound in force / sampled)");
         }
         match (in_force, sound) {
-            // A `.vm` tape has no statement to declare one in.
-            (None, _) if crate::compile::is_vm(&l.name, &l.text) => {
-                outln!("sound       no bound: pass --lipschitz to render")
-            }
-            (None, _) => outln!("sound       no bound: add a `lipschitz` statement or pass --lipschitz to render"),
+            (None, _) => outln!(
+                "sound       no bound: {} to render",
+                crate::compile::bound_advice(&l.name, &l.text)
+            ),
             (Some(_), true) => outln!("sound       yes"),
             (Some(_), false) => {
                 outln!("sound       NO: the bound in force is below a sampled gradient; renders may have holes")

@@ -45,13 +45,13 @@ fn split_source_and_points(text: &str) -> (&str, &str) {
 
 /// Prints one line per point; exit 0, or 2 on a malformed line.
 pub fn run(a: EvalArgs) -> Result<u8, CliError> {
-    let (source, points, name) = match (a.surface.file.as_str(), &a.points) {
-        ("-", None) => {
+    let (source, points, name) = match (a.surface.file.as_str(), a.points.as_deref()) {
+        ("-", None | Some("-")) => {
             let all = read_text("-")?;
             let (s, p) = split_source_and_points(&all);
             (s.to_string(), p.to_string(), "-".to_string())
         }
-        (f, pts) => (read_text(f)?, read_text(pts.as_deref().unwrap_or("-"))?, f.to_string()),
+        (f, pts) => (read_text(f)?, read_text(pts.unwrap_or("-"))?, f.to_string()),
     };
     let loaded = compile_text(&name, &source, a.surface.bounds)?;
     let tape = &loaded.surface.tape;

@@ -29,8 +29,10 @@ pub fn read_text(path: &str) -> Result<String, CliError> {
     decode_source(path, bytes).map_err(|e| CliError::Source(Box::new(e)))
 }
 
-/// Compiles `text`, read from `name`: the `.vm` format when the name ends in
-/// `.vm`, else the `.imp` language. `bounds` overrides the file's bounds.
+/// Compiles `text`, read from `name`: the `.vm` format where
+/// [`is_vm`](crate::compile::is_vm) says so (a name ending in `.vm`, or
+/// standard input by its content), else the `.imp` language. `bounds`
+/// overrides the file's bounds.
 pub fn compile_text(name: &str, text: &str, bounds: Option<Bounds>) -> Result<Loaded, CliError> {
     let mut surface = compile_named(name, text).map_err(|d| CliError::Source(Box::new(d.locate(name, text))))?;
     if let Some(b) = bounds {

@@ -6,7 +6,7 @@ use crate::json::Json;
 use crate::lipschitz::{empirical_max_gradient, global_bound, SearchOptions};
 use crate::render::{
     render, scene_of, stage_depth_png, stage_png, stage_text, write_frame, BoundMode, Frame, Method, Rect, RenderError,
-    RenderOptions, TapeField,
+    RenderOptions, TapeField, MAX_AA, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE,
 };
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -35,12 +35,12 @@ pub struct RenderArgs {
     /// Local bounds: this many grid cells per axis (default: chosen from the
     /// field's cost, the image's size and how loose the bound is near the
     /// surface, at most 32).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_LOCAL_CELLS)))]
     local_cells: Option<u32>,
     /// Local bounds: this many fine cells per grid cell along each axis in
     /// the cells the surface may cross (1: none; default: chosen from the
     /// same budget as the grid).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_LOCAL_REFINE)))]
     local_refine: Option<u32>,
     /// Use this Lipschitz bound instead of the file's or the automatic one.
     #[arg(long, allow_hyphen_values = true)]
@@ -56,7 +56,7 @@ pub struct RenderArgs {
     #[arg(long, value_parser = parse_region)]
     region: Vec<Rect>,
     /// Anti-aliasing: up to N x N sub-samples on silhouette pixels (1 = off).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(0..=i64::from(MAX_AA)))]
     aa: u32,
     /// Hard shadows.
     #[arg(long)]
@@ -204,8 +204,16 @@ fn choose_bound(
             }
         };
         if l < v {
+            // The file's statement is shown where it is, as errors are.
+            let place = match (source, s.lipschitz_span) {
+                ("declared", Some(span)) => {
+                    let e = crate::lang::Diagnostic::new(span, "").locate(&loaded.name, &loaded.text);
+                    format!("{}:{}:{}: ", e.file, e.line, e.column)
+                }
+                _ => String::new(),
+            };
             errln!(
-                "warning: {what} {} is below {against} ({}): a bound below the true one may leave holes",
+                "{place}warning: {what} {} is below {against} ({}): a bound below the true one may leave holes",
                 crate::json::Number(l),
                 crate::json::Number(v)
             );
@@ -223,12 +231,7 @@ fn choose_bound(
                         .locate(&loaded.name, &loaded.text)
                 )
             });
-            // A `.vm` tape has no statement to declare one in.
-            let advice = if crate::compile::is_vm(&loaded.name, &loaded.text) {
-                "pass --lipschitz"
-            } else {
-                "add a `lipschitz` statement or pass --lipschitz"
-            };
+            let advice = crate::compile::bound_advice(&loaded.name, &loaded.text);
             Err(CliError::Usage(format!(
                 "the automatic Lipschitz bound of {} is unbounded: {advice}{at}",
                 loaded.name

@@ -16,10 +16,10 @@ pub struct ViewArgs {
     /// Use this Lipschitz bound instead of the file's or the automatic one
     /// (which a `.vm` file with a step or a division by a coordinate may not
     /// have).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     lipschitz: Option<f64>,
     /// Close the window after this many seconds (for scripted demos and tests).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     quit_after: Option<f64>,
     /// Print the save-to-preview latency of each reload, the latency of camera
     /// moves and the frame rate to stderr.

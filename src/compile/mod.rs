@@ -110,6 +110,16 @@ pub fn is_vm(name: &str, text: &str) -> bool {
     name.ends_with(".vm") || (name == "-" && vm::looks_like_vm(text))
 }
 
+/// What a user can do about an unbounded automatic Lipschitz bound of the
+/// file `name` with source `text`: pass one, or in a `.imp` file declare one.
+pub fn bound_advice(name: &str, text: &str) -> &'static str {
+    if is_vm(name, text) {
+        "pass --lipschitz"
+    } else {
+        "add a `lipschitz` statement or pass --lipschitz"
+    }
+}
+
 /// Compiles a source text read from the file `name`: the `.vm` tape format
 /// when [`is_vm`], else the `.imp` language.
 pub fn compile_named(name: &str, text: &str) -> Result<Surface, Diagnostic> {

@@ -6,8 +6,8 @@
 
 use crate::tape::{box_distance, compare, max_nan, min_nan, BinaryOp, Op, Tape};
 
-/// Points per batch. 256 f64 registers of 2 KiB each keep the register file
-/// of typical tapes in L1/L2 while amortising dispatch.
+/// Points per batch. Each register then holds 256 f64 (2 KiB), which keeps
+/// the register file of typical tapes in L1/L2 while amortising dispatch.
 pub const BATCH: usize = 256;
 
 /// Evaluates a tape over many points at once.

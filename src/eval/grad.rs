@@ -228,7 +228,8 @@ impl<'a> GradEval<'a> {
 
     /// `out[i]` = f and gradient at `(xs[i], ys[i], zs[i])`, the same bit for
     /// bit as [`eval`](Self::eval), op by op over all the points
-    /// ([`run_lanes`]; the shading normals of a render come from here).
+    /// ([`run_lanes`]). Renders take their gradients from the faster batch
+    /// evaluator instead (`eval_grads_with_registers`, bit for bit the same).
     pub fn eval_slice(&mut self, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [Grad]) {
         assert!(xs.len() == ys.len() && ys.len() == zs.len() && zs.len() == out.len());
         self.inputs.clear();

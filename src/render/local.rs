@@ -31,7 +31,8 @@ use super::hood::{hoods_of_boxes, widen, Hood};
 use glam::DVec3;
 use rayon::prelude::*;
 
-/// Cells per axis of the finest level, by default.
+/// Cells per axis of the finest level at most, where the render leaves the
+/// grid's size to the cost model (`grid_size`).
 pub const DEFAULT_CELLS: u32 = 32;
 /// Cell boxes per `local_jets` call while building (one parallel work item).
 const BUILD_CHUNK: usize = 64;

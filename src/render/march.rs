@@ -5,12 +5,17 @@
 //! it (sound: never across the surface). Once the empty distance ahead is
 //! below the footprint `w(t)`, it probes `f` one footprint ahead; a sign
 //! change between two evaluated points inside the box is a hit, refined by
-//! secant-guided steps and a final secant. An empty distance below [`GRAZE_FRACTION`] of
-//! the footprint is also a hit (a graze that would otherwise crawl), placed
-//! at a sign change found within [`GRAZE_PROBES`] footprints ahead if there
-//! is one (where f vanishes to a higher order, as on the heart's equator,
-//! the crawl stops footprints short of the surface), else at the front.
-//! `|f|/L` below a tolerance is never, by itself, a hit.
+//! secant-guided steps and a final secant. An empty distance below
+//! [`GRAZE_FRACTION`] of the footprint (a graze that would otherwise crawl)
+//! probes [`GRAZE_PROBES`] footprints ahead: a sign change there is a hit,
+//! refined as above (where f vanishes to a higher order, as on the heart's
+//! equator, the crawl stops footprints short of the surface). Without one,
+//! differences a [`CONFIRM_STEP`] of the footprint long estimate |grad f|
+//! at the front, which is a hit only where `|f| / |grad f|` puts the
+//! surface within [`GRAZE_HIT_FRACTION`] of the footprint; else the ray
+//! marches on (a bound far above |grad f| must not swell the surface), and
+//! grazes again only once `|f|` has fallen to a quarter. `|f|/L` below a
+//! tolerance is never, by itself, a hit.
 
 use super::camera::box_corners;
 use super::field::{eval_round, Field, Probe, SegmentFact};

@@ -1,10 +1,11 @@
 //! The renderer: the progressive refinement tracer of Gamito & Maddock (2007) and
 //! the conventional per-pixel Lipschitz ray caster, over any [`Field`].
 //!
-//! Both tracers share one per-ray stepping and hit rule: a hit is a sign
-//! change of f between two evaluated points inside the bounds box (refined to
-//! a sixteenth of the footprint), or an empty distance ahead below 1e-3 of the
-//! pixel footprint; never "|f|/L below a tolerance". f returning NaN or infinity means "no surface here".
+//! Both tracers share one per-ray stepping and hit rule (`render/march.rs`): a
+//! hit is a sign change of f between two evaluated points inside the bounds
+//! box (refined to a sixteenth of the footprint), or a graze confirmed by
+//! |grad f| to lie within half a footprint of the surface; never "|f|/L
+//! below a tolerance". f returning NaN or infinity means "no surface here".
 //!
 //! ```no_run
 //! # use imp::render::*;

@@ -186,7 +186,8 @@ pub struct RenderOptions {
 }
 
 impl RenderOptions {
-    /// Defaults: progressive, local bounds on a 32^3 grid, pruning on, no limits, no regions, no AA, no shadows,
+    /// Defaults: progressive, local bounds (a grid of at most 32 cells per
+    /// axis, its size chosen by the cost model), pruning on, no limits, no regions, no AA, no shadows,
     /// 10 000 steps per ray, 16-pixel first samples, 4 rounds per pass, frames
     /// at most every 100 ms.
     pub fn new(width: u32, height: u32, lipschitz: f64) -> Self {

@@ -59,8 +59,8 @@ pub(crate) fn eval_tape_grad(tape: &Tape, p: DVec3) -> (f64, DVec3) {
 }
 
 /// The gradients of `tape` at `points` into `out`, by the batch gradient
-/// evaluator in the calling thread's scratch (in chunks of 64 points, 2x to
-/// 4x as fast as the op-by-op lanes of [`Grad`] on polynomial and CSG tapes
+/// evaluator in the calling thread's scratch (in batches of
+/// [`BATCH`](crate::eval::BATCH) points, 2x to 4x as fast as the op-by-op lanes of [`Grad`] on polynomial and CSG tapes
 /// and Prospero, 1.4x on noise and blob sets: `GradRegisters`).
 pub(crate) fn eval_tape_grads(tape: &Tape, points: &[DVec3], out: &mut [DVec3]) {
     GRAD_BATCH.with(|l| {

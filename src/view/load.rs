@@ -1,6 +1,6 @@
 //! Reading and compiling the viewed file, and choosing its Lipschitz bound.
 
-use crate::compile::{compile_named, Bounds, Surface};
+use crate::compile::{bound_advice, compile_named, Bounds, Surface};
 use crate::lang::{decode_source, Diagnostic, SourceError};
 use crate::lipschitz::{global_bound, SearchOptions};
 use std::path::Path;
@@ -81,8 +81,9 @@ pub fn load_file(path: &Path, over: Overrides, cache: &mut BoundCache) -> Result
     load_text(&name, &text, over, cache)
 }
 
-/// Compiles `text` (the `.vm` format when `name` ends in `.vm`, else the `.imp`
-/// language), applies the overrides and chooses the bound.
+/// Compiles `text` (the `.vm` format where [`is_vm`](crate::compile::is_vm)
+/// says so, else the `.imp` language), applies the overrides and chooses
+/// the bound.
 pub fn load_text(name: &str, text: &str, over: Overrides, cache: &mut BoundCache) -> Result<Loaded, LoadError> {
     let start = Instant::now();
     let mut surface = compile_named(name, text).map_err(|d| LoadError::at(name, text, &d))?;
@@ -126,13 +127,17 @@ pub fn load_text(name: &str, text: &str, over: Overrides, cache: &mut BoundCache
             })
         }
         None => {
-            let what =
-                "the automatic Lipschitz bound is unbounded here: add a `lipschitz` statement or pass --lipschitz";
+            let advice = bound_advice(name, text);
             Err(match b.culprit {
-                Some((_, span)) => LoadError::at(name, text, &Diagnostic::new(span, what)),
-                None => LoadError::plain(format!(
-                    "{name}: the automatic Lipschitz bound is unbounded: add a `lipschitz` statement or pass --lipschitz"
-                )),
+                Some((_, span)) => LoadError::at(
+                    name,
+                    text,
+                    &Diagnostic::new(
+                        span,
+                        format!("the automatic Lipschitz bound is unbounded here: {advice}"),
+                    ),
+                ),
+                None => LoadError::plain(format!("{name}: the automatic Lipschitz bound is unbounded: {advice}")),
             })
         }
     }
@@ -205,6 +210,15 @@ mod tests {
             .err()
             .expect("unbounded");
         assert!(e.message.contains("--lipschitz"), "{}", e.message);
+        assert!(
+            !e.message.contains("statement"),
+            "a .vm file cannot hold one: {}",
+            e.message
+        );
+        let e = load_text("s.imp", "surface sqrt(abs(x)) + y;", Overrides::default(), &mut cache)
+            .err()
+            .expect("unbounded");
+        assert!(e.message.contains("add a `lipschitz` statement"), "{}", e.message);
     }
 
     #[test]
