@@ -76,13 +76,7 @@ pub fn run(a: BenchArgs) -> Result<u8, CliError> {
     }
     let l = load(&a.surface.file, a.surface.bounds)?;
     let tape = &l.surface.tape;
-    let mut used = [false; 3];
-    for op in tape.ops() {
-        if let crate::tape::Op::Input { axis, .. } = op {
-            used[*axis as usize] = true;
-        }
-    }
-    let [xs, ys, zs] = grid(l.surface.bounds.lo, l.surface.bounds.hi, used, a.points);
+    let [xs, ys, zs] = grid(l.surface.bounds.lo, l.surface.bounds.hi, tape.used_axes(), a.points);
     let n = xs.len();
     let threads = a.threads.filter(|&t| t > 0).unwrap_or_else(rayon::current_num_threads);
     let pool = rayon::ThreadPoolBuilder::new()

@@ -33,7 +33,9 @@ fn error_json(e: &CliError) -> Json {
             ("column", Json::Num(s.column as f64)),
             ("line_text", Json::Str(s.line_text.clone())),
         ],
-        CliError::Io(m) | CliError::Usage(m) | CliError::Message(m) => vec![("message", Json::Str(m.clone()))],
+        CliError::Io(m) | CliError::Usage(m) | CliError::Message(m) | CliError::Internal(m) => {
+            vec![("message", Json::Str(m.clone()))]
+        }
     };
     Json::obj([("error", Json::obj(fields))])
 }

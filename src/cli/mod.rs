@@ -52,6 +52,9 @@ pub enum CliError {
     /// A message printed as it is.
     #[error("{0}")]
     Message(String),
+    /// A panic: a bug in imp, never the input's fault.
+    #[error("error: internal error (a bug in imp, please report it): {0}")]
+    Internal(String),
 }
 
 /// imp: implicit surfaces with automatic Lipschitz bounds and a progressive tracer.
@@ -157,9 +160,14 @@ pub fn main() -> ExitCode {
         .stack_size(256 << 20)
         .spawn(move || run(cli));
     let result = match worker {
-        Ok(handle) => handle
-            .join()
-            .unwrap_or_else(|_| Err(CliError::Usage("internal error".into()))),
+        Ok(handle) => handle.join().unwrap_or_else(|panic| {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "a panic".into());
+            Err(CliError::Internal(what))
+        }),
         Err(e) => Err(CliError::Io(format!("cannot start: {e}"))),
     };
     match result {

@@ -407,3 +407,11 @@ fn sqrt_of_a_sum_of_squares_is_a_norm_in_the_tape() {
     let s = compile_source("surface sqrt(x^2 + y^2 + z^2) - 1;").unwrap();
     assert!(!s.tape.disassemble().contains("sqrt"), "{}", s.tape.disassemble());
 }
+
+#[test]
+fn a_tape_knows_which_axes_it_reads() {
+    let axes = |src: &str| compile_source(src).expect("compiles").tape.used_axes();
+    assert_eq!(axes("surface x + z^2;"), [true, false, true]);
+    assert_eq!(axes("surface length(p) - 1;"), [true, true, true]);
+    assert_eq!(axes("surface 1 + 0 * y;"), [false, false, false]);
+}

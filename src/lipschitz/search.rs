@@ -3,7 +3,7 @@
 use super::jet::JetEval;
 use crate::eval::GradEval;
 use crate::lang::Span;
-use crate::tape::{Op, Tape};
+use crate::tape::Tape;
 use rayon::prelude::*;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -96,17 +96,6 @@ impl Ord for Cell {
     }
 }
 
-/// Which axes f depends on (an axis it ignores is never split).
-fn used_axes(tape: &Tape) -> [bool; 3] {
-    let mut used = [false; 3];
-    for op in tape.ops() {
-        if let Op::Input { axis, .. } = op {
-            used[*axis as usize] = true;
-        }
-    }
-    used
-}
-
 /// Splits a cell in two along each used axis.
 fn children(c: &Cell, axes: [bool; 3]) -> Vec<([f64; 3], [f64; 3])> {
     let mut out = vec![(c.lo, c.hi)];
@@ -156,7 +145,8 @@ fn evaluate(tape: &Tape, boxes: &[([f64; 3], [f64; 3], u32)]) -> Vec<(Cell, f64)
 /// The automatic Lipschitz bound of f over `[lo, hi]`.
 pub fn global_bound(tape: &Tape, lo: [f64; 3], hi: [f64; 3], opts: SearchOptions) -> Bound {
     let start = Instant::now();
-    let axes = used_axes(tape);
+    // An axis f ignores is never split.
+    let axes = tape.used_axes();
     let mut heap = BinaryHeap::new();
     let mut sampled: f64 = 0.0;
     let mut cells = 0;

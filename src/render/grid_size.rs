@@ -2,7 +2,7 @@
 //! pixel, spent where the global bound is loose near the surface, and on
 //! fine cells where the grid's cells are loose where the surface may be.
 
-use super::field::Field;
+use super::field::{gradients, Field};
 use super::local::Active;
 use glam::DVec3;
 
@@ -108,9 +108,9 @@ pub fn looseness(field: &dyn Field, lipschitz: f64) -> f64 {
             }
         }
     }
-    let mut g: Vec<f64> = near
+    let mut g: Vec<f64> = gradients(field, &near)
         .iter()
-        .map(|&p| field.eval_grad(p).1.length())
+        .map(|g| g.length())
         .filter(|g| g.is_finite())
         .collect();
     if g.is_empty() {

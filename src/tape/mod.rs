@@ -77,6 +77,18 @@ impl Tape {
         &self.ops
     }
 
+    /// Which of x, y and z f reads (an axis it ignores need not be split
+    /// or sampled).
+    pub fn used_axes(&self) -> [bool; 3] {
+        let mut used = [false; 3];
+        for op in &self.ops {
+            if let Op::Input { axis, .. } = op {
+                used[usize::from(*axis)] = true;
+            }
+        }
+        used
+    }
+
     /// The source span op `i` was compiled from.
     pub fn span(&self, i: usize) -> Span {
         self.spans[i]

@@ -1,5 +1,14 @@
 //! The window loop: shows the latest frame, follows the file, handles input.
 
+/// `eprintln!` that drops a failed write: the viewer's messages go to a
+/// terminal that may be gone (`eprintln!` would panic on a closed pipe).
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 use super::load::{load_file, BoundCache, Loaded, Overrides};
 use super::orbit::{Orbit, DRAG_DEG_PER_PIXEL, KEY_STEP_DEG};
 use super::regions::Regions;
@@ -116,13 +125,13 @@ pub fn run(opts: ViewOptions) -> Result<(), ViewError> {
             match r.result {
                 Ok(l) => v.reloaded(l, r.saved),
                 Err(e) => {
-                    eprintln!("{}", e.message.trim_end());
+                    say!("{}", e.message.trim_end());
                     v.error = Some(e.line);
                 }
             }
         }
         if let Some(e) = v.worker.take_error() {
-            eprintln!("error: {e}");
+            say!("error: {e}");
             v.error = Some(e);
         }
         if !v.worker.alive() {
@@ -154,7 +163,7 @@ pub fn run(opts: ViewOptions) -> Result<(), ViewError> {
     }
     if v.opts.timings && v.rate.seconds > 0.0 {
         let r = &v.rate;
-        eprintln!(
+        say!(
             "timings: while refining, {} window updates in {:.2} s ({:.1} fps), {} new images ({:.1} per s)",
             r.updates,
             r.seconds,
@@ -255,7 +264,7 @@ impl Viewer {
                     self.restart(None);
                 }
                 Key::S => self.save(),
-                Key::H => println!("{KEYS}"),
+                Key::H => say!("{KEYS}"),
                 Key::Q => self.quit = true,
                 _ => {}
             }
@@ -319,7 +328,7 @@ impl Viewer {
     /// Saves the latest frame (without region outlines) beside the file.
     fn save(&self) {
         let Some(s) = &self.shown else {
-            eprintln!("nothing to save yet");
+            say!("nothing to save yet");
             return;
         };
         let raw: Vec<u8> = s
@@ -332,8 +341,8 @@ impl Viewer {
         };
         let path = save_path(&self.opts.path);
         match write_png(&path, &image) {
-            Ok(()) => eprintln!("saved {}", path.display()),
-            Err(e) => eprintln!("error: {e}"),
+            Ok(()) => say!("saved {}", path.display()),
+            Err(e) => say!("error: {e}"),
         }
     }
 
@@ -357,13 +366,13 @@ fn report(cause: Cause) {
                 .unwrap_or(Duration::ZERO)
                 .as_secs_f64()
                 * 1e3;
-            eprintln!(
+            say!(
                 "timings: reload: first preview {ms:.1} ms after the save (load {:.1} ms)",
                 load_s * 1e3
             );
         }
         Cause::Camera { at } => {
-            eprintln!(
+            say!(
                 "timings: camera: first preview {:.1} ms after the move",
                 at.elapsed().as_secs_f64() * 1e3
             );
