@@ -1306,35 +1306,7 @@ mod tests {
         }
     }
 
-    // ----- measurements for the report (run with --release --ignored --nocapture) -----
-
-    #[test]
-    #[ignore]
-    fn eval_batch_speed() {
-        let n = Noise::new(1);
-        let mut st = 12u64;
-        let len = 1 << 16;
-        let xs: Vec<f64> = (0..len).map(|_| uniform(&mut st, -100.0, 100.0)).collect();
-        let ys: Vec<f64> = (0..len).map(|_| uniform(&mut st, -100.0, 100.0)).collect();
-        let zs: Vec<f64> = (0..len).map(|_| uniform(&mut st, -100.0, 100.0)).collect();
-        let mut out = vec![0.0; len];
-        // The machine is shared: report the fastest of several rounds, and the median.
-        let mut rounds: Vec<f64> = (0..30)
-            .map(|_| {
-                let time = std::time::Instant::now();
-                for _ in 0..10 {
-                    n.eval_batch(&xs, &ys, &zs, &mut out);
-                    std::hint::black_box(&mut out);
-                }
-                time.elapsed().as_nanos() as f64 / (10 * len) as f64
-            })
-            .collect();
-        rounds.sort_by(f64::total_cmp);
-        println!(
-            "eval_batch: {:.2} ns per point (fastest round), {:.2} (median)",
-            rounds[0], rounds[15]
-        );
-    }
+    // ----- a slow search (run with --release --ignored --nocapture) -----
 
     #[test]
     #[ignore]
@@ -1389,6 +1361,13 @@ mod tests {
                 "seed {seed}: max |grad| {gm:.5} (NOISE_LIPSCHITZ / it = {:.4}), max |value| {vm:.5} (NOISE_MAX / it = {:.4})",
                 NOISE_LIPSCHITZ / gm,
                 NOISE_MAX / vm
+            );
+            // The proven bounds hold what the search found, and are not
+            // far above it (the search finds most of the maximum).
+            assert!(gm <= NOISE_LIPSCHITZ && vm <= NOISE_MAX, "seed {seed}: {gm} {vm}");
+            assert!(
+                gm > 0.8 * NOISE_LIPSCHITZ && vm > 0.8 * NOISE_MAX,
+                "seed {seed}: {gm} {vm}"
             );
         }
     }

@@ -51,6 +51,19 @@ pub fn load(path: &str, bounds: Option<Bounds>) -> Result<Loaded, CliError> {
     compile_text(path, &text, bounds)
 }
 
+/// Parses `WxH`.
+pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("size must be WxH, e.g. 640x480, found `{s}`"))?;
+    let n = |t: &str| {
+        t.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("size must be WxH with whole numbers, found `{s}`"))
+    };
+    Ok((n(w)?, n(h)?))
+}
+
 /// Parses `x0,y0,z0,x1,y1,z1`.
 pub fn parse_bounds(s: &str) -> Result<Bounds, String> {
     let v: Vec<f64> = s

@@ -1,6 +1,6 @@
 //! `imp render`: a surface file to a PNG, progressively or by ray casting.
 
-use super::input::load;
+use super::input::{load, parse_size};
 use super::{CliError, SurfaceArgs};
 use crate::json::Json;
 use crate::lipschitz::{empirical_max_gradient, global_bound, SearchOptions};
@@ -76,19 +76,6 @@ pub struct RenderArgs {
     /// Write the render statistics as JSON.
     #[arg(long)]
     stats: Option<PathBuf>,
-}
-
-/// Parses `WxH`.
-pub(super) fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("size must be WxH, e.g. 640x480, found `{s}`"))?;
-    let n = |t: &str| {
-        t.trim()
-            .parse::<u32>()
-            .map_err(|_| format!("size must be WxH with whole numbers, found `{s}`"))
-    };
-    Ok((n(w)?, n(h)?))
 }
 
 fn parse_method(s: &str) -> Result<Method, String> {

@@ -1,6 +1,6 @@
 //! `imp view`: a live, progressive preview window that follows the file.
 
-use super::render::parse_size;
+use super::input::parse_size;
 use super::{CliError, SurfaceArgs};
 use crate::view::{ViewError, ViewOptions};
 use std::path::PathBuf;

@@ -694,8 +694,9 @@ impl<'a> JetEval<'a> {
 
     /// [`eval_centred`](Self::eval_centred)'s jets over many boxes
     /// (`boxes[i] = (lo, hi)`), the same bit for bit, computed op by op over
-    /// all of them ([`run_lanes`]): on the grids of local bounds, about 8 %
-    /// faster than one box at a time (clebsch_cubic, 64^3 cells).
+    /// all of them ([`run_lanes`], as the renderer's grids of local bounds
+    /// do through [`JetLanes::eval_centred`]: about 8 % faster than one box
+    /// at a time, clebsch_cubic at 64^3 cells).
     pub fn eval_centred_many(&mut self, boxes: &[([f64; 3], [f64; 3])], out: &mut [Jet]) {
         self.lanes.eval_centred(self.tape, boxes.len(), |i| boxes[i], out);
     }

@@ -1,7 +1,8 @@
 //! Sound Lipschitz bounds of f: `L >= sup |grad f|` over a box.
 //!
 //! [`bound_over`] gives the bound of one jet evaluation (`jet`) over any
-//! box: cheap, sound, and the local bound the tracer can use.
+//! box: cheap and sound. (The renderer's local bounds take the same jets
+//! over a whole grid of boxes at once, by [`JetLanes::eval_centred`].)
 //! [`global_bound`] tightens it over the whole bounds box by branch and
 //! bound: cells are split while the largest cell bound exceeds the largest
 //! gradient actually sampled by more than the tolerance. The result is the

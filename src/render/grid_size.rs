@@ -7,10 +7,11 @@ use super::local::Active;
 use glam::DVec3;
 
 /// Jet cost units (see [`Field::local_cost`]) each pixel of the image may
-/// spend on building local bounds (in session 3 a unit took 0.06 to 0.3 us
-/// on the examples; cheaper jets since then take about 0.03 us per unit of
-/// a polynomial and 0.1 us of a blob set, one thread). Measured at 512x384
-/// in session 3: Barth's sextic renders in
+/// spend on building local bounds (when this was measured a unit took 0.06
+/// to 0.3 us on the examples; cheaper jets since then take about 0.03 us per
+/// unit of a polynomial and 0.1 us of a blob set, one thread). Measured at
+/// 512x384 with `benches/local_bounds.sh` and `--local-cells 16` against
+/// 32 (BENCHMARKS.md, "Local Lipschitz bounds"): Barth's sextic renders in
 /// 0.45 s with 32^3 cells and 0.63 s with 16^3 (its cells cost 36 units: 6
 /// per pixel), the tangle cube about as fast with either; the Kummer quartic
 /// (37 units) needs 32^3 too; Clebsch's cubic (63 units) needs 15.7

@@ -51,7 +51,8 @@ const SECANT_TRIES: u32 = 4;
 /// Cap on refinement steps (only reached when L is far below the true bound).
 const MAX_REFINE: u32 = 64;
 /// March steps that one jet cost unit ([`Field::local_cost`]) is worth, for
-/// the segment tests. Measured in session 5: a unit took 0.04 to 0.07 us
+/// the segment tests. Measured with `benches/segments.sh` (BENCHMARKS.md,
+/// "Segment tests of crawling rays"): a unit took 0.04 to 0.07 us
 /// over boxes of a 32^3 grid's cell on nine fields (polynomials, blob sets,
 /// CSG, the gyroid; a noise 0.16 us), a step of a ray about 0.11 us of one
 /// core (clebsch); of 0.1, 0.2 and 0.4 steps per unit, 0.4 rendered

@@ -35,7 +35,8 @@ pub const SETTLE_STEPS: u32 = 8;
 /// per-op overhead then eats what the shorter tape saves (`benches/prune.sh`:
 /// keeping tapes of half their parent's length made a 4 802-op render 1.7x
 /// slower; at a quarter it stays even, and Prospero gains 1.5x). Since a
-/// round's points are batched by tape (session 6), looser gates measured no
+/// round's points are batched by tape (`field::round_by_piece`), looser
+/// gates measured no
 /// better: Prospero 2.05 s at a quarter and 4 096 ops, 2.0 s at a half and
 /// 1 024 ops (1 298 ops per point instead of 2 045), 2.2 s at 95 % and none;
 /// the 4 802-op ring 0.79, 0.82 and 0.96 s.
