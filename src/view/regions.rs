@@ -39,7 +39,8 @@ impl Regions {
     }
 
     /// Whether a drag is in progress.
-    pub fn dragging(&self) -> bool {
+    #[cfg(test)]
+    pub(crate) fn dragging(&self) -> bool {
         self.drag_from.is_some()
     }
 
