@@ -9,7 +9,9 @@
 //! maximum of the cell bounds (sound, since the cells cover the box) and comes
 //! with that sampled lower bound, so the report says how tight it is.
 
+mod cost;
 mod jet;
+mod norm;
 mod sample;
 mod search;
 
