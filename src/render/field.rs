@@ -27,7 +27,9 @@ pub trait Field: Sync {
     /// `boxes[i] = [lo, hi]`, and bounds |grad f| there (infinite or NaN where
     /// unknown), as cheap sound facts for [`LocalBounds`](super::LocalBounds).
     /// Returns false, leaving `out` alone, when the field has none (the
-    /// default): the tracers then use the global bound everywhere.
+    /// default): the tracers then use the global bound everywhere. With
+    /// empty slices it does no work and says whether the field has local
+    /// jets at all (how the grid's size is planned).
     fn local_jets(&self, boxes: &[[DVec3; 2]], out: &mut [Jet]) -> bool {
         let _ = (boxes, out);
         false
