@@ -30,8 +30,10 @@ pub struct Loaded {
     pub lipschitz: f64,
     /// Seconds spent compiling.
     pub compile_s: f64,
-    /// Seconds spent on the automatic bound (0 when declared).
+    /// Seconds spent on the automatic bound (0 when it was cached).
     pub bound_s: f64,
+    /// A warning to show: a bound given by hand below the automatic one.
+    pub warning: Option<String>,
 }
 
 /// Why a file could not be loaded.
@@ -70,7 +72,9 @@ impl LoadError {
 pub struct BoundCache {
     /// The tape (every op, constant, noise table and blob) and the box, as text.
     key: String,
-    lipschitz: f64,
+    /// Its automatic bound (`None`: unbounded) and where it is unbounded.
+    bound: Option<f64>,
+    culprit: Option<crate::lang::Span>,
 }
 
 /// Reads `path` and loads it with [`load_text`].
@@ -91,45 +95,53 @@ pub fn load_text(name: &str, text: &str, over: Overrides, cache: &mut BoundCache
         surface.bounds = b;
     }
     let compile_s = start.elapsed().as_secs_f64();
+    let start = Instant::now();
+    let key = format!("{:?} {:?}", surface.tape, surface.bounds);
+    if key != cache.key {
+        let opts = SearchOptions {
+            tolerance: 1.05,
+            max_cells: 20_000,
+            time_limit: BOUND_BUDGET,
+            ..SearchOptions::default()
+        };
+        let b = global_bound(&surface.tape, surface.bounds.lo, surface.bounds.hi, opts);
+        *cache = BoundCache {
+            key,
+            bound: b.for_tracing(),
+            culprit: b.culprit.map(|(_, span)| span),
+        };
+    }
+    let bound_s = start.elapsed().as_secs_f64();
+    // A bound by hand comes first, as for `imp render`, which also warns
+    // where it is below the automatic one (it may then leave holes).
     if let Some(l) = over.lipschitz.or(surface.lipschitz) {
+        let warning = cache.bound.filter(|&a| l < a).map(|a| {
+            format!(
+                "warning: the bound {} is below the automatic bound ({}): a bound below the true one may leave holes",
+                crate::json::Number(l),
+                crate::json::Number(a)
+            )
+        });
         return Ok(Loaded {
             surface,
             lipschitz: l,
             compile_s,
-            bound_s: 0.0,
+            bound_s,
+            warning,
         });
     }
-    let start = Instant::now();
-    let key = format!("{:?} {:?}", surface.tape, surface.bounds);
-    if key == cache.key {
-        return Ok(Loaded {
+    match cache.bound {
+        Some(l) => Ok(Loaded {
             surface,
-            lipschitz: cache.lipschitz,
+            lipschitz: l,
             compile_s,
-            bound_s: start.elapsed().as_secs_f64(),
-        });
-    }
-    let opts = SearchOptions {
-        tolerance: 1.05,
-        max_cells: 20_000,
-        time_limit: BOUND_BUDGET,
-        ..SearchOptions::default()
-    };
-    let b = global_bound(&surface.tape, surface.bounds.lo, surface.bounds.hi, opts);
-    match b.for_tracing() {
-        Some(l) => {
-            *cache = BoundCache { key, lipschitz: l };
-            Ok(Loaded {
-                surface,
-                lipschitz: l,
-                compile_s,
-                bound_s: start.elapsed().as_secs_f64(),
-            })
-        }
+            bound_s,
+            warning: None,
+        }),
         None => {
             let advice = bound_advice(name, text);
-            Err(match b.culprit {
-                Some((_, span)) => LoadError::at(
+            Err(match cache.culprit {
+                Some(span) => LoadError::at(
                     name,
                     text,
                     &Diagnostic::new(
@@ -175,8 +187,8 @@ mod tests {
         let first = load_text("s.imp", sphere, Overrides::default(), &mut cache)
             .unwrap()
             .lipschitz;
-        assert_eq!(cache.lipschitz, first);
-        cache.lipschitz = 123.0;
+        assert_eq!(cache.bound, Some(first));
+        cache.bound = Some(123.0);
         let mut load = |text: &str, bounds: Option<Bounds>| {
             let over = Overrides {
                 bounds,
@@ -202,7 +214,23 @@ mod tests {
             lipschitz: Some(3.5),
         };
         let l = load_text("s.imp", "surface length(p) - 1; lipschitz 1;", over, &mut cache).unwrap();
-        assert_eq!((l.lipschitz, l.bound_s), (3.5, 0.0));
+        assert_eq!((l.lipschitz, l.warning), (3.5, None));
+        // Below the automatic bound, as `imp render` does: a warning.
+        let low = load_text(
+            "s.imp",
+            "surface 3 * length(p) - 1; lipschitz 1;",
+            Overrides::default(),
+            &mut cache,
+        )
+        .unwrap();
+        assert_eq!(low.lipschitz, 1.0);
+        assert!(
+            low.warning
+                .as_deref()
+                .is_some_and(|w| w.contains("below the automatic bound (3")),
+            "{:?}",
+            low.warning
+        );
         // A .vm field whose automatic bound is unbounded (a step) loads with one, and not without.
         let step = "x var-x\ny var-y\nf floor x\ng add f y\n";
         assert_eq!(load_text("s.vm", step, over, &mut cache).unwrap().lipschitz, 3.5);

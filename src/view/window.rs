@@ -76,6 +76,9 @@ pub fn run(opts: ViewOptions) -> Result<(), ViewError> {
         lipschitz: opts.lipschitz,
     };
     let loaded = load_file(&opts.path, over, &mut cache).map_err(|e| ViewError::Load(e.message))?;
+    if let Some(w) = &loaded.warning {
+        say!("{w}");
+    }
     RenderOptions::new(opts.width, opts.height, loaded.lipschitz)
         .validate()
         .map_err(|e| ViewError::Usage(e.to_string()))?;
@@ -207,6 +210,9 @@ impl Viewer {
     /// Takes a new version of the file. The user's camera stays unless the
     /// file's camera changed.
     fn reloaded(&mut self, loaded: Loaded, saved: SystemTime) {
+        if let Some(w) = &loaded.warning {
+            say!("{w}");
+        }
         let load_s = loaded.compile_s + loaded.bound_s;
         let scene = scene_of(&loaded.surface, self.opts.width, self.opts.height);
         if scene.camera != self.file_scene.camera {
