@@ -20,8 +20,8 @@ use rayon::prelude::*;
 /// radius is below this fraction of the cone's split radius.
 const SKIP_LEVEL: f64 = 0.5;
 
-/// Most pixel rays live at once. A cone whose children would be pixel rays
-/// waits (it has stopped marching) while there are as many: the rays of a
+/// Most pixel rays marching at once. A cone whose children would be pixel
+/// rays waits (it has stopped marching) while there are as many: the rays of a
 /// large image's whole wavefront held 3 million rays of 232 bytes at once
 /// at 4096x4096. Each ray marches as it would anyway, so the image and the
 /// evaluations are the same.
@@ -85,10 +85,10 @@ pub struct ProgressiveRender<'f> {
     regions_done: bool,
     cones: Vec<Cone>,
     held_cones: Vec<Cone>,
-    /// Cones that would split into pixel rays, waiting for fewer live rays
-    /// than `ray_cap`.
+    /// Cones that would split into pixel rays, waiting for fewer marching
+    /// rays than `ray_cap`.
     waiting: Vec<Cone>,
-    /// Most pixel rays live at once ([`RAY_CAP`]).
+    /// Most pixel rays marching at once ([`RAY_CAP`]).
     ray_cap: usize,
     /// Cones spawned this round, not yet pruned.
     newborn: Vec<Cone>,
@@ -388,13 +388,15 @@ impl<'f> ProgressiveRender<'f> {
         self.release_waiting();
     }
 
-    /// Pixel rays live (active or held).
+    /// Pixel rays marching now. Held rays (outside the active regions) do
+    /// not count: a cone in a region must not wait for them, which only
+    /// march once the regions are done.
     fn live_rays(&self) -> usize {
-        self.rays.len() + self.held_rays.len()
+        self.rays.len()
     }
 
     /// Splits waiting cones into their pixel rays while fewer than
-    /// `ray_cap` rays live.
+    /// `ray_cap` rays march.
     fn release_waiting(&mut self) {
         while self.live_rays() < self.ray_cap {
             let Some(cone) = self.waiting.pop() else {
@@ -752,6 +754,32 @@ mod tests {
         assert_eq!(capped.hit, plain.hit);
         assert_eq!(capped.image, plain.image);
         assert_eq!(capped.stats.evaluations, plain.stats.evaluations);
+    }
+
+    #[test]
+    fn capped_rays_with_active_regions_still_finish() {
+        // Rays held outside a region do not count toward the cap (its cones
+        // would wait for rays that only march once the region is done).
+        let field = sdf_sphere(DVec3::ZERO, 1.0);
+        let scene = Scene::new(Camera::new(DVec3::new(0.0, 0.3, 3.5), DVec3::ZERO, 40.0));
+        let mut opts = RenderOptions::new(96, 72, 1.0);
+        opts.steps_per_pass = 1;
+        let plain = crate::render::render(&field, &scene, &opts, None).unwrap();
+        let mut pr = ProgressiveRender::new(&field, &scene, &opts).unwrap();
+        pr.ray_cap = 8;
+        while !pr.preview_ready() {
+            pr.step();
+        }
+        pr.set_regions(vec![Rect::new(40, 30, 16, 12)]);
+        let mut passes = 0;
+        while pr.step() {
+            passes += 1;
+            assert!(passes < 100_000, "the render does not finish");
+        }
+        let out = pr.into_output();
+        assert!(out.stats.complete);
+        assert_eq!(out.hit, plain.hit);
+        assert_eq!(out.image, plain.image);
     }
 
     #[test]
