@@ -29,7 +29,7 @@ pub(super) struct Exact {
     pub(super) inv_r: Interval,
     /// Enclosure of `1/R^2`.
     pub(super) inv_r2: Interval,
-    /// Index into [`BlobSet::blobs`].
+    /// Index into [`BlobSet::blobs`](super::BlobSet::blobs).
     pub(super) orig: u32,
 }
 
