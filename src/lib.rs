@@ -9,6 +9,9 @@
 #![warn(missing_docs)]
 
 pub mod blobs;
+/// The `imp` command line, for the binary (`src/main.rs`): its types are
+/// not part of the library's interface.
+#[doc(hidden)]
 pub mod cli;
 pub mod compile;
 pub mod eval;

@@ -3,18 +3,18 @@
 //!
 //! Threads: the window loop (`window`) polls the file, handles input and
 //! shows the latest frame at up to 60 frames per second; the render thread
-//! ([`worker`]) owns the surface and drives its [`ProgressiveRender`]
-//! pass by pass; the load thread ([`reload`]) compiles new versions of the
+//! (`worker`) owns the surface and drives its [`ProgressiveRender`]
+//! pass by pass; the load thread (`reload`) compiles new versions of the
 //! file, so neither compiling nor rendering ever holds up the window.
 //!
 //! [`ProgressiveRender`]: crate::render::ProgressiveRender
 
-pub mod load;
-pub mod orbit;
-pub mod regions;
-pub mod reload;
+mod load;
+mod orbit;
+mod regions;
+mod reload;
 mod window;
-pub mod worker;
+mod worker;
 
 use crate::compile::Bounds;
 use std::path::PathBuf;
