@@ -17,19 +17,19 @@ pub(super) struct GradBounds {
     /// Direct componentwise enclosure (see [`BlobSet::grad_range`]).
     pub(super) naive: [Interval; 3],
     /// Enclosure of the gradient at the centre.
-    pub(super) mid: [Interval; 3],
+    mid: [Interval; 3],
     /// Interval Hessian over the box (symmetric).
-    pub(super) hess: [[Interval; 3]; 3],
+    hess: [[Interval; 3]; 3],
     /// Sum of the blobs' slope bounds `m_i`.
     pub(super) slope_sum: Interval,
     /// Half-widths of the box about its centre (rounded up).
-    pub(super) half: [f64; 3],
+    half: [f64; 3],
     /// Whether `mid` and `hess` were computed and are finite.
-    pub(super) centered: bool,
+    centered: bool,
     /// Enclosure of the value (as [`BlobSet::range`]), summed in the same visit.
-    pub(super) value: Interval,
+    value: Interval,
     /// Whether some blob's support meets the box.
-    pub(super) met: bool,
+    met: bool,
 }
 
 impl GradBounds {

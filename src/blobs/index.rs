@@ -37,12 +37,12 @@ pub(super) struct Exact {
 /// structures (see the module docs).
 #[derive(Clone, Debug)]
 pub(super) struct Level {
-    pub(super) origin: [f64; 3],
-    pub(super) h: f64,
-    pub(super) inv_h: f64,
+    origin: [f64; 3],
+    h: f64,
+    inv_h: f64,
     pub(super) dims: [usize; 3],
     /// Enlargement of cell boxes in the support test, per axis.
-    pub(super) slack: [f64; 3],
+    slack: [f64; 3],
     /// Largest support radius (with margin) of the level's blobs.
     pub(super) reach: f64,
     /// `center_start[cell]..center_start[cell + 1]`: the (sorted) blobs whose

@@ -9,7 +9,7 @@ use crate::interval::Interval;
 pub(super) const WYVILL_PEAK_S: f64 = 0.253_482_327_727_557_3;
 
 /// `1/9`, the metaball breakpoint in `s` (to f64).
-pub(super) const NINTH: f64 = 1.0 / 9.0;
+const NINTH: f64 = 1.0 / 9.0;
 /// Radial kernel of a blob set.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Kernel {
@@ -208,7 +208,7 @@ pub(super) fn iv(v: f64) -> Interval {
 /// Metaball: the hull of the inner (`s <= 1/9`) and outer branch enclosures
 /// that can apply at the exact value of `s` (both near the breakpoint, whose
 /// `f64` value is inexact); 0 at and beyond `s = 1`.
-pub(super) fn metaball_branches(s: f64, inner: impl Fn() -> Interval, outer: impl Fn() -> Interval) -> Interval {
+fn metaball_branches(s: f64, inner: impl Fn() -> Interval, outer: impl Fn() -> Interval) -> Interval {
     if s >= 1.0 {
         return iv(0.0);
     }
@@ -222,7 +222,7 @@ pub(super) fn metaball_branches(s: f64, inner: impl Fn() -> Interval, outer: imp
 }
 
 /// An enclosure of `1/9` (multiplying by it is much cheaper than dividing).
-pub(super) fn ninth() -> Interval {
+fn ninth() -> Interval {
     Interval::new(NINTH.next_down(), NINTH.next_up())
 }
 

@@ -57,7 +57,7 @@ pub(crate) fn spectral_norm_bound(m: &[[f64; 3]; 3]) -> f64 {
 }
 
 /// Largest eigenvalue of a symmetric 3x3 matrix (trigonometric method).
-pub(super) fn largest_symmetric_eigenvalue(a: &[[f64; 3]; 3]) -> f64 {
+fn largest_symmetric_eigenvalue(a: &[[f64; 3]; 3]) -> f64 {
     let p1 = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
     let q = (a[0][0] + a[1][1] + a[2][2]) / 3.0;
     if p1 == 0.0 {

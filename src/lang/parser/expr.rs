@@ -91,7 +91,7 @@ impl Frame {
 
 /// `count` minus signs, the first starting at `start`.
 #[derive(Clone, Copy, Default)]
-pub(super) struct Signs {
+struct Signs {
     /// How many.
     count: usize,
     /// Where the first one starts.
@@ -100,7 +100,7 @@ pub(super) struct Signs {
 
 impl Signs {
     /// Counts one more sign, at `at`.
-    pub(super) fn add(&mut self, at: Span) {
+    fn add(&mut self, at: Span) {
         if self.count == 0 {
             self.start = at.start;
         }
@@ -108,7 +108,7 @@ impl Signs {
     }
 
     /// Wraps `operand` in these signs (none: `operand` itself).
-    pub(super) fn apply(self, operand: Expr) -> Expr {
+    fn apply(self, operand: Expr) -> Expr {
         if self.count == 0 {
             return operand;
         }
@@ -124,7 +124,7 @@ impl Signs {
 }
 
 /// One level of a left-to-right chain (`+ -` or `* /`) being built.
-pub(super) struct Level<Op> {
+struct Level<Op> {
     /// The first operand.
     first: Option<Expr>,
     /// The others, with the operator before each.
@@ -135,7 +135,7 @@ pub(super) struct Level<Op> {
 
 impl<Op> Level<Op> {
     /// An empty level.
-    pub(super) fn new() -> Self {
+    fn new() -> Self {
         Level {
             first: None,
             rest: Vec::new(),
@@ -144,7 +144,7 @@ impl<Op> Level<Op> {
     }
 
     /// Adds an operand, after the pending operator if there is a first one.
-    pub(super) fn push(&mut self, e: Expr) -> Result<(), Diagnostic> {
+    fn push(&mut self, e: Expr) -> Result<(), Diagnostic> {
         if self.first.is_none() {
             self.first = Some(e);
             return Ok(());
@@ -159,7 +159,7 @@ impl<Op> Level<Op> {
     }
 
     /// The chain so far as one expression, leaving the level empty.
-    pub(super) fn take(&mut self, wrap: fn(Box<Expr>, Vec<(Op, Expr)>) -> ExprKind) -> Option<Expr> {
+    fn take(&mut self, wrap: fn(Box<Expr>, Vec<(Op, Expr)>) -> ExprKind) -> Option<Expr> {
         let first = self.first.take()?;
         let rest = std::mem::take(&mut self.rest);
         Some(match rest.last() {
@@ -202,7 +202,7 @@ pub(super) struct Chain {
 
 impl Chain {
     /// An empty chain starting at `start`.
-    pub(super) fn new(start: usize) -> Self {
+    fn new(start: usize) -> Self {
         Chain {
             start,
             last_end: start,
@@ -250,7 +250,7 @@ impl Chain {
 
     /// Before a token at `at`: if a postfix is finished, the text since it
     /// holds a binary operator; fold the levels it closes.
-    pub(super) fn operator_before(&mut self, at: usize, src: &str) -> Result<(), Diagnostic> {
+    fn operator_before(&mut self, at: usize, src: &str) -> Result<(), Diagnostic> {
         if self.operand.is_none() {
             return Ok(());
         }
@@ -275,7 +275,7 @@ impl Chain {
 
     /// Moves the finished postfix into the current power, as its base or as
     /// an exponent.
-    pub(super) fn close_postfix(&mut self, at: usize) -> Result<(), Diagnostic> {
+    fn close_postfix(&mut self, at: usize) -> Result<(), Diagnostic> {
         let base = self.operand.take().ok_or_else(|| internal(Span::new(at, at)))?;
         let names = std::mem::take(&mut self.components);
         let e = match names.last() {
@@ -297,7 +297,7 @@ impl Chain {
     }
 
     /// Moves the finished power, with its minus signs, into the product.
-    pub(super) fn close_unary(&mut self, at: usize) -> Result<(), Diagnostic> {
+    fn close_unary(&mut self, at: usize) -> Result<(), Diagnostic> {
         let base = self.base.take().ok_or_else(|| internal(Span::new(at, at)))?;
         let exps = std::mem::take(&mut self.exps);
         let power = match exps.last() {
@@ -311,7 +311,7 @@ impl Chain {
     }
 
     /// Moves the finished product into the sum.
-    pub(super) fn close_product(&mut self, at: usize) -> Result<(), Diagnostic> {
+    fn close_product(&mut self, at: usize) -> Result<(), Diagnostic> {
         let product = self
             .product
             .take(ExprKind::Product)
@@ -320,7 +320,7 @@ impl Chain {
     }
 
     /// The whole chain, which ends at `end`.
-    pub(super) fn finish(mut self, end: usize) -> Result<Expr, Diagnostic> {
+    fn finish(mut self, end: usize) -> Result<Expr, Diagnostic> {
         self.close_postfix(end)?;
         if self.in_exponent {
             return Err(internal(Span::new(end, end)));
@@ -340,7 +340,7 @@ pub(super) fn is_layout_space(b: u8) -> bool {
 }
 
 /// The first byte of `text` that is not whitespace or part of a comment.
-pub(super) fn first_code_byte(text: &str) -> Option<u8> {
+fn first_code_byte(text: &str) -> Option<u8> {
     let bytes = text.as_bytes();
     let mut i = 0;
     while i < bytes.len() {

@@ -8,7 +8,7 @@ use pest::error::{ErrorVariant, InputLocation};
 
 /// What the grammar wanted where it failed, in words.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
-pub(super) enum Wanted {
+enum Wanted {
     /// A statement keyword or the end of the file.
     Statement,
     /// The start of an expression.
@@ -23,7 +23,7 @@ pub(super) enum Wanted {
 
 impl Wanted {
     /// The word for a rule pest reports, if it has one.
-    pub(super) fn of(rule: Rule) -> Option<Wanted> {
+    fn of(rule: Rule) -> Option<Wanted> {
         use Rule as R;
         Some(match rule {
             R::program
@@ -50,7 +50,7 @@ impl Wanted {
     }
 
     /// The description used in the message.
-    pub(super) fn describe(self) -> &'static str {
+    fn describe(self) -> &'static str {
         match self {
             Wanted::Statement => "a statement",
             Wanted::Expression => "an expression",
@@ -62,7 +62,7 @@ impl Wanted {
 }
 
 /// The quoted spelling of a keyword or punctuation rule.
-pub(super) fn token_word(rule: Rule) -> Option<&'static str> {
+fn token_word(rule: Rule) -> Option<&'static str> {
     use Rule as R;
     Some(match rule {
         R::t_semi => "`;`",
@@ -88,7 +88,7 @@ pub(super) fn token_word(rule: Rule) -> Option<&'static str> {
 /// What was wanted at the failure, cleaned up: a name is implied by an
 /// expression, and a possible `.x` continuation only matters when nothing
 /// else fits or when `found` looks like a component (`.w`).
-pub(super) fn wanted_set(positives: &[Rule], found: &str) -> Vec<Wanted> {
+fn wanted_set(positives: &[Rule], found: &str) -> Vec<Wanted> {
     let mut wanted: Vec<Wanted> = positives.iter().filter_map(|&r| Wanted::of(r)).collect();
     wanted.sort();
     wanted.dedup();
@@ -108,7 +108,7 @@ pub(super) fn wanted_set(positives: &[Rule], found: &str) -> Vec<Wanted> {
 }
 
 /// `a`, `a or b`, `a, b or c`.
-pub(super) fn join_or(words: &[&str]) -> String {
+fn join_or(words: &[&str]) -> String {
     match words {
         [] => String::new(),
         [one] => (*one).to_string(),
@@ -137,7 +137,7 @@ pub(super) fn syntax_error(src: &str, err: &pest::error::Error<Rule>) -> Diagnos
 
 /// "expected X, found Y", at Y, or just after the previous token when Y is
 /// the end of the file or a missing `;` is followed by a line break or a `}`.
-pub(super) fn expected_error(src: &str, pos: usize, positives: &[Rule]) -> Diagnostic {
+fn expected_error(src: &str, pos: usize, positives: &[Rule]) -> Diagnostic {
     let (found, len) = found_token(src, pos);
     let wanted = wanted_set(positives, &found);
     let words: Vec<&str> = wanted.iter().map(|w| w.describe()).collect();
@@ -161,7 +161,7 @@ pub(super) fn expected_error(src: &str, pos: usize, positives: &[Rule]) -> Diagn
 }
 
 /// The words of the grammar that cannot be names.
-pub(super) const RESERVED: &[&str] = &[
+const RESERVED: &[&str] = &[
     "bounds",
     "let",
     "fn",
@@ -179,7 +179,7 @@ pub(super) const RESERVED: &[&str] = &[
 
 /// Describes the token at `pos` ("`foo`", "keyword `let`", "end of file")
 /// and gives its length in bytes.
-pub(super) fn found_token(src: &str, pos: usize) -> (String, usize) {
+fn found_token(src: &str, pos: usize) -> (String, usize) {
     let Some(rest) = src.get(pos..) else {
         return ("end of file".to_string(), 0);
     };
@@ -209,7 +209,7 @@ pub(super) fn found_token(src: &str, pos: usize) -> (String, usize) {
 /// The end of the last token before `pos`, skipping back over whitespace
 /// and comments (a `#` always starts a comment: the language has no
 /// strings).
-pub(super) fn previous_token_end(src: &str, pos: usize) -> usize {
+fn previous_token_end(src: &str, pos: usize) -> usize {
     let mut end = pos.min(src.len());
     while !src.is_char_boundary(end) {
         end -= 1;
