@@ -733,12 +733,18 @@ mod tests {
         assert!(out.stats.complete && out.hit.iter().any(|&h| h));
     }
 
-    #[test]
-    fn capped_live_rays_give_the_same_render() {
+    /// The unit sphere at 96x72 under the bound `lipschitz`, one round a pass.
+    fn sphere_96x72(lipschitz: f64) -> (crate::render::testutil::FnField, Scene, RenderOptions) {
         let field = sdf_sphere(DVec3::ZERO, 1.0);
         let scene = Scene::new(Camera::new(DVec3::new(0.0, 0.3, 3.5), DVec3::ZERO, 40.0));
-        let mut opts = RenderOptions::new(96, 72, 1.0);
+        let mut opts = RenderOptions::new(96, 72, lipschitz);
         opts.steps_per_pass = 1;
+        (field, scene, opts)
+    }
+
+    #[test]
+    fn capped_live_rays_give_the_same_render() {
+        let (field, scene, opts) = sphere_96x72(1.0);
         let plain = crate::render::render(&field, &scene, &opts, None).unwrap();
         let mut pr = ProgressiveRender::new(&field, &scene, &opts).unwrap();
         pr.ray_cap = 40;
@@ -760,10 +766,7 @@ mod tests {
     fn capped_rays_with_active_regions_still_finish() {
         // Rays held outside a region do not count toward the cap (its cones
         // would wait for rays that only march once the region is done).
-        let field = sdf_sphere(DVec3::ZERO, 1.0);
-        let scene = Scene::new(Camera::new(DVec3::new(0.0, 0.3, 3.5), DVec3::ZERO, 40.0));
-        let mut opts = RenderOptions::new(96, 72, 1.0);
-        opts.steps_per_pass = 1;
+        let (field, scene, opts) = sphere_96x72(1.0);
         let plain = crate::render::render(&field, &scene, &opts, None).unwrap();
         let mut pr = ProgressiveRender::new(&field, &scene, &opts).unwrap();
         pr.ray_cap = 8;
@@ -784,10 +787,7 @@ mod tests {
 
     #[test]
     fn regions_refine_first_and_the_rest_waits() {
-        let field = sdf_sphere(DVec3::ZERO, 1.0);
-        let scene = Scene::new(Camera::new(DVec3::new(0.0, 0.3, 3.5), DVec3::ZERO, 40.0));
-        let mut opts = RenderOptions::new(96, 72, 2.0);
-        opts.steps_per_pass = 1;
+        let (field, scene, opts) = sphere_96x72(2.0);
         let region = Rect::new(32, 16, 32, 32);
         let mut pr = ProgressiveRender::new(&field, &scene, &opts).unwrap();
         while !pr.preview_ready() {
