@@ -366,7 +366,7 @@ impl<'f> ProgressiveRender<'f> {
         for cone in moved.drain(..) {
             match cone.state {
                 ConeState::Background => self.background(&cone),
-                _ if cone.rect.w <= 2 && cone.rect.h <= 2 && self.live_rays() >= self.ray_cap => {
+                _ if cone.rect.w <= 2 && cone.rect.h <= 2 && self.marching_rays() >= self.ray_cap => {
                     self.waiting.push(cone)
                 }
                 _ => self.split(cone),
@@ -391,14 +391,14 @@ impl<'f> ProgressiveRender<'f> {
     /// Pixel rays marching now. Held rays (outside the active regions) do
     /// not count: a cone in a region must not wait for them, which only
     /// march once the regions are done.
-    fn live_rays(&self) -> usize {
+    fn marching_rays(&self) -> usize {
         self.rays.len()
     }
 
     /// Splits waiting cones into their pixel rays while fewer than
     /// `ray_cap` rays march.
     fn release_waiting(&mut self) {
-        while self.live_rays() < self.ray_cap {
+        while self.marching_rays() < self.ray_cap {
             let Some(cone) = self.waiting.pop() else {
                 return;
             };
@@ -751,7 +751,7 @@ mod tests {
         let mut waited = false;
         while pr.step() {
             // A split adds at most 4 rays, so the cap holds to within 3.
-            assert!(pr.live_rays() < pr.ray_cap + 4, "{} rays", pr.live_rays());
+            assert!(pr.marching_rays() < pr.ray_cap + 4, "{} rays", pr.marching_rays());
             waited |= !pr.waiting.is_empty();
         }
         assert!(waited, "the cap never held a cone back");
