@@ -534,13 +534,21 @@ impl Interval {
         Interval::new(lo, hi)
     }
 
-    /// Minimum of two intervals.
+    /// Minimum of two intervals; NaN (undefined all over) if either is, as
+    /// [`crate::tape::min_nan`] is at a point: `f64::min` would give the
+    /// other operand, which f at those points is not.
     pub fn min(self, o: Interval) -> Interval {
+        if self.is_nan() || o.is_nan() {
+            return Interval::new(f64::NAN, f64::NAN);
+        }
         Interval::new(self.lo.min(o.lo), self.hi.min(o.hi))
     }
 
-    /// Maximum of two intervals.
+    /// Maximum of two intervals; NaN if either is (see [`min`](Self::min)).
     pub fn max(self, o: Interval) -> Interval {
+        if self.is_nan() || o.is_nan() {
+            return Interval::new(f64::NAN, f64::NAN);
+        }
         Interval::new(self.lo.max(o.lo), self.hi.max(o.hi))
     }
 }

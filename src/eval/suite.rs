@@ -136,7 +136,30 @@ fn undefined_operands_stay_undefined() {
         let mut out = [0.0];
         BatchEval::new(&tape).eval(&[p[0]], &[p[1]], &[p[2]], &mut out);
         assert!(out[0].is_nan(), "{src}: batch");
+        // Over a box (here a point) where the operand is undefined all over.
+        assert!(IntervalEval::new(&tape).eval(p, p).is_nan(), "{src}: interval");
+        let hi = p.map(|v| v + 0.1);
+        assert!(
+            JetEval::new(&tape).eval_centred(p, hi).jet.v.is_nan(),
+            "{src}: centred jet"
+        );
     }
+}
+
+/// A max whose other operand wins all over a box drops the branch with the
+/// square root from the jet, which then holds f where f is defined (y >= 0);
+/// at the box's centre (y < 0) f is undefined, so the mean value form about
+/// it must not narrow the jet's value (an interval min of an undefined
+/// operand once gave the other one, 1.71 there, and the narrowed value
+/// [1.21, 1.32] missed f = 0.75 at a point where f is defined).
+#[test]
+fn centred_jets_hold_f_where_a_dropped_branch_is_undefined_at_the_centre() {
+    let tape = compiled("surface max(smax(y, z, 0.3), min(sqrt(y), x));");
+    let (lo, hi) = ([1.24, -0.83, 0.37], [2.19, 0.11, 1.32]);
+    let jet = JetEval::new(&tape).eval_centred(lo, hi).jet;
+    let p = [1.99, 0.021, 0.751];
+    let f = PointEval::new(&tape).eval(p);
+    assert!(jet.k.is_finite() && jet.v.contains(f), "{f} outside {:?}", jet);
 }
 
 fn check_batch_equals_point(tape: &Tape, rng: &mut Rng, n: usize) {
@@ -268,7 +291,12 @@ fn check_interval_and_jet(tape: &Tape, rng: &mut Rng) {
                 r.v
             );
             assert!(holds(jet.v), "jet value {} outside {}", r.v, jet.v);
-            assert!(holds(centred.v), "mean value form {} outside {}", r.v, centred.v);
+            assert!(
+                holds(centred.v),
+                "mean value form {} outside {} in {lo:?}..{hi:?} at {p:?}",
+                r.v,
+                centred.v
+            );
             if r.d.iter().all(|d| d.is_finite()) {
                 for i in 0..3 {
                     assert!(jet.g[i].contains(r.d[i]), "d{i} {} outside {}", r.d[i], jet.g[i]);
