@@ -322,6 +322,12 @@ fn a_bound_below_the_automatic_one_is_used_with_a_warning() {
     std::fs::write(&plain, "surface length(p) - 1;\n").unwrap();
     // The L4 norm: 1-Lipschitz, which the automatic bound cannot show.
     std::fs::write(&unbounded, "lipschitz 1;\nsurface sqrt(sqrt(x^4 + y^4 + z^4)) - 1;\n").unwrap();
+    let rooted = temp("rooted.imp");
+    std::fs::write(
+        &rooted,
+        "lipschitz 1;\nsurface max(length(p) - 1, min(-sqrt(y) - 2, x));\n",
+    )
+    .unwrap();
     let out = temp("low.png");
     let o = out.to_str().unwrap();
     for (file, extra, warned) in [
@@ -336,6 +342,12 @@ fn a_bound_below_the_automatic_one_is_used_with_a_warning() {
             Some("--lipschitz 0.25 is below the automatic bound (1.0"),
         ),
         (&plain, Some("2"), None),
+        // The true maximum, 1: the automatic bound (1.00000000000002,
+        // rounded up) and a sampled |grad| (1.0000000000000002 here, where
+        // the square root makes the automatic bound unbounded) are above it
+        // by float rounding only.
+        (&plain, Some("1"), None),
+        (&rooted, None, None),
         (&unbounded, None, None),
         (
             &unbounded,
@@ -478,6 +490,54 @@ fn bad_render_requests_are_clear_errors() {
         assert_eq!(std::fs::read_to_string(&kept).unwrap(), "old", "{flag}");
     }
     assert_no_temporary_files(kept.parent().unwrap());
+}
+
+#[test]
+fn outputs_can_go_to_standard_output() {
+    let src = temp("stdout.imp");
+    std::fs::write(&src, "surface sphere(p, 1);\n").unwrap();
+    let (s, png) = (src.to_str().unwrap(), temp("stdout.png"));
+    let dir = src.parent().unwrap();
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_imp"))
+            .args(args)
+            .current_dir(dir)
+            .output()
+            .expect("imp runs")
+    };
+    // The same PNG bytes as a file gets, and no file named `-`.
+    let o = run(&["render", s, "-o", "-", "--size", "16x12"]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(run(&["render", s, "-o", png.to_str().unwrap(), "--size", "16x12"])
+        .status
+        .success());
+    assert_eq!(o.stdout, std::fs::read(&png).unwrap());
+    assert!(!dir.join("-").exists());
+    // Stats to standard output, the image to a file.
+    let o = run(&[
+        "render",
+        s,
+        "-o",
+        png.to_str().unwrap(),
+        "--size",
+        "16x12",
+        "--stats",
+        "-",
+    ]);
+    let json = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && json.starts_with('{') && json.contains("\"width\": 16"),
+        "{json}"
+    );
+    // Two outputs there would interleave: refused before anything is written.
+    for flag in ["--depth", "--stats"] {
+        let o = run(&["render", s, "-o", "-", "--size", "16x12", flag, "-"]);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{flag}: {e}");
+        assert!(e.contains("both name standard output"), "{flag}: {e}");
+        assert!(o.stdout.is_empty(), "{flag}");
+    }
+    let _ = std::fs::remove_file(&png);
 }
 
 #[test]

@@ -67,7 +67,7 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
     let ratio = in_force.map(|l| if sampled > 0.0 { l / sampled } else { f64::INFINITY });
     // Sampled gradients carry float rounding: a bound equal to the true
     // maximum may sit an ulp or two below a sample.
-    let sound = in_force.is_some_and(|l| l >= sampled * (1.0 - 1e-9));
+    let sound = in_force.is_some_and(|l| !crate::lipschitz::below(l, sampled));
     let at = |span: Span, message: &str| Diagnostic::new(span, message).locate(&l.name, &l.text);
     let culprit = bound
         .culprit

@@ -6,7 +6,7 @@ use crate::json::Json;
 use crate::lipschitz::{empirical_max_gradient, global_bound, SearchOptions};
 use crate::render::{
     render, scene_of, stage_depth_png, stage_png, stage_text, write_frame, BoundMode, Frame, Method, Rect, RenderError,
-    RenderOptions, TapeField, MAX_AA, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE,
+    RenderOptions, TapeField, MAX_AA, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE, STDOUT,
 };
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 pub struct RenderArgs {
     #[command(flatten)]
     surface: SurfaceArgs,
-    /// Output PNG.
+    /// Output PNG (`-`: standard output).
     #[arg(short, long)]
     output: PathBuf,
     /// Image size, WxH.
@@ -70,10 +70,10 @@ pub struct RenderArgs {
     /// Write one PNG per pass into this directory (a flip-book of the refinement).
     #[arg(long)]
     frames: Option<PathBuf>,
-    /// Write a 16-bit depth PNG (near is bright, misses are black).
+    /// Write a 16-bit depth PNG (near is bright, misses are black; `-`: standard output).
     #[arg(long)]
     depth: Option<PathBuf>,
-    /// Write the render statistics as JSON.
+    /// Write the render statistics as JSON (`-`: standard output).
     #[arg(long)]
     stats: Option<PathBuf>,
 }
@@ -190,7 +190,7 @@ fn choose_bound(
                 ("the largest sampled |grad f|", sampled)
             }
         };
-        if l < v {
+        if crate::lipschitz::below(l, v) {
             // The file's statement is shown where it is, as errors are.
             let place = match (source, s.lipschitz_span) {
                 ("declared", Some(span)) => {
@@ -244,7 +244,8 @@ fn png_path(flag: &str, path: &Path) -> Result<(), CliError> {
 }
 
 /// Refuses two outputs naming one file (the second would replace the
-/// first), and image outputs named as another format than PNG.
+/// first) or both standard output, image outputs named as another format
+/// than PNG, and a PNG for standard output when that is a terminal.
 fn distinct_outputs(a: &RenderArgs) -> Result<(), CliError> {
     png_path("--output", &a.output)?;
     if let Some(d) = &a.depth {
@@ -256,8 +257,19 @@ fn distinct_outputs(a: &RenderArgs) -> Result<(), CliError> {
         ("--stats", a.stats.as_ref()),
     ];
     let named: Vec<(&str, &PathBuf)> = named.into_iter().filter_map(|(f, p)| Some((f, p?))).collect();
+    let to_stdout = |p: &Path| p == Path::new(STDOUT);
     for (i, (fa, pa)) in named.iter().enumerate() {
+        if to_stdout(pa) && *fa != "--stats" && std::io::stdout().is_terminal() {
+            return Err(CliError::Usage(format!(
+                "{fa} -: standard output is a terminal; redirect it to a file or a program, or name a .png file"
+            )));
+        }
         for (fb, pb) in &named[i + 1..] {
+            if to_stdout(pa) && to_stdout(pb) {
+                return Err(CliError::Usage(format!(
+                    "{fa} and {fb} both name standard output (-): only one output can go there"
+                )));
+            }
             if same_file(pa, pb) {
                 return Err(CliError::Usage(format!(
                     "{fa} and {fb} name the same file ({}): give each output its own path",
@@ -411,7 +423,11 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
         file.commit().map_err(io)?;
     }
     if !out.stats.complete {
-        errln!("stopped early: wrote the image so far to {}", a.output.display());
+        let to = match a.output == Path::new(STDOUT) {
+            true => "standard output".to_string(),
+            false => a.output.display().to_string(),
+        };
+        errln!("stopped early: wrote the image so far to {to}");
     }
     Ok(0)
 }

@@ -21,6 +21,19 @@ pub use search::{global_bound, Bound, SearchOptions, STALL_FROM};
 
 use crate::tape::Tape;
 
+/// Relative rounding allowed between a bound given by hand and a bound or
+/// gradient computed in floating point: the sphere's exact bound 1 comes
+/// out of the automatic search as 1.00000000000002 (rounded up), and a
+/// sampled |grad| of `length(p)` as 1.0000000000000002.
+pub const ROUNDING: f64 = 1e-9;
+
+/// Whether the bound `given` is below `computed` (an automatic bound or a
+/// sampled |grad f|) by more than float rounding ([`ROUNDING`]): only then
+/// may it be too low.
+pub fn below(given: f64, computed: f64) -> bool {
+    given < computed * (1.0 - ROUNDING)
+}
+
 /// A sound bound of |grad f| over the box `[lo, hi]` from one jet
 /// evaluation (`inf` where the bound is unbounded).
 pub fn bound_over(tape: &Tape, lo: [f64; 3], hi: [f64; 3]) -> f64 {

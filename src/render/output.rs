@@ -1,6 +1,7 @@
 //! Writing results: colour PNG, 16-bit depth PNG, text and preview frames.
 //! Every file is written atomically: to a temporary file in the same
 //! directory, then renamed; a command writing several stages them all first.
+//! The path `-` is standard output.
 
 use super::error::RenderError;
 use super::frame::Frame;
@@ -30,7 +31,8 @@ fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> RenderError + '_ {
 /// A path that is a symbolic link stages next to the file it names, which
 /// the link keeps naming. A path that is not a regular file (`/dev/null`, a
 /// FIFO, a terminal) cannot be replaced: its bytes are held in memory and
-/// written into it on commit, whose errors (`/dev/full`) are reported.
+/// written into it on commit, whose errors (`/dev/full`) are reported. So
+/// are the bytes for the path `-`, written to standard output on commit.
 #[must_use = "a staged file is removed unless committed"]
 pub struct Staged {
     path: PathBuf,
@@ -43,7 +45,12 @@ enum Pending {
     Temp { tmp: PathBuf, committed: bool },
     /// In memory, to be written into a target that is not a regular file.
     Direct(Vec<u8>),
+    /// In memory, to be written to standard output (the path `-`).
+    Stdout(Vec<u8>),
 }
+
+/// The path that names standard output.
+pub const STDOUT: &str = "-";
 
 impl Staged {
     /// Renames the file into place (or writes it into a special file).
@@ -61,6 +68,12 @@ impl Staged {
                 out.write_all(bytes)
                     .and_then(|()| out.flush())
                     .map_err(io_error(&self.path))?;
+            }
+            Pending::Stdout(bytes) => {
+                let mut out = std::io::stdout().lock();
+                out.write_all(bytes)
+                    .and_then(|()| out.flush())
+                    .map_err(io_error(Path::new("standard output")))?;
             }
         }
         Ok(())
@@ -94,8 +107,16 @@ fn resolve_links(path: &Path) -> PathBuf {
 
 /// Writes what `write` produces to a temporary sibling of `path` (synced
 /// to disk), to be committed there; or, where `path` is not a regular
-/// file, to memory.
+/// file or is `-` (standard output), to memory.
 fn stage(path: &Path, write: impl FnOnce(&mut dyn Write) -> Result<(), RenderError>) -> Result<Staged, RenderError> {
+    if path == Path::new(STDOUT) {
+        let mut bytes = Vec::new();
+        write(&mut bytes)?;
+        return Ok(Staged {
+            path: path.to_path_buf(),
+            how: Pending::Stdout(bytes),
+        });
+    }
     let target = resolve_links(path);
     let existing = std::fs::metadata(&target).ok();
     if existing.as_ref().is_some_and(|m| !m.is_file() && !m.is_dir()) {
