@@ -146,20 +146,38 @@ fn undefined_operands_stay_undefined() {
     }
 }
 
-/// A max whose other operand wins all over a box drops the branch with the
-/// square root from the jet, which then holds f where f is defined (y >= 0);
-/// at the box's centre (y < 0) f is undefined, so the mean value form about
-/// it must not narrow the jet's value (an interval min of an undefined
-/// operand once gave the other one, 1.71 there, and the narrowed value
-/// [1.21, 1.32] missed f = 0.75 at a point where f is defined).
+/// Where a branch the jet dropped (a max's loser, a blend beyond its
+/// width) is undefined at the box's centre, so is f: the mean value form
+/// about it must not narrow the jet's value. Interval arithmetic gave a
+/// number there (a min of a NaN end gave the other end; the absolute value
+/// of an undefined smax gave 0), and the narrowed values missed f at
+/// points of the box where f is defined (found by
+/// `random_expressions_agree_across_evaluators`).
 #[test]
 fn centred_jets_hold_f_where_a_dropped_branch_is_undefined_at_the_centre() {
-    let tape = compiled("surface max(smax(y, z, 0.3), min(sqrt(y), x));");
-    let (lo, hi) = ([1.24, -0.83, 0.37], [2.19, 0.11, 1.32]);
-    let jet = JetEval::new(&tape).eval_centred(lo, hi).jet;
-    let p = [1.99, 0.021, 0.751];
-    let f = PointEval::new(&tape).eval(p);
-    assert!(jet.k.is_finite() && jet.v.contains(f), "{f} outside {:?}", jet);
+    for (src, lo, hi, p) in [
+        (
+            "surface max(smax(y, z, 0.3), min(sqrt(y), x));",
+            [1.24, -0.83, 0.37],
+            [2.19, 0.11, 1.32],
+            [1.99, 0.021, 0.751],
+        ),
+        (
+            "surface x / (1.5 + abs(smax(0.664, sqrt(x), 0.3)));",
+            [-0.248, -0.144, -1.628],
+            [0.0228, 0.127, -1.356],
+            [0.0067, 0.107, -1.555],
+        ),
+    ] {
+        let tape = compiled(src);
+        let f = PointEval::new(&tape).eval(p);
+        let mut jets = JetEval::new(&tape);
+        let jet = jets.eval_centred(lo, hi).jet;
+        assert!(jet.k.is_finite() && jet.v.contains(f), "{src}: {f} outside {jet:?}");
+        let mut many = [Jet::default()];
+        jets.eval_centred_many(&[(lo, hi)], &mut many);
+        assert!(many[0].v.contains(f), "{src}: {f} outside {:?}", many[0]);
+    }
 }
 
 fn check_batch_equals_point(tape: &Tape, rng: &mut Rng, n: usize) {

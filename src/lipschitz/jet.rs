@@ -19,7 +19,7 @@
 
 use super::norm::{jacobian_norm, norm_max, norm_up, up, SQUARES_SAFE};
 use crate::blobs::BlobSet;
-use crate::eval::{run, run_lanes, IntervalEval, TapeValue};
+use crate::eval::{run, run_lanes, IntervalEval, PointEval, TapeValue};
 use crate::interval::Interval;
 use crate::noise::Noise;
 use crate::noise::NOISE_LIPSCHITZ;
@@ -71,6 +71,19 @@ impl Jet {
         let mut g = [ZERO; 3];
         g[axis] = Interval::point(1.0);
         Jet { v, g, k: 1.0 }
+    }
+
+    /// The jet, or none but its value where that may be infinite: f
+    /// overflowed (the squares inside `hypot` of operands above 1e154 are
+    /// `inf`, and so is the result) or reaches a pole somewhere in the box,
+    /// and no finite bound of the slope holds across that (the rules of
+    /// the ops bound the real function, which does not overflow).
+    fn finite_or_unbounded(self) -> Jet {
+        if self.v.lo == f64::NEG_INFINITY || self.v.hi == f64::INFINITY {
+            Jet::infinite(self.v)
+        } else {
+            self
+        }
     }
 
     /// Keeps the better of the two gradient bounds.
@@ -386,6 +399,8 @@ pub struct JetEval<'a> {
     tape: &'a Tape,
     regs: Vec<Jet>,
     centre: IntervalEval<'a>,
+    /// f at the centres, as the renderer computes it.
+    point: PointEval<'a>,
     /// Scratch of [`eval_centred_many`](Self::eval_centred_many).
     lanes: JetLanes,
 }
@@ -403,6 +418,11 @@ pub struct JetLanes {
     points: Vec<[Interval; 3]>,
     /// The values at the centres.
     values: Vec<Interval>,
+    /// Registers, inputs and values of f computed at the centres as a point
+    /// evaluator does (which the interval values there must hold).
+    point_regs: Vec<f64>,
+    point_inputs: Vec<[f64; 3]>,
+    point_values: Vec<f64>,
 }
 
 impl JetLanes {
@@ -429,9 +449,15 @@ impl JetLanes {
         self.values.clear();
         self.values.resize(n, Interval::point(0.0));
         run_lanes(tape, &mut self.centres, &self.points, &mut self.values);
+        self.point_inputs.clear();
+        self.point_inputs.extend(self.points.iter().map(|p| p.map(|c| c.lo)));
+        self.point_values.clear();
+        self.point_values.resize(n, 0.0);
+        run_lanes(tape, &mut self.point_regs, &self.point_inputs, &mut self.point_values);
         for (i, (jet, v)) in out.iter_mut().zip(&self.values).enumerate() {
             let (lo, hi) = box_of(i);
-            *jet = centred(*jet, lo, hi, *v, rounding_of(tape));
+            let v = defined_centre(*v, self.point_values[i]);
+            *jet = centred(*jet, lo, hi, v, rounding_of(tape));
         }
     }
 }
@@ -454,17 +480,17 @@ impl TapeValue for Jet {
         Jet::input(v, axis)
     }
     fn unary(self, op: UnaryOp) -> Jet {
-        Jet::unary(self, op)
+        Jet::unary(self, op).finite_or_unbounded()
     }
     fn binary(self, op: BinaryOp, b: Jet) -> Jet {
-        Jet::binary(self, op, b)
+        Jet::binary(self, op, b).finite_or_unbounded()
     }
     /// Sums with and products by a constant in a third of the work of the
     /// general rules (which they equal with the constant's zero gradient,
     /// up to rounding: a product by a constant scales each enclosure once).
     fn binary_imm(self, op: BinaryOp, c: f64, imm_left: bool) -> Jet {
         let ci = Interval::point(c);
-        match op {
+        let jet = match op {
             BinaryOp::Add => Jet {
                 v: self.v.add(ci),
                 ..self
@@ -487,19 +513,20 @@ impl TapeValue for Jet {
             .tighten(),
             _ if imm_left => Jet::constant(c).binary(op, self),
             _ => self.binary(op, Jet::constant(c)),
-        }
+        };
+        jet.finite_or_unbounded()
     }
     fn blend(self, op: BlendOp, b: Jet, k: f64) -> Jet {
-        Jet::blend(self, op, b, k)
+        Jet::blend(self, op, b, k).finite_or_unbounded()
     }
     fn noise(noise: &Noise, args: [Jet; 3]) -> Jet {
         let (l, h) = (args.map(|a| a.v.lo), args.map(|a| a.v.hi));
-        Jet::vector(noise.range(l, h), noise.grad_range(l, h), NOISE_LIPSCHITZ, args)
+        Jet::vector(noise.range(l, h), noise.grad_range(l, h), NOISE_LIPSCHITZ, args).finite_or_unbounded()
     }
     fn blobs(set: &BlobSet, args: [Jet; 3]) -> Jet {
         let (l, h) = (args.map(|a| a.v.lo), args.map(|a| a.v.hi));
         let (v, g, k) = set.box_bounds(l, h);
-        Jet::vector(v, g, k, args)
+        Jet::vector(v, g, k, args).finite_or_unbounded()
     }
     /// The box distance is 1-Lipschitz. Its partial along axis i has the
     /// sign of `v_i` and lies in [0, 1] in magnitude; it is 0 where the point
@@ -518,7 +545,7 @@ impl TapeValue for Jet {
                 Interval::new(-m, m)
             }
         });
-        Jet::vector(crate::eval::box_interval(h, v), gh, 1.0, args)
+        Jet::vector(crate::eval::box_interval(h, v), gh, 1.0, args).finite_or_unbounded()
     }
 }
 
@@ -529,6 +556,7 @@ impl<'a> JetEval<'a> {
             tape,
             regs: Vec::new(),
             centre: IntervalEval::new(tape),
+            point: PointEval::new(tape),
             lanes: JetLanes::default(),
         }
     }
@@ -554,7 +582,8 @@ impl<'a> JetEval<'a> {
     pub fn eval_centred(&mut self, lo: [f64; 3], hi: [f64; 3]) -> BoxBound {
         let mut b = self.eval(lo, hi);
         let c = [0, 1, 2].map(|i| 0.5 * (lo[i] + hi[i]));
-        b.jet = centred(b.jet, lo, hi, self.centre.eval(c, c), rounding_of(self.tape));
+        let at_centre = defined_centre(self.centre.eval(c, c), self.point.eval(c));
+        b.jet = centred(b.jet, lo, hi, at_centre, rounding_of(self.tape));
         b
     }
 
@@ -566,6 +595,22 @@ impl<'a> JetEval<'a> {
     pub fn eval_centred_many(&mut self, boxes: &[([f64; 3], [f64; 3])], out: &mut [Jet]) {
         self.lanes.eval_centred(self.tape, boxes.len(), |i| boxes[i], out);
     }
+}
+
+/// The enclosure `interval` of f at a box's centre, where f computed there
+/// as the renderer computes it is `point`; NaN (no narrowing) where that
+/// is undefined or outside the enclosure. The mean value form needs the
+/// value of the function whose slopes the jet bounds: where the jet
+/// dropped a branch that is undefined at the centre (`max(a, min(sqrt(y),
+/// b))` with `a` above the root all over the box), f is undefined there,
+/// and interval arithmetic, whose ops treat an undefined operand in more
+/// than one way (a NaN end is ignored by a `min` of two ends), could give
+/// a number for it that is neither.
+fn defined_centre(interval: Interval, point: f64) -> Interval {
+    if point.is_nan() || !interval.contains(point) {
+        return Interval::new(f64::NAN, f64::NAN);
+    }
+    interval
 }
 
 /// `jet` over the box `[lo, hi]` with its value enclosure narrowed by the
@@ -652,7 +697,12 @@ mod tests {
             ] {
                 let s = crate::compile::compile_source(&src).unwrap();
                 let k = JetEval::new(&s.tape).eval([0.5, 0.5, 0.5], [1.0, 1.0, 1.0]).jet.k;
-                assert!(k >= grad && k <= 2.0 * grad, "{src}: {k}");
+                if src.starts_with("surface hypot") && scale > 1e154 {
+                    // Its squares overflow: f is inf over the box, no bound holds.
+                    assert!(k.is_infinite(), "{src}: {k}");
+                } else {
+                    assert!(k >= grad && k <= 2.0 * grad, "{src}: {k}");
+                }
             }
         }
         let scaled = |m: f64| [[m, 0.0, 0.0], [0.0, 2.0 * m, 0.0], [0.0, 0.0, m]];

@@ -73,4 +73,27 @@ mod tests {
         let root = compile_source("surface sqrt(x + 2);").unwrap().tape;
         assert!(bound_over(&root, [-2.0; 3], [2.0; 3]).is_infinite());
     }
+
+    /// `length` squares its operands: above about 1e154 they overflow, and
+    /// f is `inf` where |p| > 1.34 (not 1-Lipschitz, whatever the rules of
+    /// the real function say), so no bound holds over a box reaching there.
+    #[test]
+    fn an_overflow_inside_the_box_is_unbounded() {
+        let at = |scale: &str, half: f64| {
+            let src = format!("surface length(p * {scale}) / {scale} - 0.7;");
+            let tape = compile_source(&src).unwrap().tape;
+            bound_over(&tape, [-half; 3], [half; 3])
+        };
+        assert!(at("1e154", 1.5).is_infinite());
+        // Where the squares stay finite, the distance's bound.
+        let k = at("1e154", 0.7);
+        assert!((1.0..1.8).contains(&k), "{k}");
+        assert!((1.0..1.8).contains(&at("1e150", 1.5)));
+        // A pole is no better: exp overflows to inf at x > 1.75.
+        let tape = compile_source("surface length(p) - 0.7 + 1e-300 * exp(400 * x);")
+            .unwrap()
+            .tape;
+        assert!(bound_over(&tape, [-1.5; 3], [2.0; 3]).is_infinite());
+        assert!(bound_over(&tape, [-1.5; 3], [1.5; 3]).is_finite());
+    }
 }
