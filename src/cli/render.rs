@@ -55,7 +55,7 @@ pub struct RenderArgs {
     /// An active region x0,y0,x1,y1 in pixels (repeatable): refined first.
     #[arg(long, value_parser = parse_region)]
     region: Vec<Rect>,
-    /// Anti-aliasing: up to N x N sub-samples on silhouette pixels (1 = off).
+    /// Anti-aliasing: up to N x N sub-samples on silhouette pixels (0 or 1: off).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(0..=i64::from(MAX_AA)))]
     aa: u32,
     /// Hard shadows.
@@ -200,7 +200,7 @@ fn choose_bound(
                 _ => String::new(),
             };
             errln!(
-                "{place}warning: {what} {} is below {against} ({}): a bound below the true one may leave holes",
+                "{place}warning: {what} {} is below {against} ({}): a bound below the true one may leave holes, or lose the surface",
                 crate::json::Number(l),
                 crate::json::Number(v)
             );

@@ -117,7 +117,7 @@ pub fn load_text(name: &str, text: &str, over: Overrides, cache: &mut BoundCache
     if let Some(l) = over.lipschitz.or(surface.lipschitz) {
         let warning = cache.bound.filter(|&a| crate::lipschitz::below(l, a)).map(|a| {
             format!(
-                "warning: the bound {} is below the automatic bound ({}): a bound below the true one may leave holes",
+                "warning: the bound {} is below the automatic bound ({}): a bound below the true one may leave holes, or lose the surface",
                 crate::json::Number(l),
                 crate::json::Number(a)
             )
