@@ -6,6 +6,9 @@ use super::BlobSet;
 impl BlobSet {
     #[inline(always)]
     fn point_value<P: Profile>(&self, v: [f64; 3]) -> f64 {
+        if v.iter().any(|c| c.is_nan()) {
+            return f64::NAN;
+        }
         let s_cut = self.s_cut;
         let mut acc = 0.0;
         for lv in &self.levels {
@@ -36,6 +39,9 @@ impl BlobSet {
     }
 
     fn point_value_grad<P: Profile>(&self, v: [f64; 3]) -> (f64, [f64; 3]) {
+        if v.iter().any(|c| c.is_nan()) {
+            return (f64::NAN, [f64::NAN; 3]);
+        }
         let mut acc = 0.0;
         let mut g = [0.0; 3];
         for lv in &self.levels {

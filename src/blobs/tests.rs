@@ -359,6 +359,12 @@ fn unbounded_and_degenerate_boxes() {
         }
         let nan = [f64::NAN, 0.0, 0.0];
         assert_eq!(set.range(nan, [1.0; 3]), Interval::entire());
+        // An undefined point is not beyond every radius: f is undefined there.
+        let (v, g) = set.value_grad(nan);
+        assert!(set.value(nan).is_nan() && v.is_nan() && g.iter().all(|c| c.is_nan()));
+        let mut out = [0.0];
+        set.eval_batch(&[f64::NAN], &[0.0], &[0.0], &mut out);
+        assert!(out[0].is_nan());
         assert_eq!(set.lipschitz([1.0; 3], [0.0; 3]), f64::INFINITY);
     }
 }

@@ -128,6 +128,8 @@ fn undefined_operands_stay_undefined() {
         "smax(sqrt(-1 - x * x), x, 0.3)",
         "smin(x, sqrt(-1 - x * x), 0.3)",
         "box([sqrt(-1 - x * x), y, z], [0.4, 0.6, 0.8])",
+        "wyvill([sqrt(-1 - x * x), y, z], 1.2)",
+        "blinn([x, sqrt(-1 - x * x), z], 0.9) + 1",
     ] {
         let tape = compiled(&format!("surface {src};"));
         let p = [0.3, 0.2, 0.1];
@@ -136,11 +138,14 @@ fn undefined_operands_stay_undefined() {
         let mut out = [0.0];
         BatchEval::new(&tape).eval(&[p[0]], &[p[1]], &[p[2]], &mut out);
         assert!(out[0].is_nan(), "{src}: batch");
-        // Over a box (here a point) where the operand is undefined all over.
-        assert!(IntervalEval::new(&tape).eval(p, p).is_nan(), "{src}: interval");
+        // Over a box (here a point) where the operand is undefined all
+        // over: undefined too, or no finite enclosure (a blob set's over a
+        // NaN box is the whole line), never a number for the other operand.
+        let unknown = |i: Interval| i.is_nan() || !i.is_finite();
+        assert!(unknown(IntervalEval::new(&tape).eval(p, p)), "{src}: interval");
         let hi = p.map(|v| v + 0.1);
         assert!(
-            JetEval::new(&tape).eval_centred(p, hi).jet.v.is_nan(),
+            unknown(JetEval::new(&tape).eval_centred(p, hi).jet.v),
             "{src}: centred jet"
         );
     }
@@ -296,11 +301,10 @@ fn check_interval_and_jet(tape: &Tape, rng: &mut Rng) {
                 continue;
             }
             // Intervals enclose f where every op is defined (a square root
-            // only of its argument's non-negative part); a point outside that
-            // domain can still have a finite f, since an op may turn a NaN
-            // into a number (a blob set). Such boxes are those whose jet is
-            // unbounded, and whose sound interval is not sound.
-            let holds = |i: Interval| !jet.k.is_finite() || i.contains(r.v);
+            // only of its argument's non-negative part); elsewhere f is
+            // undefined (no op of these expressions turns a NaN into a
+            // number), which the test above skips.
+            let holds = |i: Interval| i.contains(r.v);
             assert!(holds(range), "value {} outside {range} in {lo:?}..{hi:?}", r.v);
             // A sound interval holds f wherever f is finite.
             assert!(
@@ -554,14 +558,15 @@ fn the_other_vm_opcodes_agree_across_evaluators() {
 
 #[test]
 fn an_interval_past_a_nan_is_not_sound() {
-    // Where x < 0, sqrt(x) is NaN and a blob set far from NaN coordinates
-    // is 0 there: f = -0.5, which the interval of the box (sqrt over x's
-    // non-negative part) does not hold.
+    // Where x < 0, sqrt(x) is NaN, and so is f: the interval of the box
+    // (sqrt over x's non-negative part) holds f only where it is defined,
+    // so it proves no sign (a ray there ends as a miss, not at a surface
+    // the interval missed).
     let tape = compiled("blobs b { kernel wyvill; blob [0, 0, 0] radius 1; } surface b([sqrt(x), y, z]) - 0.5;");
     let (y, z) = (Interval::new(-0.1, 0.1), Interval::new(-0.1, 0.1));
     let v: SoundInterval = run(&tape, &mut Vec::new(), [Interval::new(-1.0, 0.01), y, z], |_, _| {});
     assert!(v.v.lo > 0.0 && !v.sound && !v.one_signed(), "{v:?}");
-    assert_eq!(PointEval::new(&tape).eval([-0.5, 0.0, 0.0]), -0.5);
+    assert!(PointEval::new(&tape).eval([-0.5, 0.0, 0.0]).is_nan());
     // Where the argument stays non-negative it is sound.
     let v: SoundInterval = run(&tape, &mut Vec::new(), [Interval::new(0.0, 0.01), y, z], |_, _| {});
     assert!(v.sound && v.one_signed(), "{v:?}");
@@ -595,6 +600,21 @@ pub(crate) fn expr() -> impl Strategy<Value = String> {
             inner.clone().prop_map(|a| format!("({a}) ^ 3")),
             inner.clone().prop_map(|a| format!("-{a}")),
             (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("box([{a}, {b}, z], [0.4, 0.6, 0.8])")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("sphere([{a}, {b}, z], 0.7)")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("torus([{a}, y, {b}], 0.8, 0.3)")),
+            (inner.clone(), inner.clone(), inner.clone()).prop_map(|(a, b, c)| format!("length([{a}, {b}, {c}])")),
+            (inner.clone(), inner.clone(), inner.clone()).prop_map(|(a, b, c)| format!("mix({a}, {b}, {c})")),
+            inner.clone().prop_map(|a| format!("clamp({a}, -0.5, 0.7)")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("noise([{a}, {b}, z])")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("fbm([x, {a}, {b}], 3)")),
+            inner.clone().prop_map(|a| format!("turbulence([{a}, y, z], 2)")),
+            inner.clone().prop_map(|a| format!("ridged([x, {a}, z], 2)")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("wyvill([{a}, {b}, z], 1.2)")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("metaball([{a}, y, {b}], 1.1)")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("blinn([x, {a}, {b}], 0.9)")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("rotate_y([{a}, {b}, z], 30).x")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("dot([{a}, {b}, z], [x, {a}, 1])")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("cross([{a}, y, z], [1, {b}, x]).y")),
         ]
     })
 }
