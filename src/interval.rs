@@ -296,20 +296,24 @@ impl Interval {
     /// The sign of `self - o` ([`crate::tape::compare`]): -1, 0 or 1 at
     /// every pair of points, so the hull of those the difference allows.
     pub fn compare(self, o: Interval) -> Interval {
-        let d = self.sub(o);
-        if d.is_nan() {
+        if self.is_nan() || o.is_nan() {
             return Interval::new(f64::NAN, f64::NAN);
         }
-        let lo = if d.lo < 0.0 {
+        // By comparing ends, as the point form compares (the difference of
+        // two equal infinities is NaN, their comparison 0).
+        let below = self.lo < o.hi;
+        let above = self.hi > o.lo;
+        let equal = self.lo <= o.hi && o.lo <= self.hi;
+        let lo = if below {
             -1.0
-        } else if d.lo == 0.0 {
+        } else if equal {
             0.0
         } else {
             1.0
         };
-        let hi = if d.hi > 0.0 {
+        let hi = if above {
             1.0
-        } else if d.hi == 0.0 {
+        } else if equal {
             0.0
         } else {
             -1.0
@@ -409,7 +413,8 @@ impl Interval {
         Interval::new(f(self.lo), f(self.hi))
     }
 
-    /// `1` where the value is 0, else `0`, over the interval.
+    /// `1` where the value is 0, else `0`, over the interval (undefined
+    /// where it is).
     pub fn not(self) -> Interval {
         if self.is_nan() {
             return Interval::new(f64::NAN, f64::NAN);
@@ -437,7 +442,8 @@ impl Interval {
     /// of a constant `b`, `a` shifted by the period's start; else every
     /// remainder `[0, max |b|]` allows.
     pub fn rem_euclid(self, b: Interval) -> Interval {
-        if self.is_nan() || b.is_nan() {
+        // A remainder by 0 is undefined (`rem_euclid` gives NaN).
+        if self.is_nan() || b.is_nan() || b.is_zero() {
             return Interval::new(f64::NAN, f64::NAN);
         }
         if self.rem_euclid_continuous(b) {
@@ -448,11 +454,11 @@ impl Interval {
         Interval::new(0.0, b.mag())
     }
 
-    /// `and(a, b)` (`self` is `a`): `a` where it is 0, else `b` (also
-    /// where `a` is NaN, which is not 0).
+    /// `and(a, b)` (`self` is `a`): `a` where it is 0, else `b`; undefined
+    /// where `a` is.
     pub fn and(self, b: Interval) -> Interval {
         if self.is_nan() {
-            return b;
+            return self;
         }
         match (self.lo == 0.0 && self.hi == 0.0, self.contains(0.0)) {
             (true, _) => self,

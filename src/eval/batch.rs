@@ -158,8 +158,11 @@ fn binary_imm(op: BinaryOp, imm_left: bool, o: &mut [f64], a: &[f64], c: f64) {
     match (op, imm_left) {
         (BinaryOp::Add, _) => map1(o, a, |x| x + c),
         (BinaryOp::Mul, _) => map1(o, a, |x| x * c),
-        (BinaryOp::Min, _) => map1(o, a, |x| min_nan(x, c)),
-        (BinaryOp::Max, _) => map1(o, a, |x| max_nan(x, c)),
+        // Operands in order: at a tie of zeros min and max give their second.
+        (BinaryOp::Min, false) => map1(o, a, |x| min_nan(x, c)),
+        (BinaryOp::Min, true) => map1(o, a, |x| min_nan(c, x)),
+        (BinaryOp::Max, false) => map1(o, a, |x| max_nan(x, c)),
+        (BinaryOp::Max, true) => map1(o, a, |x| max_nan(c, x)),
         (BinaryOp::Hypot, _) => map1(o, a, |x| (x * x + c * c).sqrt()),
         (BinaryOp::Sub, false) => map1(o, a, |x| x - c),
         (BinaryOp::Sub, true) => map1(o, a, |x| c - x),

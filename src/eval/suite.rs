@@ -619,6 +619,61 @@ pub(crate) fn expr() -> impl Strategy<Value = String> {
     })
 }
 
+/// The opcodes of the `.vm` format and their operand counts: those `.imp`
+/// files cannot spell (ln, tan, the inverse trigonometric functions,
+/// atan2, the steps, mod, compare, not, and, or) among them.
+const VM_OPS: [(&str, usize); 28] = [
+    ("const", 0),
+    ("neg", 1),
+    ("abs", 1),
+    ("sqrt", 1),
+    ("square", 1),
+    ("floor", 1),
+    ("ceil", 1),
+    ("round", 1),
+    ("sin", 1),
+    ("cos", 1),
+    ("tan", 1),
+    ("asin", 1),
+    ("acos", 1),
+    ("atan", 1),
+    ("exp", 1),
+    ("ln", 1),
+    ("not", 1),
+    ("add", 2),
+    ("sub", 2),
+    ("mul", 2),
+    ("div", 2),
+    ("min", 2),
+    ("max", 2),
+    ("atan2", 2),
+    ("compare", 2),
+    ("mod", 2),
+    ("and", 2),
+    ("or", 2),
+];
+
+/// Random `.vm` tapes: after the three inputs, nodes of random opcodes
+/// whose operands are random earlier nodes; the last is the output.
+fn vm_tape() -> impl Strategy<Value = String> {
+    let node = (0..VM_OPS.len(), any::<u32>(), any::<u32>(), -3.0f64..3.0);
+    prop::collection::vec(node, 1..20).prop_map(|nodes| {
+        let mut text = String::from("n0 var-x\nn1 var-y\nn2 var-z\n");
+        for (i, (op, a, b, c)) in nodes.into_iter().enumerate() {
+            let n = i + 3;
+            let (name, arity) = VM_OPS[op];
+            let arg = |r: u32| format!(" n{}", r as usize % n);
+            let args = match arity {
+                0 => format!(" {c:.3}"),
+                1 => arg(a),
+                _ => arg(a) + &arg(b),
+            };
+            text.push_str(&format!("n{n} {name}{args}\n"));
+        }
+        text
+    })
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 64, .. ProptestConfig::default() })]
 
@@ -632,19 +687,37 @@ proptest! {
     }
 
     #[test]
+    fn random_vm_tapes_agree_across_evaluators(text in vm_tape(), seed in 0u64..1000) {
+        let tape = vm(&text);
+        let mut rng = Rng::new(seed);
+        check_batch_equals_point(&tape, &mut rng, 300);
+        check_grad_batch_equals_point(&tape, &mut rng);
+        check_interval_and_jet(&tape, &mut rng);
+        check_bound_covers_gradients(&tape, &mut rng, &text);
+    }
+
+    #[test]
     fn random_global_bounds_cover_sampled_gradients(e in expr(), seed in 0u64..1000) {
         let tape = compiled(&format!("surface {e};"));
-        let (lo, hi) = ([-1.0; 3], [1.0; 3]);
-        let opts = SearchOptions { max_cells: 300, ..SearchOptions::default() };
-        let b = global_bound(&tape, lo, hi, opts);
-        let mut rng = Rng::new(seed);
-        let mut g = GradEval::new(&tape);
-        if let Some(l) = b.value {
-            for _ in 0..400 {
-                let n = g.eval(rng.point(lo, hi)).norm();
-                if n.is_finite() {
-                    prop_assert!(n <= l, "|grad| {} above the bound {} of {}", n, l, e);
-                }
+        check_bound_covers_gradients(&tape, &mut Rng::new(seed), &e);
+    }
+}
+
+/// The automatic bound over `[-1, 1]^3` is at least |grad f| at sampled
+/// points where that is finite.
+fn check_bound_covers_gradients(tape: &Tape, rng: &mut Rng, source: &str) {
+    let (lo, hi) = ([-1.0; 3], [1.0; 3]);
+    let opts = SearchOptions {
+        max_cells: 300,
+        ..SearchOptions::default()
+    };
+    let b = global_bound(tape, lo, hi, opts);
+    let mut g = GradEval::new(tape);
+    if let Some(l) = b.value {
+        for _ in 0..400 {
+            let n = g.eval(rng.point(lo, hi)).norm();
+            if n.is_finite() {
+                assert!(n <= l, "|grad| {n} above the bound {l} of {source}");
             }
         }
     }

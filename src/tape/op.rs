@@ -293,6 +293,7 @@ impl UnaryOp {
             UnaryOp::Floor => a.floor(),
             UnaryOp::Ceil => a.ceil(),
             UnaryOp::Round => a.round(),
+            UnaryOp::Not if a.is_nan() => f64::NAN,
             UnaryOp::Not => f64::from(u8::from(a == 0.0)),
         }
     }
@@ -335,8 +336,10 @@ impl BinaryOp {
             BinaryOp::Compare => compare(a, b),
             BinaryOp::Atan2 => a.atan2(b),
             BinaryOp::Mod => a.rem_euclid(b),
+            // An undefined `a` selects nothing: the result is undefined
+            // too (as every op's with an undefined operand), not `b`.
             BinaryOp::And => {
-                if a == 0.0 {
+                if a == 0.0 || a.is_nan() {
                     a
                 } else {
                     b
@@ -435,20 +438,28 @@ pub fn compare(a: f64, b: f64) -> f64 {
 /// bounds, computed over where f is defined, do not enclose).
 #[inline(always)]
 pub fn min_nan(a: f64, b: f64) -> f64 {
+    // A select by comparison, not `f64::min`: that may give either zero of
+    // `min(-0, 0)`, and did differently in the batch evaluator's vector
+    // loop than at a point (`1 / min(..)` then is `-inf` in one, `inf` in
+    // the other). This gives `b` at ties, in every evaluator.
     if a.is_nan() || b.is_nan() {
         f64::NAN
+    } else if a < b {
+        a
     } else {
-        a.min(b)
+        b
     }
 }
 
-/// `max(a, b)`, NaN if either is (see [`min_nan`]).
+/// `max(a, b)`, NaN if either is (see [`min_nan`]); `b` at ties.
 #[inline(always)]
 pub fn max_nan(a: f64, b: f64) -> f64 {
     if a.is_nan() || b.is_nan() {
         f64::NAN
+    } else if a > b {
+        a
     } else {
-        a.max(b)
+        b
     }
 }
 
