@@ -243,7 +243,7 @@ impl Pruner {
 mod tests {
     use super::*;
     use crate::compile::{compile_named, compile_source};
-    use crate::eval::{suite::expr, BatchEval};
+    use crate::eval::{suite::expr, suite::vm_tape, BatchEval};
     use crate::lipschitz::Rng;
     use proptest::prelude::*;
 
@@ -332,6 +332,15 @@ mod tests {
         #[test]
         fn pruned_random_tapes_equal_the_full_tape_in_their_boxes(e in expr(), seed in 0u64..1000) {
             let tape = tape_of(&format!("surface {e};"));
+            let mut rng = Rng::new(seed);
+            let (lo, hi) = random_box(&mut rng, [-2.0; 3], [2.0; 3]);
+            check_box(&tape, lo, hi, &mut rng, 2);
+        }
+
+        /// The same over random `.vm` tapes of every opcode.
+        #[test]
+        fn pruned_random_vm_tapes_equal_the_full_tape_in_their_boxes(text in vm_tape(), seed in 0u64..1000) {
+            let tape = crate::compile::compile_vm(&text).expect("compiles").tape;
             let mut rng = Rng::new(seed);
             let (lo, hi) = random_box(&mut rng, [-2.0; 3], [2.0; 3]);
             check_box(&tape, lo, hi, &mut rng, 2);

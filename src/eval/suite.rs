@@ -655,7 +655,7 @@ const VM_OPS: [(&str, usize); 28] = [
 
 /// Random `.vm` tapes: after the three inputs, nodes of random opcodes
 /// whose operands are random earlier nodes; the last is the output.
-fn vm_tape() -> impl Strategy<Value = String> {
+pub(crate) fn vm_tape() -> impl Strategy<Value = String> {
     let node = (0..VM_OPS.len(), any::<u32>(), any::<u32>(), -3.0f64..3.0);
     prop::collection::vec(node, 1..20).prop_map(|nodes| {
         let mut text = String::from("n0 var-x\nn1 var-y\nn2 var-z\n");

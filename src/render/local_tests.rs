@@ -281,10 +281,17 @@ fn check_facts(hood: &Hood, lo: DVec3, hi: DVec3, l: f64, grads: &mut GradEval, 
     for _ in 0..8 {
         let p = rng.point(lo.to_array(), hi.to_array());
         let g = grads.eval(p);
-        if g.norm() > f64::from(hood.k) {
+        if g.v.is_nan() {
+            // f is undefined here: no value, slope or zero to hold.
+            continue;
+        }
+        // The chain rule can give `inf * 0` (acos at 1 of a step): a NaN
+        // partial where the slope is 0, which bounds nothing.
+        let slopes = g.d.iter().all(|d| d.is_finite());
+        if slopes && g.norm() > f64::from(hood.k) {
             return Err(format!("|grad f({p:?})| = {} > {}", g.norm(), hood.k));
         }
-        for axis in 0..3 {
+        for axis in (0..3).filter(|_| slopes) {
             if !(f64::from(hood.g_lo[axis]) <= g.d[axis] && g.d[axis] <= f64::from(hood.g_hi[axis])) {
                 return Err(format!(
                     "partial {axis} = {} outside {}..{}",
@@ -336,6 +343,46 @@ proptest::proptest! {
         }
         let m = local.refine();
         proptest::prop_assert_eq!(fine, local.refined_cells() * m * m * m);
+    }
+
+    /// The same of the cells of random expressions of every op of the
+    /// language and of random `.vm` tapes, wherever their automatic bound
+    /// is finite.
+    #[test]
+    fn cell_facts_of_random_expressions_hold(
+        e in crate::eval::suite::expr(), text in crate::eval::suite::vm_tape(), vm in proptest::bool::ANY,
+        cells in 1u32..6, refine in 1u32..3, seed in 0u64..1000,
+    ) {
+        let s = if vm {
+            crate::compile::compile_vm(&text).expect("compiles")
+        } else {
+            surface(&format!("bounds [-1.5, -1, -2] .. [1, 2, 1.5]; surface {e};"))
+        };
+        let opts = SearchOptions { max_cells: 2_000, ..SearchOptions::default() };
+        let Some(l) = global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts).value else {
+            return Ok(());
+        };
+        let Some(local) = LocalBounds::build(&TapeField::new(&s), l, cells, &|_| refine, &|| false) else {
+            return Ok(());
+        };
+        let mut grads = GradEval::new(&s.tape);
+        let mut rng = Rng::new(seed);
+        let n = local.cells();
+        for i in 0..n * n * n {
+            let (x, y, z) = (i % n, (i / n) % n, i / (n * n));
+            let (lo, hi) = local.cell_box(x, y, z);
+            let r = check_facts(&local.cell(x, y, z), lo, hi, l, &mut grads, &mut rng);
+            proptest::prop_assert!(r.is_ok(), "cell {:?} of {}: {}", (x, y, z), if vm { &text } else { &e }, r.unwrap_err());
+        }
+        let nf = n * local.refine();
+        for i in 0..nf * nf * nf {
+            let (x, y, z) = (i % nf, (i / nf) % nf, i / (nf * nf));
+            if let Some(hood) = local.fine_cell(x, y, z) {
+                let (lo, hi) = local.fine_cell_box(x, y, z);
+                let r = check_facts(&hood, lo, hi, l, &mut grads, &mut rng);
+                proptest::prop_assert!(r.is_ok(), "fine cell {:?}: {}", (x, y, z), r.unwrap_err());
+            }
+        }
     }
 
     /// The empty radius `r` about any point `p` holds no sign change of f
