@@ -385,6 +385,58 @@ proptest::proptest! {
         }
     }
 
+    /// The empty radius about a point and the empty distance along a ray
+    /// hold no sign change of f, for random expressions and `.vm` tapes
+    /// (points where f is undefined have no sign).
+    #[test]
+    fn empty_distances_of_random_expressions_hold(
+        e in crate::eval::suite::expr(), text in crate::eval::suite::vm_tape(), vm in proptest::bool::ANY,
+        cells in 1u32..12, refine in 1u32..3, seed in 0u64..1000,
+    ) {
+        let s = if vm {
+            crate::compile::compile_vm(&text).expect("compiles")
+        } else {
+            surface(&format!("bounds [-1.5, -1, -2] .. [1, 2, 1.5]; surface {e};"))
+        };
+        let opts = SearchOptions { max_cells: 2_000, ..SearchOptions::default() };
+        let Some(l) = global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts).value else {
+            return Ok(());
+        };
+        let Some(local) = LocalBounds::build(&TapeField::new(&s), l, cells, &|_| refine, &|| false) else {
+            return Ok(());
+        };
+        let source = if vm { &text } else { &e };
+        // Same sign, by signs (a product of two tiny values underflows to 0).
+        let same = |a: f64, b: f64| a.is_nan() || (a != 0.0 && (a > 0.0) == (b > 0.0));
+        let (lo, hi) = (DVec3::from(s.bounds.lo), DVec3::from(s.bounds.hi));
+        let mut f = PointEval::new(&s.tape);
+        let mut rng = Rng::new(seed);
+        for _ in 0..20 {
+            let p = DVec3::from(rng.point(s.bounds.lo, s.bounds.hi));
+            let fp = f.eval(p.to_array());
+            if !fp.is_finite() || fp == 0.0 {
+                continue;
+            }
+            let r = local.empty_radius(p, fp.abs());
+            for _ in 0..30 {
+                let v = DVec3::from(rng.point([-1.0; 3], [1.0; 3]));
+                let q = (p + v.normalize_or_zero() * r * rng.unit().cbrt()).clamp(lo, hi);
+                let fq = f.eval(q.to_array());
+                proptest::prop_assert!(same(fq, fp), "{}: f({:?}) = {} vs f({:?}) = {}, r {}", source, q, fq, p, fp, r);
+            }
+            let dir = DVec3::from(rng.point([-1.0; 3], [1.0; 3])).normalize_or_zero();
+            let free = local.ray_free(p, dir, fp);
+            for k in 0..=200 {
+                let q = p + dir * free * (k as f64 / 200.0);
+                if q.cmplt(lo).any() || q.cmpgt(hi).any() {
+                    break;
+                }
+                let fq = f.eval(q.to_array());
+                proptest::prop_assert!(same(fq, fp), "{}: f({:?}) = {} vs f({:?}) = {}, dir {:?}, free {}", source, q, fq, p, fp, dir, free);
+            }
+        }
+    }
+
     /// The empty radius `r` about any point `p` holds no sign change of f
     /// (sampled through the ball within the box), and is never below the
     /// global radius.
