@@ -271,6 +271,24 @@ fn random_case(a: f64, b: f64, c: f64, d: f64, cells: u32, refine: u32) -> (Surf
     (s, l, local)
 }
 
+/// The surface of a random expression (`vm`: a random `.vm` tape), its
+/// automatic bound and its local bounds on `cells^3` cells; `None` where
+/// the bound is unbounded or the field has no local bounds.
+fn expression_case(source: &str, vm: bool, cells: u32, refine: u32) -> Option<(Surface, f64, LocalBounds)> {
+    let s = if vm {
+        crate::compile::compile_vm(source).expect("compiles")
+    } else {
+        surface(&format!("bounds [-1.5, -1, -2] .. [1, 2, 1.5]; surface {source};"))
+    };
+    let opts = SearchOptions {
+        max_cells: 2_000,
+        ..SearchOptions::default()
+    };
+    let l = global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts).value?;
+    let local = LocalBounds::build(&TapeField::new(&s), l, cells, &|_| refine, &|| false)?;
+    Some((s, l, local))
+}
+
 /// Checks `hood`, the facts of the box `lo..hi`, at 8 points sampled in it.
 fn check_facts(hood: &Hood, lo: DVec3, hi: DVec3, l: f64, grads: &mut GradEval, rng: &mut Rng) -> Result<(), String> {
     // The cap, rounded up to the f32 the grid keeps.
@@ -353,16 +371,8 @@ proptest::proptest! {
         e in crate::eval::suite::expr(), text in crate::eval::suite::vm_tape(), vm in proptest::bool::ANY,
         cells in 1u32..6, refine in 1u32..3, seed in 0u64..1000,
     ) {
-        let s = if vm {
-            crate::compile::compile_vm(&text).expect("compiles")
-        } else {
-            surface(&format!("bounds [-1.5, -1, -2] .. [1, 2, 1.5]; surface {e};"))
-        };
-        let opts = SearchOptions { max_cells: 2_000, ..SearchOptions::default() };
-        let Some(l) = global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts).value else {
-            return Ok(());
-        };
-        let Some(local) = LocalBounds::build(&TapeField::new(&s), l, cells, &|_| refine, &|| false) else {
+        let source = if vm { &text } else { &e };
+        let Some((s, l, local)) = expression_case(source, vm, cells, refine) else {
             return Ok(());
         };
         let mut grads = GradEval::new(&s.tape);
@@ -372,7 +382,7 @@ proptest::proptest! {
             let (x, y, z) = (i % n, (i / n) % n, i / (n * n));
             let (lo, hi) = local.cell_box(x, y, z);
             let r = check_facts(&local.cell(x, y, z), lo, hi, l, &mut grads, &mut rng);
-            proptest::prop_assert!(r.is_ok(), "cell {:?} of {}: {}", (x, y, z), if vm { &text } else { &e }, r.unwrap_err());
+            proptest::prop_assert!(r.is_ok(), "cell {:?} of {}: {}", (x, y, z), source, r.unwrap_err());
         }
         let nf = n * local.refine();
         for i in 0..nf * nf * nf {
@@ -393,19 +403,10 @@ proptest::proptest! {
         e in crate::eval::suite::expr(), text in crate::eval::suite::vm_tape(), vm in proptest::bool::ANY,
         cells in 1u32..12, refine in 1u32..3, seed in 0u64..1000,
     ) {
-        let s = if vm {
-            crate::compile::compile_vm(&text).expect("compiles")
-        } else {
-            surface(&format!("bounds [-1.5, -1, -2] .. [1, 2, 1.5]; surface {e};"))
-        };
-        let opts = SearchOptions { max_cells: 2_000, ..SearchOptions::default() };
-        let Some(l) = global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts).value else {
-            return Ok(());
-        };
-        let Some(local) = LocalBounds::build(&TapeField::new(&s), l, cells, &|_| refine, &|| false) else {
-            return Ok(());
-        };
         let source = if vm { &text } else { &e };
+        let Some((s, _, local)) = expression_case(source, vm, cells, refine) else {
+            return Ok(());
+        };
         // Same sign, by signs (a product of two tiny values underflows to 0).
         let same = |a: f64, b: f64| a.is_nan() || (a != 0.0 && (a > 0.0) == (b > 0.0));
         let (lo, hi) = (DVec3::from(s.bounds.lo), DVec3::from(s.bounds.hi));
