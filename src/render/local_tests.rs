@@ -438,6 +438,48 @@ proptest::proptest! {
         }
     }
 
+    /// A cone's empty distance holds no sign change of f over the cone, for
+    /// random expressions and `.vm` tapes (as
+    /// `cone_free_distances_hold_no_surface` checks on one family).
+    #[test]
+    fn cone_distances_of_random_expressions_hold(
+        e in crate::eval::suite::expr(), text in crate::eval::suite::vm_tape(), vm in proptest::bool::ANY,
+        cells in 1u32..12, refine in 1u32..3, seed in 0u64..1000,
+    ) {
+        let source = if vm { &text } else { &e };
+        let Some((s, _, local)) = expression_case(source, vm, cells, refine) else {
+            return Ok(());
+        };
+        let same = |a: f64, b: f64| a.is_nan() || (a != 0.0 && (a > 0.0) == (b > 0.0));
+        let (lo, hi) = (DVec3::from(s.bounds.lo), DVec3::from(s.bounds.hi));
+        let mut f = PointEval::new(&s.tape);
+        let mut rng = Rng::new(seed);
+        for k in 0..20 {
+            let p = DVec3::from(rng.point(s.bounds.lo, s.bounds.hi));
+            let fp = f.eval(p.to_array());
+            if !fp.is_finite() || fp == 0.0 {
+                continue;
+            }
+            let axis = DVec3::from(rng.point([-1.0; 3], [1.0; 3])).normalize_or(DVec3::X);
+            let r = [0.01, 1.0, 10.0][k % 3] * rng.unit();
+            let half = [0.02, 0.2, 0.6][(k / 3) % 3] * rng.unit();
+            let free = local.cone_free(p, axis, r, half.sin_cos(), fp);
+            let apex = p - axis * r;
+            let across = axis.any_orthonormal_pair();
+            for j in 0..=90 {
+                let theta = half * [1.0, 0.0, rng.unit()][j % 3];
+                let phi = std::f64::consts::TAU * rng.unit();
+                let dir = axis * theta.cos() + (across.0 * phi.cos() + across.1 * phi.sin()) * theta.sin();
+                let q = apex + dir * (r + free * [0.0, 1.0, rng.unit()][(j / 3) % 3]);
+                if free == 0.0 || q.cmplt(lo).any() || q.cmpgt(hi).any() {
+                    continue;
+                }
+                let fq = f.eval(q.to_array());
+                proptest::prop_assert!(same(fq, fp), "{}: f({:?}) = {} vs f({:?}) = {}, free {}", source, q, fq, p, fp, free);
+            }
+        }
+    }
+
     /// The empty radius `r` about any point `p` holds no sign change of f
     /// (sampled through the ball within the box), and is never below the
     /// global radius.
