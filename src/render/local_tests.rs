@@ -289,6 +289,39 @@ fn expression_case(source: &str, vm: bool, cells: u32, refine: u32) -> Option<(S
     Some((s, l, local))
 }
 
+/// A cone for the empty-distance tests: its front at `p`, its apex `r`
+/// before it along `axis`, half-angle `half`.
+#[derive(Debug)]
+struct ConeSample {
+    p: DVec3,
+    axis: DVec3,
+    r: f64,
+    half: f64,
+}
+
+impl ConeSample {
+    /// The `k`th of a test's cones at `p`: any axis, apex distances and
+    /// half-angles (up to 0.6 rad) over three scales each.
+    fn random(p: DVec3, k: usize, rng: &mut Rng) -> ConeSample {
+        let axis = DVec3::from(rng.point([-1.0; 3], [1.0; 3])).normalize_or(DVec3::X);
+        let r = [0.01, 1.0, 10.0][k % 3] * rng.unit();
+        let half = [0.02, 0.2, 0.6][(k / 3) % 3] * rng.unit();
+        ConeSample { p, axis, r, half }
+    }
+
+    /// The `j`th sample of the cone between `r` and `r + free` from its
+    /// apex: on the rim, the axis, or between; at the front's cap, the far
+    /// end, or between.
+    fn point(&self, j: usize, free: f64, rng: &mut Rng) -> DVec3 {
+        let apex = self.p - self.axis * self.r;
+        let across = self.axis.any_orthonormal_pair();
+        let theta = self.half * [1.0, 0.0, rng.unit()][j % 3];
+        let phi = std::f64::consts::TAU * rng.unit();
+        let dir = self.axis * theta.cos() + (across.0 * phi.cos() + across.1 * phi.sin()) * theta.sin();
+        apex + dir * (self.r + free * [0.0, 1.0, rng.unit()][(j / 3) % 3])
+    }
+}
+
 /// Checks `hood`, the facts of the box `lo..hi`, at 8 points sampled in it.
 fn check_facts(hood: &Hood, lo: DVec3, hi: DVec3, l: f64, grads: &mut GradEval, rng: &mut Rng) -> Result<(), String> {
     // The cap, rounded up to the f32 the grid keeps.
@@ -395,9 +428,10 @@ proptest::proptest! {
         }
     }
 
-    /// The empty radius about a point and the empty distance along a ray
-    /// hold no sign change of f, for random expressions and `.vm` tapes
-    /// (points where f is undefined have no sign).
+    /// The empty radius about a point, the empty distance along a ray and
+    /// a cone's empty distance hold no sign change of f, for random
+    /// expressions and `.vm` tapes (points where f is undefined have no
+    /// sign; the family's tests below check more of each).
     #[test]
     fn empty_distances_of_random_expressions_hold(
         e in crate::eval::suite::expr(), text in crate::eval::suite::vm_tape(), vm in proptest::bool::ANY,
@@ -412,7 +446,7 @@ proptest::proptest! {
         let (lo, hi) = (DVec3::from(s.bounds.lo), DVec3::from(s.bounds.hi));
         let mut f = PointEval::new(&s.tape);
         let mut rng = Rng::new(seed);
-        for _ in 0..20 {
+        for k in 0..20 {
             let p = DVec3::from(rng.point(s.bounds.lo, s.bounds.hi));
             let fp = f.eval(p.to_array());
             if !fp.is_finite() || fp == 0.0 {
@@ -435,47 +469,15 @@ proptest::proptest! {
                 let fq = f.eval(q.to_array());
                 proptest::prop_assert!(same(fq, fp), "{}: f({:?}) = {} vs f({:?}) = {}, dir {:?}, free {}", source, q, fq, p, fp, dir, free);
             }
-        }
-    }
-
-    /// A cone's empty distance holds no sign change of f over the cone, for
-    /// random expressions and `.vm` tapes (as
-    /// `cone_free_distances_hold_no_surface` checks on one family).
-    #[test]
-    fn cone_distances_of_random_expressions_hold(
-        e in crate::eval::suite::expr(), text in crate::eval::suite::vm_tape(), vm in proptest::bool::ANY,
-        cells in 1u32..12, refine in 1u32..3, seed in 0u64..1000,
-    ) {
-        let source = if vm { &text } else { &e };
-        let Some((s, _, local)) = expression_case(source, vm, cells, refine) else {
-            return Ok(());
-        };
-        let same = |a: f64, b: f64| a.is_nan() || (a != 0.0 && (a > 0.0) == (b > 0.0));
-        let (lo, hi) = (DVec3::from(s.bounds.lo), DVec3::from(s.bounds.hi));
-        let mut f = PointEval::new(&s.tape);
-        let mut rng = Rng::new(seed);
-        for k in 0..20 {
-            let p = DVec3::from(rng.point(s.bounds.lo, s.bounds.hi));
-            let fp = f.eval(p.to_array());
-            if !fp.is_finite() || fp == 0.0 {
-                continue;
-            }
-            let axis = DVec3::from(rng.point([-1.0; 3], [1.0; 3])).normalize_or(DVec3::X);
-            let r = [0.01, 1.0, 10.0][k % 3] * rng.unit();
-            let half = [0.02, 0.2, 0.6][(k / 3) % 3] * rng.unit();
-            let free = local.cone_free(p, axis, r, half.sin_cos(), fp);
-            let apex = p - axis * r;
-            let across = axis.any_orthonormal_pair();
-            for j in 0..=90 {
-                let theta = half * [1.0, 0.0, rng.unit()][j % 3];
-                let phi = std::f64::consts::TAU * rng.unit();
-                let dir = axis * theta.cos() + (across.0 * phi.cos() + across.1 * phi.sin()) * theta.sin();
-                let q = apex + dir * (r + free * [0.0, 1.0, rng.unit()][(j / 3) % 3]);
-                if free == 0.0 || q.cmplt(lo).any() || q.cmpgt(hi).any() {
+            let cone = ConeSample::random(p, k, &mut rng);
+            let free = local.cone_free(p, cone.axis, cone.r, cone.half.sin_cos(), fp);
+            for j in (0..=90).filter(|_| free > 0.0) {
+                let q = cone.point(j, free, &mut rng);
+                if q.cmplt(lo).any() || q.cmpgt(hi).any() {
                     continue;
                 }
                 let fq = f.eval(q.to_array());
-                proptest::prop_assert!(same(fq, fp), "{}: f({:?}) = {} vs f({:?}) = {}, free {}", source, q, fq, p, fp, free);
+                proptest::prop_assert!(same(fq, fp), "{}: f({:?}) = {} vs f({:?}) = {}, cone {:?}, free {}", source, q, fq, p, fp, cone, free);
             }
         }
     }
@@ -556,36 +558,24 @@ proptest::proptest! {
         let mut longer = 0;
         for k in 0..40 {
             let p = DVec3::from(rng.point(s.bounds.lo, s.bounds.hi));
-            let axis = DVec3::from(rng.point([-1.0; 3], [1.0; 3])).normalize_or(DVec3::X);
-            let r = [0.01, 1.0, 10.0][k % 3] * rng.unit();
-            let half = [0.02, 0.2, 0.6][(k / 3) % 3] * rng.unit();
+            let cone = ConeSample::random(p, k, &mut rng);
             let fp = f.eval(p.to_array());
-            let ray = local.ray_free(p, axis, fp);
-            let along = local.cone_free(p, axis, 0.0, (0.0, 1.0), fp);
+            let ray = local.ray_free(p, cone.axis, fp);
+            let along = local.cone_free(p, cone.axis, 0.0, (0.0, 1.0), fp);
             proptest::prop_assert!((along - ray).abs() <= 1e-9 * ray.max(1.0), "a cone of angle 0 is a ray: {along} vs {ray}");
-            let free = local.cone_free(p, axis, r, half.sin_cos(), fp);
+            let free = local.cone_free(p, cone.axis, cone.r, cone.half.sin_cos(), fp);
             longer += usize::from(free > local.empty_radius(p, fp.abs()) * 1.01);
             if free == 0.0 {
                 // Nothing claimed, not even of the front's cap.
                 continue;
             }
-            let apex = p - axis * r;
-            let across = axis.any_orthonormal_pair();
             for j in 0..=300 {
-                // The rim, the axis, and between; from the front's cap to the far end.
-                let theta = half * [1.0, 0.0, rng.unit()][j % 3];
-                let phi = std::f64::consts::TAU * rng.unit();
-                let dir = axis * theta.cos() + (across.0 * phi.cos() + across.1 * phi.sin()) * theta.sin();
-                let t = r + free * [0.0, 1.0, rng.unit()][(j / 3) % 3];
-                let q = apex + dir * t;
+                let q = cone.point(j, free, &mut rng);
                 if q.cmplt(lo).any() || q.cmpgt(hi).any() {
                     continue;
                 }
                 let fq = f.eval(q.to_array());
-                proptest::prop_assert!(
-                    fq * fp > 0.0,
-                    "f({:?}) = {} vs f({:?}) = {}, axis {:?}, r {}, half-angle {}, free {}", q, fq, p, fp, axis, r, half, free
-                );
+                proptest::prop_assert!(fq * fp > 0.0, "f({:?}) = {} vs f({:?}) = {}, cone {:?}, free {}", q, fq, p, fp, cone, free);
             }
         }
         // Slopes along the axis must sometimes beat the ball, or the test shows nothing of them.
