@@ -5,8 +5,8 @@ use super::{CliError, SurfaceArgs};
 use crate::json::Json;
 use crate::lipschitz::{empirical_max_gradient, global_bound, SearchOptions};
 use crate::render::{
-    render, scene_of, stage_depth_png, stage_png, stage_text, write_frame, BoundMode, Frame, Method, Rect, RenderError,
-    RenderOptions, TapeField, MAX_AA, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE, STDOUT,
+    is_stdout, render, scene_of, stage_depth_png, stage_png, stage_text, write_frame, BoundMode, Frame, Method, Rect,
+    RenderError, RenderOptions, TapeField, MAX_AA, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE,
 };
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -199,11 +199,7 @@ fn choose_bound(
                 }
                 _ => String::new(),
             };
-            errln!(
-                "{place}warning: {what} {} is below {against} ({}): a bound below the true one may leave holes, or lose the surface",
-                crate::json::Number(l),
-                crate::json::Number(v)
-            );
+            errln!("{place}{}", crate::compile::low_bound_warning(what, l, against, v));
         }
         return Ok((l, source, t.elapsed().as_secs_f64()));
     }
@@ -257,15 +253,14 @@ fn distinct_outputs(a: &RenderArgs) -> Result<(), CliError> {
         ("--stats", a.stats.as_ref()),
     ];
     let named: Vec<(&str, &PathBuf)> = named.into_iter().filter_map(|(f, p)| Some((f, p?))).collect();
-    let to_stdout = |p: &Path| p == Path::new(STDOUT);
     for (i, (fa, pa)) in named.iter().enumerate() {
-        if to_stdout(pa) && *fa != "--stats" && std::io::stdout().is_terminal() {
+        if is_stdout(pa) && *fa != "--stats" && std::io::stdout().is_terminal() {
             return Err(CliError::Usage(format!(
                 "{fa} -: standard output is a terminal; redirect it to a file or a program, or name a .png file"
             )));
         }
         for (fb, pb) in &named[i + 1..] {
-            if to_stdout(pa) && to_stdout(pb) {
+            if is_stdout(pa) && is_stdout(pb) {
                 return Err(CliError::Usage(format!(
                     "{fa} and {fb} both name standard output (-): only one output can go there"
                 )));
@@ -423,7 +418,7 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
         file.commit().map_err(io)?;
     }
     if !out.stats.complete {
-        let to = match a.output == Path::new(STDOUT) {
+        let to = match is_stdout(&a.output) {
             true => "standard output".to_string(),
             false => a.output.display().to_string(),
         };

@@ -120,6 +120,18 @@ pub fn bound_advice(name: &str, text: &str) -> &'static str {
     }
 }
 
+/// The warning for a bound given by hand (`what`, e.g. `--lipschitz`)
+/// that [`crate::lipschitz::below`] puts below a computed one (`against`:
+/// the automatic bound, or the largest sampled |grad f|), as `imp render`
+/// and `imp view` print it.
+pub fn low_bound_warning(what: &str, given: f64, against: &str, computed: f64) -> String {
+    format!(
+        "warning: {what} {} is below {against} ({}): a bound below the true one may leave holes, or lose the surface",
+        crate::json::Number(given),
+        crate::json::Number(computed)
+    )
+}
+
 /// Compiles a source text read from the file `name`: the `.vm` tape format
 /// when [`is_vm`], else the `.imp` language.
 pub fn compile_named(name: &str, text: &str) -> Result<Surface, Diagnostic> {

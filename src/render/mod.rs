@@ -60,7 +60,7 @@ pub use options::{
     BoundMode, Method, Rect, RenderOptions, MAX_AA, MAX_DIMENSION, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE, MAX_PIXELS,
 };
 pub use output::{
-    depth_to_gray16, stage_depth_png, stage_png, stage_text, write_depth_png, write_frame, write_png, Staged, STDOUT,
+    depth_to_gray16, is_stdout, stage_depth_png, stage_png, stage_text, write_depth_png, write_frame, write_png, Staged,
 };
 pub use progressive::{ProgressiveRender, SETTLE_STEPS};
 pub use scene::{Light, Scene};

@@ -49,8 +49,10 @@ enum Pending {
     Stdout(Vec<u8>),
 }
 
-/// The path that names standard output.
-pub const STDOUT: &str = "-";
+/// Whether `path` names standard output (`-`).
+pub fn is_stdout(path: &Path) -> bool {
+    path == Path::new("-")
+}
 
 impl Staged {
     /// Renames the file into place (or writes it into a special file).
@@ -109,7 +111,7 @@ fn resolve_links(path: &Path) -> PathBuf {
 /// to disk), to be committed there; or, where `path` is not a regular
 /// file or is `-` (standard output), to memory.
 fn stage(path: &Path, write: impl FnOnce(&mut dyn Write) -> Result<(), RenderError>) -> Result<Staged, RenderError> {
-    if path == Path::new(STDOUT) {
+    if is_stdout(path) {
         let mut bytes = Vec::new();
         write(&mut bytes)?;
         return Ok(Staged {

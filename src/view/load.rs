@@ -115,13 +115,10 @@ pub fn load_text(name: &str, text: &str, over: Overrides, cache: &mut BoundCache
     // A bound by hand comes first, as for `imp render`, which also warns
     // where it is below the automatic one (it may then leave holes).
     if let Some(l) = over.lipschitz.or(surface.lipschitz) {
-        let warning = cache.bound.filter(|&a| crate::lipschitz::below(l, a)).map(|a| {
-            format!(
-                "warning: the bound {} is below the automatic bound ({}): a bound below the true one may leave holes, or lose the surface",
-                crate::json::Number(l),
-                crate::json::Number(a)
-            )
-        });
+        let warning = cache
+            .bound
+            .filter(|&a| crate::lipschitz::below(l, a))
+            .map(|a| crate::compile::low_bound_warning("the bound", l, "the automatic bound", a));
         return Ok(Loaded {
             surface,
             lipschitz: l,
