@@ -98,7 +98,7 @@ fn parse_region(s: &str) -> Result<Rect, String> {
     }
 }
 
-/// Time for the automatic bound's search with local bounds, per
+/// Cells for the automatic bound's search with local bounds, per
 /// [`LOCAL_SEARCH_PIXELS`] of the image (a larger image's render repays a
 /// longer search). There the global bound only caps the cells' own, which
 /// do most of the work: on the examples at 512x384 a 0.1 s search instead
@@ -106,48 +106,63 @@ fn parse_region(s: &str) -> Result<Rect, String> {
 /// instead of 70; gyroid, blobs_many) and saved up to 1.4 s before the first
 /// preview. It still matters for blob sets, whose cells' jets are loose and
 /// capped by it: at 1536x1152 a bound of 11.1 instead of 6.5 for 100 blobs
-/// made fine cells look worth their 1 s build.
-const LOCAL_SEARCH: Duration = Duration::from_millis(100);
-
-/// Cells for the same search, per [`LOCAL_SEARCH_PIXELS`]: it usually ends
-/// by these (polynomials in a few milliseconds, clebsch in 0.08 s), so the
-/// bound, and the evaluations that depend on it, are the same on every
-/// machine; the time is the backstop for heavy fields (noise, blob sets).
-/// Clebsch with 4 096 cells (bound 228 instead of 116) took as many
-/// evaluations to within 0.3 %.
+/// made fine cells look worth their 1 s build. Clebsch with 4 096 cells
+/// (bound 228 instead of 116) took as many evaluations to within 0.3 %.
 const LOCAL_SEARCH_CELLS: usize = 16_384;
+
+/// Jet cost units ([`JetEval::cost`](crate::lipschitz::JetEval::cost)) for
+/// the same search, per [`LOCAL_SEARCH_PIXELS`]: noise fields (1 500 to
+/// 4 000 units a cell) end by these, after 0.12 to 0.22 s at 512x384;
+/// everything else ends by its cells or converges (blob sets, clebsch and
+/// the gyroid in 0.09 to 0.28 s, most polynomials in milliseconds). Cells
+/// and units, not time, end the search, so the bound, and the evaluations
+/// that depend on it, are the same on every machine and every run
+/// (`benches/local_bounds.sh`, BENCHMARKS.md).
+const LOCAL_SEARCH_UNITS: f64 = 4.0e6;
 
 /// The image size the local search's budgets are for (512x384); larger
 /// images scale them, up to the global search's.
 const LOCAL_SEARCH_PIXELS: f64 = 196_608.0;
 
-/// Time for the automatic bound's search with one global bound, whose every
-/// step it sets.
-const GLOBAL_SEARCH: Duration = Duration::from_millis(1500);
+/// Cells for the automatic bound's search with one global bound, whose
+/// every step it sets.
+const GLOBAL_SEARCH_CELLS: usize = 200_000;
+
+/// Jet cost units for the same search: about 1.5 s of noise.
+const GLOBAL_SEARCH_UNITS: f64 = 6.0e7;
+
+/// A search whose budgets of cells and units take longer than this many
+/// times the 0.1 s they were set for, per [`LOCAL_SEARCH_PIXELS`] (a tape
+/// whose jets cost far more than their units say), stops by time.
+const BACKSTOP_PER_UNIT_BUDGET: Duration = Duration::from_millis(300);
 
 /// The search stops once doubling its cells tightened the bound by less than
 /// this factor (noise: the whole budget bought 0 to 4 %).
 const SEARCH_STALL: f64 = 1.01;
 
-/// The automatic bound's search for a render of `pixels`: its budgets are
-/// set by the bound mode (and the size, with local bounds), and its time is
-/// at most half of the render's time limit.
+/// The automatic bound's search for a render of `pixels`: its budgets of
+/// cells and jet cost units are set by the bound mode (and the size, with
+/// local bounds); its time is at most half of the render's time limit, and
+/// at most the backstop.
 fn search_options(bound: BoundMode, pixels: u64, time_limit: Option<Duration>) -> SearchOptions {
-    const GLOBAL_CELLS: usize = 200_000;
-    let (budget, max_cells) = match bound {
-        BoundMode::Local => {
-            let scale = (pixels as f64 / LOCAL_SEARCH_PIXELS).max(1.0);
-            (
-                LOCAL_SEARCH.mul_f64(scale).min(GLOBAL_SEARCH),
-                ((LOCAL_SEARCH_CELLS as f64 * scale) as usize).min(GLOBAL_CELLS),
-            )
-        }
-        BoundMode::Global => (GLOBAL_SEARCH, GLOBAL_CELLS),
+    let global_scale = GLOBAL_SEARCH_UNITS / LOCAL_SEARCH_UNITS;
+    let scale = match bound {
+        BoundMode::Local => (pixels as f64 / LOCAL_SEARCH_PIXELS).clamp(1.0, global_scale),
+        BoundMode::Global => global_scale,
     };
+    let (max_cells, max_units) = match bound {
+        BoundMode::Local => (
+            ((LOCAL_SEARCH_CELLS as f64 * scale) as usize).min(GLOBAL_SEARCH_CELLS),
+            LOCAL_SEARCH_UNITS * scale,
+        ),
+        BoundMode::Global => (GLOBAL_SEARCH_CELLS, GLOBAL_SEARCH_UNITS),
+    };
+    let backstop = BACKSTOP_PER_UNIT_BUDGET.mul_f64(scale);
     SearchOptions {
         tolerance: 1.02,
         max_cells,
-        time_limit: time_limit.map_or(budget, |l| budget.min(l / 2)),
+        max_units,
+        time_limit: time_limit.map_or(backstop, |l| backstop.min(l / 2)),
         stall: Some(SEARCH_STALL),
         ..SearchOptions::default()
     }
@@ -434,23 +449,42 @@ mod tests {
     #[test]
     fn the_bound_search_is_short_with_local_bounds_and_fits_the_time_limit() {
         let small = 512 * 384;
-        let budget =
-            |bound, px, limit: Option<f64>| search_options(bound, px, limit.map(Duration::from_secs_f64)).time_limit;
-        assert_eq!(budget(BoundMode::Local, small, None), LOCAL_SEARCH);
-        assert_eq!(budget(BoundMode::Local, 64 * 48, None), LOCAL_SEARCH);
-        assert_eq!(budget(BoundMode::Local, 4 * small, None), 4 * LOCAL_SEARCH);
-        assert_eq!(budget(BoundMode::Local, 100 * small, None), GLOBAL_SEARCH);
-        assert_eq!(budget(BoundMode::Global, small, None), GLOBAL_SEARCH);
-        assert!(LOCAL_SEARCH < GLOBAL_SEARCH);
-        assert_eq!(budget(BoundMode::Global, small, Some(0.5)), Duration::from_millis(250));
-        assert_eq!(budget(BoundMode::Local, small, Some(10.0)), LOCAL_SEARCH);
-        assert_eq!(budget(BoundMode::Local, small, Some(0.0)), Duration::ZERO);
-        let local = search_options(BoundMode::Local, small, None);
-        assert_eq!(local.stall, Some(SEARCH_STALL));
-        assert!(local.max_cells < search_options(BoundMode::Global, small, None).max_cells);
+        let opts = |bound, px, limit: Option<f64>| search_options(bound, px, limit.map(Duration::from_secs_f64));
+        let local = opts(BoundMode::Local, small, None);
+        let global = opts(BoundMode::Global, small, None);
         assert_eq!(
-            search_options(BoundMode::Local, 4 * small, None).max_cells,
-            4 * local.max_cells
+            (local.max_cells, local.max_units),
+            (LOCAL_SEARCH_CELLS, LOCAL_SEARCH_UNITS)
         );
+        assert_eq!(
+            (global.max_cells, global.max_units),
+            (GLOBAL_SEARCH_CELLS, GLOBAL_SEARCH_UNITS)
+        );
+        assert_eq!(local.stall, Some(SEARCH_STALL));
+        // Small images get the budgets of 512x384, larger ones more, up to the global search's.
+        let tiny = opts(BoundMode::Local, 64 * 48, None);
+        assert_eq!((tiny.max_cells, tiny.max_units), (local.max_cells, local.max_units));
+        let large = opts(BoundMode::Local, 4 * small, None);
+        assert_eq!(
+            (large.max_cells, large.max_units),
+            (4 * LOCAL_SEARCH_CELLS, 4.0 * LOCAL_SEARCH_UNITS)
+        );
+        assert_eq!(large.time_limit, 4 * local.time_limit);
+        let huge = opts(BoundMode::Local, 100 * small, None);
+        assert_eq!(
+            (huge.max_cells, huge.max_units),
+            (GLOBAL_SEARCH_CELLS, GLOBAL_SEARCH_UNITS)
+        );
+        assert_eq!(huge.time_limit, global.time_limit);
+        // The backstop leaves the budgets of cells and units to end the search.
+        assert_eq!(local.time_limit, BACKSTOP_PER_UNIT_BUDGET);
+        assert!(local.time_limit < global.time_limit);
+        // A time limit gives the search at most half of it.
+        assert_eq!(
+            opts(BoundMode::Global, small, Some(0.5)).time_limit,
+            Duration::from_millis(250)
+        );
+        assert_eq!(opts(BoundMode::Local, small, Some(10.0)).time_limit, local.time_limit);
+        assert_eq!(opts(BoundMode::Local, small, Some(0.0)).time_limit, Duration::ZERO);
     }
 }

@@ -16,6 +16,12 @@ pub struct SearchOptions {
     pub tolerance: f64,
     /// Most cells evaluated.
     pub max_cells: usize,
+    /// Most jet cost units spent: cells evaluated times the tape's cost per
+    /// jet ([`JetEval::cost`]). Like `max_cells`, and unlike `time_limit`,
+    /// it stops the search at the same cell on every machine, so the bound
+    /// (and whatever a render does with it) is the same; unlike `max_cells`
+    /// it gives heavy tapes (noise) fewer cells.
+    pub max_units: f64,
     /// Wall-clock budget; the bound stays sound when it runs out, only looser.
     pub time_limit: Duration,
     /// A cell still unbounded at this depth makes the bound unbounded.
@@ -33,11 +39,18 @@ pub struct SearchOptions {
 /// look like a stall.
 pub const STALL_FROM: usize = 2048;
 
+/// Boxes evaluated at once, in parallel: the worst cells are split until
+/// their children number at least this many. A constant, not a multiple of
+/// the number of threads, so the search visits the same cells on every
+/// machine.
+const SPLIT_BATCH: usize = 8;
+
 impl Default for SearchOptions {
     fn default() -> Self {
         SearchOptions {
             tolerance: 1.01,
             max_cells: 400_000,
+            max_units: f64::INFINITY,
             time_limit: Duration::from_secs(3),
             max_unbounded_depth: 7,
             stall: None,
@@ -171,7 +184,7 @@ pub fn global_bound(tape: &Tape, lo: [f64; 3], hi: [f64; 3], opts: SearchOptions
         heap.push(c);
         cells += 1;
     }
-    let batch = rayon::current_num_threads().max(1) * 4;
+    let cost = JetEval::cost(tape);
     // The cells and the bound when the stall rule last looked.
     let mut checkpoint: Option<(usize, f64)> = None;
     while let Some(top) = heap.peek().copied() {
@@ -190,7 +203,11 @@ pub fn global_bound(tape: &Tape, lo: [f64; 3], hi: [f64; 3], opts: SearchOptions
                 None => checkpoint = Some((cells, top.upper)),
             }
         }
-        let out_of_budget = too_small || stalled || cells >= opts.max_cells || start.elapsed() >= opts.time_limit;
+        let out_of_budget = too_small
+            || stalled
+            || cells >= opts.max_cells
+            || cells as f64 * cost >= opts.max_units
+            || start.elapsed() >= opts.time_limit;
         if done || unbounded || out_of_budget {
             let value = top.upper.is_finite().then_some(top.upper.max(sampled));
             let culprit = match value {
@@ -207,7 +224,7 @@ pub fn global_bound(tape: &Tape, lo: [f64; 3], hi: [f64; 3], opts: SearchOptions
         }
         // Split the worst few cells at once, evaluating their children in parallel.
         let mut boxes = Vec::new();
-        while boxes.len() < batch {
+        while boxes.len() < SPLIT_BATCH {
             match heap.peek() {
                 Some(c) if c.upper > sampled * opts.tolerance => {
                     let c = heap.pop().expect("peeked");
@@ -279,5 +296,35 @@ mod tests {
         let with = search(src, 60_000, Some(1.01));
         assert!(with.cells > 4 * STALL_FROM, "the rule would not have been checked");
         assert_eq!(with, search(src, 60_000, None));
+    }
+
+    #[test]
+    fn a_budget_of_units_stops_the_search_at_the_same_cell_on_any_number_of_threads() {
+        let s = compile_source(
+            "bounds [-1.6, -1.6, -1.6] .. [1.6, 1.6, 1.6];
+             surface (x^3 + y^3 + z^3 - 1) / (1 + x^2 + y^2 + z^2);",
+        )
+        .expect("compiles");
+        let cost = JetEval::cost(&s.tape);
+        let opts = SearchOptions {
+            tolerance: 1.001,
+            max_units: 2993.5 * cost,
+            time_limit: Duration::from_secs(60),
+            ..SearchOptions::default()
+        };
+        let on = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("a pool");
+            pool.install(|| global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts))
+        };
+        let one = on(1);
+        // The units end it: the first batch that reaches them is the last.
+        assert!(!one.converged);
+        assert!((2994..2994 + SPLIT_BATCH).contains(&one.cells), "{} cells", one.cells);
+        for threads in [2, 3, 8] {
+            assert_eq!(on(threads), one, "{threads} threads");
+        }
     }
 }
