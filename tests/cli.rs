@@ -448,3 +448,40 @@ fn render_bound_flag_and_stats() {
     }
     let _ = std::fs::remove_file(&png);
 }
+
+#[test]
+fn a_render_is_the_same_on_any_number_of_threads() {
+    // Clebsch's cubic: its bound search ends by its budget, not by
+    // converging, and a search that ended by time (0.1 s) got further on
+    // three threads than on one (bounds 162 and 142). The bound, the grid,
+    // the evaluations and the image must depend on neither.
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/clebsch_cubic.imp");
+    let dir = std::env::temp_dir().join(format!("imp-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let render = |threads: &str| {
+        let (png, stats) = (
+            dir.join(format!("threads{threads}.png")),
+            dir.join(format!("threads{threads}.json")),
+        );
+        let o = Command::new(env!("CARGO_BIN_EXE_imp"))
+            .args(["render", file, "--size", "96x72", "-o"])
+            .arg(&png)
+            .arg("--stats")
+            .arg(&stats)
+            .env("RAYON_NUM_THREADS", threads)
+            .output()
+            .expect("imp runs");
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let (image, json) = (std::fs::read(&png).unwrap(), std::fs::read_to_string(&stats).unwrap());
+        let _ = (std::fs::remove_file(&png), std::fs::remove_file(&stats));
+        let keys = ["lipschitz", "evaluations", "local_cells", "segment_jets"];
+        (image, keys.map(|k| json_number(&json, k).expect(k)))
+    };
+    let one = render("1");
+    assert!(one.1[1] > 0.0, "it evaluated f");
+    for threads in ["2", "3"] {
+        let other = render(threads);
+        assert_eq!(other.1, one.1, "{threads} threads: {:?} against {:?}", other.1, one.1);
+        assert!(other.0 == one.0, "{threads} threads drew another image");
+    }
+}

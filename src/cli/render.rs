@@ -131,10 +131,14 @@ const GLOBAL_SEARCH_CELLS: usize = 200_000;
 /// Jet cost units for the same search: about 1.5 s of noise.
 const GLOBAL_SEARCH_UNITS: f64 = 6.0e7;
 
-/// A search whose budgets of cells and units take longer than this many
-/// times the 0.1 s they were set for, per [`LOCAL_SEARCH_PIXELS`] (a tape
-/// whose jets cost far more than their units say), stops by time.
-const BACKSTOP_PER_UNIT_BUDGET: Duration = Duration::from_millis(300);
+/// A search whose budgets of cells and units take longer than this, per
+/// [`LOCAL_SEARCH_PIXELS`] (a tape whose jets cost far more than their units
+/// say, or a slow machine), stops by time; at most [`MAX_BACKSTOP`]. On one
+/// thread here, blobs_many's 16 384 cells take 0.3 s.
+const LOCAL_SEARCH_BACKSTOP: Duration = Duration::from_secs(1);
+
+/// The longest backstop: that of `--bound global` and of large images.
+const MAX_BACKSTOP: Duration = Duration::from_secs(5);
 
 /// The search stops once doubling its cells tightened the bound by less than
 /// this factor (noise: the whole budget bought 0 to 4 %).
@@ -157,7 +161,7 @@ fn search_options(bound: BoundMode, pixels: u64, time_limit: Option<Duration>) -
         ),
         BoundMode::Global => (GLOBAL_SEARCH_CELLS, GLOBAL_SEARCH_UNITS),
     };
-    let backstop = BACKSTOP_PER_UNIT_BUDGET.mul_f64(scale);
+    let backstop = LOCAL_SEARCH_BACKSTOP.mul_f64(scale).min(MAX_BACKSTOP);
     SearchOptions {
         tolerance: 1.02,
         max_cells,
@@ -477,7 +481,8 @@ mod tests {
         );
         assert_eq!(huge.time_limit, global.time_limit);
         // The backstop leaves the budgets of cells and units to end the search.
-        assert_eq!(local.time_limit, BACKSTOP_PER_UNIT_BUDGET);
+        assert_eq!(local.time_limit, LOCAL_SEARCH_BACKSTOP);
+        assert_eq!(global.time_limit, MAX_BACKSTOP);
         assert!(local.time_limit < global.time_limit);
         // A time limit gives the search at most half of it.
         assert_eq!(
