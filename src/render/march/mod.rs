@@ -298,12 +298,17 @@ impl RayMarch {
         // crossing paid one such probe per step): step, while a probe that
         // kept the sign lies half a footprint ahead or more, so that a
         // wrong prediction (f curving toward 0) costs at most a probe per
-        // half footprint. With no prediction (or a wrong one: inside the
-        // empty stretch, or short of a probe that kept the sign), probe a
+        // half footprint. With no prediction (|f| flat: outside every
+        // support of a blob set, say, where a ray crawled by steps of
+        // |f| / K paying a probe each), step on the same terms. With a
+        // wrong prediction (inside the empty stretch, or short of a probe
+        // that kept the sign), or none and no probe ahead, probe a
         // footprint ahead.
         let ahead = t + w;
+        let probed_ahead = self.probed_t >= t + 0.5 * w;
         let aimed = match self.predicted_root(t, f) {
-            Some(root) if root > ahead && self.probed_t >= t + 0.5 * w => return self.step_by(d),
+            Some(root) if root > ahead && probed_ahead => return self.step_by(d),
+            None if probed_ahead => return self.step_by(d),
             Some(root) if root > t + d && root + PREDICT_BEYOND * w > self.probed_t => {
                 ahead.min(root + PREDICT_BEYOND * w)
             }

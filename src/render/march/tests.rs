@@ -84,6 +84,25 @@ fn a_ray_crawling_toward_a_far_crossing_does_not_probe_every_step() {
 }
 
 #[test]
+fn a_ray_crawling_over_a_flat_f_does_not_probe_every_step() {
+    // f = 0.3 until 0.015 before its zero at z = 0.985 (as outside the
+    // supports of a blob set, the wall a blob), where it falls with slope
+    // 20. With L = 100 each step is 0.003, a tenth of a footprint or less,
+    // about 320 steps from the box face to z = 1. Where f is flat no
+    // crossing is predicted, and a probe a footprint ahead at each step
+    // would double that.
+    let wall = FnField::new(
+        |p| (20.0 * (p.z - 1.0) + 0.3).min(0.3),
+        DVec3::splat(-2.0),
+        DVec3::splat(2.0),
+    );
+    let (o, rounds) = march(&wall, 100.0, DVec3::new(0.0, 0.0, 5.0), DVec3::NEG_Z);
+    let Outcome::Hit(t) = o else { panic!("miss") };
+    assert!((t - 4.015).abs() < 1e-9, "t={t}");
+    assert!((300..400).contains(&rounds), "{rounds} evaluations");
+}
+
+#[test]
 fn a_loose_bound_makes_no_hit_where_f_keeps_its_sign() {
     // 0.5 beside the sphere f >= 0.5; with L = 1e5 every step is below
     // the graze fraction of a footprint, yet no probe changes sign.
