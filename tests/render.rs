@@ -556,6 +556,15 @@ fn an_unbounded_surface_needs_a_bound_and_then_renders() {
     assert_eq!(o.status.code(), Some(2));
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("unbounded") && e.contains("root.imp:1:9"), "{e}");
+    // It says where to start: the largest |grad f| it sampled, which for
+    // the paraboloid alone (2 |(y, z)| in the box) is already above 5.
+    let sampled: f64 = e
+        .split("|grad f| reaches ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no sampled gradient in {e}"));
+    assert!(sampled > 5.0, "{e}");
     let o = imp(&[
         "render",
         src.to_str().unwrap(),
