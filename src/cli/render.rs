@@ -404,10 +404,13 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
             BoundMode::Global => "try --bound local, a larger --max-steps, or a smaller --lipschitz if you know one",
             BoundMode::Local => "a larger --max-steps, or a smaller --lipschitz if you know one, may help",
         };
+        let rays = match out.stats.capped_rays {
+            1 => "1 ray".to_string(),
+            n => format!("{n} rays"),
+        };
         errln!(
-            "warning: {} rays reached the step cap and were drawn as misses: the bound is far above \
-             |grad f| where they went ({hint})",
-            out.stats.capped_rays
+            "warning: {rays} reached the step cap and were drawn as misses: the bound is far above \
+             |grad f| where they went ({hint})"
         );
     }
     if let Some(m) = a.local_refine {
