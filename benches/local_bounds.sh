@@ -3,8 +3,8 @@
 # evaluations per pixel and total time (local includes building its bounds),
 # the local render's segment jets per pixel (not in its evaluations), then the
 # ratios local/global per method (time x: render; +search x: with each mode's
-# search for the automatic global bound, 1.5 s at most for global, 0.1 s for
-# local) and progressive-local / raycast-global (the paper's baseline).
+# search for the automatic global bound, by its budgets of cells and jet
+# cost units) and progressive-local / raycast-global (the paper's baseline).
 # Usage: benches/local_bounds.sh [FILES...]   (default: examples/*.imp)
 #        SIZE=WxH benches/local_bounds.sh ...  (default 512x384)
 set -euo pipefail

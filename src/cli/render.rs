@@ -112,12 +112,13 @@ const LOCAL_SEARCH_CELLS: usize = 16_384;
 
 /// Jet cost units ([`JetEval::cost`](crate::lipschitz::JetEval::cost)) for
 /// the same search, per [`LOCAL_SEARCH_PIXELS`]: noise fields (1 500 to
-/// 4 000 units a cell) end by these, after 0.12 to 0.22 s at 512x384;
-/// everything else ends by its cells or converges (blob sets, clebsch and
-/// the gyroid in 0.09 to 0.28 s, most polynomials in milliseconds). Cells
-/// and units, not time, end the search, so the bound, and the evaluations
-/// that depend on it, are the same on every machine and every run
-/// (`benches/local_bounds.sh`, BENCHMARKS.md).
+/// 4 000 units a cell) end by these, after 0.08 to 0.24 s at 512x384;
+/// everything else ends by its cells or converges (blob sets in 0.13 to
+/// 0.46 s, clebsch, the gyroid and the kernels in 0.07 to 0.13 s, most
+/// polynomials in milliseconds; `benches/bound_search.sh`, BENCHMARKS.md,
+/// on a busy machine). Cells and units, not time, end the search, so the
+/// bound, and the evaluations that depend on it, are the same on every
+/// machine and every run.
 const LOCAL_SEARCH_UNITS: f64 = 4.0e6;
 
 /// The image size the local search's budgets are for (512x384); larger
@@ -138,7 +139,9 @@ const GLOBAL_SEARCH_UNITS: f64 = 6.0e7;
 const LOCAL_SEARCH_BACKSTOP: Duration = Duration::from_secs(1);
 
 /// The longest backstop: that of `--bound global` and of large images.
-const MAX_BACKSTOP: Duration = Duration::from_secs(5);
+/// blobs_many's 200 000 cells of `--bound global` take 3 s on two threads
+/// here and 5 s on one.
+const MAX_BACKSTOP: Duration = Duration::from_secs(10);
 
 /// The search stops once doubling its cells tightened the bound by less than
 /// this factor (noise: the whole budget bought 0 to 4 %).
