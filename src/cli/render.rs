@@ -237,16 +237,9 @@ fn choose_bound(
                 )
             });
             let advice = crate::compile::bound_advice(&loaded.name, &loaded.text);
-            // Where to start: no sound bound is below a sampled |grad f|.
-            let (lo, hi) = (s.bounds.lo, s.bounds.hi);
-            let sampled = empirical_max_gradient(&s.tape, lo, hi, UNBOUNDED_SAMPLES, 1).max(b.sampled);
-            let sampled = match sampled < 1e6 {
-                true => format!("{sampled:.4}"),
-                false => format!("{sampled:.3e}"),
-            };
+            let floor = crate::compile::bound_floor_note(&s.tape, &s.bounds, UNBOUNDED_SAMPLES, b.sampled);
             Err(CliError::Usage(format!(
-                "the automatic Lipschitz bound of {} is unbounded: {advice} (|grad f| reaches {sampled} at \
-                 sampled points: a sound bound is at least that){at}",
+                "the automatic Lipschitz bound of {} is unbounded: {advice} ({floor}){at}",
                 loaded.name
             )))
         }

@@ -120,6 +120,19 @@ pub fn bound_advice(name: &str, text: &str) -> &'static str {
     }
 }
 
+/// Where a bound by hand must start when the automatic bound of `tape` over
+/// `bounds` is unbounded: a note naming the largest |grad f| that `samples`
+/// random points of the box find (or `found`, the bound search's own, if
+/// larger), below which no bound is sound.
+pub fn bound_floor_note(tape: &Tape, bounds: &Bounds, samples: usize, found: f64) -> String {
+    let sampled = crate::lipschitz::empirical_max_gradient(tape, bounds.lo, bounds.hi, samples, 1).max(found);
+    let sampled = match sampled < 1e6 {
+        true => format!("{sampled:.4}"),
+        false => format!("{sampled:.3e}"),
+    };
+    format!("|grad f| reaches {sampled} at sampled points: a sound bound is at least that")
+}
+
 /// The warning for a bound given by hand (`what`, e.g. `--lipschitz`)
 /// that [`crate::lipschitz::below`] puts below a computed one (`against`:
 /// the automatic bound, or the largest sampled |grad f|), as `imp render`

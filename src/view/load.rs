@@ -1,6 +1,6 @@
 //! Reading and compiling the viewed file, and choosing its Lipschitz bound.
 
-use crate::compile::{bound_advice, compile_named, Bounds, Surface};
+use crate::compile::{bound_advice, bound_floor_note, compile_named, Bounds, Surface};
 use crate::lang::{decode_source, Diagnostic, SourceError};
 use crate::lipschitz::{global_bound, SearchOptions};
 use std::path::Path;
@@ -10,6 +10,10 @@ use std::time::{Duration, Instant};
 /// only looser (so refinement is a little slower): a short one keeps the time
 /// from a save to the first new preview low.
 const BOUND_BUDGET: Duration = Duration::from_millis(40);
+
+/// Random points that look for the largest |grad f| when the automatic
+/// bound is unbounded (a few milliseconds on short tapes), as `imp render`.
+const FLOOR_SAMPLES: usize = 4096;
 
 /// What the command line sets over the file's own choices.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -75,6 +79,8 @@ pub struct BoundCache {
     /// Its automatic bound (`None`: unbounded) and where it is unbounded.
     bound: Option<f64>,
     culprit: Option<crate::lang::Span>,
+    /// The largest |grad f| the search sampled.
+    sampled: f64,
 }
 
 /// Reads `path` and loads it with [`load_text`].
@@ -109,6 +115,7 @@ pub fn load_text(name: &str, text: &str, over: Overrides, cache: &mut BoundCache
             key,
             bound: b.for_tracing(),
             culprit: b.culprit.map(|(_, span)| span),
+            sampled: b.sampled,
         };
     }
     let bound_s = start.elapsed().as_secs_f64();
@@ -136,7 +143,11 @@ pub fn load_text(name: &str, text: &str, over: Overrides, cache: &mut BoundCache
             warning: None,
         }),
         None => {
-            let advice = bound_advice(name, text);
+            let advice = format!(
+                "{} ({})",
+                bound_advice(name, text),
+                bound_floor_note(&surface.tape, &surface.bounds, FLOOR_SAMPLES, cache.sampled)
+            );
             Err(match cache.culprit {
                 Some(span) => LoadError::at(
                     name,
@@ -235,6 +246,12 @@ mod tests {
             .err()
             .expect("unbounded");
         assert!(e.message.contains("--lipschitz"), "{}", e.message);
+        // floor(x) + y: where it does not jump, |grad f| is 1.
+        assert!(
+            e.message.contains("|grad f| reaches 1.0000 at sampled points"),
+            "{}",
+            e.message
+        );
         assert!(
             !e.message.contains("statement"),
             "a .vm file cannot hold one: {}",
