@@ -6,6 +6,17 @@ use crate::json::Json;
 use crate::lang::{Diagnostic, Span};
 use crate::lipschitz::{empirical_max_gradient, global_bound, SearchOptions};
 
+/// Jet cost units (cells times the tape's cost per jet) of `imp check`'s
+/// search: noise fields end by these after 1.4 to 3.1 s here (a busy host;
+/// it was 3 s of time), everything else by its 400 000 cells or by
+/// converging. Cells and units, not time, end it, so it reports the same
+/// bound on every machine and every run.
+const CHECK_UNITS: f64 = 8.0e7;
+
+/// The time after which the search stops anyway (a tape whose jets cost far
+/// more than their units say).
+const CHECK_BACKSTOP: std::time::Duration = std::time::Duration::from_secs(30);
+
 /// Arguments of `imp check`.
 #[derive(clap::Args, Debug)]
 pub struct CheckArgs {
@@ -61,7 +72,12 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
     };
     let s = &l.surface;
     let (lo, hi) = (s.bounds.lo, s.bounds.hi);
-    let bound = global_bound(&s.tape, lo, hi, SearchOptions::default());
+    let opts = SearchOptions {
+        max_units: CHECK_UNITS,
+        time_limit: CHECK_BACKSTOP,
+        ..SearchOptions::default()
+    };
+    let bound = global_bound(&s.tape, lo, hi, opts);
     let sampled = empirical_max_gradient(&s.tape, lo, hi, a.samples, 1).max(bound.sampled);
     let in_force = s.lipschitz.or(bound.value);
     let ratio = in_force.map(|l| if sampled > 0.0 { l / sampled } else { f64::INFINITY });
