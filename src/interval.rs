@@ -49,6 +49,23 @@ fn up(v: f64, n: u32) -> f64 {
     v
 }
 
+/// `x.next_up()` for a finite nonzero `x`, from its bits: one more for a
+/// positive `x`, one less for a negative one (the standard function also
+/// tests for NaN, infinities and zeros; `Interval::mul`'s common case, which
+/// knows its ends are finite and nonzero, ran 1.5x faster without them).
+fn next_up_finite(x: f64) -> f64 {
+    debug_assert!(x.is_finite() && x != 0.0, "{x}");
+    let bits = x.to_bits();
+    f64::from_bits(bits.wrapping_add(1).wrapping_sub((bits >> 63) << 1))
+}
+
+/// `x.next_down()` for a finite nonzero `x` (see [`next_up_finite`]).
+fn next_down_finite(x: f64) -> f64 {
+    debug_assert!(x.is_finite() && x != 0.0, "{x}");
+    let bits = x.to_bits();
+    f64::from_bits(bits.wrapping_sub(1).wrapping_add((bits >> 63) << 1))
+}
+
 /// The hull of the rounded products or quotients `v`, widened by one ulp on
 /// each side, except for an end that is an exact 0 (`inexact_zero` tells
 /// whether some zero in `v` underflowed): kept, as in [`sum_down`].
@@ -199,13 +216,15 @@ impl Interval {
 
     /// Product. `0 * inf` is taken as 0 (the limit a bounded factor gives).
     pub fn mul(self, o: Interval) -> Interval {
-        // The common case first: four finite nonzero products, none of
-        // which underflowed to 0 or is NaN, widened by an ulp each way.
+        // The common case first: four finite nonzero products (a NaN or an
+        // infinity makes the sum NaN or infinite; so may an overflowing sum
+        // of finite ones, which the general case below widens the same),
+        // widened by an ulp each way. `&` rather than `&&`: no branches.
         let (a, b, c, d) = (self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi);
         let lo = a.min(b).min(c.min(d));
         let hi = a.max(b).max(c.max(d));
-        if a * b * c * d != 0.0 && lo.is_finite() && hi.is_finite() && !(a + b + c + d).is_nan() {
-            return Interval::new(lo.next_down(), hi.next_up());
+        if (a != 0.0) & (b != 0.0) & (c != 0.0) & (d != 0.0) & (a + b + c + d).is_finite() {
+            return Interval::new(next_down_finite(lo), next_up_finite(hi));
         }
         if self.is_nan() || o.is_nan() {
             return Interval::new(f64::NAN, f64::NAN);
@@ -702,5 +721,25 @@ mod tests {
     fn division_by_zero_interval_is_entire() {
         let r = Interval::new(1.0, 2.0).div(Interval::new(-1.0, 1.0));
         assert_eq!(r, Interval::entire());
+    }
+
+    #[test]
+    fn bitwise_next_up_and_down_match_the_standard_ones_on_finite_nonzeros() {
+        let tiny = f64::from_bits(1);
+        let mut values = vec![tiny, f64::MIN_POSITIVE, 1.0, 1.5, f64::MAX, 0.1, 1e300, 3e-310];
+        let mut s = 0x9e37_79b9_7f4a_7c15_u64;
+        for _ in 0..10_000 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            let v = f64::from_bits(s >> 1);
+            if v.is_finite() && v != 0.0 {
+                values.push(v);
+            }
+        }
+        for v in values.iter().flat_map(|&v| [v, -v]) {
+            assert_eq!(next_up_finite(v).to_bits(), v.next_up().to_bits(), "up {v:e}");
+            assert_eq!(next_down_finite(v).to_bits(), v.next_down().to_bits(), "down {v:e}");
+        }
     }
 }
