@@ -3,7 +3,7 @@
 use super::input::{load, parse_size};
 use super::{CliError, SurfaceArgs};
 use crate::json::Json;
-use crate::lipschitz::{empirical_max_gradient, global_bound, SearchOptions};
+use crate::lipschitz::{global_bound, SearchOptions};
 use crate::render::{
     is_stdout, render, scene_of, stage_depth_png, stage_png, stage_text, write_frame, BoundMode, Frame, Method, Rect,
     RenderError, RenderOptions, TapeField, MAX_AA, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE,
@@ -157,13 +157,9 @@ fn search_options(bound: BoundMode, pixels: u64, time_limit: Option<Duration>) -
         BoundMode::Local => (pixels as f64 / LOCAL_SEARCH_PIXELS).clamp(1.0, global_scale),
         BoundMode::Global => global_scale,
     };
-    let (max_cells, max_units) = match bound {
-        BoundMode::Local => (
-            ((LOCAL_SEARCH_CELLS as f64 * scale) as usize).min(GLOBAL_SEARCH_CELLS),
-            LOCAL_SEARCH_UNITS * scale,
-        ),
-        BoundMode::Global => (GLOBAL_SEARCH_CELLS, GLOBAL_SEARCH_UNITS),
-    };
+    // The global search's budgets are the local ones at the largest scale.
+    let max_cells = ((LOCAL_SEARCH_CELLS as f64 * scale) as usize).min(GLOBAL_SEARCH_CELLS);
+    let max_units = LOCAL_SEARCH_UNITS * scale;
     let backstop = LOCAL_SEARCH_BACKSTOP.mul_f64(scale).min(MAX_BACKSTOP);
     SearchOptions {
         tolerance: 1.02,
@@ -206,11 +202,10 @@ fn choose_bound(
         let b = auto();
         let (against, v) = match b.value {
             Some(v) => ("the automatic bound", v),
-            None => {
-                let (lo, hi) = (s.bounds.lo, s.bounds.hi);
-                let sampled = empirical_max_gradient(&s.tape, lo, hi, UNBOUNDED_SAMPLES, 1).max(b.sampled);
-                ("the largest sampled |grad f|", sampled)
-            }
+            None => (
+                "the largest sampled |grad f|",
+                crate::compile::sampled_gradient_floor(&s.tape, &s.bounds, UNBOUNDED_SAMPLES, b.sampled),
+            ),
         };
         if crate::lipschitz::below(l, v) {
             // The file's statement is shown where it is, as errors are.

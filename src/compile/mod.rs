@@ -120,12 +120,18 @@ pub fn bound_advice(name: &str, text: &str) -> &'static str {
     }
 }
 
+/// The largest |grad f| of `tape` that `samples` random points of `bounds`
+/// find, or `found` (the bound search's own) if larger: no sound bound is
+/// below it, which is what a bound by hand is checked against where the
+/// automatic one is unbounded.
+pub fn sampled_gradient_floor(tape: &Tape, bounds: &Bounds, samples: usize, found: f64) -> f64 {
+    crate::lipschitz::empirical_max_gradient(tape, bounds.lo, bounds.hi, samples, 1).max(found)
+}
+
 /// Where a bound by hand must start when the automatic bound of `tape` over
-/// `bounds` is unbounded: a note naming the largest |grad f| that `samples`
-/// random points of the box find (or `found`, the bound search's own, if
-/// larger), below which no bound is sound.
+/// `bounds` is unbounded: a note naming [`sampled_gradient_floor`].
 pub fn bound_floor_note(tape: &Tape, bounds: &Bounds, samples: usize, found: f64) -> String {
-    let sampled = crate::lipschitz::empirical_max_gradient(tape, bounds.lo, bounds.hi, samples, 1).max(found);
+    let sampled = sampled_gradient_floor(tape, bounds, samples, found);
     let sampled = match sampled < 1e6 {
         true => format!("{sampled:.4}"),
         false => format!("{sampled:.3e}"),
