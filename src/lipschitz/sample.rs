@@ -1,8 +1,9 @@
 //! Empirical max |grad f|: random samples plus local hill climbing. A lower
 //! bound of the true maximum, used to judge (never to make) a bound.
 
-use crate::eval::{Grad, GradEval};
+use crate::eval::{eval_grads_with_registers, Grad, GradRegisters};
 use crate::tape::Tape;
+use rayon::prelude::*;
 
 /// A small deterministic generator (SplitMix64), so reports are repeatable.
 #[derive(Clone, Debug)]
@@ -34,11 +35,6 @@ impl Rng {
     }
 }
 
-/// |grad f| at `p` (see [`sample_norm`]).
-fn grad_norm(eval: &mut GradEval, p: [f64; 3]) -> f64 {
-    sample_norm(&eval.eval(p))
-}
-
 /// The |grad f| a sample counts: 0 where f or it is NaN or infinite (f is
 /// undefined there, and the partials of what is defined are not its).
 pub(crate) fn sample_norm(g: &Grad) -> f64 {
@@ -50,40 +46,171 @@ pub(crate) fn sample_norm(g: &Grad) -> f64 {
     }
 }
 
+/// Candidates kept from the random samples for hill climbing.
+const KEEP: usize = 16;
+
+/// Hill-climbing steps from each candidate.
+const CLIMB_STEPS: usize = 200;
+
+/// Random points drawn and evaluated at a time: bounded memory for any
+/// number of samples, and long enough to keep every thread busy.
+const BLOCK: usize = 1 << 16;
+
+/// Points per parallel job (a few batches of the gradient evaluator).
+const JOB: usize = 1024;
+
 /// The largest |grad f| found at `samples` random points of the box, then
 /// improved by hill climbing from the best few of them.
+///
+/// The points are drawn in order from one generator and evaluated in
+/// batches on all threads ([`eval_grads_with_registers`], bit for bit the
+/// point evaluator's values), so the result is the same on any number of
+/// threads. The climbs run side by side, one batch of [`KEEP`] points a
+/// step, each drawing from its own generator seeded from the first.
 pub fn empirical_max_gradient(tape: &Tape, lo: [f64; 3], hi: [f64; 3], samples: usize, seed: u64) -> f64 {
-    let mut eval = GradEval::new(tape);
     let mut rng = Rng::new(seed);
-    let mut best: Vec<(f64, [f64; 3])> = Vec::new();
-    const KEEP: usize = 16;
-    for _ in 0..samples.max(1) {
-        let p = rng.point(lo, hi);
-        let n = grad_norm(&mut eval, p);
-        if best.len() < KEEP || n > best[best.len() - 1].0 {
-            best.push((n, p));
-            best.sort_by(|a, b| b.0.total_cmp(&a.0));
-            best.truncate(KEEP);
+    let best = best_samples(tape, lo, hi, samples.max(1), &mut rng);
+    let max = best.first().map_or(0.0, |b| b.0);
+    max.max(climb(tape, lo, hi, best, &mut rng))
+}
+
+/// The [`KEEP`] largest |grad f| of `samples` points drawn from `rng`, with
+/// their points, largest first (ties: the earlier drawn first).
+fn best_samples(tape: &Tape, lo: [f64; 3], hi: [f64; 3], samples: usize, rng: &mut Rng) -> Vec<(f64, [f64; 3])> {
+    let mut best: Vec<(f64, [f64; 3])> = Vec::with_capacity(KEEP + 1);
+    let mut left = samples;
+    while left > 0 {
+        let points: Vec<[f64; 3]> = (0..left.min(BLOCK)).map(|_| rng.point(lo, hi)).collect();
+        left -= points.len();
+        for (n, p) in norms(tape, &points).into_iter().zip(points) {
+            if best.len() < KEEP || n > best[best.len() - 1].0 {
+                let at = best.partition_point(|b| b.0 >= n);
+                best.insert(at, (n, p));
+                best.truncate(KEEP);
+            }
         }
     }
+    best
+}
+
+/// Random local search about each candidate: a step to a random point
+/// within `radius` is taken when |grad f| grows there, and `radius` shrinks
+/// after each step that is not. The largest |grad f| reached.
+fn climb(tape: &Tape, lo: [f64; 3], hi: [f64; 3], starts: Vec<(f64, [f64; 3])>, rng: &mut Rng) -> f64 {
     let diag = (0..3).map(|i| (hi[i] - lo[i]).powi(2)).sum::<f64>().sqrt();
-    let mut max = best.first().map_or(0.0, |b| b.0);
-    for (mut n, mut p) in best {
-        let mut radius = 0.05 * diag;
-        for _ in 0..200 {
-            let q = [0, 1, 2].map(|i| (p[i] + radius * (2.0 * rng.unit() - 1.0)).clamp(lo[i], hi[i]));
-            let m = grad_norm(&mut eval, q);
-            if m > n {
-                n = m;
-                p = q;
+    struct Climb {
+        n: f64,
+        p: [f64; 3],
+        radius: f64,
+        rng: Rng,
+    }
+    let mut climbs: Vec<Climb> = starts
+        .into_iter()
+        .map(|(n, p)| Climb {
+            n,
+            p,
+            radius: 0.05 * diag,
+            rng: Rng::new(rng.next_u64()),
+        })
+        .collect();
+    for _ in 0..CLIMB_STEPS {
+        climbs.retain(|c| c.radius >= 1e-9 * diag);
+        if climbs.is_empty() {
+            break;
+        }
+        let trials: Vec<[f64; 3]> = climbs
+            .iter_mut()
+            .map(|c| [0, 1, 2].map(|i| (c.p[i] + c.radius * (2.0 * c.rng.unit() - 1.0)).clamp(lo[i], hi[i])))
+            .collect();
+        for ((c, q), m) in climbs.iter_mut().zip(&trials).zip(norms(tape, &trials)) {
+            if m > c.n {
+                (c.n, c.p) = (m, *q);
             } else {
-                radius *= 0.93;
-            }
-            if radius < 1e-9 * diag {
-                break;
+                c.radius *= 0.93;
             }
         }
-        max = max.max(n);
     }
-    max
+    climbs.iter().map(|c| c.n).fold(0.0, f64::max)
+}
+
+/// [`sample_norm`] at each point, in parallel jobs of [`JOB`] points.
+fn norms(tape: &Tape, points: &[[f64; 3]]) -> Vec<f64> {
+    let mut out = vec![0.0; points.len()];
+    out.par_chunks_mut(JOB)
+        .zip(points.par_chunks(JOB))
+        .for_each_init(GradRegisters::default, |regs, (out, points)| {
+            let [xs, ys, zs] = [0, 1, 2].map(|a| points.iter().map(|p| p[a]).collect::<Vec<f64>>());
+            let mut grads = vec![Grad::constant(0.0); points.len()];
+            eval_grads_with_registers(tape, regs, &xs, &ys, &zs, &mut grads);
+            for (o, g) in out.iter_mut().zip(&grads) {
+                *o = sample_norm(g);
+            }
+        });
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compile::compile_source;
+    use crate::eval::GradEval;
+
+    fn tape(src: &str) -> Tape {
+        compile_source(src).expect("compiles").tape
+    }
+
+    const BOX: ([f64; 3], [f64; 3]) = ([-1.0; 3], [1.0; 3]);
+
+    #[test]
+    fn the_kept_samples_are_the_largest_in_the_order_drawn() {
+        // A reference: every point by the point evaluator, a stable sort.
+        let check = |src: &str, samples: usize| {
+            let t = tape(src);
+            let (lo, hi) = BOX;
+            let mut rng = Rng::new(7);
+            let points: Vec<[f64; 3]> = (0..samples).map(|_| rng.point(lo, hi)).collect();
+            let mut eval = GradEval::new(&t);
+            let mut want: Vec<(f64, [f64; 3])> = points.iter().map(|&p| (sample_norm(&eval.eval(p)), p)).collect();
+            want.sort_by(|a, b| b.0.total_cmp(&a.0));
+            want.truncate(KEEP);
+            let got = best_samples(&t, lo, hi, samples, &mut Rng::new(7));
+            assert_eq!(got, want, "{src}");
+        };
+        check("surface x * x * y - sin(3 * z) + x * z * z;", 3 * BLOCK + 5);
+        // Every norm ties (and one is undefined): the first drawn are kept.
+        check("surface x + y;", 100);
+        check("surface sqrt(x) + y;", 100);
+    }
+
+    #[test]
+    fn the_climb_reaches_the_maximum_and_not_beyond() {
+        // |grad f| = sqrt(9 x^4 + 1), largest (sqrt 10) on the faces x = +-1.
+        let t = tape("bounds [-1, -1, -1] .. [1, 1, 1]; surface x ^ 3 + y;");
+        let (lo, hi) = BOX;
+        let max = 10f64.sqrt();
+        let found = empirical_max_gradient(&t, lo, hi, 20, 3);
+        assert!(found >= 0.9999 * max && found <= max * (1.0 + 1e-12), "{found}");
+        // Few samples found less than the climb does from them.
+        let mut rng = Rng::new(3);
+        let sampled = best_samples(&t, lo, hi, 20, &mut rng)[0].0;
+        assert!(sampled < 0.999 * max, "{sampled}: the climb is not tested");
+    }
+
+    #[test]
+    fn the_result_is_the_same_on_any_number_of_threads() {
+        let t = tape("surface sin(5 * x) * cos(4 * y) + z * z * x;");
+        let (lo, hi) = BOX;
+        let on = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("a pool");
+            pool.install(|| empirical_max_gradient(&t, lo, hi, 50_000, 1))
+        };
+        let one = on(1);
+        assert!(one > 0.0);
+        for threads in [2, 3, 8] {
+            assert_eq!(on(threads).to_bits(), one.to_bits(), "{threads} threads");
+        }
+    }
 }
