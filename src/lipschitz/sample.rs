@@ -56,7 +56,8 @@ const CLIMB_STEPS: usize = 200;
 /// number of samples, and long enough to keep every thread busy.
 const BLOCK: usize = 1 << 16;
 
-/// Points per parallel job (a few batches of the gradient evaluator).
+/// Most points per parallel job (a few batches of the gradient evaluator);
+/// fewer where that would leave a thread idle.
 const JOB: usize = 1024;
 
 /// The largest |grad f| found at `samples` random points of the box, then
@@ -133,11 +134,12 @@ fn climb(tape: &Tape, lo: [f64; 3], hi: [f64; 3], starts: Vec<(f64, [f64; 3])>, 
     climbs.iter().map(|c| c.n).fold(0.0, f64::max)
 }
 
-/// [`sample_norm`] at each point, in parallel jobs of [`JOB`] points.
+/// [`sample_norm`] at each point, in parallel jobs of at most [`JOB`] points.
 fn norms(tape: &Tape, points: &[[f64; 3]]) -> Vec<f64> {
     let mut out = vec![0.0; points.len()];
-    out.par_chunks_mut(JOB)
-        .zip(points.par_chunks(JOB))
+    let job = points.len().div_ceil(rayon::current_num_threads()).clamp(8, JOB);
+    out.par_chunks_mut(job)
+        .zip(points.par_chunks(job))
         .for_each_init(GradRegisters::default, |regs, (out, points)| {
             let [xs, ys, zs] = [0, 1, 2].map(|a| points.iter().map(|p| p[a]).collect::<Vec<f64>>());
             let mut grads = vec![Grad::constant(0.0); points.len()];
