@@ -76,8 +76,15 @@ impl Camera {
     /// Orthonormal `(forward, right, up)`. Degenerate cameras never give NaN: with
     /// `eye == target` the camera looks along -z; looking straight up or down, the
     /// image's up is -z (looking down) or +z (looking up), so right stays +x.
+    /// A target however far from the eye sets the direction (the difference
+    /// is scaled to its largest component before normalising, whose squares
+    /// would overflow beyond about 1e154).
     pub fn basis(&self) -> (DVec3, DVec3, DVec3) {
-        let forward = (self.target - self.eye).try_normalize().unwrap_or(DVec3::NEG_Z);
+        let mut d = self.target - self.eye;
+        if !d.is_finite() {
+            d = self.target * 0.5 - self.eye * 0.5;
+        }
+        let forward = (d / d.abs().max_element()).try_normalize().unwrap_or(DVec3::NEG_Z);
         let mut right = forward.cross(DVec3::Y);
         if right.length() < 1e-9 {
             let up = if forward.y < 0.0 { DVec3::NEG_Z } else { DVec3::Z };
@@ -163,6 +170,18 @@ mod tests {
             assert!((r.cross(u) - (-f)).length() < 1e-9, "right x up must point back");
             let view = View::new(&cam, 64, 48);
             assert!(finite(view.dir(0.0, 0.0)) && finite(view.pixel_dir(63, 47)));
+        }
+        // Targets far beyond the eye (their squared distance overflows), and
+        // at the ends of the float range, set the direction as a near one does.
+        for (eye, target, forward) in [
+            (DVec3::Z * 5.0, DVec3::Z * 1e300, DVec3::Z),
+            (DVec3::Z * 5.0, DVec3::X * -1e300, DVec3::NEG_X),
+            (DVec3::X * -f64::MAX, DVec3::X * f64::MAX, DVec3::X),
+            (DVec3::ZERO, DVec3::Y * 1e-300, DVec3::Y),
+        ] {
+            let (f, r, u) = Camera::new(eye, target, 35.0).basis();
+            assert!((f - forward).length() < 1e-12, "{eye} -> {target}: {f}");
+            assert!(finite(r) && finite(u));
         }
         let (_, r, u) = cases[0].basis();
         assert!((r - DVec3::X).length() < 1e-12 && (u - DVec3::Y).length() < 1e-12);
