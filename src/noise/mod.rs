@@ -198,11 +198,18 @@ fn lerp(s: f64, a: f64, b: f64) -> f64 {
 /// The floor is a truncation corrected downwards (baseline x86-64 has no
 /// rounding instruction, and `f64::floor` is a libm call), exact for
 /// `|x| < 2^63`; floats of magnitude `2^52` or more are integers, with local
-/// coordinate 0 (infinities too). NaN gives NaN.
+/// coordinate 0 (infinities too), and from `2^60` on multiples of 256, so
+/// cell 0 (where the cast would saturate); infinities get cell 255. NaN
+/// gives NaN.
 #[inline(always)]
 fn split(x: f64) -> (usize, f64) {
     let i = x as i64;
     let i = i.wrapping_sub(((i as f64) > x) as i64);
+    let i = if x.abs() >= 1_152_921_504_606_846_976.0 && x.is_finite() {
+        0
+    } else {
+        i
+    };
     let t = if x.abs() >= 4_503_599_627_370_496.0 {
         0.0
     } else {

@@ -151,11 +151,24 @@ fn split_matches_floor() {
     let big = 4503599627370496.0;
     let mut xs = vec![0.0, -0.0, 1.0, -1.0, 0.5, -0.5, -1e-300, big - 0.5, 0.5 - big];
     xs.extend([big, -big - 1.0, 1e300, -1e300, f64::INFINITY, f64::NEG_INFINITY]);
+    xs.extend([
+        1e20,
+        -1e20,
+        9.223372036854776e18,
+        -9.223372036854776e18,
+        2f64.powi(60) + 256.0,
+        -3.0 * 2f64.powi(59),
+    ]);
     xs.extend((0..10_000).map(|i| uniform(&mut st, -1.0, 1.0) * 10f64.powi(i % 17)));
     for x in xs {
         let (k, t) = split(x);
         if x.abs() < 1e15 {
             assert_eq!(k, wrap(x.floor()), "{x}");
+        } else if x.is_finite() {
+            // An integer: its remainder by 256, exactly (no saturating cast).
+            assert_eq!(k, x.rem_euclid(256.0) as usize, "{x}");
+        } else {
+            assert_eq!(k, 255, "{x}");
         }
         let want = if x.is_finite() { x - x.floor() } else { 0.0 };
         assert_eq!(t, want, "{x}");
