@@ -202,7 +202,16 @@ fn found_token(src: &str, pos: usize) -> (String, usize) {
     if RESERVED.contains(&token) {
         (format!("keyword `{token}`"), len)
     } else {
-        (format!("`{}`", token.escape_debug()), len)
+        // Control characters escaped (a tab shows as `\t`), the rest as typed:
+        // `"` stays `"`.
+        let shown: String = token
+            .chars()
+            .map(|c| match c.is_control() {
+                true => c.escape_debug().to_string(),
+                false => c.to_string(),
+            })
+            .collect();
+        (format!("`{shown}`"), len)
     }
 }
 

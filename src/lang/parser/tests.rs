@@ -570,6 +570,19 @@ fn vector_needs_three_components() {
 }
 
 #[test]
+fn found_tokens_are_shown_as_typed_but_control_characters() {
+    for (src, found) in [
+        ("surface \"x\";", "found `\"`"),
+        ("surface \\;", "found `\\`"),
+        ("surface '1;", "found `'`"),
+        ("surface \u{7};", "found `\\u{7}`"),
+    ] {
+        let e = err(src).diag.message;
+        assert!(e.ends_with(found), "{src:?}: {e}");
+    }
+}
+
+#[test]
 fn calls() {
     let e = surf("max(a, b, 1)");
     assert_eq!(sx(&e), "(call max a b 1)");
