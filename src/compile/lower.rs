@@ -318,8 +318,7 @@ impl<'a> Lowerer<'a> {
             .chain(BUILTIN_NAMES.iter().copied())
             .chain(super::builtins::NAMES.iter().copied());
         candidates
-            .map(|c| (edit_distance(name, c), c))
-            .filter(|&(d, c)| d <= 2 && d < c.len().max(name.len()))
+            .filter_map(|c| Some((close_enough(name, c)?, c)))
             .min()
             .map(|(_, c)| c.to_string())
     }
@@ -581,18 +580,36 @@ pub fn expect_arity(name: &Ident, args: &[(Value, Span)], params: &[&str], span:
     ))
 }
 
-/// Levenshtein distance (for suggestions; names are short).
-fn edit_distance(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
+/// Edit distance counting a swap of neighbours as one edit, like an
+/// insertion, a deletion or a substitution (optimal string alignment; for
+/// suggestions, names are short).
+pub(super) fn edit_distance(a: &str, b: &str) -> usize {
+    let (a, b): (Vec<char>, Vec<char>) = (a.chars().collect(), b.chars().collect());
+    // Rows i - 2, i - 1 and i of the table.
+    let mut before: Vec<usize> = Vec::new();
     let mut prev: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
+    for i in 0..a.len() {
         let mut cur = vec![i + 1; b.len() + 1];
-        for (j, &cb) in b.iter().enumerate() {
-            cur[j + 1] = (prev[j] + usize::from(ca != cb)).min(prev[j + 1] + 1).min(cur[j] + 1);
+        for j in 0..b.len() {
+            let mut d = (prev[j] + usize::from(a[i] != b[j]))
+                .min(prev[j + 1] + 1)
+                .min(cur[j] + 1);
+            if i > 0 && j > 0 && a[i] == b[j - 1] && a[i - 1] == b[j] {
+                d = d.min(before[j - 1] + 1);
+            }
+            cur[j + 1] = d;
         }
-        prev = cur;
+        before = std::mem::replace(&mut prev, cur);
     }
     prev[b.len()]
+}
+
+/// Whether `candidate` is close enough to the unknown `name` to suggest:
+/// at most one edit per three characters of `name` (at least one), so a
+/// short name is not matched to an unrelated one (`foo` to `box`).
+pub(super) fn close_enough(name: &str, candidate: &str) -> Option<usize> {
+    let d = edit_distance(name, candidate);
+    (d <= (name.chars().count() / 3).max(1) && d < candidate.chars().count().max(name.chars().count())).then_some(d)
 }
 
 /// The message for a blob's strength or centre coordinate `v` outside what a

@@ -240,6 +240,29 @@ fn error_unknown_name_with_suggestion() {
 }
 
 #[test]
+fn suggestions_are_close_names_only() {
+    use super::lower::{close_enough, edit_distance};
+    assert_eq!(edit_distance("lenght", "length"), 1, "a swap is one edit");
+    assert_eq!(edit_distance("radus", "radius"), 1);
+    assert_eq!(edit_distance("", "abc"), 3);
+    assert_eq!(edit_distance("abc", "ca"), 3);
+    for (name, candidate) in [
+        ("radus", "radius"),
+        ("lenght", "length"),
+        ("hypto", "hypot"),
+        ("sphre", "sphere"),
+        ("mx", "max"),
+    ] {
+        assert!(close_enough(name, candidate).is_some(), "{name} -> {candidate}");
+    }
+    for (name, candidate) in [("foo", "box"), ("_x1", "exp"), ("ab", "pi"), ("x", "y")] {
+        assert_eq!(close_enough(name, candidate), None, "{name} -> {candidate}");
+    }
+    assert!(!err("surface foo;").contains("did you mean"));
+    assert!(err("surface lenght(p) - 1;").contains("did you mean `length`?"));
+}
+
+#[test]
 fn error_unknown_function() {
     assert!(err("surface frob(p);").contains("unknown name `frob`"));
 }
