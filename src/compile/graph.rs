@@ -227,36 +227,68 @@ impl Graph {
         self.intern(Node::Box(xyz[0], xyz[1], xyz[2], index), span)
     }
 
-    /// When `a` is a sum of squares and non-negative constants, the node
-    /// `hypot(hypot(e1, e2), ...)` equal to `sqrt(a)`: a norm is 1-Lipschitz
+    /// When `a` is a sum of squares and non-negative constants, each
+    /// perhaps scaled by a non-negative constant factor or divisor (`4 y^2`,
+    /// `2 (x^2 + y^2)`, `(x^2 + y^2) / 4`), the node `hypot(hypot(e1, e2),
+    /// ...)` equal to `sqrt(a)`, with `sqrt(w) e` for a square `e^2` scaled
+    /// by `w` (equal to `sqrt(w e^2)` up to rounding): a norm is 1-Lipschitz
     /// in its arguments, where a plain square root has an unbounded slope at 0.
     fn norm_of_squares(&mut self, a: NodeId, span: Span) -> Option<NodeId> {
-        let mut stack = vec![a];
-        let mut terms = Vec::new();
+        let mut stack = vec![(a, 1.0f64)];
+        let mut terms: Vec<(NodeId, f64)> = Vec::new();
         let mut constant = 0.0;
-        while let Some(n) = stack.pop() {
+        while let Some((n, w)) = stack.pop() {
+            if !(w.is_finite() && w >= 0.0) {
+                return None;
+            }
+            let factor = |g: &Self, c: NodeId| g.constant(c).filter(|&c| c >= 0.0);
             match self.node(n) {
                 Node::Binary(BinaryOp::Add, l, r) => {
-                    stack.push(r);
-                    stack.push(l);
+                    stack.push((r, w));
+                    stack.push((l, w));
                 }
-                Node::Unary(UnaryOp::Square, e) => terms.push(e),
-                Node::Const(Bits(c)) if c >= 0.0 => constant += c,
+                Node::Binary(BinaryOp::Mul, l, r) if factor(self, l).is_some() => {
+                    stack.push((r, w * factor(self, l)?));
+                }
+                Node::Binary(BinaryOp::Mul, l, r) if factor(self, r).is_some() => {
+                    stack.push((l, w * factor(self, r)?));
+                }
+                Node::Binary(BinaryOp::Div, l, r) if factor(self, r).is_some_and(|c| c > 0.0) => {
+                    stack.push((l, w / factor(self, r)?));
+                }
+                Node::Unary(UnaryOp::Square, e) => terms.push((e, w)),
+                Node::Const(Bits(c)) if c >= 0.0 => constant += w * c,
                 _ => return None,
             }
             if terms.len() > 4096 {
                 return None;
             }
         }
+        let mut parts: Vec<NodeId> = Vec::new();
+        for (e, w) in terms {
+            if w == 1.0 {
+                parts.push(e);
+            } else if w > 0.0 {
+                let root = self.constant_node(w.sqrt(), span);
+                parts.push(self.binary(BinaryOp::Mul, root, e, span));
+            }
+        }
+        if !constant.is_finite() {
+            return None;
+        }
         if constant > 0.0 {
             let c = self.constant_node(constant.sqrt(), span);
-            terms.push(c);
+            parts.push(c);
         }
-        let mut acc = *terms.first()?;
-        if terms.len() == 1 {
-            return Some(self.unary(UnaryOp::Abs, acc, span));
+        let Some(&first) = parts.first() else {
+            // Every term scaled by 0: sqrt(0).
+            return Some(self.constant_node(0.0, span));
+        };
+        if parts.len() == 1 {
+            return Some(self.unary(UnaryOp::Abs, first, span));
         }
-        for &t in &terms[1..] {
+        let mut acc = first;
+        for &t in &parts[1..] {
             acc = self.binary(BinaryOp::Hypot, acc, t, span);
         }
         Some(acc)
@@ -302,6 +334,34 @@ mod tests {
         let sum = g.binary(BinaryOp::Add, x2, y2, s);
         let r = g.unary(UnaryOp::Sqrt, sum, s);
         assert_eq!(g.node(r), Node::Binary(BinaryOp::Hypot, x, y));
+    }
+
+    #[test]
+    fn sqrt_of_scaled_squares_becomes_a_norm() {
+        let mut g = Graph::new();
+        let s = Span::default();
+        let [x, y] = [0, 1].map(|a| g.input(a, s));
+        let [x2, y2] = [x, y].map(|e| g.unary(UnaryOp::Square, e, s));
+        let [two, four] = [2.0, 4.0].map(|c| g.constant_node(c, s));
+        // sqrt(x^2 + 4 y^2) = hypot(x, 2 y)
+        let y2_4 = g.binary(BinaryOp::Mul, four, y2, s);
+        let sum = g.binary(BinaryOp::Add, x2, y2_4, s);
+        let r = g.unary(UnaryOp::Sqrt, sum, s);
+        let y_2 = g.binary(BinaryOp::Mul, two, y, s);
+        assert_eq!(g.node(r), Node::Binary(BinaryOp::Hypot, x, y_2));
+        // sqrt((x^2 + y^2) / 4) = hypot(x / 2, y / 2), as products by 0.5
+        let xy = g.binary(BinaryOp::Add, x2, y2, s);
+        let quarter = g.binary(BinaryOp::Div, xy, four, s);
+        let r = g.unary(UnaryOp::Sqrt, quarter, s);
+        let half = g.constant_node(0.5, s);
+        let (hx, hy) = (g.binary(BinaryOp::Mul, half, x, s), g.binary(BinaryOp::Mul, half, y, s));
+        assert_eq!(g.node(r), Node::Binary(BinaryOp::Hypot, hx, hy));
+        // A negative factor is no norm.
+        let minus = g.constant_node(-4.0, s);
+        let neg = g.binary(BinaryOp::Mul, minus, y2, s);
+        let sum = g.binary(BinaryOp::Add, x2, neg, s);
+        let r = g.unary(UnaryOp::Sqrt, sum, s);
+        assert_eq!(g.node(r), Node::Unary(UnaryOp::Sqrt, sum));
     }
 
     #[test]
