@@ -165,6 +165,40 @@ fn segment_tests_cut_the_crawl_and_change_no_hit() {
 }
 
 #[test]
+fn rays_cross_regions_where_f_is_below_the_resolution_of_t() {
+    // Inside the slab |y| < 0.5, f is -c: for c = 1e-20 or 1e-300 the
+    // bound's steps |f| / L cannot move a ray at all (t + |f| = t), yet the
+    // rays that enter through the box's sides must find where they leave
+    // the slab, as they do for c = 1e-3. Session 12's march capped 3 397 of
+    // 12 288 rays at c = 1e-20, each after 10 000 evaluations.
+    let (w, h) = (128, 96);
+    let slab = |c: &str| {
+        surface(&format!(
+            "bounds [-1.5, -1.5, -1.5] .. [1.5, 1.5, 1.5];
+             surface max(abs(y) - 0.5, 0) - {c};
+             camera eye [0.3, 1.2, 4.5] target [0, 0, 0] fov 35;"
+        ))
+    };
+    let reference = slab("1e-3");
+    let scene = scene_of(&reference, w, h);
+    let view = View::new(&scene.camera, w, h);
+    for method in METHODS {
+        let want = render_with(&reference, &scene, (w, h), method, BoundMode::Local);
+        for c in ["1e-20", "1e-300"] {
+            let got = render_with(&slab(c), &scene, (w, h), method, BoundMode::Local);
+            let (frac, _) = agreement(&got, &want, view.pixel_angle());
+            assert_eq!(got.stats.capped_rays, 0, "{c} {method}");
+            assert!(frac >= 0.995, "{c} {method}: {frac}");
+            assert!(
+                got.stats.evaluations_per_pixel() < 100.0,
+                "{c} {method}: {:?}",
+                got.stats
+            );
+        }
+    }
+}
+
+#[test]
 fn local_hits_are_within_a_sixteenth_of_a_footprint() {
     // Brackets closed by the slope bounds (no refinement evaluation) must be
     // as exact as refined ones: a gently curved sheet (its cells' slopes

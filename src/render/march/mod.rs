@@ -47,6 +47,10 @@ const PREDICT_BEYOND: f64 = 0.5 * BRACKET_FRACTION;
 const SECANT_TRIES: u32 = 4;
 /// Cap on refinement steps (only reached when L is far below the true bound).
 const MAX_REFINE: u32 = 64;
+/// The shortest segment test after one that freed part of its segment, as a
+/// fraction of that segment: at most 20 doublings back to its length where
+/// the geometric mean of the two would be far shorter (|f| near 1e-300).
+const SEGMENT_RESTART: f64 = 1.0 / 1048576.0;
 
 mod params;
 #[cfg(test)]
@@ -273,6 +277,18 @@ impl RayMarch {
             };
             return self.graze(lo, f_lo, 1);
         }
+        if t + d == t && self.probed_t < (t + 0.5 * w).min(self.t_exit) {
+            // Steps below the resolution of t (|f| under about 1e-16 |t| L,
+            // as inside `max(|y| - 0.5, 0) - 1e-20`) cannot move the ray,
+            // and segment tests only ever free it short of a zero: a probe
+            // a footprint ahead finds the crossing there.
+            let tp = (t + w).min(self.t_exit);
+            if tp <= t {
+                return self.finish(Outcome::Miss);
+            }
+            self.phase = Phase::Probe { tp, d };
+            return;
+        }
         if self.crawls(d, w, mp) {
             let len = if self.seg_len > 0.0 {
                 self.seg_len
@@ -342,14 +358,15 @@ impl RayMarch {
     /// `len` tested: all of it where f keeps one sign, else [`segment_free`])
     /// and steps by the better of it and the point bounds' `d`; the
     /// next test is twice as long after a whole segment passed, else between
-    /// what this one reached and its length, and follows at once if this one
+    /// what this one reached and its length (their geometric mean, at least
+    /// [`SEGMENT_RESTART`] of the length), and follows at once if this one
     /// saved more steps than it cost.
     fn take_segment(&mut self, free: f64, len: f64, d: f64, mp: &MarchParams) {
         let paid = free >= f64::from(mp.segment_cost) * d;
         self.seg_len = if free >= len {
             2.0 * len
         } else {
-            (free * len).sqrt().max(d)
+            (free * len).sqrt().max(SEGMENT_RESTART * len).max(d)
         };
         self.crawl = if paid { mp.segment_cost } else { mp.segment_cost / 2 };
         let reach = self.t + free.max(d);
