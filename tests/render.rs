@@ -489,6 +489,25 @@ fn bad_render_requests_are_clear_errors() {
         assert!(e.contains("name the same file"), "{flag}: {e}");
         assert_eq!(std::fs::read_to_string(&kept).unwrap(), "old", "{flag}");
     }
+    // An output naming the input: the source is kept.
+    let source = std::fs::read_to_string(s).unwrap();
+    let dotted = format!(
+        "{}/./{}",
+        src.parent().unwrap().display(),
+        src.file_name().unwrap().to_str().unwrap()
+    );
+    for flag in ["-o", "--depth", "--stats"] {
+        let mut a = vec!["render", s, "--size", "16x16"];
+        if flag != "-o" {
+            a.extend(["-o", k]);
+        }
+        a.extend([flag, dotted.as_str()]);
+        let o = imp(&a);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{flag}: {e}");
+        assert!(e.contains("names the input file"), "{flag}: {e}");
+        assert_eq!(std::fs::read_to_string(s).unwrap(), source, "{flag}");
+    }
     assert_no_temporary_files(kept.parent().unwrap());
 }
 

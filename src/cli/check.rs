@@ -4,7 +4,7 @@ use super::input::load;
 use super::{CliError, SurfaceArgs};
 use crate::json::Json;
 use crate::lang::{Diagnostic, Span};
-use crate::lipschitz::{empirical_max_gradient, global_bound, SearchOptions};
+use crate::lipschitz::{global_bound, sample_gradients, SearchOptions};
 
 /// Jet cost units (cells times the tape's cost per jet) of `imp check`'s
 /// search: noise fields end by these after 1.4 to 3.1 s here (a busy host;
@@ -78,7 +78,11 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
         ..SearchOptions::default()
     };
     let bound = global_bound(&s.tape, lo, hi, opts);
-    let sampled = empirical_max_gradient(&s.tape, lo, hi, a.samples, 1).max(bound.sampled);
+    let sample = sample_gradients(&s.tape, lo, hi, a.samples, 1);
+    let sampled = sample.max.max(bound.sampled);
+    if sample.defined == 0 {
+        errln!("{}", crate::compile::UNDEFINED_WARNING);
+    }
     let in_force = s.lipschitz.or(bound.value);
     let ratio = in_force.map(|l| if sampled > 0.0 { l / sampled } else { f64::INFINITY });
     // Sampled gradients carry float rounding: a bound equal to the true
@@ -95,6 +99,8 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             ("lipschitz_declared", Json::opt(s.lipschitz)),
             ("lipschitz_in_force", Json::opt(in_force)),
             ("empirical_max_gradient", Json::Num(sampled)),
+            ("defined_samples", Json::Num(sample.defined as f64)),
+            ("samples", Json::Num(sample.samples as f64)),
             ("ratio", Json::opt(ratio)),
             ("sound", Json::Bool(sound)),
             ("unbounded", Json::Bool(bound.value.is_none())),
@@ -151,6 +157,13 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             super::six_places(sampled),
             a.samples
         );
+        if sample.defined < sample.samples {
+            outln!(
+                "defined     at {} of {} samples (f is NaN at the rest)",
+                sample.defined,
+                sample.samples
+            );
+        }
         if let Some(r) = ratio {
             outln!("ratio       {r:.4} (bound in force / sampled)");
         }

@@ -290,6 +290,13 @@ fn distinct_outputs(a: &RenderArgs) -> Result<(), CliError> {
                 )));
             }
         }
+        let input = Path::new(&a.surface.file);
+        if !is_stdout(pa) && a.surface.file != "-" && same_file(pa, input) {
+            return Err(CliError::Usage(format!(
+                "{fa} names the input file ({}): the render would overwrite it; give the output its own path",
+                pa.display()
+            )));
+        }
     }
     Ok(())
 }
@@ -403,6 +410,9 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
             "warning: {rays} reached the step cap and were drawn as misses: the bound is far above \
              |grad f| where they went ({hint})"
         );
+    }
+    if !out.hit.contains(&true) && crate::compile::undefined_everywhere(&surface.tape, &surface.bounds, 4096) {
+        errln!("{}", crate::compile::UNDEFINED_WARNING);
     }
     if let Some(m) = a.local_refine {
         let got = out.stats.local_refine;

@@ -128,6 +128,23 @@ pub fn sampled_gradient_floor(tape: &Tape, bounds: &Bounds, samples: usize, foun
     crate::lipschitz::empirical_max_gradient(tape, bounds.lo, bounds.hi, samples, 1).max(found)
 }
 
+/// Whether f is NaN at each of `samples` random points of `bounds` (a
+/// file whose surface is undefined everywhere, such as `sqrt(-1 - x^2)`,
+/// renders an empty image with no error: this lets a command say why).
+pub fn undefined_everywhere(tape: &Tape, bounds: &Bounds, samples: usize) -> bool {
+    let mut rng = crate::lipschitz::Rng::new(1);
+    let points: Vec<[f64; 3]> = (0..samples.max(1)).map(|_| rng.point(bounds.lo, bounds.hi)).collect();
+    let [xs, ys, zs] = [0, 1, 2].map(|a| points.iter().map(|p| p[a]).collect::<Vec<f64>>());
+    let mut f = vec![0.0; points.len()];
+    crate::eval::BatchEval::new(tape).eval(&xs, &ys, &zs, &mut f);
+    f.iter().all(|v| v.is_nan())
+}
+
+/// The warning for a surface that [`undefined_everywhere`] found.
+pub const UNDEFINED_WARNING: &str =
+    "warning: f is undefined (NaN) at every sampled point of the bounds box: nothing can render \
+     (the square root of a negative value, or 0 / 0?)";
+
 /// Where a bound by hand must start when the automatic bound of `tape` over
 /// `bounds` is unbounded: a note naming [`sampled_gradient_floor`].
 pub fn bound_floor_note(tape: &Tape, bounds: &Bounds, samples: usize, found: f64) -> String {

@@ -60,30 +60,62 @@ const BLOCK: usize = 1 << 16;
 /// fewer where that would leave a thread idle.
 const JOB: usize = 1024;
 
+/// What random samples of a box found: the largest |grad f| (after hill
+/// climbing), and at how many of the random points f was defined.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GradientSample {
+    /// The largest |grad f| found (0 where f is nowhere defined).
+    pub max: f64,
+    /// Random points where f is a number (not NaN).
+    pub defined: usize,
+    /// Random points drawn.
+    pub samples: usize,
+}
+
 /// The largest |grad f| found at `samples` random points of the box, then
-/// improved by hill climbing from the best few of them.
+/// improved by hill climbing from the best few of them (see
+/// [`sample_gradients`]).
+pub fn empirical_max_gradient(tape: &Tape, lo: [f64; 3], hi: [f64; 3], samples: usize, seed: u64) -> f64 {
+    sample_gradients(tape, lo, hi, samples, seed).max
+}
+
+/// [`GradientSample`] of `samples` random points of the box (at least 1).
 ///
 /// The points are drawn in order from one generator and evaluated in
 /// batches on all threads ([`eval_grads_with_registers`], bit for bit the
 /// point evaluator's values), so the result is the same on any number of
 /// threads. The climbs run side by side, one batch of [`KEEP`] points a
 /// step, each drawing from its own generator seeded from the first.
-pub fn empirical_max_gradient(tape: &Tape, lo: [f64; 3], hi: [f64; 3], samples: usize, seed: u64) -> f64 {
+pub fn sample_gradients(tape: &Tape, lo: [f64; 3], hi: [f64; 3], samples: usize, seed: u64) -> GradientSample {
     let mut rng = Rng::new(seed);
-    let best = best_samples(tape, lo, hi, samples.max(1), &mut rng);
+    let samples = samples.max(1);
+    let (best, defined) = best_samples(tape, lo, hi, samples, &mut rng);
     let max = best.first().map_or(0.0, |b| b.0);
-    max.max(climb(tape, lo, hi, best, &mut rng))
+    GradientSample {
+        max: max.max(climb(tape, lo, hi, best, &mut rng)),
+        defined,
+        samples,
+    }
 }
 
 /// The [`KEEP`] largest |grad f| of `samples` points drawn from `rng`, with
-/// their points, largest first (ties: the earlier drawn first).
-fn best_samples(tape: &Tape, lo: [f64; 3], hi: [f64; 3], samples: usize, rng: &mut Rng) -> Vec<(f64, [f64; 3])> {
+/// their points, largest first (ties: the earlier drawn first), and how many
+/// points had f defined.
+fn best_samples(
+    tape: &Tape,
+    lo: [f64; 3],
+    hi: [f64; 3],
+    samples: usize,
+    rng: &mut Rng,
+) -> (Vec<(f64, [f64; 3])>, usize) {
     let mut best: Vec<(f64, [f64; 3])> = Vec::with_capacity(KEEP + 1);
+    let mut defined = 0;
     let mut left = samples;
     while left > 0 {
         let points: Vec<[f64; 3]> = (0..left.min(BLOCK)).map(|_| rng.point(lo, hi)).collect();
         left -= points.len();
-        for (n, p) in norms(tape, &points).into_iter().zip(points) {
+        for ((n, d), p) in norms(tape, &points).into_iter().zip(points) {
+            defined += usize::from(d);
             if best.len() < KEEP || n > best[best.len() - 1].0 {
                 let at = best.partition_point(|b| b.0 >= n);
                 best.insert(at, (n, p));
@@ -91,7 +123,7 @@ fn best_samples(tape: &Tape, lo: [f64; 3], hi: [f64; 3], samples: usize, rng: &m
             }
         }
     }
-    best
+    (best, defined)
 }
 
 /// Random local search about each candidate: a step to a random point
@@ -123,7 +155,7 @@ fn climb(tape: &Tape, lo: [f64; 3], hi: [f64; 3], starts: Vec<(f64, [f64; 3])>, 
             .iter_mut()
             .map(|c| [0, 1, 2].map(|i| (c.p[i] + c.radius * (2.0 * c.rng.unit() - 1.0)).clamp(lo[i], hi[i])))
             .collect();
-        for ((c, q), m) in climbs.iter_mut().zip(&trials).zip(norms(tape, &trials)) {
+        for ((c, q), (m, _)) in climbs.iter_mut().zip(&trials).zip(norms(tape, &trials)) {
             if m > c.n {
                 (c.n, c.p) = (m, *q);
             } else {
@@ -134,9 +166,10 @@ fn climb(tape: &Tape, lo: [f64; 3], hi: [f64; 3], starts: Vec<(f64, [f64; 3])>, 
     climbs.iter().map(|c| c.n).fold(0.0, f64::max)
 }
 
-/// [`sample_norm`] at each point, in parallel jobs of at most [`JOB`] points.
-fn norms(tape: &Tape, points: &[[f64; 3]]) -> Vec<f64> {
-    let mut out = vec![0.0; points.len()];
+/// [`sample_norm`] at each point, and whether f is defined (not NaN)
+/// there, in parallel jobs of at most [`JOB`] points.
+fn norms(tape: &Tape, points: &[[f64; 3]]) -> Vec<(f64, bool)> {
+    let mut out = vec![(0.0, false); points.len()];
     let job = points.len().div_ceil(rayon::current_num_threads()).clamp(8, JOB);
     out.par_chunks_mut(job)
         .zip(points.par_chunks(job))
@@ -145,7 +178,7 @@ fn norms(tape: &Tape, points: &[[f64; 3]]) -> Vec<f64> {
             let mut grads = vec![Grad::constant(0.0); points.len()];
             eval_grads_with_registers(tape, regs, &xs, &ys, &zs, &mut grads);
             for (o, g) in out.iter_mut().zip(&grads) {
-                *o = sample_norm(g);
+                *o = (sample_norm(g), !g.v.is_nan());
             }
         });
     out
@@ -175,7 +208,7 @@ mod tests {
             let mut want: Vec<(f64, [f64; 3])> = points.iter().map(|&p| (sample_norm(&eval.eval(p)), p)).collect();
             want.sort_by(|a, b| b.0.total_cmp(&a.0));
             want.truncate(KEEP);
-            let got = best_samples(&t, lo, hi, samples, &mut Rng::new(7));
+            let (got, _) = best_samples(&t, lo, hi, samples, &mut Rng::new(7));
             assert_eq!(got, want, "{src}");
         };
         check("surface x * x * y - sin(3 * z) + x * z * z;", 3 * BLOCK + 5);
@@ -194,8 +227,22 @@ mod tests {
         assert!(found >= 0.9999 * max && found <= max * (1.0 + 1e-12), "{found}");
         // Few samples found less than the climb does from them.
         let mut rng = Rng::new(3);
-        let sampled = best_samples(&t, lo, hi, 20, &mut rng)[0].0;
+        let sampled = best_samples(&t, lo, hi, 20, &mut rng).0[0].0;
         assert!(sampled < 0.999 * max, "{sampled}: the climb is not tested");
+    }
+
+    #[test]
+    fn the_points_where_f_is_defined_are_counted() {
+        let (lo, hi) = BOX;
+        let count = |src: &str| sample_gradients(&tape(src), lo, hi, 1000, 1);
+        // sqrt(x) is defined on half of the box, NaN elsewhere; 0/0 nowhere.
+        let half = count("surface sqrt(x) + y;");
+        assert_eq!(half.samples, 1000);
+        assert!((400..600).contains(&half.defined), "{half:?}");
+        assert_eq!(count("surface 0 / 0 + x;").defined, 0);
+        assert_eq!(count("surface sqrt(-1 - x * x) + y;").defined, 0);
+        let everywhere = count("surface 1 / x;");
+        assert_eq!(everywhere.defined, 1000, "infinite is defined: {everywhere:?}");
     }
 
     #[test]
