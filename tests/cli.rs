@@ -405,30 +405,26 @@ fn constant_surfaces_render() {
     }
 }
 
+/// Renders `file` at 16x12 into a PNG beside it (removed), checks that it
+/// exits 0, and returns its standard error.
+fn render_stderr(file: &str) -> String {
+    let png = std::path::Path::new(file).with_extension("png");
+    let r = imp(&["render", file, "-o", png.to_str().unwrap(), "--size", "16x12"], "");
+    let _ = std::fs::remove_file(&png);
+    assert_eq!(r.status.code(), Some(0), "{}", stderr(&r));
+    stderr(&r)
+}
+
 #[test]
 fn a_surface_undefined_everywhere_is_named_by_check_and_render() {
+    const WARNING: &str = "f is undefined (NaN) at every sampled point";
     let nan = TempFile::new("nan.imp", "surface sqrt(-1 - x * x) + length(p) - 1;\nlipschitz 2;\n");
     let o = imp(&["check", nan.path(), "--json"], "");
     let j = stdout(&o);
     assert!(j.contains("\"defined_samples\": 0,"), "{j}");
-    assert!(
-        stderr(&o).contains("f is undefined (NaN) at every sampled point"),
-        "{}",
-        stderr(&o)
-    );
-    let dir = std::path::Path::new(nan.path()).parent().unwrap();
-    let png = dir.join("nan.png");
-    let r = imp(
-        &["render", nan.path(), "-o", png.to_str().unwrap(), "--size", "16x12"],
-        "",
-    );
-    let _ = std::fs::remove_file(&png);
-    assert_eq!(r.status.code(), Some(0), "{}", stderr(&r));
-    assert!(
-        stderr(&r).contains("f is undefined (NaN) at every sampled point"),
-        "{}",
-        stderr(&r)
-    );
+    assert!(stderr(&o).contains(WARNING), "{}", stderr(&o));
+    let e = render_stderr(nan.path());
+    assert!(e.contains(WARNING), "{e}");
     // Defined on half the box: counted, no warning; an empty render of a
     // defined f has none either.
     let half = TempFile::new("half.imp", "surface sqrt(x) - 10;\nlipschitz 1;\n");
@@ -436,14 +432,8 @@ fn a_surface_undefined_everywhere_is_named_by_check_and_render() {
     assert!(stdout(&o).contains("defined     at "), "{}", stdout(&o));
     assert!(!stderr(&o).contains("undefined"), "{}", stderr(&o));
     let empty = TempFile::new("empty.imp", "surface 0.5 + x * x;\n");
-    let png = dir.join("empty.png");
-    let r = imp(
-        &["render", empty.path(), "-o", png.to_str().unwrap(), "--size", "16x12"],
-        "",
-    );
-    let _ = std::fs::remove_file(&png);
-    assert_eq!(r.status.code(), Some(0), "{}", stderr(&r));
-    assert!(!stderr(&r).contains("undefined"), "{}", stderr(&r));
+    let e = render_stderr(empty.path());
+    assert!(!e.contains("undefined"), "{e}");
 }
 
 #[test]
