@@ -199,6 +199,42 @@ fn rays_cross_regions_where_f_is_below_the_resolution_of_t() {
 }
 
 #[test]
+fn a_sheet_thinner_than_a_footprint_hides_what_lies_behind_it() {
+    // Walls 0.002 to 0.004 thick, a footprint about 0.015 at 160x120, and a
+    // sphere or box a few footprints inside: probes a footprint apart pass
+    // the wall, and a ray that found the sign change of what lies behind
+    // drew that (session 12: 399 of 160x120 pixels for the cube, 2 542
+    // for the box, 914 for the sphere). The first crossing is the wall's.
+    let (w, h) = (160, 120);
+    let scene = "camera eye [0.3, 0.2, 3] target [0, 0, 0] fov 40;";
+    for (shell, inside) in [
+        ("abs(box(p, [0.5, 0.5, 0.5])) - 0.002", "length(p) - 0.47"),
+        ("abs(box(p, [0.5, 0.5, 0.5])) - 0.001", "box(p, [0.44, 0.44, 0.44])"),
+        ("abs(length(p) - 0.8) - 0.001", "length(p) - 0.76"),
+    ] {
+        let only = surface(&format!("bounds [-1, -1, -1] .. [1, 1, 1]; surface {shell}; {scene}"));
+        let both = surface(&format!(
+            "bounds [-1, -1, -1] .. [1, 1, 1]; surface min({shell}, {inside}); {scene}"
+        ));
+        let scene = scene_of(&only, w, h);
+        let footprint = View::new(&scene.camera, w, h).pixel_angle() * 3.5;
+        for method in METHODS {
+            for bound in [BoundMode::Local, BoundMode::Global] {
+                let want = render_with(&only, &scene, (w, h), method, bound);
+                let got = render_with(&both, &scene, (w, h), method, bound);
+                let behind = want
+                    .depth
+                    .iter()
+                    .zip(&got.depth)
+                    .filter(|(a, b)| a.is_finite() && (*b - *a) > footprint)
+                    .count();
+                assert_eq!(behind, 0, "{shell} around {inside}, {method} {bound:?}");
+            }
+        }
+    }
+}
+
+#[test]
 fn local_hits_are_within_a_sixteenth_of_a_footprint() {
     // Brackets closed by the slope bounds (no refinement evaluation) must be
     // as exact as refined ones: a gently curved sheet (its cells' slopes

@@ -85,7 +85,7 @@ enum Phase {
     },
     /// After a graze at the front: the `k`th probe, at `tp`, for a sign
     /// change beyond `lo` (the last point known to have the front's sign,
-    /// `f_lo`).
+    /// `f_lo`); the 0th just beyond the front.
     Graze {
         tp: f64,
         k: u32,
@@ -270,12 +270,19 @@ impl RayMarch {
         }
         let w = self.footprint.at(t);
         if d < GRAZE_FRACTION * w && f.abs() < self.graze_below {
-            let (lo, f_lo) = if self.probed_t > t {
-                (self.probed_t, self.probed_f)
-            } else {
-                (t, f)
-            };
-            return self.graze(lo, f_lo, 1);
+            // First just beyond the front, where a sheet thinner than a
+            // footprint would be (probes a footprint apart may pass it).
+            let tp = (t + PREDICT_BEYOND * w).min(self.t_exit);
+            if tp > t {
+                self.phase = Phase::Graze {
+                    tp,
+                    k: 0,
+                    lo: t,
+                    f_lo: f,
+                };
+                return;
+            }
+            return self.graze_ahead(t, f);
         }
         if t + d == t && self.probed_t < (t + 0.5 * w).min(self.t_exit) {
             // Steps below the resolution of t (|f| under about 1e-16 |t| L,
@@ -323,11 +330,14 @@ impl RayMarch {
         let ahead = t + w;
         let probed_ahead = self.probed_t >= t + 0.5 * w;
         let aimed = match self.predicted_root(t, f) {
+            // The step all but lands on the predicted crossing (the ray
+            // converges onto a surface): probe just beyond it, even short
+            // of a probe that kept the sign, which may lie beyond a sheet
+            // thinner than a footprint.
+            Some(root) if root <= t + d + PREDICT_BEYOND * w => ahead.min(t + d + PREDICT_BEYOND * w),
             Some(root) if root > ahead && probed_ahead => return self.step_by(d),
             None if probed_ahead => return self.step_by(d),
-            Some(root) if root > t + d && root + PREDICT_BEYOND * w > self.probed_t => {
-                ahead.min(root + PREDICT_BEYOND * w)
-            }
+            Some(root) if root + PREDICT_BEYOND * w > self.probed_t => ahead.min(root + PREDICT_BEYOND * w),
             _ => ahead,
         };
         let tp = aimed.min(self.t_exit);
@@ -413,6 +423,17 @@ impl RayMarch {
             return None;
         };
         (root.is_finite() && root > t).then_some(root)
+    }
+
+    /// The probes a footprint apart after a graze at the front, from `lo`
+    /// (where f is `f_lo`) or from a pending probe beyond it that kept the
+    /// sign.
+    fn graze_ahead(&mut self, lo: f64, f_lo: f64) {
+        if self.probed_t > lo {
+            self.graze(self.probed_t, self.probed_f, 1)
+        } else {
+            self.graze(lo, f_lo, 1)
+        }
     }
 
     /// The `k`th probe after a graze at the front (`k` footprints beyond
@@ -602,7 +623,10 @@ impl RayMarch {
                 if (f > 0.0) != (f_lo > 0.0) {
                     return self.bracket(lo, f_lo, tp, f, 0, mp);
                 }
-                self.graze(tp, f, k + 1);
+                match k {
+                    0 => self.graze_ahead(tp, f),
+                    _ => self.graze(tp, f, k + 1),
+                }
             }
             Phase::Confirm { axis, sum_sq } => self.confirm_take(axis, sum_sq, f, mp),
             Phase::Segment { .. } | Phase::Done(_) => {}
