@@ -233,6 +233,63 @@ fn render_writes_png_depth_stats_and_frames() {
     }
     let n = std::fs::read_dir(&frames).unwrap().count();
     assert!(n >= 2, "{n} frames");
+    // A second render into the same directory leaves its own frames only
+    // (an earlier render's later frames are removed; other files stay),
+    // the last of them the final image.
+    let stale = frames.join(format!("frame_{:05}.png", n + 50));
+    let mine = frames.join("notes.txt");
+    std::fs::write(&stale, "old").unwrap();
+    std::fs::write(&mine, "mine").unwrap();
+    let (s, p, fr) = (src.to_str().unwrap(), png.to_str().unwrap(), frames.to_str().unwrap());
+    let o = imp(&["render", s, "-o", p, "--size", "40x30", "--frames", fr]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut names: Vec<String> = std::fs::read_dir(&frames)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n != "notes.txt")
+        .collect();
+    names.sort();
+    assert!(!stale.exists() && mine.exists(), "{names:?}");
+    let last = image::open(frames.join(names.last().unwrap())).unwrap();
+    assert_eq!(last.to_rgb8(), image::open(&png).unwrap().to_rgb8(), "{names:?}");
+    // An output named as one of the frames is an error.
+    let frame = frames.join("frame_00001.png");
+    let o = imp(&[
+        "render",
+        s,
+        "-o",
+        frame.to_str().unwrap(),
+        "--size",
+        "40x30",
+        "--frames",
+        fr,
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("is a frame that --frames writes"));
+}
+
+#[test]
+fn outputs_that_cannot_be_written_are_errors_before_the_render() {
+    let src = temp("unwritable.imp");
+    std::fs::write(&src, "surface sphere(p, 1);\n").unwrap();
+    let (s, png, dir) = (src.to_str().unwrap(), temp("unwritable.png"), temp("a_directory.png"));
+    std::fs::create_dir_all(&dir).unwrap();
+    let _ = std::fs::remove_file(&png);
+    let missing = temp("no/such/dir/out.png");
+    for (flag, bad, says) in [
+        ("--depth", dir.to_str().unwrap(), "is a directory"),
+        ("--stats", dir.to_str().unwrap(), "is a directory"),
+        ("--depth", missing.to_str().unwrap(), "does not exist"),
+    ] {
+        let o = imp(&["render", s, "-o", png.to_str().unwrap(), "--size", "16x12", flag, bad]);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{flag} {bad}: {e}");
+        assert!(e.contains(says), "{flag} {bad}: {e}");
+        assert!(!png.exists(), "{flag} {bad}: the output was written");
+    }
+    let o = imp(&["render", s, "-o", missing.to_str().unwrap(), "--size", "16x12"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("does not exist"));
 }
 
 /// A file `name` with a sextic that is slow to render under a loose bound.

@@ -94,7 +94,11 @@ fn parse_region(s: &str) -> Result<Rect, String> {
         .map_err(|_| format!("a region is x0,y0,x1,y1 in whole pixels, found `{s}`"))?;
     match v[..] {
         [x0, y0, x1, y1] if x1 > x0 && y1 > y0 => Ok(Rect::new(x0, y0, x1 - x0, y1 - y0)),
-        _ => Err(format!("a region is x0,y0,x1,y1 with x1 > x0 and y1 > y0, found `{s}`")),
+        [_, _, _, _] => Err(format!("a region is x0,y0,x1,y1 with x1 > x0 and y1 > y0, found `{s}`")),
+        _ => Err(format!(
+            "a region is four numbers x0,y0,x1,y1, found {} in `{s}`",
+            v.len()
+        )),
     }
 }
 
@@ -290,12 +294,70 @@ fn distinct_outputs(a: &RenderArgs) -> Result<(), CliError> {
                 )));
             }
         }
+        if !is_stdout(pa) {
+            writable(fa, pa)?;
+            if let Some(dir) = &a.frames {
+                if is_frame_name(pa) && same_file(dir_of(pa), dir) {
+                    return Err(CliError::Usage(format!(
+                        "{fa} {} is a frame that --frames writes: give the output its own path",
+                        pa.display()
+                    )));
+                }
+            }
+        }
         let input = Path::new(&a.surface.file);
         if !is_stdout(pa) && a.surface.file != "-" && same_file(pa, input) {
             return Err(CliError::Usage(format!(
                 "{fa} names the input file ({}): the render would overwrite it; give the output its own path",
                 pa.display()
             )));
+        }
+    }
+    Ok(())
+}
+
+/// Checks, before a render, that the output `path` of `flag` can be
+/// written: not a directory, in a directory that exists.
+fn writable(flag: &str, path: &Path) -> Result<(), CliError> {
+    if path.is_dir() {
+        return Err(CliError::Usage(format!("{flag} {} is a directory", path.display())));
+    }
+    let dir = dir_of(path);
+    if !dir.is_dir() {
+        return Err(CliError::Usage(format!(
+            "{flag} {}: the directory {} does not exist",
+            path.display(),
+            dir.display()
+        )));
+    }
+    Ok(())
+}
+
+/// The directory `path` is in (`.` for a bare name).
+fn dir_of(path: &Path) -> &Path {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    }
+}
+
+/// Whether `path` is named as `--frames` names its frames (`frame_00001.png`).
+fn is_frame_name(path: &Path) -> bool {
+    path.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
+        n.strip_prefix("frame_")
+            .and_then(|rest| rest.strip_suffix(".png"))
+            .is_some_and(|digits| digits.len() >= 5 && digits.bytes().all(|b| b.is_ascii_digit()))
+    })
+}
+
+/// Removes the frames an earlier render left in `dir`, so that it holds
+/// this render's frames only.
+fn clear_frames(dir: &Path) -> Result<(), CliError> {
+    let io = |e: std::io::Error| CliError::Io(format!("--frames: {}: {e}", dir.display()));
+    for entry in std::fs::read_dir(dir).map_err(io)? {
+        let path = entry.map_err(io)?.path();
+        if is_frame_name(&path) && path.is_file() {
+            std::fs::remove_file(&path).map_err(io)?;
         }
     }
     Ok(())
@@ -309,10 +371,7 @@ fn same_file(a: &Path, b: &Path) -> bool {
         return (ma.dev(), ma.ino()) == (mb.dev(), mb.ino());
     }
     let place = |p: &Path| {
-        let dir = match p.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d,
-            _ => Path::new("."),
-        };
+        let dir = dir_of(p);
         (
             std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf()),
             p.file_name().map(ToOwned::to_owned),
@@ -364,6 +423,7 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
             )));
         }
         std::fs::create_dir_all(dir).map_err(|e| CliError::Io(format!("--frames: {}: {e}", dir.display())))?;
+        clear_frames(dir)?;
     }
     let progress = std::io::stderr().is_terminal();
     let mut frame_error: Option<CliError> = None;
@@ -461,6 +521,17 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn regions_are_four_whole_pixel_numbers_in_order() {
+        assert_eq!(parse_region("1,2,5,9"), Ok(Rect::new(1, 2, 4, 7)));
+        assert!(parse_region("1,2,3")
+            .unwrap_err()
+            .contains("four numbers x0,y0,x1,y1, found 3"));
+        assert!(parse_region("1,2,3,4,5").unwrap_err().contains("found 5"));
+        assert!(parse_region("5,2,1,9").unwrap_err().contains("x1 > x0 and y1 > y0"));
+        assert!(parse_region("a,b,c,d").unwrap_err().contains("in whole pixels"));
+    }
 
     #[test]
     fn the_bound_search_is_short_with_local_bounds_and_fits_the_time_limit() {

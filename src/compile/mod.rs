@@ -282,10 +282,11 @@ fn find_seed(program: &Program) -> Result<u64, Diagnostic> {
             let v = l.expr(e, &scope)?;
             let s = l.constant_scalar(v, e.span, "the seed")?;
             if !(s >= 0.0 && s.fract() == 0.0 && s < 9.007_199_254_740_992e15) {
-                return Err(Diagnostic::new(
-                    e.span,
-                    format!("the seed must be a non-negative integer, found {}", Number(s)),
-                ));
+                let what = match s >= 9.007_199_254_740_992e15 {
+                    true => "the seed must be below 2^53 (9007199254740992)",
+                    false => "the seed must be a non-negative integer",
+                };
+                return Err(Diagnostic::new(e.span, format!("{what}, found {}", Number(s))));
             }
             seed = Some(s as u64);
         }

@@ -179,6 +179,14 @@ fn seeds_change_noise() {
 }
 
 #[test]
+fn seeds_out_of_range_say_which_range() {
+    assert!(err("seed 9007199254740992; surface x;").contains("the seed must be below 2^53"));
+    assert!(err("seed 1.5; surface x;").contains("the seed must be a non-negative integer"));
+    assert!(err("seed -1; surface x;").contains("the seed must be a non-negative integer"));
+    assert!(compile_source("seed 9007199254740991; surface x;").is_ok());
+}
+
+#[test]
 fn settings_are_read() {
     let src = "bounds [-1, -2, -3] .. [1, 2, 3]; lipschitz 4.5; camera eye [0, 1, 5] target [0, 0, 0] fov 40;\n\
                light [1, 2, 3] 0.5; light [0, 5, 0]; color [0.8, 0.6, 0.4]; background [0.1, 0.1, 0.1]; surface x;";
