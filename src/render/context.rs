@@ -81,7 +81,13 @@ impl<'f> Ctx<'f> {
             });
         }
         let view = View::new(&scene.camera, opts.width, opts.height);
-        let scale = lo.distance(hi).max(scene.camera.eye.distance(lo)).max(1.0);
+        // The scene's own size (not at least 1: a scene 1e-11 across got
+        // footprints of 1e-9, blocky and swollen); the box is valid, so the
+        // distance is positive but for boxes below 1e-300 or so.
+        let scale = lo
+            .distance(hi)
+            .max(scene.camera.eye.distance(lo))
+            .max(f64::MIN_POSITIVE);
         let stop = Stop::new(opts.time_limit, opts.cancel.clone());
         let mut mp = MarchParams::new(opts.lipschitz, (lo, hi), view.eye, opts.max_steps);
         let (mut bound, mut bound_build_s, mut local_cells) = (BoundMode::Global, 0.0, 0);

@@ -76,6 +76,30 @@ fn sphere_is_exact_to_the_pixel_for_both_methods_and_loose_bounds() {
 }
 
 #[test]
+fn a_scene_scaled_down_renders_the_same_sphere() {
+    // The same scene at sizes 1 to 1e-30: footprints scale with it (with
+    // a floor of 1e-9 units a 1e-11 scene was drawn blocky and swollen,
+    // 3 712 hit pixels of 160x120 instead of 3 420).
+    for s in [1.0, 1e-11, 1e-30] {
+        let (c, r) = (DVec3::new(0.1, -0.05, 0.0) * s, 0.9 * s);
+        let camera = Camera::new(DVec3::new(0.3, 0.4, 4.0) * s, DVec3::ZERO, 40.0);
+        let scene = Scene::new(camera);
+        for method in METHODS {
+            let field = FnField::new(
+                move |p| p.distance(c) - r,
+                DVec3::splat(-2.0 * s),
+                DVec3::splat(2.0 * s),
+            );
+            let out = run(&field, &scene, &options(96, 72, 1.0, method));
+            let (all, outside) = against_reference(&out, &camera, camera.eye.distance(c), 0.01, |e, d| {
+                sphere_reference(e, d, c, r)
+            });
+            assert_eq!(outside, 0, "scale {s} {method}: {all} mismatches");
+        }
+    }
+}
+
+#[test]
 fn torus_along_its_axis_is_exact_to_the_pixel() {
     let (big, small) = (1.0, 0.35);
     // Looking straight down the y axis: also exercises the degenerate up vector.
