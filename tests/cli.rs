@@ -386,6 +386,15 @@ fn bench_json_reports_costs() {
     for key in ["ns_per_op_point", "points_per_s", "tape_ops"] {
         assert!(json_number(&j, key).is_some_and(|v| v > 0.0), "{key} in {j}");
     }
+    assert_eq!(json_number(&j, "points"), Some(4096.0), "{j}");
+    // A long tape gets fewer points by default: 2^30 op evaluations a run
+    // (here 2^30 / 65 536 = 16 384 points along x), not 2^20 points.
+    let long = TempFile::new("long.imp", &format!("surface {};\n", vec!["x"; 65_536].join(" + ")));
+    let o = imp(&["bench", long.path(), "--json"], "");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let j = stdout(&o);
+    assert_eq!(json_number(&j, "tape_ops"), Some(65_536.0), "{j}");
+    assert_eq!(json_number(&j, "points"), Some(16_384.0), "{j}");
 }
 
 /// A constant f has the automatic bound 0 (exact), which no tracer can

@@ -13,9 +13,11 @@ pub struct BenchArgs {
     #[command(flatten)]
     surface: SurfaceArgs,
     /// Points evaluated per run, on a regular grid over the bounds box
-    /// (over the axes the surface depends on).
-    #[arg(long, default_value_t = 1 << 20)]
-    points: usize,
+    /// (over the axes the surface depends on); default 2^20, fewer for
+    /// tapes over 1 024 ops (2^30 op evaluations a run, at least 4 096
+    /// points), so that a long tape is timed in seconds too.
+    #[arg(long)]
+    points: Option<usize>,
     /// Worker threads (default, or 0: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -23,6 +25,12 @@ pub struct BenchArgs {
     #[arg(long)]
     json: bool,
 }
+
+/// The default points per run, and the op evaluations a run of a long
+/// tape takes at most by default (see [`BenchArgs`]).
+const DEFAULT_POINTS: usize = 1 << 20;
+const DEFAULT_OP_POINTS: usize = 1 << 30;
+const MIN_DEFAULT_POINTS: usize = 4096;
 
 /// Points per parallel task.
 const CHUNK: usize = 8192;
@@ -65,10 +73,9 @@ fn grid(lo: [f64; 3], hi: [f64; 3], used: [bool; 3], n: usize) -> [Vec<f64>; 3] 
 
 /// Runs the benchmark.
 pub fn run(a: BenchArgs) -> Result<u8, CliError> {
-    if !(1..=MAX_POINTS).contains(&a.points) {
+    if let Some(points) = a.points.filter(|p| !(1..=MAX_POINTS).contains(p)) {
         return Err(CliError::Usage(format!(
-            "--points must be from 1 to {MAX_POINTS}, found {}",
-            a.points
+            "--points must be from 1 to {MAX_POINTS}, found {points}"
         )));
     }
     if a.threads.is_some_and(|t| t > MAX_THREADS) {
@@ -76,7 +83,10 @@ pub fn run(a: BenchArgs) -> Result<u8, CliError> {
     }
     let l = load(&a.surface.file, a.surface.bounds)?;
     let tape = &l.surface.tape;
-    let [xs, ys, zs] = grid(l.surface.bounds.lo, l.surface.bounds.hi, tape.used_axes(), a.points);
+    let points = a
+        .points
+        .unwrap_or_else(|| (DEFAULT_OP_POINTS / tape.len().max(1)).clamp(MIN_DEFAULT_POINTS, DEFAULT_POINTS));
+    let [xs, ys, zs] = grid(l.surface.bounds.lo, l.surface.bounds.hi, tape.used_axes(), points);
     let n = xs.len();
     let threads = a.threads.filter(|&t| t > 0).unwrap_or_else(rayon::current_num_threads);
     let pool = rayon::ThreadPoolBuilder::new()
