@@ -261,10 +261,12 @@ fn png_path(flag: &str, path: &Path) -> Result<(), CliError> {
     }
 }
 
-/// Refuses two outputs naming one file (the second would replace the
-/// first) or both standard output, image outputs named as another format
-/// than PNG, and a PNG for standard output when that is a terminal.
-fn distinct_outputs(a: &RenderArgs) -> Result<(), CliError> {
+/// Refuses, before the render: two outputs naming one file (the second
+/// would replace the first) or both standard output, image outputs named
+/// as another format than PNG, a PNG for standard output when that is a
+/// terminal, an output that cannot be written ([`writable`]), is named as
+/// one of the frames, or names the input file.
+fn check_outputs(a: &RenderArgs) -> Result<(), CliError> {
     png_path("--output", &a.output)?;
     if let Some(d) = &a.depth {
         png_path("--depth", d)?;
@@ -383,7 +385,7 @@ fn same_file(a: &Path, b: &Path) -> bool {
 /// Renders and writes the outputs; exit 0, or 2 on errors.
 pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     let time_limit = super::seconds_flag("--time-limit", a.time_limit)?;
-    distinct_outputs(&a)?;
+    check_outputs(&a)?;
     let loaded = load(&a.surface.file, a.surface.bounds)?;
     let (lipschitz, source, bound_s) = choose_bound(&a, &loaded, time_limit)?;
     let (w, h) = a.size;
