@@ -296,19 +296,20 @@ fn check_outputs(a: &RenderArgs) -> Result<(), CliError> {
                 )));
             }
         }
-        if !is_stdout(pa) {
-            writable(fa, pa)?;
-            if let Some(dir) = &a.frames {
-                if is_frame_name(pa) && same_file(dir_of(pa), dir) {
-                    return Err(CliError::Usage(format!(
-                        "{fa} {} is a frame that --frames writes: give the output its own path",
-                        pa.display()
-                    )));
-                }
-            }
+        if is_stdout(pa) {
+            continue;
         }
-        let input = Path::new(&a.surface.file);
-        if !is_stdout(pa) && a.surface.file != "-" && same_file(pa, input) {
+        writable(fa, pa)?;
+        if a.frames
+            .as_ref()
+            .is_some_and(|dir| is_frame_name(pa) && same_file(dir_of(pa), dir))
+        {
+            return Err(CliError::Usage(format!(
+                "{fa} {} is a frame that --frames writes: give the output its own path",
+                pa.display()
+            )));
+        }
+        if a.surface.file != "-" && same_file(pa, Path::new(&a.surface.file)) {
             return Err(CliError::Usage(format!(
                 "{fa} names the input file ({}): the render would overwrite it; give the output its own path",
                 pa.display()

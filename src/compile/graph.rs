@@ -241,21 +241,22 @@ impl Graph {
             if !(w.is_finite() && w >= 0.0) {
                 return None;
             }
-            let factor = |g: &Self, c: NodeId| g.constant(c).filter(|&c| c >= 0.0);
+            // A non-negative constant factor.
+            let factor = |c: NodeId| self.constant(c).filter(|&c| c >= 0.0);
             match self.node(n) {
                 Node::Binary(BinaryOp::Add, l, r) => {
                     stack.push((r, w));
                     stack.push((l, w));
                 }
-                Node::Binary(BinaryOp::Mul, l, r) if factor(self, l).is_some() => {
-                    stack.push((r, w * factor(self, l)?));
-                }
-                Node::Binary(BinaryOp::Mul, l, r) if factor(self, r).is_some() => {
-                    stack.push((l, w * factor(self, r)?));
-                }
-                Node::Binary(BinaryOp::Div, l, r) if factor(self, r).is_some_and(|c| c > 0.0) => {
-                    stack.push((l, w / factor(self, r)?));
-                }
+                Node::Binary(BinaryOp::Mul, l, r) => match (factor(l), factor(r)) {
+                    (Some(c), _) => stack.push((r, w * c)),
+                    (None, Some(c)) => stack.push((l, w * c)),
+                    (None, None) => return None,
+                },
+                Node::Binary(BinaryOp::Div, l, r) => match factor(r) {
+                    Some(c) if c > 0.0 => stack.push((l, w / c)),
+                    _ => return None,
+                },
                 Node::Unary(UnaryOp::Square, e) => terms.push((e, w)),
                 Node::Const(Bits(c)) if c >= 0.0 => constant += w * c,
                 _ => return None,

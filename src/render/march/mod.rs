@@ -289,12 +289,7 @@ impl RayMarch {
             // as inside `max(|y| - 0.5, 0) - 1e-20`) cannot move the ray,
             // and segment tests only ever free it short of a zero: a probe
             // a footprint ahead finds the crossing there.
-            let tp = (t + w).min(self.t_exit);
-            if tp <= t {
-                return self.finish(Outcome::Miss);
-            }
-            self.phase = Phase::Probe { tp, d };
-            return;
+            return self.probe(t, t + w, d);
         }
         if self.crawls(d, w, mp) {
             let len = if self.seg_len > 0.0 {
@@ -340,7 +335,13 @@ impl RayMarch {
             Some(root) if root + PREDICT_BEYOND * w > self.probed_t => ahead.min(root + PREDICT_BEYOND * w),
             _ => ahead,
         };
-        let tp = aimed.min(self.t_exit);
+        self.probe(t, aimed, d);
+    }
+
+    /// Probes at `tp` (within the box) from the front `t`, where the empty
+    /// distance is `d`; a miss where the box ends at the front.
+    fn probe(&mut self, t: f64, tp: f64, d: f64) {
+        let tp = tp.min(self.t_exit);
         if tp <= t {
             return self.finish(Outcome::Miss);
         }
