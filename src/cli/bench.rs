@@ -18,6 +18,10 @@ pub struct BenchArgs {
     /// points), so that a long tape is timed in seconds too.
     #[arg(long)]
     points: Option<usize>,
+    /// Points per evaluator call, from 1 to 8 192 (default): a renderer's
+    /// rays of one tape come a few to a few hundred at a time.
+    #[arg(long, default_value_t = CHUNK)]
+    batch: usize,
     /// Worker threads (default, or 0: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -78,6 +82,12 @@ pub fn run(a: BenchArgs) -> Result<u8, CliError> {
             "--points must be from 1 to {MAX_POINTS}, found {points}"
         )));
     }
+    if !(1..=CHUNK).contains(&a.batch) {
+        return Err(CliError::Usage(format!(
+            "--batch must be from 1 to {CHUNK}, found {}",
+            a.batch
+        )));
+    }
     if a.threads.is_some_and(|t| t > MAX_THREADS) {
         return Err(CliError::Usage(format!("--threads must be at most {MAX_THREADS}")));
     }
@@ -104,9 +114,11 @@ pub fn run(a: BenchArgs) -> Result<u8, CliError> {
             out.par_chunks_mut(CHUNK).enumerate().for_each_init(
                 || BatchEval::new(tape),
                 |ev, (c, o)| {
-                    let s = c * CHUNK;
-                    let e = s + o.len();
-                    ev.eval(&xs[s..e], &ys[s..e], &zs[s..e], o);
+                    for (b, o) in o.chunks_mut(a.batch).enumerate() {
+                        let s = c * CHUNK + b * a.batch;
+                        let e = s + o.len();
+                        ev.eval(&xs[s..e], &ys[s..e], &zs[s..e], o);
+                    }
                 },
             )
         });
@@ -120,6 +132,7 @@ pub fn run(a: BenchArgs) -> Result<u8, CliError> {
         let j = Json::obj([
             ("file", Json::Str(l.name.clone())),
             ("points", Json::Num(n as f64)),
+            ("batch", Json::Num(a.batch as f64)),
             ("threads", Json::Num(threads as f64)),
             ("tape_ops", Json::Num(tape.len() as f64)),
             ("seconds", Json::Num(best)),

@@ -1,14 +1,17 @@
 //! Evaluation over slices of points, structure of arrays.
 //!
-//! Each register holds [`BATCH`] values; an op is dispatched once per batch
-//! and then runs a tight loop over the batch that the compiler vectorises.
-//! That pays the interpreter's dispatch cost once per op per `BATCH` points.
+//! The points go through the tape in chunks of 4, 8, 16 or [`LANES`]: each
+//! register holds one fixed-width array, and each instruction of
+//! [`Tape::code`] is one dispatch and then a fixed-length loop that the
+//! compiler turns into a few vector instructions. A fixed width has no loop
+//! prologue or remainder, so a chunk of 8 points costs little more than one
+//! point; the width follows the number of points so that few lanes go
+//! unused (BENCHMARKS.md, "Batch evaluation").
 
-use crate::tape::{box_distance, compare, max_nan, min_nan, BinaryOp, Op, Tape};
+use crate::tape::{box_distance, max_nan, min_nan, Code, Instr, Tape};
 
-/// Points per batch. Each register then holds 256 f64 (2 KiB), which keeps
-/// the register file of typical tapes in L1/L2 while amortising dispatch.
-pub const BATCH: usize = 256;
+/// The widest chunk: points per pass over the tape.
+pub const LANES: usize = 32;
 
 /// Evaluates a tape over many points at once.
 pub struct BatchEval<'a> {
@@ -19,10 +22,7 @@ pub struct BatchEval<'a> {
 impl<'a> BatchEval<'a> {
     /// An evaluator for `tape`.
     pub fn new(tape: &'a Tape) -> Self {
-        BatchEval {
-            tape,
-            regs: vec![0.0; tape.registers() * BATCH],
-        }
+        BatchEval { tape, regs: Vec::new() }
     }
 
     /// `out[i] = f(xs[i], ys[i], zs[i])`. All slices must have one length.
@@ -35,28 +35,63 @@ impl<'a> BatchEval<'a> {
 /// for callers that keep one buffer per thread across tapes.
 pub fn eval_with_registers(tape: &Tape, regs: &mut Vec<f64>, xs: &[f64], ys: &[f64], zs: &[f64], out: &mut [f64]) {
     assert!(xs.len() == ys.len() && ys.len() == zs.len() && zs.len() == out.len());
-    if regs.len() < tape.registers() * BATCH {
-        regs.resize(tape.registers() * BATCH, 0.0);
+    if regs.len() < tape.registers() * LANES {
+        regs.resize(tape.registers() * LANES, 0.0);
     }
     let wide = has_avx2();
     let mut start = 0;
     while start < out.len() {
-        let end = (start + BATCH).min(out.len());
-        let (x, y, z) = (&xs[start..end], &ys[start..end], &zs[start..end]);
+        let n = (out.len() - start).min(LANES);
+        let end = start + n;
+        let chunk = Chunk {
+            tape,
+            xs: &xs[start..end],
+            ys: &ys[start..end],
+            zs: &zs[start..end],
+            out: &mut out[start..end],
+        };
+        match n {
+            1..=4 => chunk.run::<4>(regs, wide),
+            5..=8 => chunk.run::<8>(regs, wide),
+            9..=16 => chunk.run::<16>(regs, wide),
+            _ => chunk.run::<LANES>(regs, wide),
+        }
+        start = end;
+    }
+}
+
+/// Up to `W` points and where their values go.
+struct Chunk<'a> {
+    tape: &'a Tape,
+    xs: &'a [f64],
+    ys: &'a [f64],
+    zs: &'a [f64],
+    out: &'a mut [f64],
+}
+
+impl Chunk<'_> {
+    /// Runs the tape on the chunk with registers of `W` lanes; lanes past the
+    /// chunk's points compute from zeros and are not read.
+    fn run<const W: usize>(self, regs: &mut [f64], wide: bool) {
+        let (regs, _) = regs.as_chunks_mut::<W>();
+        let regs = &mut regs[..self.tape.registers()];
+        let mut inputs = [[0.0; W]; 3];
+        for (lane, src) in inputs.iter_mut().zip([self.xs, self.ys, self.zs]) {
+            lane[..src.len()].copy_from_slice(src);
+        }
         if wide {
-            // SAFETY: `eval_chunk_avx2` only differs from `eval_chunk` in
-            // being compiled for AVX2, and `has_avx2` checked that this CPU
-            // has it. Measured gain: see BENCHMARKS.md (batch evaluation).
+            // SAFETY: `run_avx2` only differs from `run_code` in being
+            // compiled for AVX2, and `has_avx2` checked that this CPU has
+            // it. Measured gain: BENCHMARKS.md, "Batch evaluation".
             #[cfg(target_arch = "x86_64")]
             unsafe {
-                eval_chunk_avx2(tape, regs, x, y, z)
+                run_avx2(self.tape, regs, &inputs)
             };
         } else {
-            eval_chunk(tape, regs, x, y, z);
+            run_code(self.tape, regs, &inputs);
         }
-        let o = tape.output() as usize * BATCH;
-        out[start..end].copy_from_slice(&regs[o..o + end - start]);
-        start = end;
+        let n = self.out.len();
+        self.out.copy_from_slice(&regs[usize::from(self.tape.output())][..n]);
     }
 }
 
@@ -72,164 +107,86 @@ fn has_avx2() -> bool {
     }
 }
 
-/// [`eval_chunk`] compiled with 4-wide f64 vectors. Rust never contracts
+/// [`run_code`] compiled with 4-wide f64 vectors. Rust never contracts
 /// `a * b + c` into a fused multiply-add, so results are bit-identical to the
 /// baseline build: only the vector width changes.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn eval_chunk_avx2(tape: &Tape, regs: &mut [f64], xs: &[f64], ys: &[f64], zs: &[f64]) {
-    eval_chunk(tape, regs, xs, ys, zs)
+fn run_avx2<const W: usize>(tape: &Tape, regs: &mut [[f64; W]], inputs: &[[f64; W]; 3]) {
+    run_code(tape, regs, inputs)
+}
+
+/// `out = f(a)` lane by lane.
+#[inline(always)]
+fn unary<const W: usize>(regs: &mut [[f64; W]], i: &Instr, f: impl Fn(f64) -> f64) {
+    let a = regs[usize::from(i.a)];
+    let o = &mut regs[usize::from(i.out)];
+    for k in 0..W {
+        o[k] = f(a[k]);
+    }
+}
+
+/// `out = f(a, b)` lane by lane.
+#[inline(always)]
+fn binary<const W: usize>(regs: &mut [[f64; W]], i: &Instr, f: impl Fn(f64, f64) -> f64) {
+    let (a, b) = (regs[usize::from(i.a)], regs[usize::from(i.b)]);
+    let o = &mut regs[usize::from(i.out)];
+    for k in 0..W {
+        o[k] = f(a[k], b[k]);
+    }
 }
 
 #[inline(always)]
-fn eval_chunk(tape: &Tape, regs: &mut [f64], xs: &[f64], ys: &[f64], zs: &[f64]) {
-    {
-        let n = xs.len();
-        for op in tape.ops() {
-            match *op {
-                Op::Const { out, value } => reg_mut(regs, out as usize, n).fill(value),
-                Op::Input { out, axis } => {
-                    let src = [xs, ys, zs][axis as usize];
-                    reg_mut(regs, out as usize, n).copy_from_slice(src);
+fn run_code<const W: usize>(tape: &Tape, regs: &mut [[f64; W]], inputs: &[[f64; W]; 3]) {
+    for i in tape.code() {
+        let c = i.imm;
+        match i.code {
+            Code::Const => regs[usize::from(i.out)] = [c; W],
+            Code::X => regs[usize::from(i.out)] = inputs[0],
+            Code::Y => regs[usize::from(i.out)] = inputs[1],
+            Code::Z => regs[usize::from(i.out)] = inputs[2],
+            Code::Neg => unary(regs, i, |x| -x),
+            Code::Abs => unary(regs, i, f64::abs),
+            Code::Sqrt => unary(regs, i, f64::sqrt),
+            Code::Square => unary(regs, i, |x| x * x),
+            Code::Unary(op) => unary(regs, i, |x| op.apply(x)),
+            Code::Add => binary(regs, i, |x, y| x + y),
+            Code::Sub => binary(regs, i, |x, y| x - y),
+            Code::Mul => binary(regs, i, |x, y| x * y),
+            Code::Div => binary(regs, i, |x, y| x / y),
+            Code::Min => binary(regs, i, min_nan),
+            Code::Max => binary(regs, i, max_nan),
+            Code::Hypot => binary(regs, i, |x, y| (x * x + y * y).sqrt()),
+            Code::Binary(op) => binary(regs, i, |x, y| op.apply(x, y)),
+            Code::AddImm => unary(regs, i, |x| x + c),
+            Code::MulImm => unary(regs, i, |x| x * c),
+            Code::SubImm => unary(regs, i, |x| x - c),
+            Code::ImmSub => unary(regs, i, |x| c - x),
+            Code::DivImm => unary(regs, i, |x| x / c),
+            Code::ImmDiv => unary(regs, i, |x| c / x),
+            Code::MinImm => unary(regs, i, |x| min_nan(x, c)),
+            Code::ImmMin => unary(regs, i, |x| min_nan(c, x)),
+            Code::MaxImm => unary(regs, i, |x| max_nan(x, c)),
+            Code::ImmMax => unary(regs, i, |x| max_nan(c, x)),
+            Code::BinaryImm(op) => unary(regs, i, |x| op.apply(x, c)),
+            Code::ImmBinary(op) => unary(regs, i, |x| op.apply(c, x)),
+            Code::Blend(op) => binary(regs, i, |x, y| op.apply(x, y, c)),
+            Code::Box(index) => {
+                let h = tape.boxes()[usize::from(index)];
+                let [x, y, z] = [i.a, i.b, i.c].map(|r| regs[usize::from(r)]);
+                let o = &mut regs[usize::from(i.out)];
+                for k in 0..W {
+                    o[k] = box_distance([x[k], y[k], z[k]], h);
                 }
-                Op::Unary { op, out, a } => {
-                    let (o, a) = split1(regs, out as usize, a as usize, n);
-                    map1(o, a, |v| op.apply(v));
-                }
-                Op::Binary { op, out, a, b } => {
-                    let (o, a, b) = split2(regs, out as usize, a as usize, b as usize, n);
-                    binary(op, o, a, b);
-                }
-                Op::BinaryImm {
-                    op,
-                    imm_left,
-                    out,
-                    a,
-                    imm,
-                } => {
-                    let (o, a) = split1(regs, out as usize, a as usize, n);
-                    binary_imm(op, imm_left, o, a, imm);
-                }
-                Op::Blend { op, out, a, b, k } => {
-                    let (o, a, b) = split2(regs, out as usize, a as usize, b as usize, n);
-                    for ((o, &a), &b) in o.iter_mut().zip(a).zip(b) {
-                        *o = op.apply(a, b, k);
-                    }
-                }
-                Op::Noise { out, x, y, z, index } => {
-                    let (o, [x, y, z]) = split3(regs, out as usize, [x, y, z], n);
-                    tape.noises()[index as usize].eval_batch(x, y, z, o);
-                }
-                Op::Box { out, x, y, z, index } => {
-                    let h = tape.boxes()[index as usize];
-                    let (o, [x, y, z]) = split3(regs, out as usize, [x, y, z], n);
-                    for (i, o) in o.iter_mut().enumerate() {
-                        *o = box_distance([x[i], y[i], z[i]], h);
-                    }
-                }
-                Op::Blobs { out, x, y, z, index } => {
-                    let (o, [x, y, z]) = split3(regs, out as usize, [x, y, z], n);
-                    tape.blob_sets()[index as usize].eval_batch(x, y, z, o);
-                }
+            }
+            Code::Noise(index) => {
+                let [x, y, z] = [i.a, i.b, i.c].map(|r| regs[usize::from(r)]);
+                tape.noises()[usize::from(index)].eval_batch(&x, &y, &z, &mut regs[usize::from(i.out)]);
+            }
+            Code::Blobs(index) => {
+                let [x, y, z] = [i.a, i.b, i.c].map(|r| regs[usize::from(r)]);
+                tape.blob_sets()[usize::from(index)].eval_batch(&x, &y, &z, &mut regs[usize::from(i.out)]);
             }
         }
     }
-}
-
-/// Dispatches on the op outside the loop so each loop is monomorphic.
-#[inline(always)]
-fn binary(op: BinaryOp, o: &mut [f64], a: &[f64], b: &[f64]) {
-    match op {
-        BinaryOp::Add => map2(o, a, b, |x, y| x + y),
-        BinaryOp::Sub => map2(o, a, b, |x, y| x - y),
-        BinaryOp::Mul => map2(o, a, b, |x, y| x * y),
-        BinaryOp::Div => map2(o, a, b, |x, y| x / y),
-        BinaryOp::Min => map2(o, a, b, min_nan),
-        BinaryOp::Max => map2(o, a, b, max_nan),
-        BinaryOp::Hypot => map2(o, a, b, |x, y| (x * x + y * y).sqrt()),
-        BinaryOp::Compare => map2(o, a, b, compare),
-        BinaryOp::Atan2 => map2(o, a, b, f64::atan2),
-        BinaryOp::Mod | BinaryOp::And | BinaryOp::Or => map2(o, a, b, |x, y| op.apply(x, y)),
-    }
-}
-
-#[inline(always)]
-fn binary_imm(op: BinaryOp, imm_left: bool, o: &mut [f64], a: &[f64], c: f64) {
-    match (op, imm_left) {
-        (BinaryOp::Add, _) => map1(o, a, |x| x + c),
-        (BinaryOp::Mul, _) => map1(o, a, |x| x * c),
-        // Operands in order: at a tie of zeros min and max give their second.
-        (BinaryOp::Min, false) => map1(o, a, |x| min_nan(x, c)),
-        (BinaryOp::Min, true) => map1(o, a, |x| min_nan(c, x)),
-        (BinaryOp::Max, false) => map1(o, a, |x| max_nan(x, c)),
-        (BinaryOp::Max, true) => map1(o, a, |x| max_nan(c, x)),
-        (BinaryOp::Hypot, _) => map1(o, a, |x| (x * x + c * c).sqrt()),
-        (BinaryOp::Sub, false) => map1(o, a, |x| x - c),
-        (BinaryOp::Sub, true) => map1(o, a, |x| c - x),
-        (BinaryOp::Div, false) => map1(o, a, |x| x / c),
-        (BinaryOp::Div, true) => map1(o, a, |x| c / x),
-        (BinaryOp::Compare, false) => map1(o, a, |x| compare(x, c)),
-        (BinaryOp::Compare, true) => map1(o, a, |x| compare(c, x)),
-        (BinaryOp::Atan2, false) => map1(o, a, |x| x.atan2(c)),
-        (BinaryOp::Atan2, true) => map1(o, a, |x| c.atan2(x)),
-        (BinaryOp::Mod | BinaryOp::And | BinaryOp::Or, false) => map1(o, a, |x| op.apply(x, c)),
-        (BinaryOp::Mod | BinaryOp::And | BinaryOp::Or, true) => map1(o, a, |x| op.apply(c, x)),
-    }
-}
-
-#[inline(always)]
-fn map1(o: &mut [f64], a: &[f64], f: impl Fn(f64) -> f64) {
-    for (o, &a) in o.iter_mut().zip(a) {
-        *o = f(a);
-    }
-}
-
-#[inline(always)]
-fn map2(o: &mut [f64], a: &[f64], b: &[f64], f: impl Fn(f64, f64) -> f64) {
-    for ((o, &a), &b) in o.iter_mut().zip(a).zip(b) {
-        *o = f(a, b);
-    }
-}
-
-#[inline(always)]
-fn reg_mut(regs: &mut [f64], r: usize, n: usize) -> &mut [f64] {
-    &mut regs[r * BATCH..r * BATCH + n]
-}
-
-/// Register `out` mutably and register `a` (`a != out`) shared.
-#[inline(always)]
-fn split1(regs: &mut [f64], out: usize, a: usize, n: usize) -> (&mut [f64], &[f64]) {
-    let (o, [a]) = split3(regs, out, [a], n);
-    (o, a)
-}
-
-/// Register `out` mutably and registers `a`, `b` (both `!= out`) shared.
-#[inline(always)]
-fn split2(regs: &mut [f64], out: usize, a: usize, b: usize, n: usize) -> (&mut [f64], &[f64], &[f64]) {
-    let (o, [a, b]) = split3(regs, out, [a, b], n);
-    (o, a, b)
-}
-
-/// Register `out` mutably and `N` input registers (none equal to `out`,
-/// which the scheduler guarantees) shared.
-#[inline(always)]
-fn split3<const N: usize>(
-    regs: &mut [f64],
-    out: usize,
-    inputs: [impl Into<usize>; N],
-    n: usize,
-) -> (&mut [f64], [&[f64]; N]) {
-    let (below, rest) = regs.split_at_mut(out * BATCH);
-    let (o, above) = rest.split_at_mut(BATCH);
-    let (below, above): (&[f64], &[f64]) = (below, above);
-    let ins = inputs.map(|r| {
-        let r: usize = r.into();
-        debug_assert_ne!(r, out, "an op's output aliases its input");
-        if r < out {
-            &below[r * BATCH..r * BATCH + n]
-        } else {
-            &above[(r - out - 1) * BATCH..(r - out - 1) * BATCH + n]
-        }
-    });
-    (&mut o[..n], ins)
 }

@@ -12,9 +12,11 @@
 //!
 //! [`GradEval`]: super::GradEval
 
-use super::batch::BATCH;
 use super::grad::{binary_slopes, unary_slope, Grad};
 use crate::tape::{box_distance, box_gradient, BinaryOp, Op, Tape, UnaryOp};
+
+/// Points per batch: each register holds 4 x 256 f64 (8 KiB).
+pub const BATCH: usize = 256;
 
 /// One register: values and partials of up to [`BATCH`] points.
 #[derive(Clone)]

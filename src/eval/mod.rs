@@ -22,9 +22,9 @@ mod point;
 pub(crate) mod suite;
 mod value;
 
-pub use batch::{eval_with_registers, BatchEval, BATCH};
+pub use batch::{eval_with_registers, BatchEval, LANES};
 pub use grad::{eval_grad_with_registers, Grad, GradEval};
-pub use grad_batch::{eval_grads_with_registers, GradRegisters};
+pub use grad_batch::{eval_grads_with_registers, GradRegisters, BATCH};
 pub(crate) use interval::box_interval;
 pub use interval::{IntervalEval, SoundInterval};
 pub use point::PointEval;

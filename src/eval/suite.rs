@@ -70,7 +70,11 @@ fn vm(src: &str) -> Tape {
 /// Every evaluator against the point form, intervals and jets against
 /// samples, gradients against finite differences (and the batch form).
 fn check_evaluators(tape: &Tape, rng: &mut Rng) {
-    check_batch_equals_point(tape, rng, 300);
+    // Batches of every register width the batch evaluator picks, and a
+    // long one that ends in a narrower chunk.
+    for n in [1, 3, 7, 13, 300] {
+        check_batch_equals_point(tape, rng, n);
+    }
     check_interval_and_jet(tape, rng);
     check_grad(tape, rng, 1e-4);
 }

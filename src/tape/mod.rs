@@ -4,9 +4,11 @@
 //! file; the last op writes the output register. It is built by
 //! [`crate::compile`] and owns the data that its noise and blob ops refer to.
 
+mod code;
 mod op;
 mod regalloc;
 
+pub use code::{Code, Instr};
 pub use op::{box_distance, box_gradient, compare, max_nan, min_nan, BinaryOp, BlendOp, Op, Reg, UnaryOp};
 pub(crate) use regalloc::Registers;
 
@@ -20,6 +22,8 @@ use std::sync::Arc;
 #[derive(Clone, Debug)]
 pub struct Tape {
     ops: Vec<Op>,
+    /// The ops as the batch evaluator runs them.
+    code: Vec<Instr>,
     spans: Vec<Span>,
     registers: usize,
     output: Reg,
@@ -63,6 +67,7 @@ impl Tape {
         assert_eq!(ops.len(), spans.len());
         Tape {
             output: ops[ops.len() - 1].out(),
+            code: ops.iter().map(Instr::of).collect(),
             ops,
             spans,
             registers,
@@ -87,6 +92,11 @@ impl Tape {
     /// The ops in evaluation order.
     pub fn ops(&self) -> &[Op] {
         &self.ops
+    }
+
+    /// The ops as single-dispatch instructions, in the same order.
+    pub fn code(&self) -> &[Instr] {
+        &self.code
     }
 
     /// Which of x, y and z f reads (an axis it ignores need not be split

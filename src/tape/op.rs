@@ -475,10 +475,9 @@ pub fn min_nan(a: f64, b: f64) -> f64 {
     // A select by comparison, not `f64::min`: that may give either zero of
     // `min(-0, 0)`, and did differently in the batch evaluator's vector
     // loop than at a point (`1 / min(..)` then is `-inf` in one, `inf` in
-    // the other). This gives `b` at ties, in every evaluator.
-    if a.is_nan() || b.is_nan() {
-        f64::NAN
-    } else if a < b {
+    // the other). This gives `b` at ties, in every evaluator. One select
+    // (a NaN `b` fails `a < b` and is given), so that loops vectorise.
+    if a < b || a.is_nan() {
         a
     } else {
         b
@@ -488,9 +487,7 @@ pub fn min_nan(a: f64, b: f64) -> f64 {
 /// `max(a, b)`, NaN if either is (see [`min_nan`]); `b` at ties.
 #[inline(always)]
 pub fn max_nan(a: f64, b: f64) -> f64 {
-    if a.is_nan() || b.is_nan() {
-        f64::NAN
-    } else if a > b {
+    if a > b || a.is_nan() {
         a
     } else {
         b
