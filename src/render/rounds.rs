@@ -148,13 +148,7 @@ fn round_with<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &TapeEval, t
 /// evaluated on its own, so the values are the same bits as unsorted; the
 /// probes then advance chunk by chunk as in [`eval_chunk`].
 fn round_by_tape<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &TapeEval, tests: &SegmentsEval) {
-    let mut order: Vec<(TapeId, u32)> = probes
-        .iter()
-        .enumerate()
-        .filter(|(_, p)| p.segment(shared).is_none())
-        .map(|(k, p)| (p.tape(), k as u32))
-        .collect();
-    order.sort_unstable();
+    let order = by_tape(probes, shared);
     let mut values = vec![0.0; order.len()];
     order
         .par_chunks(CHUNK)
@@ -191,6 +185,33 @@ fn round_by_tape<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &TapeEval
                 segment_round(tests, chunk, shared);
             }
         });
+}
+
+/// (tape, index) of the probes that want a point value, by tape and then by
+/// index: a counting sort, as tape numbers are small and dense.
+fn by_tape<P: Probe>(probes: &[P], shared: &P::Shared) -> Vec<(TapeId, u32)> {
+    let wanted = || {
+        let probes = probes.iter().enumerate();
+        probes.filter(|(_, p)| p.segment(shared).is_none()).map(|(k, p)| (p.tape(), k as u32))
+    };
+    let mut start = Vec::new();
+    for (id, _) in wanted() {
+        let id = id as usize;
+        if start.len() <= id + 1 {
+            start.resize(id + 2, 0);
+        }
+        start[id + 1] += 1;
+    }
+    for i in 1..start.len() {
+        start[i] += start[i - 1];
+    }
+    let mut order = vec![(FULL_TAPE, 0); start.last().copied().unwrap_or(0)];
+    for (id, k) in wanted() {
+        let slot = &mut start[id as usize];
+        order[*slot] = (id, k);
+        *slot += 1;
+    }
+    order
 }
 
 /// Gathers the query points of at most [`CHUNK`] probes into arrays,

@@ -82,7 +82,7 @@ impl Tape {
     /// equal fingerprints.
     pub fn fingerprint(&self) -> u64 {
         use std::hash::Hasher;
-        let mut h = std::hash::DefaultHasher::new();
+        let mut h = WordHasher(0);
         for op in &self.ops {
             op.hash_into(&mut h);
         }
@@ -171,5 +171,33 @@ impl Tape {
             self.output
         );
         s
+    }
+}
+
+/// A fast multiplicative hash of words (FxHash's step): fingerprints are
+/// taken of every pruned tape, and need no resistance to chosen inputs.
+struct WordHasher(u64);
+
+impl std::hash::Hasher for WordHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+
+    fn write_u8(&mut self, v: u8) {
+        self.write_u64(u64::from(v));
+    }
+
+    fn write_u16(&mut self, v: u16) {
+        self.write_u64(u64::from(v));
+    }
+
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x517c_c1b7_2722_0a95);
     }
 }

@@ -17,7 +17,6 @@ use crate::render::setup::context::Ctx;
 use crate::render::setup::options::{Method, Rect, RenderOptions};
 use crate::render::setup::scene::Scene;
 use crate::render::shading::image::shade_final;
-use crate::render::shading::normals::normals_by_tape;
 use crate::render::shading::pixels::Pixels;
 use crate::render::shading::preview::{preview, LiveSample};
 use crate::render::stats::Stats;
@@ -297,9 +296,6 @@ impl<'f> ProgressiveRender<'f> {
         self.settle();
         let mut done = std::mem::take(&mut self.scratch.done);
         take_where(&mut self.queues.rays, |r| r.outcome().is_some(), &mut done);
-        if !self.tapes.is_empty() {
-            normals_by_tape(&self.ctx, &self.tapes, &done, &mut self.px);
-        }
         for r in done.drain(..) {
             if let Some(o) = r.outcome() {
                 self.px.finish(r.id, o);

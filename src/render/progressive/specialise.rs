@@ -11,7 +11,7 @@ use rayon::prelude::*;
 /// length: each kept tape splits the evaluator's batches, and a tape not
 /// much shorter saves less than its smaller batches cost (BENCHMARKS.md,
 /// "Tape pruning").
-const PRUNE_KEEP: f64 = 0.25;
+const PRUNE_KEEP: f64 = 0.6;
 
 /// Cones of at most this many pixels prune over the part of the cone within
 /// [`NEAR_DEPTH`] widths of their front, where they meet the surface:

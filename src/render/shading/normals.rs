@@ -2,12 +2,10 @@
 //! through the neighbouring hits where the gradient is too small.
 
 use crate::render::field::Field;
-use crate::render::march::{Outcome, RayMarch};
 use crate::render::rounds::gradients;
 use crate::render::setup::context::Ctx;
 use crate::render::shading::lighting::facing_normal;
 use crate::render::shading::pixels::{Pixels, SHADE_CHUNK};
-use crate::render::tapes::{TapeId, TapeStore};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -130,57 +128,6 @@ fn neighbours_normal(ctx: &Ctx, px: &Pixels, i: usize) -> Option<DVec3> {
     let dir = ctx.camera_ray(i, 0.0, 0).dir;
     let n = across.cross(down).try_normalize()?;
     Some(if n.dot(dir) > 0.0 { -n } else { n })
-}
-
-/// Shading normals of the hits of `rays` that evaluated a pruned tape,
-/// by that tape (it equals f about the hit), while it is still held:
-/// gradients of long tapes are the costliest evaluations of a render.
-/// The hits are sorted by tape, so each tape's gradients are evaluated
-/// in batches (`GRAD_CHUNK` points).
-pub(crate) fn normals_by_tape(ctx: &Ctx, tapes: &TapeStore, rays: &[RayMarch], px: &mut Pixels) {
-    const GRAD_CHUNK: usize = 64;
-    let (field, eye) = (&ctx.field, ctx.view.eye);
-    // (tape, pixel, hit point, ray direction) of the hits on pruned tapes.
-    let mut hits: Vec<(TapeId, usize, DVec3, DVec3)> = rays
-        .iter()
-        .filter_map(|r| {
-            let Some(Outcome::Hit(t)) = r.outcome() else {
-                return None;
-            };
-            let id = r.tape_at(t);
-            tapes.tape(id)?;
-            Some((id, r.id, eye + r.dir() * t, r.dir()))
-        })
-        .collect();
-    hits.sort_unstable_by_key(|h| (h.0, h.1));
-    // Runs of one tape, cut into chunks.
-    let mut runs = Vec::new();
-    let mut start = 0;
-    while start < hits.len() {
-        let id = hits[start].0;
-        let end = start + hits[start..].iter().take_while(|h| h.0 == id).count().min(GRAD_CHUNK);
-        runs.push(start..end);
-        start = end;
-    }
-    let normals: Vec<(usize, DVec3)> = runs
-        .par_iter()
-        .flat_map_iter(|run| {
-            let hits = &hits[run.clone()];
-            let tape = tapes.tape(hits[0].0).expect("only hits on held tapes");
-            let points: Vec<DVec3> = hits.iter().map(|h| h.2).collect();
-            let mut grads = vec![DVec3::ZERO; points.len()];
-            field.grads_tape(tape, &points, &mut grads);
-            // A flat gradient is left to `ensure_normals`, which knows the neighbours.
-            hits.iter()
-                .zip(grads)
-                .filter(|(h, g)| !is_flat(ctx, *g, h.2))
-                .map(|(h, g)| (h.1, facing_normal(g, h.3)))
-                .collect::<Vec<_>>()
-        })
-        .collect();
-    for (i, n) in normals {
-        px.normals[i] = n.as_vec3();
-    }
 }
 
 #[cfg(test)]
