@@ -74,9 +74,32 @@ pub const TABLE: &[Builtin] = &[
     Builtin::new("rotate_x",   Exactly(&["v", "degrees"]),      |g, a, s| rotate_by(g, 0, a, s)),
     Builtin::new("rotate_y",   Exactly(&["v", "degrees"]),      |g, a, s| rotate_by(g, 1, a, s)),
     Builtin::new("rotate_z",   Exactly(&["v", "degrees"]),      |g, a, s| rotate_by(g, 2, a, s)),
+    Builtin::new("tan",        Exactly(&["a"]),                 |g, a, s| unary(g, UnaryOp::Tan, a, s)),
+    Builtin::new("asin",       Exactly(&["a"]),                 |g, a, s| unary(g, UnaryOp::Asin, a, s)),
+    Builtin::new("acos",       Exactly(&["a"]),                 |g, a, s| unary(g, UnaryOp::Acos, a, s)),
+    Builtin::new("atan",       Exactly(&["a"]),                 |g, a, s| unary(g, UnaryOp::Atan, a, s)),
+    Builtin::new("atan2",      Exactly(&["y", "x"]),            atan2),
+    Builtin::new("log",        Exactly(&["a"]),                 |g, a, s| unary(g, UnaryOp::Ln, a, s)),
+    Builtin::new("pow",        Exactly(&["a", "b"]),            pow),
+    Builtin::new("floor",      Exactly(&["a"]),                 |g, a, s| Ok(each(g, UnaryOp::Floor, a, s))),
+    Builtin::new("ceil",       Exactly(&["a"]),                 |g, a, s| Ok(each(g, UnaryOp::Ceil, a, s))),
+    Builtin::new("round",      Exactly(&["a"]),                 |g, a, s| Ok(each(g, UnaryOp::Round, a, s))),
+    Builtin::new("fract",      Exactly(&["a"]),                 fract),
+    Builtin::new("mod",        Exactly(&["a", "b"]),            modulo),
+    Builtin::new("sign",       Exactly(&["a"]),                 sign),
+    Builtin::new("step",       Exactly(&["edge", "a"]),         step),
+    Builtin::new("smoothstep", Exactly(&["e0", "e1", "a"]),     smoothstep),
+    Builtin::new("normalize",  Exactly(&["v"]),                 normalize),
+    Builtin::new("rotate",     Exactly(&["v", "axis", "degrees"]), rotate_about),
     Builtin::new("sphere",     Exactly(&["v", "r"]),            sphere),
     Builtin::new("box",        Exactly(&["v", "half_extents"]), box_of),
     Builtin::new("torus",      Exactly(&["v", "R", "r"]),       torus),
+    Builtin::new("cylinder",   Exactly(&["v", "r", "h"]),       cylinder),
+    Builtin::new("capsule",    Exactly(&["v", "a", "b", "r"]),  capsule),
+    Builtin::new("plane",      Exactly(&["v", "n", "d"]),       plane),
+    Builtin::new("round_box",  Exactly(&["v", "half_extents", "r"]), round_box),
+    Builtin::new("onion",      Exactly(&["d", "t"]),            |g, a, s| shell(g, true, a, s)),
+    Builtin::new("rounded",    Exactly(&["d", "r"]),            |g, a, s| shell(g, false, a, s)),
     Builtin::new("wyvill",     Exactly(&["v", "R"]),            |g, a, s| kernel(g, Kernel::Wyvill, a, s)),
     Builtin::new("blinn",      Exactly(&["v", "R"]),            |g, a, s| kernel(g, Kernel::Blinn, a, s)),
     Builtin::new("metaball",   Exactly(&["v", "R"]),            |g, a, s| kernel(g, Kernel::Metaball, a, s)),
@@ -168,6 +191,219 @@ fn unary(g: &mut Graph, op: UnaryOp, args: Args, span: Span) -> Result<Value, Di
     Ok(Value::Scalar(g.unary(op, a, span)))
 }
 
+/// `op(a)`, componentwise.
+fn each(g: &mut Graph, op: UnaryOp, args: Args, span: Span) -> Value {
+    map(g, &[args[0].0], |g, c| g.unary(op, c[0], span))
+}
+
+/// `atan2(y, x)`: the angle of the point `(x, y)`, in radians.
+fn atan2(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let y = args[0].0.scalar(args[0].1, "the first argument")?;
+    let x = args[1].0.scalar(args[1].1, "the second argument")?;
+    Ok(Value::Scalar(g.binary(BinaryOp::Atan2, y, x, span)))
+}
+
+/// `pow(a, b) = exp(b ln a)`: defined for `a > 0` (at `a = 0`, its limit).
+fn pow(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let a = args[0].0.scalar(args[0].1, "the base")?;
+    let b = args[1].0.scalar(args[1].1, "the exponent")?;
+    let ln = g.unary(UnaryOp::Ln, a, span);
+    let e = g.binary(BinaryOp::Mul, b, ln, span);
+    Ok(Value::Scalar(g.unary(UnaryOp::Exp, e, span)))
+}
+
+/// `fract(a) = a - floor(a)`, componentwise.
+fn fract(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    Ok(map(g, &[args[0].0], |g, c| {
+        let f = g.unary(UnaryOp::Floor, c[0], span);
+        g.binary(BinaryOp::Sub, c[0], f, span)
+    }))
+}
+
+/// `mod(a, b) = a - b floor(a / b)` (the sign of `b`), componentwise.
+fn modulo(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    Ok(map(g, &[args[0].0, args[1].0], |g, c| {
+        let q = g.binary(BinaryOp::Div, c[0], c[1], span);
+        let f = g.unary(UnaryOp::Floor, q, span);
+        let m = g.binary(BinaryOp::Mul, c[1], f, span);
+        g.binary(BinaryOp::Sub, c[0], m, span)
+    }))
+}
+
+/// `sign(a)`: -1, 0 or 1, componentwise.
+fn sign(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    Ok(map(g, &[args[0].0], |g, c| {
+        let zero = g.constant_node(0.0, span);
+        g.binary(BinaryOp::Compare, c[0], zero, span)
+    }))
+}
+
+/// `step(edge, a)`: 0 where `a < edge`, else 1, componentwise; as
+/// `1 - max(sign(edge - a), 0)`, by comparison (no rounding of `edge - a`).
+fn step(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    Ok(map(g, &[args[0].0, args[1].0], |g, c| {
+        let below = g.binary(BinaryOp::Compare, c[0], c[1], span);
+        let zero = g.constant_node(0.0, span);
+        let m = g.binary(BinaryOp::Max, below, zero, span);
+        let one = g.constant_node(1.0, span);
+        g.binary(BinaryOp::Sub, one, m, span)
+    }))
+}
+
+/// GLSL's `smoothstep(e0, e1, a)`: `t^2 (3 - 2t)` with
+/// `t = clamp((a - e0) / (e1 - e0), 0, 1)`, componentwise.
+fn smoothstep(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    Ok(map(g, &[args[0].0, args[1].0, args[2].0], |g, c| {
+        let num = g.binary(BinaryOp::Sub, c[2], c[0], span);
+        let den = g.binary(BinaryOp::Sub, c[1], c[0], span);
+        let q = g.binary(BinaryOp::Div, num, den, span);
+        let (zero, one) = (g.constant_node(0.0, span), g.constant_node(1.0, span));
+        let lo = g.binary(BinaryOp::Max, q, zero, span);
+        let t = g.binary(BinaryOp::Min, lo, one, span);
+        let t2 = g.unary(UnaryOp::Square, t, span);
+        let two_t = g.binary(BinaryOp::Add, t, t, span);
+        let three = g.constant_node(3.0, span);
+        let rest = g.binary(BinaryOp::Sub, three, two_t, span);
+        g.binary(BinaryOp::Mul, t2, rest, span)
+    }))
+}
+
+/// `v / |v|`.
+fn normalize(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the argument of normalize")?;
+    Ok(Value::Vector(unit(g, v, span)))
+}
+
+fn unit(g: &mut Graph, v: [NodeId; 3], span: Span) -> [NodeId; 3] {
+    let len = length(g, v, span);
+    v.map(|c| g.binary(BinaryOp::Div, c, len, span))
+}
+
+/// `rotate(v, axis, degrees)`: right-handed about the direction `axis`
+/// (Rodrigues' formula, `v cos t + (k x v) sin t + k (k . v)(1 - cos t)`).
+fn rotate_about(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the vector to rotate")?;
+    let axis = args[1].0.vector(args[1].1, "the axis")?;
+    let t = args[2].0.scalar(args[2].1, "the angle")?;
+    let k = unit(g, axis, span);
+    let rad = g.constant_node(std::f64::consts::PI / 180.0, span);
+    let a = g.binary(BinaryOp::Mul, t, rad, span);
+    let (c, s) = (g.unary(UnaryOp::Cos, a, span), g.unary(UnaryOp::Sin, a, span));
+    let one = g.constant_node(1.0, span);
+    let c1 = g.binary(BinaryOp::Sub, one, c, span);
+    let kv = dot(g, k, v, span);
+    let kvc = g.binary(BinaryOp::Mul, kv, c1, span);
+    let kxv = cross3(g, k, v, span);
+    Ok(Value::Vector([0, 1, 2].map(|i| {
+        let vc = g.binary(BinaryOp::Mul, v[i], c, span);
+        let ks = g.binary(BinaryOp::Mul, kxv[i], s, span);
+        let kk = g.binary(BinaryOp::Mul, k[i], kvc, span);
+        let sum = g.binary(BinaryOp::Add, vc, ks, span);
+        g.binary(BinaryOp::Add, sum, kk, span)
+    })))
+}
+
+/// `a x b`.
+fn cross3(g: &mut Graph, a: [NodeId; 3], b: [NodeId; 3], span: Span) -> [NodeId; 3] {
+    let mut term = |i: usize, j: usize| {
+        let p = g.binary(BinaryOp::Mul, a[i], b[j], span);
+        let q = g.binary(BinaryOp::Mul, a[j], b[i], span);
+        g.binary(BinaryOp::Sub, p, q, span)
+    };
+    [term(1, 2), term(2, 0), term(0, 1)]
+}
+
+/// `a - b`, componentwise.
+fn sub3(g: &mut Graph, a: [NodeId; 3], b: [NodeId; 3], span: Span) -> [NodeId; 3] {
+    [0, 1, 2].map(|i| g.binary(BinaryOp::Sub, a[i], b[i], span))
+}
+
+/// A box half extent that no point reaches (finite, so that interval
+/// arithmetic on it stays finite).
+const UNBOUNDED: f64 = 1e300;
+
+/// A capped cylinder about the y axis, exact:
+/// `min(max(d.x, d.y), 0) + length(max(d, 0))` with
+/// `d = [hypot(v.x, v.z) - r, |v.y| - h]`.
+fn cylinder(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of cylinder")?;
+    let r = args[1].0.scalar(args[1].1, "the radius")?;
+    let h = args[2].0.scalar(args[2].1, "the half height")?;
+    let ring = g.binary(BinaryOp::Hypot, v[0], v[2], span);
+    // Constant sizes: the box op's exact rule over (ring, y, 0), the box
+    // unbounded along its third axis (the sum spelled out below bounds at
+    // 2 where its two terms meet).
+    if let (Some(rv), Some(hv)) = (g.constant(r), g.constant(h)) {
+        if let Some(index) = g.add_box([rv, hv, UNBOUNDED]) {
+            let zero = g.constant_node(0.0, span);
+            return Ok(Value::Scalar(g.box_sdf([ring, v[1], zero], index, span)));
+        }
+    }
+    let dx = g.binary(BinaryOp::Sub, ring, r, span);
+    let ay = g.unary(UnaryOp::Abs, v[1], span);
+    let dy = g.binary(BinaryOp::Sub, ay, h, span);
+    let zero = g.constant_node(0.0, span);
+    let m = g.binary(BinaryOp::Max, dx, dy, span);
+    let inside = g.binary(BinaryOp::Min, m, zero, span);
+    let ox = g.binary(BinaryOp::Max, dx, zero, span);
+    let oy = g.binary(BinaryOp::Max, dy, zero, span);
+    let outside = g.binary(BinaryOp::Hypot, ox, oy, span);
+    Ok(Value::Scalar(g.binary(BinaryOp::Add, inside, outside, span)))
+}
+
+/// The capsule around the segment from `a` to `b`, exact:
+/// `length(v - a - (b - a) h) - r` with
+/// `h = clamp(dot(v - a, b - a) / dot(b - a, b - a), 0, 1)`.
+fn capsule(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of capsule")?;
+    let a = args[1].0.vector(args[1].1, "the first end")?;
+    let b = args[2].0.vector(args[2].1, "the second end")?;
+    let r = args[3].0.scalar(args[3].1, "the radius")?;
+    let pa = sub3(g, v, a, span);
+    let ba = sub3(g, b, a, span);
+    let num = dot(g, pa, ba, span);
+    let den = dot(g, ba, ba, span);
+    let q = g.binary(BinaryOp::Div, num, den, span);
+    let (zero, one) = (g.constant_node(0.0, span), g.constant_node(1.0, span));
+    let lo = g.binary(BinaryOp::Max, q, zero, span);
+    let h = g.binary(BinaryOp::Min, lo, one, span);
+    let along = ba.map(|c| g.binary(BinaryOp::Mul, c, h, span));
+    let off = sub3(g, pa, along, span);
+    let len = length(g, off, span);
+    Ok(Value::Scalar(g.binary(BinaryOp::Sub, len, r, span)))
+}
+
+/// `dot(v, normalize(n)) + d`: the signed distance to a plane.
+fn plane(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of plane")?;
+    let n = args[1].0.vector(args[1].1, "the normal")?;
+    let d = args[2].0.scalar(args[2].1, "the offset")?;
+    let k = unit(g, n, span);
+    let dist = dot(g, v, k, span);
+    Ok(Value::Scalar(g.binary(BinaryOp::Add, dist, d, span)))
+}
+
+/// `box(v, h - r) - r`: a box of outer half extents `h` with edges rounded
+/// by `r`.
+fn round_box(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let r = args[2].0.scalar(args[2].1, "the rounding radius")?;
+    let inner = map(g, &[args[1].0], |g, c| g.binary(BinaryOp::Sub, c[0], r, span));
+    let boxed = box_of(g, &[args[0], (inner, args[1].1)], span)?;
+    let d = boxed.scalar(span, "a box")?;
+    Ok(Value::Scalar(g.binary(BinaryOp::Sub, d, r, span)))
+}
+
+/// `onion(d, t) = |d| - t` (a shell of half thickness `t`), or
+/// `rounded(d, r) = d - r`.
+fn shell(g: &mut Graph, onion: bool, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let d = args[0].0.scalar(args[0].1, "the distance")?;
+    let t = args[1]
+        .0
+        .scalar(args[1].1, if onion { "the thickness" } else { "the radius" })?;
+    let d = if onion { g.unary(UnaryOp::Abs, d, span) } else { d };
+    Ok(Value::Scalar(g.binary(BinaryOp::Sub, d, t, span)))
+}
+
 /// `min` or `max` of all the arguments, componentwise.
 fn fold(g: &mut Graph, op: BinaryOp, args: Args, span: Span) -> Value {
     let vals: Vec<Value> = args.iter().map(|a| a.0).collect();
@@ -223,12 +459,7 @@ fn dot_of(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
 fn cross(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
     let a = args[0].0.vector(args[0].1, "the first argument of cross")?;
     let b = args[1].0.vector(args[1].1, "the second argument of cross")?;
-    let mut term = |i: usize, j: usize| {
-        let p = g.binary(BinaryOp::Mul, a[i], b[j], span);
-        let q = g.binary(BinaryOp::Mul, a[j], b[i], span);
-        g.binary(BinaryOp::Sub, p, q, span)
-    };
-    Ok(Value::Vector([term(1, 2), term(2, 0), term(0, 1)]))
+    Ok(Value::Vector(cross3(g, a, b, span)))
 }
 
 /// `rotate_x`, `rotate_y` or `rotate_z`: about the axis 0, 1 or 2.

@@ -95,9 +95,12 @@ impl<'a> Lowerer<'a> {
         }
     }
 
-    /// Defines a global name, rejecting built-in names and redefinitions.
+    /// Defines a global name, rejecting the built-in values and
+    /// redefinitions. A built-in function's name may be taken: the file's
+    /// definition then stands for it in that file, so that files keep their
+    /// meaning when a built-in is added.
     pub fn define(&mut self, name: &'a Ident, def: Def<'a>, order: usize) -> Result<(), Diagnostic> {
-        if BUILTIN_NAMES.contains(&name.name.as_str()) || builtins::find(&name.name).is_some() {
+        if BUILTIN_NAMES.contains(&name.name.as_str()) {
             return Err(Diagnostic::new(
                 name.span,
                 format!("`{}` is a built-in name and cannot be redefined", name.name),
@@ -186,18 +189,23 @@ impl<'a> Lowerer<'a> {
                             ))
                         }
                     };
-                    let i = match f.name.as_str() {
-                        "x" => 0,
-                        "y" => 1,
-                        "z" => 2,
-                        other => {
+                    let axis = |c: char| match c {
+                        'x' => Some(0),
+                        'y' => Some(1),
+                        'z' => Some(2),
+                        _ => None,
+                    };
+                    let picked: Option<Vec<usize>> = f.name.chars().map(axis).collect();
+                    v = match picked.as_deref() {
+                        Some(&[i]) => Value::Scalar(comps[i]),
+                        Some(&[i, j, k]) => Value::Vector([comps[i], comps[j], comps[k]]),
+                        _ => {
                             return Err(Diagnostic::new(
                                 f.span,
-                                format!("unknown component `.{other}` (use .x, .y or .z)"),
+                                format!("unknown component `.{}` (use .x, .y, .z or three of them)", f.name),
                             ))
                         }
                     };
-                    v = Value::Scalar(comps[i]);
                 }
                 Ok(v)
             }
@@ -352,7 +360,7 @@ impl<'a> Lowerer<'a> {
         for a in args {
             vals.push((self.expr(a, scope)?, a.span));
         }
-        if let Some(builtin) = builtins::find(&name.name) {
+        if let Some(builtin) = builtins::find(&name.name).filter(|_| !self.globals.contains_key(name.name.as_str())) {
             return builtin.call(&mut self.graph, &vals, span);
         }
         let g = self.visible(&name.name, name.span, scope, Kind::Function)?;

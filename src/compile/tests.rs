@@ -100,6 +100,34 @@ fn builtins_follow_the_contract() {
         ("blinn([1, 0, 0], 2)", (-1.0f64).exp()),
         ("pi + tau", 3.0 * std::f64::consts::PI),
         ("abs([x, y, z]).y", 0.7),
+        ("p.zxy.x + 10 * p.zxy.z", 1.1 - 7.0),
+        ("length(p.xxz - [0.3, 0.3, 1.1])", 0.0),
+        (
+            "tan(x) + asin(x) + acos(x) + atan(y)",
+            0.3f64.tan() + 0.3f64.asin() + 0.3f64.acos() + (-0.7f64).atan(),
+        ),
+        ("log(z)", 1.1f64.ln()),
+        ("pow(z, 1.7)", 1.1f64.powf(1.7)),
+        ("floor(y) + 10 * ceil(y) + 100 * round(-2.5)", -1.0 - 300.0),
+        ("fract(y)", 0.3),
+        ("mod(y, 0.5)", 0.3),
+        ("mod(x, -0.2)", -0.1),
+        ("sign(y) + 10 * sign(0)", -1.0),
+        ("step(0.3, x) + 10 * step(0.31, x)", 1.0),
+        ("smoothstep(0, 1, 0.25)", 0.15625),
+        ("smoothstep(0, 1, z)", 1.0),
+        ("normalize([3, 0, 4]).z", 0.8),
+        ("rotate([1, 0, 0], [0, 0, 2], 90).y", 1.0),
+        ("rotate([1, 0, 0], [1, 1, 1], 120).y", 1.0),
+        ("cylinder([0, 0, 0], 0.5, 1)", -0.5),
+        ("cylinder([0, 3, 0], 0.5, 1)", 2.0),
+        ("cylinder([3.5, 5, 0], 0.5, 1)", 5.0),
+        ("capsule([0, 2, 0], [0, 0, 0], [0, 1, 0], 0.5)", 0.5),
+        ("capsule([3, 0.5, 4], [0, 0, 0], [0, 1, 0], 0.5)", 4.5),
+        ("plane([1, 2, 3], [0, 0, -2], 1)", -2.0),
+        ("round_box([2, 0, 0], [1, 1, 1], 0.25)", 1.0),
+        ("round_box([2, 2, 0], [1, 1, 1], 0.25)", 2f64.sqrt() * 1.25 - 0.25),
+        ("onion(-0.5, 0.1) + rounded(2, 0.5)", 0.4 + 1.5),
     ];
     for (e, want) in cases {
         let got = f(&format!("surface {e};"), p);
@@ -278,9 +306,9 @@ fn suggestions_are_of_the_kind_the_name_is_used_as() {
             .nth(1)
             .map(|r| r.split('`').next().unwrap_or_default().to_string())
     };
-    // A call is offered functions only: not the constant `tau` for `tan`,
+    // A call is offered functions only: not the constant `tau` for `tauu`,
     // nor the `let` for a misspelt call; a user function or a blob set, yes.
-    assert_eq!(suggests("surface tan(x);"), None);
+    assert_eq!(suggests("surface tauu(x);"), None);
     assert_eq!(suggests("let radius = 1;\nsurface radiu(p);"), None);
     assert_eq!(
         suggests("fn ring(q) = length(q) - 1;\nsurface rign(p);").as_deref(),
@@ -427,7 +455,10 @@ fn error_missing_and_second_surface() {
 fn error_redefinition_and_builtin_names() {
     assert!(err("let a = 1; let a = 2; surface x;").contains("`a` is already defined"));
     assert!(err("let x = 1; surface x;").contains("`x` is a built-in name"));
-    assert!(err("fn sphere(v) = 1; surface x;").contains("built-in name"));
+    // A file's own definition stands for a built-in function of its name.
+    assert_eq!(f("fn sphere(v) = 1; surface sphere(p);", [0.0; 3]), 1.0);
+    assert_eq!(f("let round = 2; surface round + floor(x);", [0.5, 0.0, 0.0]), 2.0);
+    assert!(err("let round = 2; surface round(x);").contains("`round` is a value, not a function"));
 }
 
 #[test]

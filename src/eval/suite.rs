@@ -619,6 +619,26 @@ pub(crate) fn expr() -> impl Strategy<Value = String> {
             (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("rotate_y([{a}, {b}, z], 30).x")),
             (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("dot([{a}, {b}, z], [x, {a}, 1])")),
             (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("cross([{a}, y, z], [1, {b}, x]).y")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("atan2({a}, {b})")),
+            inner.clone().prop_map(|a| format!("atan({a})")),
+            inner.clone().prop_map(|a| format!("pow(1.5 + abs({a}), 1.5)")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("mod({a}, 0.7) + fract({b})")),
+            inner
+                .clone()
+                .prop_map(|a| format!("floor({a}) + ceil({a}) + round({a}) + sign({a})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("step({a}, {b})")),
+            inner.clone().prop_map(|a| format!("smoothstep(-0.5, 0.8, {a})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("rotate([{a}, {b}, z], [1, 2, 2], 50).y")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("cylinder([{a}, y, {b}], 0.5, 0.6)")),
+            (inner.clone(), inner.clone())
+                .prop_map(|(a, b)| format!("capsule([{a}, {b}, z], [-0.5, 0, 0], [0.4, 0.3, 0.2], 0.2)")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("round_box([{a}, y, {b}], [0.5, 0.4, 0.6], 0.1)")),
+            (inner.clone(), inner.clone())
+                .prop_map(|(a, b)| format!("onion(plane([{a}, {b}, z], [1, 1, 0], 0.2), 0.1)")),
+            inner.clone().prop_map(|a| format!("normalize([1 + abs({a}), y, z]).x")),
+            inner
+                .clone()
+                .prop_map(|a| format!("length([{a}, y, z].zxy - [0.2, 0, 0])")),
         ]
     })
 }

@@ -192,7 +192,9 @@ fn round_by_tape<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &TapeEval
 fn by_tape<P: Probe>(probes: &[P], shared: &P::Shared) -> Vec<(TapeId, u32)> {
     let wanted = || {
         let probes = probes.iter().enumerate();
-        probes.filter(|(_, p)| p.segment(shared).is_none()).map(|(k, p)| (p.tape(), k as u32))
+        probes
+            .filter(|(_, p)| p.segment(shared).is_none())
+            .map(|(k, p)| (p.tape(), k as u32))
     };
     let mut start = Vec::new();
     for (id, _) in wanted() {

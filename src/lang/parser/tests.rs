@@ -612,6 +612,7 @@ fn components() {
     assert_eq!(sxs("[1,2,3].y"), "(comp [1 2 3] y)");
     assert_eq!(sxs("(p + q).x"), "(comp (sum p + q) x)");
     assert_eq!(sxs("p .y"), "(comp p y)");
+    assert_eq!(sxs("p.zxy.x"), "(comp p zxy x)");
 }
 
 #[test]
@@ -620,14 +621,14 @@ fn only_x_y_z_are_components() {
         "surface v.w;",
         1,
         10,
-        "expected `.x`, `.y` or `.z`, found `.w`",
+        "expected `.x`, `.y`, `.z` or three of them (`.zxy`), found `.w`",
         "  | surface v.w;\n  |          ^^",
     );
     fails(
         "surface p.xy;",
         1,
         10,
-        "expected `.x`, `.y` or `.z`, found `.xy`",
+        "expected `.x`, `.y`, `.z` or three of them (`.zxy`), found `.xy`",
         "  | surface p.xy;\n  |          ^^^",
     );
     fails(
