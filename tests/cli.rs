@@ -593,14 +593,30 @@ fn a_render_is_the_same_on_any_number_of_threads() {
         assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
         let (image, json) = (std::fs::read(&png).unwrap(), std::fs::read_to_string(&stats).unwrap());
         let _ = (std::fs::remove_file(&png), std::fs::remove_file(&stats));
+        assert!(json.contains("\"bound_search_timed_out\": false"), "{json}");
         let keys = ["lipschitz", "evaluations", "local_cells", "segment_jets"];
         (image, keys.map(|k| json_number(&json, k).expect(k)))
     };
     let one = render("1");
     assert!(one.1[1] > 0.0, "it evaluated f");
-    for threads in ["2", "3"] {
+    // And with a CPU hog beside it: a loaded machine gives the same render.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let hogs: Vec<_> = (0..3)
+        .map(|_| {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                let mut x = 1u64;
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+                }
+            })
+        })
+        .collect();
+    for threads in ["1", "2", "3"] {
         let other = render(threads);
         assert_eq!(other.1, one.1, "{threads} threads: {:?} against {:?}", other.1, one.1);
         assert!(other.0 == one.0, "{threads} threads drew another image");
     }
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    hogs.into_iter().for_each(|h| h.join().unwrap());
 }

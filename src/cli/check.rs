@@ -13,8 +13,9 @@ use crate::lipschitz::{empirical_max, global_bound, SearchOptions, SAMPLES};
 const CHECK_UNITS: f64 = 8.0e7;
 
 /// The time after which the search stops anyway (a tape whose jets cost far
-/// more than their units say).
-const CHECK_BACKSTOP: std::time::Duration = std::time::Duration::from_secs(30);
+/// more than their units say), with a warning: a safety net far beyond what
+/// the budget takes, since a bound that time ended differs between runs.
+const CHECK_BACKSTOP: std::time::Duration = std::time::Duration::from_secs(120);
 
 /// Arguments of `imp check`.
 #[derive(clap::Args, Debug)]
@@ -77,6 +78,9 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
         ..SearchOptions::default()
     };
     let bound = global_bound(&s.tape, lo, hi, opts);
+    if bound.timed_out {
+        errln!("{}", super::render::backstop_warning(CHECK_BACKSTOP, bound.cells));
+    }
     let sample = empirical_max(&s.tape, lo, hi, a.samples, bound.sampled);
     let sampled = sample.max;
     if sample.defined == 0 {
@@ -126,6 +130,7 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             ("bounds", Json::obj([("lo", Json::nums(&lo)), ("hi", Json::nums(&hi))])),
             ("cells", Json::Num(bound.cells as f64)),
             ("converged", Json::Bool(bound.converged)),
+            ("timed_out", Json::Bool(bound.timed_out)),
         ]);
         outln!("{j}");
     } else {
@@ -136,10 +141,10 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
                 "automatic   {} ({} cells{})",
                 super::six_places(v),
                 bound.cells,
-                if bound.converged {
-                    ", converged"
-                } else {
-                    ", budget reached"
+                match (bound.converged, bound.timed_out) {
+                    (true, _) => ", converged",
+                    (false, false) => ", budget reached",
+                    (false, true) => ", stopped by time",
                 }
             ),
             None => outln!("automatic   unbounded"),

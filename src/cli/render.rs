@@ -103,18 +103,42 @@ fn parse_region(s: &str) -> Result<Rect, String> {
     }
 }
 
+/// The pixels of the image a render is a part of: its bound search is that
+/// image's, so that every tile steps by the same bound.
+fn render_pixels(a: &RenderArgs) -> u64 {
+    u64::from(a.size.0) * u64::from(a.size.1)
+}
+
+/// The bound a render steps by, and how it was found.
+struct ChosenBound {
+    /// The bound.
+    value: f64,
+    /// `flag`, `declared` or `automatic` (the stats' `lipschitz_source`).
+    source: &'static str,
+    /// Seconds spent on the automatic bound's search.
+    seconds: f64,
+    /// Whether the search's time backstop ended it (the bound may then
+    /// differ from run to run).
+    timed_out: bool,
+}
+
 /// Chooses the bound: `--lipschitz`, else the file's, else the automatic one.
-/// Returns the bound, where it came from, and the seconds spent computing it.
+/// A search that its time backstop ended (not one ended by `--time-limit`,
+/// which the user asked for) is reported on stderr.
 fn choose_bound(
     a: &RenderArgs,
     loaded: &super::input::Loaded,
     time_limit: Option<Duration>,
-) -> Result<(f64, &'static str, f64), CliError> {
+) -> Result<ChosenBound, CliError> {
     let s = &loaded.surface;
     let t = Instant::now();
     let auto = || {
-        let opts = bound_search_options(a.bound, u64::from(a.size.0) * u64::from(a.size.1), time_limit);
-        global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts)
+        let opts = bound_search_options(a.bound, render_pixels(a), time_limit);
+        let b = global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts);
+        if b.timed_out && time_limit.is_none() {
+            errln!("{}", backstop_warning(opts.time_limit, b.cells));
+        }
+        b
     };
     super::check_lipschitz_flag(a.lipschitz)?;
     // A bound given by hand is used as given, with a warning where the
@@ -146,11 +170,21 @@ fn choose_bound(
             };
             errln!("{place}{}", crate::compile::low_bound_warning(what, l, against, v));
         }
-        return Ok((l, source, t.elapsed().as_secs_f64()));
+        return Ok(ChosenBound {
+            value: l,
+            source,
+            seconds: t.elapsed().as_secs_f64(),
+            timed_out: b.timed_out,
+        });
     }
     let b = auto();
     match b.for_tracing() {
-        Some(v) => Ok((v, "automatic", t.elapsed().as_secs_f64())),
+        Some(v) => Ok(ChosenBound {
+            value: v,
+            source: "automatic",
+            seconds: t.elapsed().as_secs_f64(),
+            timed_out: b.timed_out,
+        }),
         None => {
             let at = b.culprit.map_or(String::new(), |(_, span)| {
                 format!(
@@ -167,6 +201,17 @@ fn choose_bound(
             )))
         }
     }
+}
+
+/// The warning of a bound search that its time backstop ended: a safety
+/// net for tapes whose jets cost far more than their budget assumes.
+pub(crate) fn backstop_warning(limit: Duration, cells: usize) -> String {
+    format!(
+        "warning: the automatic bound's search stopped at its time backstop ({:.0} s, {cells} cells): \
+         the bound is sound but looser, and may differ from run to run; pass the bound of `imp check` \
+         as --lipschitz for a render that is the same everywhere",
+        limit.as_secs_f64()
+    )
 }
 
 /// Image formats imp does not write, by file extension: such a name would
@@ -312,7 +357,8 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     let time_limit = super::seconds_flag("--time-limit", a.time_limit)?;
     check_outputs(&a)?;
     let loaded = load(&a.surface.file, a.surface.bounds)?;
-    let (lipschitz, source, bound_s) = choose_bound(&a, &loaded, time_limit)?;
+    let chosen = choose_bound(&a, &loaded, time_limit)?;
+    let (lipschitz, source, bound_s) = (chosen.value, chosen.source, chosen.seconds);
     let (w, h) = a.size;
     let surface = &loaded.surface;
     let field = TapeField::new(surface);
@@ -425,6 +471,7 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
         }
         j.set("lipschitz_source", Json::Str(source.to_string()));
         j.set("bound_s", Json::Num(bound_s));
+        j.set("bound_search_timed_out", Json::Bool(chosen.timed_out));
         j.set("evaluations_per_pixel", Json::Num(s.evaluations_per_pixel()));
         j.set("hit_pixels", Json::Num(hits as f64));
         j.set("tape_ops", Json::Num(surface.tape.len() as f64));

@@ -71,6 +71,9 @@ pub struct Bound {
     pub cells: usize,
     /// True when the tolerance was reached (not the cell or time budget).
     pub converged: bool,
+    /// True when the time budget ended the search: the bound is sound but
+    /// may differ from run to run, unlike one ended by cells or units.
+    pub timed_out: bool,
 }
 
 impl Bound {
@@ -203,12 +206,9 @@ pub fn global_bound(tape: &Tape, lo: [f64; 3], hi: [f64; 3], opts: SearchOptions
                 None => checkpoint = Some((cells, top.upper)),
             }
         }
-        let out_of_budget = too_small
-            || stalled
-            || cells >= opts.max_cells
-            || cells as f64 * cost >= opts.max_units
-            || start.elapsed() >= opts.time_limit;
-        if done || unbounded || out_of_budget {
+        let out_of_work = too_small || stalled || cells >= opts.max_cells || cells as f64 * cost >= opts.max_units;
+        let timed_out = !(done || unbounded || out_of_work) && start.elapsed() >= opts.time_limit;
+        if done || unbounded || out_of_work || timed_out {
             let value = top.upper.is_finite().then_some(top.upper.max(sampled));
             let culprit = match value {
                 Some(_) => None,
@@ -220,6 +220,7 @@ pub fn global_bound(tape: &Tape, lo: [f64; 3], hi: [f64; 3], opts: SearchOptions
                 sampled,
                 cells,
                 converged: done,
+                timed_out,
             };
         }
         // Split the worst few cells at once, evaluating their children in parallel.
@@ -247,6 +248,7 @@ pub fn global_bound(tape: &Tape, lo: [f64; 3], hi: [f64; 3], opts: SearchOptions
         sampled,
         cells,
         converged: true,
+        timed_out: false,
     }
 }
 
@@ -265,6 +267,32 @@ mod tests {
             ..SearchOptions::default()
         };
         global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts)
+    }
+
+    #[test]
+    fn a_search_says_whether_time_or_its_budget_ended_it() {
+        let s = compile_source("surface (x^3 + y^3 + z^3 - 1) / (1 + x^2 + y^2 + z^2);").expect("compiles");
+        let run = |max_cells, time_limit| {
+            let opts = SearchOptions {
+                max_cells,
+                time_limit,
+                ..SearchOptions::default()
+            };
+            global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts)
+        };
+        let by_cells = run(500, Duration::from_secs(60));
+        assert!(!by_cells.timed_out && !by_cells.converged && by_cells.cells >= 500);
+        assert_eq!(
+            by_cells,
+            run(500, Duration::from_secs(60)),
+            "cells end it at the same cell"
+        );
+        let by_time = run(400_000, Duration::ZERO);
+        assert!(by_time.timed_out && !by_time.converged);
+        assert!(
+            by_time.value.unwrap() >= by_cells.value.unwrap(),
+            "fewer cells, a looser bound"
+        );
     }
 
     #[test]

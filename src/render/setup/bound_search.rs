@@ -35,11 +35,13 @@ const GLOBAL_SEARCH_UNITS: f64 = 6.0e7;
 
 /// A search whose budgets of cells and units take longer than this, per
 /// [`LOCAL_SEARCH_PIXELS`] (a tape whose jets cost far more than their units
-/// say, or a slow machine), stops by time; at most [`MAX_BACKSTOP`].
-const LOCAL_SEARCH_BACKSTOP: Duration = Duration::from_secs(1);
+/// say), stops by time; at most [`MAX_BACKSTOP`]. A safety net only: it
+/// lies far beyond what the budgets take on a loaded machine (a bound that
+/// time ended differs from run to run), and `imp render` says when it fires.
+const LOCAL_SEARCH_BACKSTOP: Duration = Duration::from_secs(15);
 
 /// The longest backstop: that of `--bound global` and of large images.
-const MAX_BACKSTOP: Duration = Duration::from_secs(10);
+const MAX_BACKSTOP: Duration = Duration::from_secs(60);
 
 /// The search stops once doubling its cells tightened the bound by less than
 /// this factor (noise: the whole budget bought 0 to 4 %).
@@ -113,7 +115,7 @@ mod tests {
             opts(BoundMode::Global, small, Some(0.5)).time_limit,
             Duration::from_millis(250)
         );
-        assert_eq!(opts(BoundMode::Local, small, Some(10.0)).time_limit, local.time_limit);
+        assert_eq!(opts(BoundMode::Local, small, Some(40.0)).time_limit, local.time_limit);
         assert_eq!(opts(BoundMode::Local, small, Some(0.0)).time_limit, Duration::ZERO);
     }
 }
