@@ -620,3 +620,50 @@ fn a_render_is_the_same_on_any_number_of_threads() {
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     hogs.into_iter().for_each(|h| h.join().unwrap());
 }
+
+#[test]
+fn params_and_time_change_the_surface_and_its_bound() {
+    let file = TempFile::new(
+        "params.imp",
+        "param k = 1 in [0.5, 4];\nsurface k * (length(p) - 0.5 - 0.25 * sin(3 * t));\n",
+    );
+    let check = |extra: &[&str]| {
+        let mut args = vec!["check", file.path(), "--json"];
+        args.extend_from_slice(extra);
+        let o = imp(&args, "");
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        stdout(&o)
+    };
+    let base = check(&[]);
+    let steeper = check(&["--param", "k=3"]);
+    let (l0, l3) = (
+        json_number(&base, "lipschitz").unwrap(),
+        json_number(&steeper, "lipschitz").unwrap(),
+    );
+    assert!((l3 / l0 - 3.0).abs() < 0.05, "k = 3 triples the bound: {l0} -> {l3}");
+    assert!(steeper.contains("\"params\": {\"k\": 3}"), "{steeper}");
+    let eval = |extra: &[&str]| {
+        let mut args = vec!["eval", file.path()];
+        args.extend_from_slice(extra);
+        let o = imp(&args, "0 0 0\n");
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        stdout(&o).split_whitespace().next().unwrap().parse::<f64>().unwrap()
+    };
+    assert!((eval(&[]) + 0.5).abs() < 1e-12);
+    let t = 0.5f64;
+    let want = 2.0 * (-0.5 - 0.25 * (3.0 * t).sin());
+    assert!((eval(&["--time", "0.5", "--param", "k=2"]) - want).abs() < 1e-12);
+    // Out of its range, unknown or malformed: clear errors, exit 2.
+    for (args, says) in [
+        (vec!["--param", "k=5"], "outside the range [0.5, 4]"),
+        (vec!["--param", "q=1"], "has no `param q`"),
+        (vec!["--param", "k"], "NAME=VALUE"),
+        (vec!["--time", "nan"], "finite number"),
+    ] {
+        let mut all = vec!["check", file.path()];
+        all.extend(args);
+        let o = imp(&all, "");
+        assert_eq!(o.status.code(), Some(2), "{all:?}");
+        assert!(stderr(&o).contains(says), "{all:?}: {}", stderr(&o));
+    }
+}

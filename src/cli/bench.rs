@@ -91,7 +91,7 @@ pub fn run(a: BenchArgs) -> Result<u8, CliError> {
     if a.threads.is_some_and(|t| t > MAX_THREADS) {
         return Err(CliError::Usage(format!("--threads must be at most {MAX_THREADS}")));
     }
-    let l = load(&a.surface.file, a.surface.bounds)?;
+    let l = load(&a.surface)?;
     let tape = &l.surface.tape;
     let points = a
         .points

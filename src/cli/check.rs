@@ -60,7 +60,7 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             a.samples
         )));
     }
-    let l = match load(&a.surface.file, a.surface.bounds) {
+    let l = match load(&a.surface) {
         Ok(l) => l,
         Err(e) => {
             if a.json {
@@ -131,6 +131,8 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             ("cells", Json::Num(bound.cells as f64)),
             ("converged", Json::Bool(bound.converged)),
             ("timed_out", Json::Bool(bound.timed_out)),
+            ("time", Json::Num(a.surface.time.unwrap_or(0.0))),
+            ("params", s.params_json()),
         ]);
         outln!("{j}");
     } else {

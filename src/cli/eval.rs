@@ -53,7 +53,7 @@ pub fn run(a: EvalArgs) -> Result<u8, CliError> {
         }
         (f, pts) => (read_text(f)?, read_text(pts.unwrap_or("-"))?, f.to_string()),
     };
-    let loaded = compile_text(&name, &source, a.surface.bounds)?;
+    let loaded = compile_text(&name, &source, &a.surface)?;
     let tape = &loaded.surface.tape;
     let mut values = PointEval::new(tape);
     let mut grads = GradEval::new(tape);

@@ -1,7 +1,7 @@
 //! Loading a surface from a `.imp` or `.vm` file, or from stdin.
 
-use super::CliError;
-use crate::compile::{compile_named, Bounds, Surface};
+use super::{CliError, SurfaceArgs};
+use crate::compile::{compile_named_with, Bounds, Inputs, Surface};
 use crate::lang::decode_source;
 use std::io::Read;
 
@@ -31,10 +31,25 @@ pub fn read_text(path: &str) -> Result<String, CliError> {
 
 /// Compiles `text`, read from `name`: the `.vm` format where
 /// [`is_vm`](crate::compile::is_vm) says so (a name ending in `.vm`, or
-/// standard input by its content), else the `.imp` language. `bounds`
-/// overrides the file's bounds.
-pub fn compile_text(name: &str, text: &str, bounds: Option<Bounds>) -> Result<Loaded, CliError> {
-    let mut surface = compile_named(name, text).map_err(|d| CliError::Source(Box::new(d.locate(name, text))))?;
+/// standard input by its content), else the `.imp` language, with the
+/// time and parameters of `args`, whose bounds override the file's.
+pub fn compile_text(name: &str, text: &str, args: &SurfaceArgs) -> Result<Loaded, CliError> {
+    compile_with_inputs(name, text, args.bounds, &args.inputs())
+}
+
+/// [`compile_text`] with the time and parameters of `inputs`; a parameter
+/// the file does not declare is an error.
+pub fn compile_with_inputs(
+    name: &str,
+    text: &str,
+    bounds: Option<Bounds>,
+    inputs: &Inputs,
+) -> Result<Loaded, CliError> {
+    let mut surface =
+        compile_named_with(name, text, inputs).map_err(|d| CliError::Source(Box::new(d.locate(name, text))))?;
+    if let Some(message) = surface.unknown_param(name, inputs) {
+        return Err(CliError::Usage(message));
+    }
     if let Some(b) = bounds {
         surface.bounds = b;
     }
@@ -45,10 +60,40 @@ pub fn compile_text(name: &str, text: &str, bounds: Option<Bounds>) -> Result<Lo
     })
 }
 
-/// Reads and compiles `path`.
-pub fn load(path: &str, bounds: Option<Bounds>) -> Result<Loaded, CliError> {
-    let text = read_text(path)?;
-    compile_text(path, &text, bounds)
+/// Reads and compiles the file of `args`.
+pub fn load(args: &SurfaceArgs) -> Result<Loaded, CliError> {
+    let text = read_text(&args.file)?;
+    compile_text(&args.file, &text, args)
+}
+
+/// Parses `--time`: a finite number.
+pub fn parse_time(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(t) if t.is_finite() => Ok(t),
+        _ => Err(format!("the time must be a finite number, found `{s}`")),
+    }
+}
+
+/// Parses `NAME=VALUE` of `--param`.
+pub fn parse_param(s: &str) -> Result<(String, f64), String> {
+    let (name, value) = s
+        .split_once('=')
+        .ok_or_else(|| format!("a parameter is NAME=VALUE, e.g. r=0.4, found `{s}`"))?;
+    let name = name.trim();
+    let is_name = name.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_')
+        && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+    if !is_name {
+        return Err(format!(
+            "a parameter's name is a name of the file, found `{name}` in `{s}`"
+        ));
+    }
+    match value.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok((name.to_string(), v)),
+        _ => Err(format!(
+            "a parameter's value is a finite number, found `{}` in `{s}`",
+            value.trim()
+        )),
+    }
 }
 
 /// Parses `WxH`.

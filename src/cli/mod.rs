@@ -89,6 +89,22 @@ pub struct SurfaceArgs {
     /// Override the bounds box: x0,y0,z0,x1,y1,z1.
     #[arg(long, value_parser = input::parse_bounds, allow_hyphen_values = true)]
     pub bounds: Option<Bounds>,
+    /// The time `t` of the file (default 0).
+    #[arg(long, value_parser = input::parse_time, allow_hyphen_values = true)]
+    pub time: Option<f64>,
+    /// Set the file's `param NAME` to VALUE (repeatable).
+    #[arg(long = "param", value_name = "NAME=VALUE", value_parser = input::parse_param, allow_hyphen_values = true)]
+    pub params: Vec<(String, f64)>,
+}
+
+impl SurfaceArgs {
+    /// The time and parameters given.
+    pub fn inputs(&self) -> crate::compile::Inputs {
+        crate::compile::Inputs {
+            time: self.time.unwrap_or(0.0),
+            params: self.params.clone(),
+        }
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -184,7 +200,7 @@ fn run(cli: Cli) -> Result<u8, CliError> {
         Command::Check(a) => check::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Tape(a) => {
-            let l = input::load(&a.surface.file, a.surface.bounds)?;
+            let l = input::load(&a.surface)?;
             write_stdout(format_args!("{}", l.surface.tape.disassemble()))?;
             Ok(0)
         }

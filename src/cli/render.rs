@@ -356,7 +356,7 @@ fn same_file(a: &Path, b: &Path) -> bool {
 pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     let time_limit = super::seconds_flag("--time-limit", a.time_limit)?;
     check_outputs(&a)?;
-    let loaded = load(&a.surface.file, a.surface.bounds)?;
+    let loaded = load(&a.surface)?;
     let chosen = choose_bound(&a, &loaded, time_limit)?;
     let (lipschitz, source, bound_s) = (chosen.value, chosen.source, chosen.seconds);
     let (w, h) = a.size;
@@ -475,6 +475,8 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
         j.set("evaluations_per_pixel", Json::Num(s.evaluations_per_pixel()));
         j.set("hit_pixels", Json::Num(hits as f64));
         j.set("tape_ops", Json::Num(surface.tape.len() as f64));
+        j.set("time", Json::Num(a.surface.time.unwrap_or(0.0)));
+        j.set("params", surface.params_json());
         // A tape always has a mean length: the whole tape's when nothing ran.
         j.set(
             "mean_tape_len",

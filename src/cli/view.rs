@@ -40,6 +40,7 @@ pub fn run(a: ViewArgs) -> Result<u8, CliError> {
         path: PathBuf::from(&a.surface.file),
         bounds: a.surface.bounds,
         lipschitz: a.lipschitz,
+        inputs: a.surface.inputs(),
         width: a.size.0,
         height: a.size.1,
         quit_after,

@@ -64,9 +64,17 @@ pub struct Lowerer<'a> {
     /// Every name the file defines anywhere, to tell "used before its
     /// definition" from "unknown".
     pub declared: std::collections::HashSet<&'a str>,
+    /// The value of the time `t`.
+    pub time: f64,
+    /// Whether some expression used the time.
+    pub uses_time: bool,
     depth: usize,
     work: usize,
 }
+
+/// The name of the time, set from outside the file (`--time`); unlike the
+/// built-in names, a file may define its own `t`, which then stands for it.
+pub const TIME: &str = "t";
 
 /// Built-in variable and constant names.
 pub const BUILTIN_NAMES: &[&str] = &["x", "y", "z", "p", "pi", "tau"];
@@ -90,6 +98,8 @@ impl<'a> Lowerer<'a> {
             graph: Graph::seeded(seed),
             globals: HashMap::new(),
             declared: Default::default(),
+            time: 0.0,
+            uses_time: false,
             depth: 0,
             work: 0,
         }
@@ -228,6 +238,10 @@ impl<'a> Lowerer<'a> {
             }
             "pi" => return Ok(Value::Scalar(self.graph.constant_node(std::f64::consts::PI, span))),
             "tau" => return Ok(Value::Scalar(self.graph.constant_node(std::f64::consts::TAU, span))),
+            _ if self.is_time(name) => {
+                self.uses_time = true;
+                return Ok(Value::Scalar(self.graph.constant_node(self.time, span)));
+            }
             _ => {}
         }
         let g = self.visible(name, span, scope, Kind::Value)?;
@@ -242,6 +256,11 @@ impl<'a> Lowerer<'a> {
                 format!("`{name}` is a blob set: call it with a point, as `{name}(p)`"),
             )),
         }
+    }
+
+    /// Whether `name` is the time: `t`, where the file defines no `t` of its own.
+    fn is_time(&self, name: &str) -> bool {
+        name == TIME && !self.declared.contains(TIME)
     }
 
     /// The global `name`, used as `kind`, if the scope may see it, else the
@@ -285,7 +304,7 @@ impl<'a> Lowerer<'a> {
             match &e.kind {
                 ExprKind::Num(_) => {}
                 ExprKind::Name(n) => {
-                    if !is_param(n) && !BUILTIN_NAMES.contains(&n.as_str()) {
+                    if !is_param(n) && !BUILTIN_NAMES.contains(&n.as_str()) && !self.is_time(n) {
                         self.visible(n, e.span, &scope, Kind::Value)?;
                     }
                 }
@@ -334,6 +353,7 @@ impl<'a> Lowerer<'a> {
                 .copied()
                 .chain(scope.named.iter().map(|p| p.name.as_str()))
                 .chain(BUILTIN_NAMES.iter().copied())
+                .chain([TIME].into_iter().filter(|n| self.is_time(n)))
                 .chain(globals.map(|(n, _)| *n))
                 .collect(),
             Kind::Function => builtins::TABLE

@@ -16,7 +16,7 @@ mod tests;
 mod value;
 mod vm;
 
-pub use surface::{Bounds, CameraSpec, LightSpec, Surface, DEFAULT_BOUNDS};
+pub use surface::{Bounds, CameraSpec, Inputs, LightSpec, Param, Surface, DEFAULT_BOUNDS};
 pub use vm::compile_vm;
 
 use crate::json::Number;
@@ -114,28 +114,50 @@ pub fn low_bound_warning(what: &str, given: f64, against: &str, computed: f64) -
 /// Compiles a source text read from the file `name`: the `.vm` tape format
 /// when [`is_vm`], else the `.imp` language.
 pub fn compile_named(name: &str, text: &str) -> Result<Surface, Diagnostic> {
+    compile_named_with(name, text, &Inputs::default())
+}
+
+/// [`compile_named`] with the time and `param` values of `inputs` (a `.vm`
+/// tape has neither: it ignores them).
+pub fn compile_named_with(name: &str, text: &str, inputs: &Inputs) -> Result<Surface, Diagnostic> {
     if is_vm(name, text) {
         compile_vm(text)
     } else {
-        compile_source(text)
+        compile_source_with(text, inputs)
     }
 }
 
 /// Parses and compiles a `.imp` source text.
 pub fn compile_source(source: &str) -> Result<Surface, Diagnostic> {
-    let program = lang::parse(source)?;
-    compile(&program)
+    compile_source_with(source, &Inputs::default())
 }
 
-/// Compiles a parsed program.
+/// [`compile_source`] with the time and `param` values of `inputs`.
+pub fn compile_source_with(source: &str, inputs: &Inputs) -> Result<Surface, Diagnostic> {
+    let program = lang::parse(source)?;
+    compile_with(&program, inputs)
+}
+
+/// Compiles a parsed program (at time 0, every `param` at its default).
 pub fn compile(program: &Program) -> Result<Surface, Diagnostic> {
+    compile_with(program, &Inputs::default())
+}
+
+/// Compiles a parsed program with the time and `param` values of `inputs`.
+pub fn compile_with(program: &Program, inputs: &Inputs) -> Result<Surface, Diagnostic> {
     let seed = find_seed(program)?;
     let mut l = Lowerer::new(seed);
+    l.time = inputs.time;
     for stmt in &program.stmts {
-        if let StmtKind::Let { name, .. } | StmtKind::Fn { name, .. } | StmtKind::Blobs { name, .. } = &stmt.kind {
+        if let StmtKind::Let { name, .. }
+        | StmtKind::Fn { name, .. }
+        | StmtKind::Blobs { name, .. }
+        | StmtKind::Param { name, .. } = &stmt.kind
+        {
             l.declared.insert(&name.name);
         }
     }
+    let mut params = Vec::new();
     let mut settings = Settings::default();
     let mut surface: Option<(Value, Span)> = None;
     let no_params = HashMap::new();
@@ -167,6 +189,18 @@ pub fn compile(program: &Program) -> Result<Surface, Diagnostic> {
             StmtKind::Blobs { name, kernel, blobs } => {
                 let index = l.blob_set(kernel.as_ref(), blobs, &scope)?;
                 l.define(name, Def::Blobs(index), order)?;
+            }
+            StmtKind::Param { name, default, range } => {
+                let given = inputs
+                    .params
+                    .iter()
+                    .rev()
+                    .find(|(n, _)| *n == name.name)
+                    .map(|&(_, v)| v);
+                let p = param(&mut l, stmt.span, name, default, range.as_ref(), given, &scope)?;
+                let node = l.graph.constant_node(p.value, name.span);
+                l.define(name, Def::Value(Value::Scalar(node)), order)?;
+                params.push(p);
             }
             StmtKind::Surface(e) => {
                 if surface.is_some() {
@@ -204,6 +238,87 @@ pub fn compile(program: &Program) -> Result<Surface, Diagnostic> {
         color: settings.color,
         background: settings.background,
         seed,
+        params,
+        uses_time: l.uses_time,
+    })
+}
+
+/// The `param` statement `name = default [in [low, high]]` (the whole
+/// statement at `span`) with the value `given` from outside, if any: the
+/// value it compiles to. The default and the given value must be finite
+/// and, with a range, in it.
+fn param(
+    l: &mut Lowerer,
+    span: Span,
+    name: &lang::ast::Ident,
+    default: &Expr,
+    range: Option<&(Expr, Expr)>,
+    given: Option<f64>,
+    scope: &Scope,
+) -> Result<Param, Diagnostic> {
+    let mut number = |e: &Expr, what: &str| -> Result<f64, Diagnostic> {
+        let v = l.expr(e, scope)?.constant_scalar(&l.graph, e.span, what)?;
+        match v.is_finite() {
+            true => Ok(v),
+            false => Err(Diagnostic::new(
+                e.span,
+                format!("{what} must be finite, found {}", Number(v)),
+            )),
+        }
+    };
+    let value = number(default, "a parameter's default")?;
+    let range = match range {
+        Some((lo, hi)) => {
+            let r = (number(lo, "a parameter's range")?, number(hi, "a parameter's range")?);
+            if r.0 > r.1 {
+                return Err(Diagnostic::new(
+                    Span::new(lo.span.start, hi.span.end),
+                    format!(
+                        "the range's low end {} is above its high end {}",
+                        Number(r.0),
+                        Number(r.1)
+                    ),
+                ));
+            }
+            if !(r.0..=r.1).contains(&value) {
+                return Err(Diagnostic::new(
+                    default.span,
+                    format!(
+                        "the default {} of `{}` lies outside its range [{}, {}]",
+                        Number(value),
+                        name.name,
+                        Number(r.0),
+                        Number(r.1)
+                    ),
+                ));
+            }
+            Some(r)
+        }
+        None => None,
+    };
+    if let Some(g) = given {
+        let outside = range.filter(|r| !(r.0..=r.1).contains(&g));
+        if !g.is_finite() || outside.is_some() {
+            let why = match outside {
+                Some(r) => format!(
+                    "outside the range [{}, {}] of `{}`",
+                    Number(r.0),
+                    Number(r.1),
+                    name.name
+                ),
+                None => "not a finite number".to_string(),
+            };
+            return Err(Diagnostic::new(
+                span,
+                format!("--param {}={} is {why}", name.name, Number(g)),
+            ));
+        }
+    }
+    Ok(Param {
+        name: name.name.clone(),
+        value: given.unwrap_or(value),
+        default: value,
+        range,
     })
 }
 
@@ -350,7 +465,11 @@ impl Settings {
                 self.background = Some(vector(l, e, "the background colour")?);
             }
             StmtKind::Seed(_) => {}
-            StmtKind::Let { .. } | StmtKind::Fn { .. } | StmtKind::Blobs { .. } | StmtKind::Surface(_) => {
+            StmtKind::Let { .. }
+            | StmtKind::Fn { .. }
+            | StmtKind::Blobs { .. }
+            | StmtKind::Surface(_)
+            | StmtKind::Param { .. } => {
                 unreachable!("handled by compile")
             }
         }

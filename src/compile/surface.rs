@@ -79,4 +79,58 @@ pub struct Surface {
     pub background: Option<[f64; 3]>,
     /// Noise seed.
     pub seed: u64,
+    /// The file's `param` statements, with the values compiled in.
+    pub params: Vec<Param>,
+    /// Whether f or a setting uses the time `t`.
+    pub uses_time: bool,
+}
+
+impl Surface {
+    /// The values of the file's parameters, by name, for stats and reports.
+    pub fn params_json(&self) -> crate::json::Json {
+        crate::json::Json::obj(
+            self.params
+                .iter()
+                .map(|p| (p.name.clone(), crate::json::Json::Num(p.value))),
+        )
+    }
+
+    /// The error for a parameter of `inputs` that this surface, compiled
+    /// from the file `name`, does not declare, if any.
+    pub fn unknown_param(&self, name: &str, inputs: &Inputs) -> Option<String> {
+        let (unknown, _) = inputs
+            .params
+            .iter()
+            .find(|(n, _)| !self.params.iter().any(|p| p.name == *n))?;
+        let names: Vec<String> = self.params.iter().map(|p| format!("`{}`", p.name)).collect();
+        let has = match names.is_empty() {
+            true => "it has no `param` statement".to_string(),
+            false => format!("its parameters are {}", names.join(", ")),
+        };
+        Some(format!("--param {unknown}: {name} has no `param {unknown}` ({has})"))
+    }
+}
+
+/// A `param` statement of a file and the value it was compiled with.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Param {
+    /// Its name.
+    pub name: String,
+    /// The value compiled in: the given one, else the default.
+    pub value: f64,
+    /// The file's default.
+    pub default: f64,
+    /// The values it may take (`in [LOW, HIGH]`), if limited.
+    pub range: Option<(f64, f64)>,
+}
+
+/// Values from outside a file: its time `t` and its `param`s by name (a
+/// name the file lacks is left to the caller to report, by
+/// [`Surface::params`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Inputs {
+    /// The time `t` (0 unless set).
+    pub time: f64,
+    /// Values of `param`s, by name.
+    pub params: Vec<(String, f64)>,
 }

@@ -556,3 +556,74 @@ fn a_tape_knows_which_axes_it_reads() {
     assert_eq!(axes("surface length(p) - 1;"), [true, true, true]);
     assert_eq!(axes("surface 1 + 0 * y;"), [false, false, false]);
 }
+
+fn f_with(src: &str, inputs: &Inputs, p: [f64; 3]) -> f64 {
+    let s = compile_source_with(src, inputs).unwrap_or_else(|e| panic!("{src}: {}", e.locate("t.imp", src)));
+    PointEval::new(&s.tape).eval(p)
+}
+
+fn given(time: f64, params: &[(&str, f64)]) -> Inputs {
+    Inputs {
+        time,
+        params: params.iter().map(|&(n, v)| (n.to_string(), v)).collect(),
+    }
+}
+
+#[test]
+fn params_take_their_default_or_the_given_value() {
+    let src = "param r = 0.5 in [0.25, 2]; param k = 2; surface k * (length(p) - r);";
+    assert!(close(f(src, [1.0, 0.0, 0.0]), 1.0));
+    assert!(close(f_with(src, &given(0.0, &[("r", 0.75)]), [1.0, 0.0, 0.0]), 0.5));
+    // The last of a name given twice counts, as for any repeated flag.
+    let both = given(0.0, &[("r", 2.0), ("k", 3.0), ("r", 0.25)]);
+    assert!(close(f_with(src, &both, [1.0, 0.0, 0.0]), 2.25));
+    let s = compile_source_with(src, &both).unwrap();
+    let r = &s.params[0];
+    assert_eq!(
+        (r.name.as_str(), r.value, r.default, r.range),
+        ("r", 0.25, 0.5, Some((0.25, 2.0)))
+    );
+    assert_eq!(s.params[1].range, None);
+    let unknown = s
+        .unknown_param("t.imp", &given(0.0, &[("q", 1.0)]))
+        .expect("q is unknown");
+    assert!(
+        unknown.contains("no `param q`") && unknown.contains("`r`, `k`"),
+        "{unknown}"
+    );
+    assert_eq!(s.unknown_param("t.imp", &both), None);
+}
+
+#[test]
+fn params_out_of_their_range_are_errors_at_the_statement() {
+    let src = "param r = 0.5 in [0.25, 2];\nsurface length(p) - r;";
+    let e = compile_source_with(src, &given(0.0, &[("r", 3.0)])).unwrap_err();
+    assert!(
+        e.message.contains("--param r=3 is outside the range [0.25, 2]"),
+        "{}",
+        e.message
+    );
+    assert_eq!(e.span.start, 0);
+    assert!(err("param r = 3 in [0, 1]; surface x;").contains("the default 3 of `r` lies outside its range [0, 1]"));
+    assert!(err("param r = 0.5 in [1, 0]; surface x;").contains("low end 1 is above its high end 0"));
+    assert!(err("param r = x; surface x;").contains("constant"));
+    assert!(err("param r = 1; param r = 2; surface x;").contains("`r` is already defined"));
+    assert!(err("param pi = 1; surface x;").contains("built-in"));
+    assert!(err("param r = 1 in [0, ]; surface x;").contains("expected an expression"));
+}
+
+#[test]
+fn the_time_is_t_unless_the_file_defines_its_own() {
+    let src = "fn wave(q) = q.y - sin(q.x + t); surface wave(p) + t;";
+    assert!(close(f(src, [0.0, 0.0, 0.0]), 0.0));
+    let at = |time: f64| f_with(src, &given(time, &[]), [0.5, 0.0, 0.0]);
+    assert!(close(at(1.5), -(2.0f64).sin() + 1.5));
+    assert!(compile_source(src).unwrap().uses_time);
+    assert!(!compile_source("surface x;").unwrap().uses_time);
+    // A file's own `t` (the morph example's) stands for it: the time changes nothing.
+    let own = "let t = 0.25; surface x - t;";
+    assert!(close(f_with(own, &given(7.0, &[]), [0.0; 3]), -0.25));
+    assert!(!compile_source(own).unwrap().uses_time);
+    let param = "fn g(t) = t * 2; surface g(x) - y;";
+    assert!(close(f_with(param, &given(7.0, &[]), [1.0, 0.0, 0.0]), 2.0));
+}

@@ -168,6 +168,8 @@ pub fn compile_vm(source: &str) -> Result<Surface, Diagnostic> {
         color: None,
         background: None,
         seed: 0,
+        params: Vec::new(),
+        uses_time: false,
     })
 }
 

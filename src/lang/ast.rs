@@ -98,6 +98,16 @@ pub enum StmtKind {
     Background(Expr),
     /// `seed N;`
     Seed(Expr),
+    /// `param NAME = DEFAULT [in [LOW, HIGH]];`: a number the command line
+    /// may set (`--param NAME=VALUE`).
+    Param {
+        /// The name defined.
+        name: Ident,
+        /// Its value unless the command line gives one.
+        default: Expr,
+        /// The values it may take, if limited.
+        range: Option<(Expr, Expr)>,
+    },
 }
 
 /// One `blob` line of a `blobs` block.

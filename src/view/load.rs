@@ -1,6 +1,6 @@
 //! Reading and compiling the viewed file, and choosing its Lipschitz bound.
 
-use crate::compile::{bound_advice, bound_floor_note, compile_named, Bounds, Surface};
+use crate::compile::{bound_advice, bound_floor_note, compile_named_with, Bounds, Inputs, Surface};
 use crate::lang::{decode_source, Diagnostic, SourceError};
 use crate::lipschitz::{global_bound, SearchOptions};
 use std::path::Path;
@@ -12,13 +12,15 @@ use std::time::{Duration, Instant};
 const BOUND_BUDGET: Duration = Duration::from_millis(40);
 
 /// What the command line sets over the file's own choices.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Overrides {
     /// The bounds box (`--bounds`).
     pub bounds: Option<Bounds>,
     /// The Lipschitz bound (`--lipschitz`): before the file's and the
     /// automatic one, as for `imp render` (a `.vm` file cannot declare one).
     pub lipschitz: Option<f64>,
+    /// The time and parameters (`--time`, `--param`).
+    pub inputs: Inputs,
 }
 
 /// A compiled surface ready to render.
@@ -80,7 +82,7 @@ pub struct BoundCache {
 }
 
 /// Reads `path` and loads it with [`load_text`].
-pub fn load_file(path: &Path, over: Overrides, cache: &mut BoundCache) -> Result<Loaded, LoadError> {
+pub fn load_file(path: &Path, over: &Overrides, cache: &mut BoundCache) -> Result<Loaded, LoadError> {
     let name = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| LoadError::plain(format!("{name}: {e}")))?;
     let text = decode_source(&name, bytes).map_err(|e| LoadError::of(&e))?;
@@ -90,9 +92,12 @@ pub fn load_file(path: &Path, over: Overrides, cache: &mut BoundCache) -> Result
 /// Compiles `text` (the `.vm` format where [`is_vm`](crate::compile::is_vm)
 /// says so, else the `.imp` language), applies the overrides and chooses
 /// the bound.
-pub fn load_text(name: &str, text: &str, over: Overrides, cache: &mut BoundCache) -> Result<Loaded, LoadError> {
+pub fn load_text(name: &str, text: &str, over: &Overrides, cache: &mut BoundCache) -> Result<Loaded, LoadError> {
     let start = Instant::now();
-    let mut surface = compile_named(name, text).map_err(|d| LoadError::at(name, text, &d))?;
+    let mut surface = compile_named_with(name, text, &over.inputs).map_err(|d| LoadError::at(name, text, &d))?;
+    if let Some(message) = surface.unknown_param(name, &over.inputs) {
+        return Err(LoadError::plain(format!("error: {message}")));
+    }
     if let Some(b) = over.bounds {
         surface.bounds = b;
     }
@@ -169,7 +174,7 @@ mod tests {
         let l = load_text(
             "s.imp",
             "surface x^2 + y^2 + z^2 - 1;",
-            Overrides::default(),
+            &Overrides::default(),
             &mut cache,
         )
         .unwrap();
@@ -177,7 +182,7 @@ mod tests {
         let l = load_text(
             "s.imp",
             "surface length(p) - 1; lipschitz 1;",
-            Overrides::default(),
+            &Overrides::default(),
             &mut cache,
         )
         .unwrap();
@@ -188,7 +193,7 @@ mod tests {
     fn the_bound_is_reused_only_for_the_same_function_and_box() {
         let mut cache = BoundCache::default();
         let sphere = "surface x^2 + y^2 + z^2 - 1;";
-        let first = load_text("s.imp", sphere, Overrides::default(), &mut cache)
+        let first = load_text("s.imp", sphere, &Overrides::default(), &mut cache)
             .unwrap()
             .lipschitz;
         assert_eq!(cache.bound, Some(first));
@@ -196,9 +201,9 @@ mod tests {
         let mut load = |text: &str, bounds: Option<Bounds>| {
             let over = Overrides {
                 bounds,
-                lipschitz: None,
+                ..Overrides::default()
             };
-            load_text("s.imp", text, over, &mut cache).unwrap().lipschitz
+            load_text("s.imp", text, &over, &mut cache).unwrap().lipschitz
         };
         assert_eq!(load(&format!("{sphere} color [1, 0, 0]; # new colour"), None), 123.0);
         let wider = Bounds {
@@ -214,16 +219,16 @@ mod tests {
     fn a_lipschitz_override_comes_first() {
         let mut cache = BoundCache::default();
         let over = Overrides {
-            bounds: None,
             lipschitz: Some(3.5),
+            ..Overrides::default()
         };
-        let l = load_text("s.imp", "surface length(p) - 1; lipschitz 1;", over, &mut cache).unwrap();
+        let l = load_text("s.imp", "surface length(p) - 1; lipschitz 1;", &over, &mut cache).unwrap();
         assert_eq!((l.lipschitz, l.warning), (3.5, None));
         // Below the automatic bound, as `imp render` does: a warning.
         let low = load_text(
             "s.imp",
             "surface 3 * length(p) - 1; lipschitz 1;",
-            Overrides::default(),
+            &Overrides::default(),
             &mut cache,
         )
         .unwrap();
@@ -237,8 +242,8 @@ mod tests {
         );
         // A .vm field whose automatic bound is unbounded (a step) loads with one, and not without.
         let step = "x var-x\ny var-y\nf floor x\ng add f y\n";
-        assert_eq!(load_text("s.vm", step, over, &mut cache).unwrap().lipschitz, 3.5);
-        let e = load_text("s.vm", step, Overrides::default(), &mut cache)
+        assert_eq!(load_text("s.vm", step, &over, &mut cache).unwrap().lipschitz, 3.5);
+        let e = load_text("s.vm", step, &Overrides::default(), &mut cache)
             .err()
             .expect("unbounded");
         assert!(e.message.contains("--lipschitz"), "{}", e.message);
@@ -253,7 +258,7 @@ mod tests {
             "a .vm file cannot hold one: {}",
             e.message
         );
-        let e = load_text("s.imp", "surface sqrt(abs(x)) + y;", Overrides::default(), &mut cache)
+        let e = load_text("s.imp", "surface sqrt(abs(x)) + y;", &Overrides::default(), &mut cache)
             .err()
             .expect("unbounded");
         assert!(e.message.contains("add a `lipschitz` statement"), "{}", e.message);
@@ -264,7 +269,7 @@ mod tests {
         let e = load_text(
             "bad.imp",
             "surface x +;\n",
-            Overrides::default(),
+            &Overrides::default(),
             &mut BoundCache::default(),
         )
         .err()
@@ -274,7 +279,7 @@ mod tests {
         assert!(e.line.starts_with("bad.imp:1:") && !e.line.contains('\n'), "{}", e.line);
         let e = load_file(
             Path::new("/nonexistent/x.imp"),
-            Overrides::default(),
+            &Overrides::default(),
             &mut BoundCache::default(),
         )
         .err()

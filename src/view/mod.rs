@@ -31,6 +31,8 @@ pub struct ViewOptions {
     pub bounds: Option<Bounds>,
     /// Overrides the file's (or the automatic) Lipschitz bound.
     pub lipschitz: Option<f64>,
+    /// The file's time and parameters.
+    pub inputs: crate::compile::Inputs,
     /// Window (and image) width.
     pub width: u32,
     /// Window (and image) height.

@@ -75,7 +75,7 @@ impl Loader {
                     }
                     // A bug in loading must not stop the window following
                     // the file: it is reported as this version's error.
-                    let load = std::panic::AssertUnwindSafe(|| load_file(&path, over, &mut cache));
+                    let load = std::panic::AssertUnwindSafe(|| load_file(&path, &over, &mut cache));
                     let result = std::panic::catch_unwind(load).unwrap_or_else(|_| {
                         Err(LoadError::plain(format!(
                             "{}: internal error while loading (a bug in imp; please report it)",

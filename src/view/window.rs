@@ -74,8 +74,9 @@ pub fn run(opts: ViewOptions) -> Result<(), ViewError> {
     let over = Overrides {
         bounds: opts.bounds,
         lipschitz: opts.lipschitz,
+        inputs: opts.inputs.clone(),
     };
-    let loaded = load_file(&opts.path, over, &mut cache).map_err(|e| ViewError::Load(e.message))?;
+    let loaded = load_file(&opts.path, &over, &mut cache).map_err(|e| ViewError::Load(e.message))?;
     if let Some(w) = &loaded.warning {
         say!("{w}");
     }

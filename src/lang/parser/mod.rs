@@ -126,6 +126,8 @@ fn is_marker_keyword(rule: Rule) -> bool {
             | Rule::kw_color
             | Rule::kw_background
             | Rule::kw_seed
+            | Rule::kw_param
+            | Rule::kw_in
     )
 }
 
@@ -218,6 +220,14 @@ impl<'s> Builder<'s> {
             Rule::color_stmt => StmtKind::Color(self.next_expr(&mut parts)?),
             Rule::background_stmt => StmtKind::Background(self.next_expr(&mut parts)?),
             Rule::seed_stmt => StmtKind::Seed(self.next_expr(&mut parts)?),
+            Rule::param_stmt => StmtKind::Param {
+                name: ident(parts.expect(Rule::ident)?),
+                default: self.next_expr(&mut parts)?,
+                range: match self.opt_expr(&mut parts)? {
+                    Some(low) => Some((low, self.next_expr(&mut parts)?)),
+                    None => None,
+                },
+            },
             _ => return Err(internal(span)),
         })
     }

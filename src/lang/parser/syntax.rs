@@ -38,7 +38,8 @@ impl Wanted {
             | R::kw_light
             | R::kw_color
             | R::kw_background
-            | R::kw_seed => Wanted::Statement,
+            | R::kw_seed
+            | R::kw_param => Wanted::Statement,
             R::expr | R::number | R::call | R::vector | R::paren | R::neg => Wanted::Expression,
             R::ident => Wanted::Name,
             R::component => Wanted::Component,
@@ -71,6 +72,7 @@ fn token_word(rule: Rule) -> Option<&'static str> {
         R::t_dotdot => "`..`",
         R::t_lparen => "`(`",
         R::t_rparen => "`)`",
+        R::t_lbracket => "`[`",
         R::t_rbracket => "`]`",
         R::t_lbrace => "`{`",
         R::t_rbrace => "`}`",
@@ -81,6 +83,7 @@ fn token_word(rule: Rule) -> Option<&'static str> {
         R::kw_eye => "`eye`",
         R::kw_target => "`target`",
         R::kw_fov => "`fov`",
+        R::kw_in => "`in`",
         _ => return None,
     })
 }
@@ -175,6 +178,7 @@ const RESERVED: &[&str] = &[
     "color",
     "background",
     "seed",
+    "param",
 ];
 
 /// Describes the token at `pos` ("`foo`", "keyword `let`", "end of file")

@@ -164,6 +164,14 @@ fn strip(p: &mut Program) {
                 strip_expr(position);
                 intensity.iter_mut().for_each(strip_expr);
             }
+            StmtKind::Param { name, default, range } => {
+                name.span = Span::default();
+                strip_expr(default);
+                if let Some((lo, hi)) = range {
+                    strip_expr(lo);
+                    strip_expr(hi);
+                }
+            }
         }
     }
 }
@@ -1324,6 +1332,11 @@ fn check_spans(src: &str, p: &Program) {
             StmtKind::Light { position, intensity } => {
                 exprs.push(position);
                 exprs.extend(intensity.as_ref());
+            }
+            StmtKind::Param { name, default, range } => {
+                assert_eq!(text(src, name.span), name.name);
+                exprs.push(default);
+                exprs.extend(range.iter().flat_map(|(lo, hi)| [lo, hi]));
             }
         }
         exprs.into_iter().for_each(|e| expr(src, e, s.span));
