@@ -1,5 +1,6 @@
 //! A minimal JSON writer: the render statistics ([`crate::render::Stats`])
-//! and the CLI's `--json` and `--stats` outputs.
+//! and the CLI's `--json` and `--stats` outputs; and a reader of flat
+//! objects (strings, numbers, booleans), for the sidecars imp writes.
 
 use std::fmt;
 
@@ -44,6 +45,100 @@ impl Json {
                 Some((_, v)) => *v = value,
                 None => pairs.push((key.to_string(), value)),
             }
+        }
+    }
+}
+
+impl Json {
+    /// Reads a flat object, `{"key": value, ...}` with string, number,
+    /// boolean or null values; `None` for anything else.
+    pub fn parse_flat(text: &str) -> Option<Json> {
+        let mut r = Reader { rest: text.trim() };
+        r.eat('{')?;
+        let mut pairs = Vec::new();
+        if !r.eat_if('}') {
+            loop {
+                let key = r.string()?;
+                r.eat(':')?;
+                pairs.push((key, r.scalar()?));
+                if r.eat_if('}') {
+                    break;
+                }
+                r.eat(',')?;
+            }
+        }
+        r.rest.trim().is_empty().then_some(Json::Obj(pairs))
+    }
+
+    /// The value of `key` in an object.
+    pub fn get(&self, key: &str) -> Option<&Json> {
+        match self {
+            Json::Obj(pairs) => pairs.iter().find(|(k, _)| k == key).map(|(_, v)| v),
+            _ => None,
+        }
+    }
+}
+
+/// The text left to read of [`Json::parse_flat`].
+struct Reader<'a> {
+    rest: &'a str,
+}
+
+impl Reader<'_> {
+    fn eat_if(&mut self, c: char) -> bool {
+        self.rest = self.rest.trim_start();
+        match self.rest.strip_prefix(c) {
+            Some(r) => {
+                self.rest = r;
+                true
+            }
+            None => false,
+        }
+    }
+
+    fn eat(&mut self, c: char) -> Option<()> {
+        self.eat_if(c).then_some(())
+    }
+
+    fn string(&mut self) -> Option<String> {
+        self.eat('"')?;
+        let mut out = String::new();
+        let mut chars = self.rest.char_indices();
+        while let Some((i, c)) = chars.next() {
+            match c {
+                '"' => {
+                    self.rest = &self.rest[i + 1..];
+                    return Some(out);
+                }
+                '\\' => out.push(match chars.next()?.1 {
+                    'n' => '\n',
+                    't' => '\t',
+                    'r' => '\r',
+                    'u' => {
+                        let hex: String = (0..4).map(|_| chars.next().map(|(_, h)| h)).collect::<Option<_>>()?;
+                        char::from_u32(u32::from_str_radix(&hex, 16).ok()?)?
+                    }
+                    other => other,
+                }),
+                c => out.push(c),
+            }
+        }
+        None
+    }
+
+    fn scalar(&mut self) -> Option<Json> {
+        self.rest = self.rest.trim_start();
+        if self.rest.starts_with('"') {
+            return self.string().map(Json::Str);
+        }
+        let end = self.rest.find([',', '}']).unwrap_or(self.rest.len());
+        let (word, rest) = self.rest.split_at(end);
+        self.rest = rest;
+        match word.trim() {
+            "true" => Some(Json::Bool(true)),
+            "false" => Some(Json::Bool(false)),
+            "null" => Some(Json::Null),
+            number => number.parse::<f64>().ok().filter(|v| v.is_finite()).map(Json::Num),
         }
     }
 }
@@ -111,6 +206,32 @@ impl fmt::Display for Number {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn flat_objects_read_back_what_is_written() {
+        let j = Json::obj([
+            ("name", Json::Str("a \"b\"\\ c\n\u{1}é".into())),
+            ("n", Json::Num(-1.5e-7)),
+            ("whole", Json::Num(4096.0)),
+            ("yes", Json::Bool(true)),
+            ("none", Json::Null),
+        ]);
+        assert_eq!(Json::parse_flat(&j.to_string()), Some(j.clone()));
+        assert_eq!(j.get("whole"), Some(&Json::Num(4096.0)));
+        assert_eq!(Json::parse_flat(" {} "), Some(Json::Obj(vec![])));
+        for bad in [
+            "",
+            "{",
+            "{\"a\": }",
+            "{\"a\": 1,}",
+            "{\"a\": [1]}",
+            "{\"a\": 1} x",
+            "{a: 1}",
+            "{\"a\": nan}",
+        ] {
+            assert_eq!(Json::parse_flat(bad), None, "{bad}");
+        }
+    }
 
     #[test]
     fn writes_valid_json() {

@@ -667,3 +667,82 @@ fn params_and_time_change_the_surface_and_its_bound() {
         assert!(stderr(&o).contains(says), "{all:?}: {}", stderr(&o));
     }
 }
+
+/// A fresh directory for one test's files.
+fn test_dir(tag: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("imp-cli-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn run_ok(args: &[&str]) {
+    let o = imp(args, "");
+    assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
+}
+
+#[test]
+fn merged_tiles_are_the_whole_render_bit_for_bit() {
+    let dir = test_dir("tiles");
+    let at = |name: &str| dir.join(name).to_str().unwrap().to_string();
+    let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/examples");
+    // 5 tiles (5x1) of a size that 16 divides in neither direction; AA and
+    // shadows, whose pixels look at their neighbours and at the lights.
+    for (file, method) in [
+        ("csg.imp", "progressive"),
+        ("blobs_few.imp", "progressive"),
+        ("csg.imp", "raycast"),
+    ] {
+        let file = format!("{examples}/{file}");
+        let common = ["--size", "150x107", "--method", method, "--aa", "2", "--shadows"];
+        let whole = at("whole.png");
+        run_ok(&[&["render", &file, "-o", &whole][..], &common].concat());
+        let mut tiles = Vec::new();
+        for i in 1..=5 {
+            let (tile, spec) = (at(&format!("tile{i}.png")), format!("{i}/5"));
+            run_ok(&[&["render", &file, "-o", &tile, "--tile", &spec][..], &common].concat());
+            let side = std::fs::read_to_string(dir.join(format!("tile{i}.tile.json"))).unwrap();
+            assert_eq!(json_number(&side, "index"), Some(f64::from(i)), "{side}");
+            tiles.push(tile);
+        }
+        let merged = at("merged.png");
+        // In any order.
+        tiles.reverse();
+        run_ok(
+            &[
+                &["merge", &merged][..],
+                &tiles.iter().map(String::as_str).collect::<Vec<_>>(),
+            ]
+            .concat(),
+        );
+        let (a, b) = (std::fs::read(&whole).unwrap(), std::fs::read(&merged).unwrap());
+        assert!(a == b, "{file} {method}: the merged tiles differ from the whole render");
+    }
+    // A missing, a repeated or a foreign tile is an error, not a partial image.
+    let (t1, t2) = (at("tile1.png"), at("tile2.png"));
+    for (tiles, says) in [(vec![&t1, &t2], "are missing"), (vec![&t1, &t1], "given twice")] {
+        let o = imp(
+            &[
+                &["merge", &at("bad.png")][..],
+                &tiles.iter().map(|s| s.as_str()).collect::<Vec<_>>(),
+            ]
+            .concat(),
+            "",
+        );
+        assert_eq!(o.status.code(), Some(2));
+        assert!(stderr(&o).contains(says), "{}", stderr(&o));
+    }
+    assert!(!dir.join("bad.png").exists(), "nothing written");
+    std::fs::write(
+        dir.join("tile2.tile.json"),
+        "{\"format\": \"imp-tile-1\", \"index\": 2}",
+    )
+    .unwrap();
+    let o = imp(&["merge", &at("bad.png"), &t1, &t2], "");
+    assert!(stderr(&o).contains("is not a whole number"), "{}", stderr(&o));
+    let o = imp(&["render", "x.imp", "-o", "-", "--tile", "1/2"], "");
+    assert!(stderr(&o).contains("a tile needs a file name"), "{}", stderr(&o));
+    let o = imp(&["render", "x.imp", "-o", "a.png", "--tile", "3/2"], "");
+    assert!(stderr(&o).contains("I/N"), "{}", stderr(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,13 +1,14 @@
 //! `imp render`: a surface file to a PNG, progressively or by ray casting.
 
-use super::input::{load, parse_size};
+use super::input::{load, parse_size, Loaded};
 use super::{CliError, SurfaceArgs};
+use crate::compile::Surface;
 use crate::json::Json;
 use crate::lipschitz::global_bound;
 use crate::render::{
-    bound_search_options, is_stdout, render, scene_of, stage_depth_png, stage_png, stage_text, write_frame, BoundMode,
-    BuildProgress, Frame, Method, Rect, RenderError, RenderOptions, TapeField, MAX_AA, MAX_LOCAL_CELLS,
-    MAX_LOCAL_REFINE,
+    bound_search_options, is_stdout, render, scene_of, stage_depth_png, stage_png, stage_text, tiles, write_frame,
+    BoundMode, BuildProgress, Frame, Method, Rect, RenderError, RenderOptions, RenderOutput, Scene, TapeField, MAX_AA,
+    MAX_LOCAL_CELLS, MAX_LOCAL_REFINE,
 };
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -19,13 +20,39 @@ use std::time::{Duration, Instant};
 #[derive(clap::Args, Debug)]
 pub struct RenderArgs {
     #[command(flatten)]
-    surface: SurfaceArgs,
+    pub(crate) surface: SurfaceArgs,
     /// Output PNG (`-`: standard output).
     #[arg(short, long)]
     output: PathBuf,
+    #[command(flatten)]
+    pub(crate) image: ImageArgs,
+    /// Stop refining after this many seconds and write the image so far.
+    #[arg(long, allow_hyphen_values = true)]
+    time_limit: Option<f64>,
+    /// An active region x0,y0,x1,y1 in pixels (repeatable): refined first.
+    #[arg(long, value_parser = parse_region)]
+    region: Vec<Rect>,
+    /// Render only tile I of N of the image (I from 1): its own PNG, and
+    /// beside it a sidecar `.tile.json` with its place, for `imp merge`.
+    #[arg(long, value_name = "I/N", value_parser = parse_tile)]
+    tile: Option<(u32, u32)>,
+    /// Write one PNG per pass into this directory (a flip-book of the refinement).
+    #[arg(long)]
+    frames: Option<PathBuf>,
+    /// Write a 16-bit depth PNG (near is bright, misses are black; `-`: standard output).
+    #[arg(long)]
+    depth: Option<PathBuf>,
+    /// Write the render statistics as JSON (`-`: standard output).
+    #[arg(long)]
+    stats: Option<PathBuf>,
+}
+
+/// How an image is rendered: the flags `imp render` and `imp animate` share.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ImageArgs {
     /// Image size, WxH.
     #[arg(long, default_value = "640x480", value_parser = parse_size)]
-    size: (u32, u32),
+    pub(crate) size: (u32, u32),
     /// progressive (the default) or raycast (the per-pixel baseline).
     #[arg(long, default_value = "progressive", value_parser = parse_method)]
     method: Method,
@@ -46,16 +73,10 @@ pub struct RenderArgs {
     /// Use this Lipschitz bound instead of the file's or the automatic one.
     #[arg(long, allow_hyphen_values = true)]
     lipschitz: Option<f64>,
-    /// Stop refining after this many seconds and write the image so far.
-    #[arg(long, allow_hyphen_values = true)]
-    time_limit: Option<f64>,
     /// Cap on evaluations per ray (its cone's included): a ray that reaches
     /// it is drawn as a miss, with a warning.
     #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u32).range(1..))]
     max_steps: u32,
-    /// An active region x0,y0,x1,y1 in pixels (repeatable): refined first.
-    #[arg(long, value_parser = parse_region)]
-    region: Vec<Rect>,
     /// Anti-aliasing: up to N x N sub-samples on silhouette pixels (0 or 1: off).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(0..=i64::from(MAX_AA)))]
     aa: u32,
@@ -68,15 +89,36 @@ pub struct RenderArgs {
     /// Local bounds: no segment tests for crawling rays (for comparisons).
     #[arg(long)]
     no_segments: bool,
-    /// Write one PNG per pass into this directory (a flip-book of the refinement).
-    #[arg(long)]
-    frames: Option<PathBuf>,
-    /// Write a 16-bit depth PNG (near is bright, misses are black; `-`: standard output).
-    #[arg(long)]
-    depth: Option<PathBuf>,
-    /// Write the render statistics as JSON (`-`: standard output).
-    #[arg(long)]
-    stats: Option<PathBuf>,
+}
+
+impl ImageArgs {
+    /// Render options for the whole image with the bound `lipschitz`.
+    pub(crate) fn options(&self, lipschitz: f64) -> RenderOptions {
+        let mut opts = RenderOptions::new(self.size.0, self.size.1, lipschitz);
+        opts.method = self.method;
+        opts.bound = self.bound;
+        opts.local_cells = self.local_cells;
+        opts.local_refine = self.local_refine;
+        opts.aa = self.aa.max(1);
+        opts.shadows = self.shadows;
+        opts.prune = !self.no_prune;
+        opts.segments = !self.no_segments;
+        opts.max_steps = self.max_steps;
+        opts
+    }
+}
+
+fn parse_tile(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("a tile is I/N, e.g. 3/16 (I from 1 to N), found `{s}`");
+    let (i, n) = s.split_once('/').ok_or_else(bad)?;
+    let (i, n) = (
+        i.trim().parse::<u32>().map_err(|_| bad())?,
+        n.trim().parse::<u32>().map_err(|_| bad())?,
+    );
+    match (1..=n).contains(&i) {
+        true => Ok((i, n)),
+        false => Err(bad()),
+    }
 }
 
 fn parse_method(s: &str) -> Result<Method, String> {
@@ -105,28 +147,28 @@ fn parse_region(s: &str) -> Result<Rect, String> {
 
 /// The pixels of the image a render is a part of: its bound search is that
 /// image's, so that every tile steps by the same bound.
-fn render_pixels(a: &RenderArgs) -> u64 {
+fn render_pixels(a: &ImageArgs) -> u64 {
     u64::from(a.size.0) * u64::from(a.size.1)
 }
 
 /// The bound a render steps by, and how it was found.
-struct ChosenBound {
+pub(crate) struct ChosenBound {
     /// The bound.
-    value: f64,
+    pub(crate) value: f64,
     /// `flag`, `declared` or `automatic` (the stats' `lipschitz_source`).
-    source: &'static str,
+    pub(crate) source: &'static str,
     /// Seconds spent on the automatic bound's search.
-    seconds: f64,
+    pub(crate) seconds: f64,
     /// Whether the search's time backstop ended it (the bound may then
     /// differ from run to run).
-    timed_out: bool,
+    pub(crate) timed_out: bool,
 }
 
 /// Chooses the bound: `--lipschitz`, else the file's, else the automatic one.
 /// A search that its time backstop ended (not one ended by `--time-limit`,
 /// which the user asked for) is reported on stderr.
-fn choose_bound(
-    a: &RenderArgs,
+pub(crate) fn choose_bound(
+    a: &ImageArgs,
     loaded: &super::input::Loaded,
     time_limit: Option<Duration>,
 ) -> Result<ChosenBound, CliError> {
@@ -237,6 +279,19 @@ fn png_path(flag: &str, path: &Path) -> Result<(), CliError> {
 /// one of the frames, or names the input file.
 fn check_outputs(a: &RenderArgs) -> Result<(), CliError> {
     png_path("--output", &a.output)?;
+    if a.tile.is_some() {
+        let clash = match () {
+            _ if is_stdout(&a.output) => Some("-o -: a tile needs a file name, for the sidecar beside it"),
+            _ if a.depth.is_some() => {
+                Some("--depth: a depth image is scaled to its own depths, so tiles would not join")
+            }
+            _ if !a.region.is_empty() => Some("--region: a tile is rendered whole; regions only order the work"),
+            _ => None,
+        };
+        if let Some(why) = clash {
+            return Err(CliError::Usage(format!("--tile cannot be combined with {why}")));
+        }
+    }
     if let Some(d) = &a.depth {
         png_path("--depth", d)?;
     }
@@ -356,10 +411,13 @@ fn same_file(a: &Path, b: &Path) -> bool {
 pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     let time_limit = super::seconds_flag("--time-limit", a.time_limit)?;
     check_outputs(&a)?;
+    let (w, h) = a.image.size;
+    let tile = a
+        .tile
+        .map(|(i, n)| tiles::tile_rect(w, h, i, n).map_err(|e| CliError::Usage(format!("--tile: {e}"))))
+        .transpose()?;
     let loaded = load(&a.surface)?;
-    let chosen = choose_bound(&a, &loaded, time_limit)?;
-    let (lipschitz, source, bound_s) = (chosen.value, chosen.source, chosen.seconds);
-    let (w, h) = a.size;
+    let chosen = choose_bound(&a.image, &loaded, time_limit)?;
     let surface = &loaded.surface;
     let field = TapeField::new(surface);
     let scene = scene_of(surface, w, h);
@@ -370,20 +428,16 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
         // still written, and no temporary file is left.
         let _ = ctrlc::set_handler(move || c.store(true, Ordering::SeqCst));
     }
-    let mut opts = RenderOptions::new(w, h, lipschitz);
-    opts.method = a.method;
-    opts.bound = a.bound;
-    opts.local_cells = a.local_cells;
-    opts.local_refine = a.local_refine;
+    let mut opts = a.image.options(chosen.value);
     // The bound's search took its part of the time limit already.
-    opts.time_limit = time_limit.map(|l| l.saturating_sub(Duration::from_secs_f64(bound_s)));
+    opts.time_limit = time_limit.map(|l| l.saturating_sub(Duration::from_secs_f64(chosen.seconds)));
     opts.regions = a.region.clone();
-    opts.aa = a.aa.max(1);
-    opts.shadows = a.shadows;
-    opts.prune = !a.no_prune;
-    opts.segments = !a.no_segments;
-    opts.max_steps = a.max_steps;
     opts.cancel = Some(cancel);
+    let padded = tile.map(|t| tiles::padded(t, w, h));
+    if let Some(rect) = padded {
+        let (part, pw, ph) = tiles::part_options(rect, w, h);
+        (opts.part, opts.width, opts.height) = (Some(part), pw, ph);
+    }
     if a.frames.is_some() {
         opts.frame_interval = Duration::ZERO;
     }
@@ -398,10 +452,56 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
         std::fs::create_dir_all(dir).map_err(|e| CliError::Io(format!("--frames: {}: {e}", dir.display())))?;
         clear_frames(dir)?;
     }
+    let out = render_with_progress(&field, &scene, opts, a.frames.as_deref())?;
+    let out = match (tile, padded) {
+        (Some(t), Some(p)) => crop(out, p, t),
+        _ => out,
+    };
+    warn_of(&out, surface, &a.image);
+    // Every output is staged before any replaces its path: a failure (a
+    // depth or stats path that cannot be written) leaves all as they were.
+    let io = |e: RenderError| CliError::Io(e.to_string());
+    let mut staged = vec![stage_png(&a.output, &out.image).map_err(io)?];
+    if let (Some(t), Some((i, n))) = (tile, a.tile) {
+        let place = tile_json(&loaded.name, t, i, n, (w, h));
+        staged.push(stage_text(&sidecar_path(&a.output), &format!("{place}\n")).map_err(io)?);
+    }
+    if let Some(d) = &a.depth {
+        let (dw, dh) = out.image.dimensions();
+        staged.push(stage_depth_png(d, &out.depth, dw, dh).map_err(io)?);
+    }
+    if let Some(p) = &a.stats {
+        let mut j = stats_json(&out, &loaded, &chosen, &a.surface);
+        if let (Some(t), Some((i, n))) = (tile, a.tile) {
+            j.set("tile", tile_json(&loaded.name, t, i, n, (w, h)));
+        }
+        staged.push(stage_text(p, &format!("{j}\n")).map_err(io)?);
+    }
+    for file in staged {
+        file.commit().map_err(io)?;
+    }
+    if !out.stats.complete {
+        let to = match is_stdout(&a.output) {
+            true => "standard output".to_string(),
+            false => a.output.display().to_string(),
+        };
+        errln!("stopped early: wrote the image so far to {to}");
+    }
+    Ok(0)
+}
+
+/// Renders, with a progress line where stderr is a terminal and the
+/// passes written to `frames` if given.
+pub(crate) fn render_with_progress(
+    field: &TapeField,
+    scene: &Scene,
+    mut opts: RenderOptions,
+    frames: Option<&Path>,
+) -> Result<RenderOutput, CliError> {
     let progress = std::io::stderr().is_terminal();
     let mut frame_error: Option<CliError> = None;
     let mut on_frame = |f: &Frame| {
-        if let Some(dir) = &a.frames {
+        if let Some(dir) = frames {
             if let Err(e) = write_frame(dir, f) {
                 frame_error.get_or_insert(CliError::Io(e.to_string()));
             }
@@ -415,24 +515,67 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
             );
         }
     };
-    let want_frames = a.frames.is_some() || progress;
+    let want_frames = frames.is_some() || progress;
     if progress {
         opts.build_progress = Some(build_progress_line());
     }
     let out = render(
-        &field,
-        &scene,
+        field,
+        scene,
         &opts,
         if want_frames { Some(&mut on_frame) } else { None },
     )
     .map_err(|e| CliError::Usage(e.to_string()))?;
-    if let Some(e) = frame_error {
-        return Err(e);
+    match frame_error {
+        Some(e) => Err(e),
+        None => Ok(out),
     }
-    // Every output is staged before any replaces its path: a failure (a
-    // depth or stats path that cannot be written) leaves all as they were.
-    let io = |e: RenderError| CliError::Io(e.to_string());
-    let mut staged = vec![stage_png(&a.output, &out.image).map_err(io)?];
+}
+
+/// The part `tile` of an output rendered for the larger part `padded` (both
+/// in the whole image's pixels).
+fn crop(out: RenderOutput, padded: Rect, tile: Rect) -> RenderOutput {
+    let (dx, dy) = (tile.x - padded.x, tile.y - padded.y);
+    let image = image::imageops::crop_imm(&out.image, dx, dy, tile.w, tile.h).to_image();
+    let depth = (0..tile.h)
+        .flat_map(|y| {
+            let row = (y + dy) as usize * padded.w as usize + dx as usize;
+            out.depth[row..row + tile.w as usize].iter().copied()
+        })
+        .collect::<Vec<f64>>();
+    let hit = depth.iter().map(|t| t.is_finite()).collect();
+    RenderOutput {
+        image,
+        depth,
+        hit,
+        stats: out.stats,
+    }
+}
+
+/// The sidecar of a tile's PNG: `NAME.tile.json` beside `NAME.png`.
+pub(crate) fn sidecar_path(png: &Path) -> PathBuf {
+    png.with_extension("tile.json")
+}
+
+/// A tile's place in the whole image, as its sidecar and stats hold it.
+fn tile_json(file: &str, t: Rect, index: u32, count: u32, (w, h): (u32, u32)) -> Json {
+    Json::obj([
+        ("format", Json::Str("imp-tile-1".into())),
+        ("file", Json::Str(file.to_string())),
+        ("index", Json::Num(f64::from(index))),
+        ("count", Json::Num(f64::from(count))),
+        ("x", Json::Num(f64::from(t.x))),
+        ("y", Json::Num(f64::from(t.y))),
+        ("width", Json::Num(f64::from(t.w))),
+        ("height", Json::Num(f64::from(t.h))),
+        ("image_width", Json::Num(f64::from(w))),
+        ("image_height", Json::Num(f64::from(h))),
+    ])
+}
+
+/// Warnings about a finished render: rays at the step cap, a surface
+/// undefined everywhere, fine cells fewer than asked.
+pub(crate) fn warn_of(out: &RenderOutput, surface: &Surface, a: &ImageArgs) {
     if out.stats.capped_rays > 0 {
         let hint = match out.stats.bound {
             BoundMode::Global => "try --bound local, a larger --max-steps, or a smaller --lipschitz if you know one",
@@ -456,45 +599,32 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
             errln!("warning: --local-refine {m} was reduced to {got}: the fine cells would have been too many");
         }
     }
-    if let Some(d) = &a.depth {
-        staged.push(stage_depth_png(d, &out.depth, w, h).map_err(io)?);
-    }
-    if let Some(p) = &a.stats {
-        let s = &out.stats;
-        let hits = out.hit.iter().filter(|&&h| h).count();
-        // The library's keys, after the file, and the CLI's own.
-        let mut j = Json::obj([("file", Json::Str(loaded.name.clone()))]);
-        if let Json::Obj(pairs) = s.to_json_value() {
-            for (k, v) in pairs {
-                j.set(&k, v);
-            }
+}
+
+/// The stats JSON of a render: the library's keys after the file, then the CLI's own.
+pub(crate) fn stats_json(out: &RenderOutput, loaded: &Loaded, chosen: &ChosenBound, inputs: &SurfaceArgs) -> Json {
+    let (s, surface) = (&out.stats, &loaded.surface);
+    let hits = out.hit.iter().filter(|&&h| h).count();
+    let mut j = Json::obj([("file", Json::Str(loaded.name.clone()))]);
+    if let Json::Obj(pairs) = s.to_json_value() {
+        for (k, v) in pairs {
+            j.set(&k, v);
         }
-        j.set("lipschitz_source", Json::Str(source.to_string()));
-        j.set("bound_s", Json::Num(bound_s));
-        j.set("bound_search_timed_out", Json::Bool(chosen.timed_out));
-        j.set("evaluations_per_pixel", Json::Num(s.evaluations_per_pixel()));
-        j.set("hit_pixels", Json::Num(hits as f64));
-        j.set("tape_ops", Json::Num(surface.tape.len() as f64));
-        j.set("time", Json::Num(a.surface.time.unwrap_or(0.0)));
-        j.set("params", surface.params_json());
-        // A tape always has a mean length: the whole tape's when nothing ran.
-        j.set(
-            "mean_tape_len",
-            Json::Num(s.mean_tape_len.unwrap_or(surface.tape.len() as f64)),
-        );
-        staged.push(stage_text(p, &format!("{j}\n")).map_err(io)?);
     }
-    for file in staged {
-        file.commit().map_err(io)?;
-    }
-    if !out.stats.complete {
-        let to = match is_stdout(&a.output) {
-            true => "standard output".to_string(),
-            false => a.output.display().to_string(),
-        };
-        errln!("stopped early: wrote the image so far to {to}");
-    }
-    Ok(0)
+    j.set("lipschitz_source", Json::Str(chosen.source.to_string()));
+    j.set("bound_s", Json::Num(chosen.seconds));
+    j.set("bound_search_timed_out", Json::Bool(chosen.timed_out));
+    j.set("evaluations_per_pixel", Json::Num(s.evaluations_per_pixel()));
+    j.set("hit_pixels", Json::Num(hits as f64));
+    j.set("tape_ops", Json::Num(surface.tape.len() as f64));
+    j.set("time", Json::Num(inputs.time.unwrap_or(0.0)));
+    j.set("params", surface.params_json());
+    // A tape always has a mean length: the whole tape's when nothing ran.
+    j.set(
+        "mean_tape_len",
+        Json::Num(s.mean_tape_len.unwrap_or(surface.tape.len() as f64)),
+    );
+    j
 }
 
 /// A progress line on stderr for the local bounds' build, once it has taken

@@ -55,6 +55,7 @@ mod tapes;
 mod tests;
 #[cfg(test)]
 mod testutil;
+pub mod tiles;
 
 pub use bounds::cell::CellFacts;
 pub use bounds::local::{Active, LocalBounds, DEFAULT_CELLS};
@@ -69,8 +70,8 @@ pub use progressive::{ProgressiveRender, SETTLE_STEPS};
 pub use setup::bound_search::bound_search_options;
 pub use setup::camera::{Camera, View};
 pub use setup::options::{
-    BoundMode, BuildProgress, Method, Rect, RenderOptions, MAX_AA, MAX_DIMENSION, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE,
-    MAX_PIXELS,
+    BoundMode, BuildProgress, ImagePart, Method, Rect, RenderOptions, MAX_AA, MAX_DIMENSION, MAX_LOCAL_CELLS,
+    MAX_LOCAL_REFINE, MAX_PIXELS,
 };
 pub use setup::scene::{Light, Scene};
 pub use stats::Stats;

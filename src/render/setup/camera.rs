@@ -108,6 +108,8 @@ pub struct View {
     aspect: f64,
     width: f64,
     height: f64,
+    /// Where this view's image starts in the whole image (a tile's corner).
+    offset: (f64, f64),
 }
 
 impl View {
@@ -124,12 +126,29 @@ impl View {
             aspect: width / height,
             width,
             height,
+            offset: (0.0, 0.0),
+        }
+    }
+
+    /// The view of a part of this one's image whose pixel `(0, 0)` is this
+    /// one's pixel `(x, y)`: its rays are this view's, bit for bit (the
+    /// offset is a whole number, added where coordinates are still exact).
+    pub fn part(self, x: u32, y: u32) -> Self {
+        Self {
+            offset: (f64::from(x), f64::from(y)),
+            ..self
         }
     }
 
     /// Unit direction through image point `(sx, sy)`; pixel `(i, j)` spans
-    /// `[i, i+1] x [j, j+1]`, y grows downwards.
+    /// `[i, i+1] x [j, j+1]`, y grows downwards. Points of the quadtree's
+    /// samples (multiples of a half) are exact with a part's offset.
     pub fn dir(&self, sx: f64, sy: f64) -> DVec3 {
+        self.dir_whole(sx + self.offset.0, sy + self.offset.1)
+    }
+
+    /// [`dir`](Self::dir) in the whole image's coordinates.
+    fn dir_whole(&self, sx: f64, sy: f64) -> DVec3 {
         let u = (2.0 * sx / self.width - 1.0) * self.tan_half * self.aspect;
         let v = (1.0 - 2.0 * sy / self.height) * self.tan_half;
         (self.forward + self.right * u + self.up * v).normalize()
@@ -137,7 +156,16 @@ impl View {
 
     /// Unit direction through the centre of pixel `(px, py)`.
     pub fn pixel_dir(&self, px: u32, py: u32) -> DVec3 {
-        self.dir(f64::from(px) + 0.5, f64::from(py) + 0.5)
+        self.sub_pixel_dir(px, py, 0.5, 0.5)
+    }
+
+    /// Unit direction through the point `(fx, fy)` (each in `[0, 1)`) of
+    /// pixel `(px, py)`: the pixel is placed in the whole image first, so
+    /// that a fraction that is no multiple of a half rounds as it would in
+    /// a whole render.
+    pub fn sub_pixel_dir(&self, px: u32, py: u32, fx: f64, fy: f64) -> DVec3 {
+        let (x, y) = (f64::from(px) + self.offset.0, f64::from(py) + self.offset.1);
+        self.dir_whole(x + fx, y + fy)
     }
 
     /// Width of one pixel at unit distance on the axis (the footprint grows as `t` times this).

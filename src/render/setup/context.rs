@@ -82,7 +82,9 @@ impl<'f> Ctx<'f> {
                 hi: hi.to_array(),
             });
         }
-        let view = View::new(&scene.camera, opts.width, opts.height);
+        let (full_width, full_height) = opts.full_size();
+        let view = View::new(&scene.camera, full_width, full_height);
+        let view = opts.part.map_or(view, |p| view.part(p.x, p.y));
         // The scene's own size (not at least 1: a scene 1e-11 across got
         // footprints of 1e-9, blocky and swollen); the box is valid, so the
         // distance is positive but for boxes below 1e-300 or so.
@@ -97,7 +99,8 @@ impl<'f> Ctx<'f> {
         // Counted from here on: the local bounds' probe of f is evaluations too.
         let counting = CountingField::new(field);
         if opts.bound == BoundMode::Local {
-            let pixels = opts.width as usize * opts.height as usize;
+            // The whole image's: every part of it gets the same grid.
+            let pixels = full_width as usize * full_height as usize;
             let plan = match (opts.local_cells, opts.local_refine) {
                 (Some(cells), Some(_)) => Plan { cells, budget: 0.0 },
                 (cells, _) => {

@@ -197,6 +197,23 @@ pub struct RenderOptions {
     /// [`render`](crate::render::render) calls `on_frame` at most this often (plus the first
     /// full preview and the final image); zero: after every pass.
     pub frame_interval: Duration,
+    /// Where this `width` x `height` image lies in a larger one, if it is a
+    /// part (a tile): the camera, and every choice that depends on the
+    /// image's size, are the whole image's.
+    pub part: Option<ImagePart>,
+}
+
+/// The place of a rendered part in the whole image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ImagePart {
+    /// The whole image's width.
+    pub full_width: u32,
+    /// The whole image's height.
+    pub full_height: u32,
+    /// The part's left column in the whole image.
+    pub x: u32,
+    /// The part's top row in the whole image.
+    pub y: u32,
 }
 
 impl RenderOptions {
@@ -225,7 +242,14 @@ impl RenderOptions {
             steps_per_pass: 4,
             prune: true,
             frame_interval: Duration::from_millis(100),
+            part: None,
         }
+    }
+
+    /// The whole image's width and height (this one's, unless a part).
+    pub fn full_size(&self) -> (u32, u32) {
+        self.part
+            .map_or((self.width, self.height), |p| (p.full_width, p.full_height))
     }
 
     /// Checks sizes and numbers (buffers are checked again when allocated).
@@ -238,8 +262,22 @@ impl RenderOptions {
         if width > MAX_DIMENSION || height > MAX_DIMENSION {
             return too_large(format!("each side must be at most {MAX_DIMENSION}"));
         }
-        if u64::from(width) * u64::from(height) > MAX_PIXELS {
+        // A part's margin (a tile's neighbours, up to two blocks a side) is
+        // not counted: a poster of 16 tiles of the largest image is allowed.
+        let margin = if self.part.is_some() {
+            2 * crate::render::tiles::TILE_ALIGN
+        } else {
+            0
+        };
+        let counted = |side: u32| u64::from(side.saturating_sub(margin));
+        if counted(width) * counted(height) > MAX_PIXELS {
             return too_large(format!("at most {MAX_PIXELS} pixels"));
+        }
+        if self
+            .part
+            .is_some_and(|p| p.full_width > MAX_DIMENSION || p.full_height > MAX_DIMENSION)
+        {
+            return too_large(format!("each side of the whole image must be at most {MAX_DIMENSION}"));
         }
         if !(self.lipschitz.is_finite() && self.lipschitz > 0.0) {
             return Err(RenderError::BadLipschitz(self.lipschitz));
@@ -272,6 +310,26 @@ impl RenderOptions {
                 r.x + r.w,
                 r.y + r.h
             )));
+        }
+        if let Some(p) = self.part {
+            let aligned = |v: u32| v % crate::render::tiles::TILE_ALIGN == 0;
+            let divides = self.initial_size > 0 && crate::render::tiles::TILE_ALIGN % self.initial_size == 0;
+            if !(aligned(p.x) && aligned(p.y) && divides) {
+                return Err(RenderError::BadOption(format!(
+                    "a part's corner ({},{}) must lie on multiples of {}, and initial_size {} divide it",
+                    p.x,
+                    p.y,
+                    crate::render::tiles::TILE_ALIGN,
+                    self.initial_size
+                )));
+            }
+            let inside = |at: u32, len: u32, full: u32| u64::from(at) + u64::from(len) <= u64::from(full);
+            if !(inside(p.x, width, p.full_width) && inside(p.y, height, p.full_height)) {
+                return Err(RenderError::BadOption(format!(
+                    "the part {width}x{height} at {},{} lies outside the {}x{} image",
+                    p.x, p.y, p.full_width, p.full_height
+                )));
+            }
         }
         for (name, value) in [
             ("max_steps", self.max_steps),

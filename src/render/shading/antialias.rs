@@ -59,11 +59,11 @@ fn antialias_batch(ctx: &Ctx, px: &Pixels, edges: &[usize], raw: &mut [u8]) -> b
         .flat_map_iter(|&i| {
             let (x, y) = ctx.pixel(i);
             (0..per_pixel).map(move |s| {
-                let sx = f64::from(x) + ((s % n) as f64 + 0.5) / n as f64;
-                let sy = f64::from(y) + ((s / n) as f64 + 0.5) / n as f64;
+                let fx = ((s % n) as f64 + 0.5) / n as f64;
+                let fy = ((s / n) as f64 + 0.5) / n as f64;
                 RaySpec {
                     origin: ctx.view.eye,
-                    dir: ctx.view.dir(sx, sy),
+                    dir: ctx.view.sub_pixel_dir(x, y, fx, fy),
                     t_start: px.ray_start[i],
                     t_end: f64::INFINITY,
                     footprint,

@@ -56,6 +56,8 @@ pub(crate) fn ensure_normals(ctx: &Ctx, px: &mut Pixels) {
 /// Hits share a pruned tape for their gradients by image tiles of this many
 /// pixels a side: neighbouring hits lie on the same few parts of a model.
 const TILE: u32 = 16;
+// A tile of a render (`--tile`) must start on a block's corner.
+const _: () = assert!(crate::render::tiles::TILE_ALIGN % TILE == 0);
 
 /// Fields of fewer ops evaluate gradients on their own tape: pruning it
 /// costs more than the ops it could drop.
