@@ -39,7 +39,7 @@ pub fn grid(width: u32, height: u32, count: u32) -> (u32, u32) {
         aspect.ln().abs()
     };
     let best = (1..=count)
-        .filter(|c| count % c == 0)
+        .filter(|&c| count.is_multiple_of(c))
         .min_by(|&a, &b| squareness(a).total_cmp(&squareness(b)))
         .unwrap_or(1);
     (best, count / best.max(1))
@@ -109,9 +109,12 @@ mod tests {
             for i in 1..=n {
                 let t = tile_rect(w, h, i, n).unwrap();
                 assert!(t.w > 0 && t.h > 0);
-                assert!(t.x % TILE_ALIGN == 0 && t.y % TILE_ALIGN == 0, "{t:?}");
+                assert!(
+                    t.x.is_multiple_of(TILE_ALIGN) && t.y.is_multiple_of(TILE_ALIGN),
+                    "{t:?}"
+                );
                 let part = padded(t, w, h);
-                assert!(part.x % TILE_ALIGN == 0 && part.y % TILE_ALIGN == 0);
+                assert!(part.x.is_multiple_of(TILE_ALIGN) && part.y.is_multiple_of(TILE_ALIGN));
                 assert!(part.x + part.w <= w && part.y + part.h <= h);
                 // The margin reaches a neighbour beyond every inner edge.
                 assert!(part.x + NEIGHBOUR_REACH <= t.x || part.x == 0);

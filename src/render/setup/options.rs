@@ -312,8 +312,8 @@ impl RenderOptions {
             )));
         }
         if let Some(p) = self.part {
-            let aligned = |v: u32| v % crate::render::tiles::TILE_ALIGN == 0;
-            let divides = self.initial_size > 0 && crate::render::tiles::TILE_ALIGN % self.initial_size == 0;
+            let aligned = |v: u32| v.is_multiple_of(crate::render::tiles::TILE_ALIGN);
+            let divides = crate::render::tiles::TILE_ALIGN.is_multiple_of(self.initial_size);
             if !(aligned(p.x) && aligned(p.y) && divides) {
                 return Err(RenderError::BadOption(format!(
                     "a part's corner ({},{}) must lie on multiples of {}, and initial_size {} divide it",

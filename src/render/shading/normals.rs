@@ -57,7 +57,7 @@ pub(crate) fn ensure_normals(ctx: &Ctx, px: &mut Pixels) {
 /// pixels a side: neighbouring hits lie on the same few parts of a model.
 const TILE: u32 = 16;
 // A tile of a render (`--tile`) must start on a block's corner.
-const _: () = assert!(crate::render::tiles::TILE_ALIGN % TILE == 0);
+const _: () = assert!(crate::render::tiles::TILE_ALIGN.is_multiple_of(TILE));
 
 /// Fields of fewer ops evaluate gradients on their own tape: pruning it
 /// costs more than the ops it could drop.
