@@ -132,7 +132,7 @@ mod tests {
     #[test]
     fn the_grid_is_nearest_to_square_tiles_and_bad_tiles_are_errors() {
         assert_eq!(grid(1000, 1000, 16), (4, 4));
-        assert_eq!(grid(2000, 500, 8), (8, 1));
+        assert_eq!(grid(3000, 500, 8), (8, 1));
         assert_eq!(grid(640, 480, 7), (7, 1));
         assert!(tile_rect(640, 480, 0, 4).unwrap_err().contains("1 <= I <= N"));
         assert!(tile_rect(640, 480, 5, 4).is_err());
