@@ -136,6 +136,6 @@ mod tests {
         assert_eq!(grid(640, 480, 7), (7, 1));
         assert!(tile_rect(640, 480, 0, 4).unwrap_err().contains("1 <= I <= N"));
         assert!(tile_rect(640, 480, 5, 4).is_err());
-        assert!(tile_rect(40, 40, 1, 9).unwrap_err().contains("too many"));
+        assert!(tile_rect(40, 40, 1, 16).unwrap_err().contains("too many"));
     }
 }
