@@ -746,3 +746,69 @@ fn merged_tiles_are_the_whole_render_bit_for_bit() {
     assert!(stderr(&o).contains("I/N"), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_animation_frame_is_the_render_at_its_time_and_a_rerun_resumes() {
+    let dir = test_dir("animate");
+    let file = dir.join("wave.imp");
+    std::fs::write(
+        &file,
+        "param r = 0.6 in [0.3, 0.9];\nsurface length(p) - r - 0.15 * sin(4 * x + 6.2832 * t) * sin(4 * y);\n",
+    )
+    .unwrap();
+    let (file, frames) = (file.to_str().unwrap(), dir.join("frames"));
+    let frames_dir = frames.to_str().unwrap();
+    let anim = [
+        "animate",
+        file,
+        "-o",
+        frames_dir,
+        "--frames",
+        "5",
+        "--time-range",
+        "0,1",
+        "--size",
+        "64x48",
+    ];
+    let anim: Vec<&str> = [&anim[..], &["--param", "r=0.5"]].concat();
+    // Frame 4 alone (as a farm's task would), then the whole run: it is not redone.
+    run_ok(&[&anim[..], &["--frame", "4"]].concat());
+    let frame4 = frames.join("frame_00004.png");
+    let first = std::fs::metadata(&frame4).unwrap().modified().unwrap();
+    assert!(!frames.join("frame_00001.png").exists() && !frames.join("animation.png").exists());
+    let o = imp(&anim, "");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stderr(&o).contains("(4 rendered, 1 already there)"), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::metadata(&frame4).unwrap().modified().unwrap(),
+        first,
+        "frame 4 was redone"
+    );
+    let apng = std::fs::read(frames.join("animation.png")).unwrap();
+    assert!(apng.windows(4).any(|w| w == b"acTL"), "an animated PNG");
+    // Frame 4 is at t = 0.75: the same image as a render at that time.
+    let still = dir.join("still.png");
+    run_ok(&[
+        "render",
+        file,
+        "-o",
+        still.to_str().unwrap(),
+        "--size",
+        "64x48",
+        "--time",
+        "0.75",
+        "--param",
+        "r=0.5",
+    ]);
+    assert!(
+        std::fs::read(&still).unwrap() == std::fs::read(&frame4).unwrap(),
+        "frame 4 differs from t = 0.75"
+    );
+    let other = std::fs::read(frames.join("frame_00002.png")).unwrap();
+    assert!(other != std::fs::read(&frame4).unwrap(), "the time moved nothing");
+    // Another animation in the same directory is refused, not mixed in.
+    let o = imp(&["animate", file, "-o", frames_dir, "--frames", "6"], "");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("another animation"), "{}", stderr(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -24,6 +24,7 @@ macro_rules! errln {
     };
 }
 
+mod animate;
 mod bench;
 mod check;
 mod eval;
@@ -82,6 +83,8 @@ enum Command {
     View(view::ViewArgs),
     /// Join tiles rendered with `render --tile I/N` into the whole image.
     Merge(merge::MergeArgs),
+    /// Render a PNG sequence over the time t and a turntable, and an animated PNG.
+    Animate(animate::AnimateArgs),
 }
 
 /// Options shared by every command that reads a surface.
@@ -211,5 +214,6 @@ fn run(cli: Cli) -> Result<u8, CliError> {
         Command::Render(a) => render::run(a),
         Command::View(a) => view::run(a),
         Command::Merge(a) => merge::run(a),
+        Command::Animate(a) => animate::run(a),
     }
 }

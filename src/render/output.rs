@@ -190,7 +190,12 @@ pub fn stage_png(path: &Path, image: &RgbImage) -> Result<Staged, RenderError> {
 
 /// Stages a text file.
 pub fn stage_text(path: &Path, text: &str) -> Result<Staged, RenderError> {
-    stage(path, |out| out.write_all(text.as_bytes()).map_err(io_error(path)))
+    stage_bytes(path, text.as_bytes())
+}
+
+/// Stages `bytes` for `path`, as [`stage_png`] does an image.
+pub fn stage_bytes(path: &Path, bytes: &[u8]) -> Result<Staged, RenderError> {
+    stage(path, |out| out.write_all(bytes).map_err(io_error(path)))
 }
 
 /// Maps depths to 16-bit grey: misses (non-finite) are 0; hits map linearly from

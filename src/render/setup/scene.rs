@@ -58,6 +58,21 @@ impl Scene {
         }
     }
 
+    /// The scene turned `degrees` about the vertical (+y) axis through the
+    /// camera's target, as on a turntable seen from a still camera: the
+    /// camera and the lights go round the surface together.
+    pub fn turned(&self, degrees: f64) -> Scene {
+        let centre = self.camera.target;
+        let turn = glam::DQuat::from_rotation_y(degrees.to_radians());
+        let around = |p: DVec3| centre + turn * (p - centre);
+        let mut scene = self.clone();
+        scene.camera.eye = around(self.camera.eye);
+        for light in &mut scene.lights {
+            light.position = around(light.position);
+        }
+        scene
+    }
+
     /// A key light above-right of the viewer (intensity 0.9) and a dimmer fill
     /// light from the left (0.3), both well outside the box and on the camera's side.
     pub fn default_lights(camera: &Camera, lo: DVec3, hi: DVec3) -> Vec<Light> {
