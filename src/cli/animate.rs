@@ -171,8 +171,11 @@ pub fn run(a: AnimateArgs) -> Result<u8, CliError> {
         write_animation(dir, a.frames, a.fps)?;
     }
     errln!(
-        "{} frames in {} ({rendered} rendered, {there} already there){} in {:.1} s",
-        todo.len(),
+        "{} in {} ({rendered} rendered, {there} already there){} in {:.1} s",
+        match todo.len() {
+            1 => "1 frame".to_string(),
+            n => format!("{n} frames"),
+        },
         dir.display(),
         if a.frame.is_none() { " and animation.png" } else { "" },
         start.elapsed().as_secs_f64()
