@@ -437,7 +437,12 @@ fn the_readme_tutorial_runs_as_written() {
                         text(&o.stderr)
                     );
                     if let Some(out) = args.iter().position(|a| *a == "-o").map(|k| args[k + 1]) {
-                        let png = std::fs::read(dir.0.join(out)).unwrap_or_else(|e| panic!("`{command}`: {out}: {e}"));
+                        // `imp animate` writes into a directory.
+                        let out = match args[0] {
+                            "animate" => format!("{out}/animation.png"),
+                            _ => out.to_string(),
+                        };
+                        let png = std::fs::read(dir.0.join(&out)).unwrap_or_else(|e| panic!("`{command}`: {out}: {e}"));
                         assert!(png.starts_with(b"\x89PNG"), "`{command}` wrote a PNG");
                     }
                     ran.insert(format!("{}:{exit}", args[0]));

@@ -8,9 +8,10 @@ use super::{CliError, SurfaceArgs};
 use crate::compile::Inputs;
 use crate::json::Json;
 use crate::render::{render, scene_of, stage_bytes, stage_png, stage_text, RenderError, TapeField};
+use rayon::prelude::*;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -141,27 +142,39 @@ pub fn run(a: AnimateArgs) -> Result<u8, CliError> {
         None => (1..=a.frames).collect(),
     };
     let progress = std::io::stderr().is_terminal();
-    let mut rendered = 0;
-    for (done, &k) in todo.iter().enumerate() {
-        if progress {
-            errout!(
-                "\r  frame {k:>5} of {}  {:>7.1} s",
-                a.frames,
-                start.elapsed().as_secs_f64()
-            );
-        }
-        if frame_path(dir, k).is_file() {
-            continue;
-        }
-        if !render_frame(&a, &text, k, &cancel)? {
-            errln!(
-                "\nstopped: {done} of {} frames are in {}; run the same command again to go on",
-                todo.len(),
-                dir.display()
-            );
-            return Ok(1);
-        }
-        rendered += 1;
+    let finished = AtomicUsize::new(0);
+    // Frames render side by side, as a frame's own serial parts (compiling,
+    // the bound's search, the PNG) would leave threads idle; each frame is
+    // the same whatever else runs.
+    let outcomes: Vec<Result<Outcome, CliError>> = todo
+        .par_iter()
+        .map(|&k| {
+            let outcome = match frame_path(dir, k).is_file() {
+                true => Ok(Outcome::There),
+                false => render_frame(&a, &text, k, &cancel),
+            };
+            let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
+            if progress {
+                errout!(
+                    "\r  {n:>5} of {} frames  {:>7.1} s",
+                    todo.len(),
+                    start.elapsed().as_secs_f64()
+                );
+            }
+            outcome
+        })
+        .collect();
+    let outcomes = outcomes.into_iter().collect::<Result<Vec<_>, _>>()?;
+    let count = |o: Outcome| outcomes.iter().filter(|&&x| x == o).count();
+    let rendered = count(Outcome::Rendered);
+    if outcomes.contains(&Outcome::Stopped) {
+        errln!(
+            "\nstopped: {} of {} frames are in {}; run the same command again to go on",
+            rendered + count(Outcome::There),
+            todo.len(),
+            dir.display()
+        );
+        return Ok(1);
     }
     if progress {
         errout!("\n");
@@ -207,8 +220,22 @@ fn prepare_dir(dir: &Path, manifest: &Json) -> Result<(), CliError> {
     }
 }
 
-/// Renders frame `k` and writes it (atomically); false if it was stopped.
-fn render_frame(a: &AnimateArgs, text: &str, k: u32, cancel: &Arc<AtomicBool>) -> Result<bool, CliError> {
+/// What became of a frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Outcome {
+    /// It was in the directory already.
+    There,
+    /// It was rendered and written.
+    Rendered,
+    /// Ctrl-C stopped it: nothing was written.
+    Stopped,
+}
+
+/// Renders frame `k` and writes it (atomically).
+fn render_frame(a: &AnimateArgs, text: &str, k: u32, cancel: &Arc<AtomicBool>) -> Result<Outcome, CliError> {
+    if cancel.load(Ordering::SeqCst) {
+        return Ok(Outcome::Stopped);
+    }
     let inputs = Inputs {
         time: a.time_of(k),
         params: a.surface.params.clone(),
@@ -228,7 +255,7 @@ fn render_frame(a: &AnimateArgs, text: &str, k: u32, cancel: &Arc<AtomicBool>) -
     opts.cancel = Some(cancel.clone());
     let out = render(&field, &scene, &opts, None).map_err(|e| CliError::Usage(e.to_string()))?;
     if !out.stats.complete {
-        return Ok(false);
+        return Ok(Outcome::Stopped);
     }
     warn_of(&out, &loaded.surface, &a.image);
     let io = |e: RenderError| CliError::Io(e.to_string());
@@ -236,7 +263,7 @@ fn render_frame(a: &AnimateArgs, text: &str, k: u32, cancel: &Arc<AtomicBool>) -
         .map_err(io)?
         .commit()
         .map_err(io)?;
-    Ok(true)
+    Ok(Outcome::Rendered)
 }
 
 /// Writes `animation.png`, an animated PNG of the `frames` frames in `dir`
