@@ -70,6 +70,9 @@ imp view keys:
   + / - / wheel   zoom in / out
   R               reset to the file's camera
   A               toggle anti-aliasing (3x3 on silhouettes)
+  [ / ]           step the time t back / on by 0.05
+  P               select the file's next param
+  , / .           step the selected param down / up (a twentieth of its range)
   S               save the current image as a PNG beside the file
   H               print this list
   Q               quit

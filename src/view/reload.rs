@@ -2,6 +2,7 @@
 //! versions on a thread of their own so that the window never waits.
 
 use super::load::{load_file, BoundCache, LoadError, Loaded, Overrides};
+use crate::compile::Inputs;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::thread::JoinHandle;
@@ -51,9 +52,15 @@ pub struct Reloaded {
     pub saved: SystemTime,
 }
 
+/// A load to do: the version saved at `saved`, with `inputs`.
+struct Request {
+    saved: SystemTime,
+    inputs: Inputs,
+}
+
 /// A thread that loads the file on request. Dropping it stops the thread.
 pub struct Loader {
-    tx: Option<Sender<SystemTime>>,
+    tx: Option<Sender<Request>>,
     rx: Receiver<Reloaded>,
     handle: Option<JoinHandle<()>>,
 }
@@ -62,17 +69,24 @@ impl Loader {
     /// Starts the thread for `path` with the command line's overrides, and
     /// the bound of the version already loaded.
     pub fn spawn(path: &Path, over: Overrides, mut cache: BoundCache) -> std::io::Result<Self> {
-        let (tx, requests) = channel::<SystemTime>();
+        let (tx, requests) = channel::<Request>();
         let (results, rx) = channel();
         let path = path.to_path_buf();
         let handle = std::thread::Builder::new()
             .name("imp-view-load".into())
             .spawn(move || {
-                while let Ok(mut saved) = requests.recv() {
+                while let Ok(mut request) = requests.recv() {
                     // Only the newest version matters.
-                    while let Ok(s) = requests.try_recv() {
-                        saved = s;
+                    while let Ok(r) = requests.try_recv() {
+                        request = r;
                     }
+                    let (saved, over) = (
+                        request.saved,
+                        Overrides {
+                            inputs: request.inputs,
+                            ..over.clone()
+                        },
+                    );
                     // A bug in loading must not stop the window following
                     // the file: it is reported as this version's error.
                     let load = std::panic::AssertUnwindSafe(|| load_file(&path, &over, &mut cache));
@@ -99,10 +113,14 @@ impl Loader {
         })
     }
 
-    /// Asks for the version saved at `saved` to be loaded.
-    pub fn request(&self, saved: SystemTime) {
+    /// Asks for the version saved at `saved` to be loaded with the time
+    /// and parameters `inputs`.
+    pub fn request(&self, saved: SystemTime, inputs: &Inputs) {
         if let Some(tx) = &self.tx {
-            let _ = tx.send(saved);
+            let _ = tx.send(Request {
+                saved,
+                inputs: inputs.clone(),
+            });
         }
     }
 
@@ -138,7 +156,7 @@ mod tests {
         let saved = w.poll().expect("a change");
         assert_eq!(w.poll(), None);
         let loader = Loader::spawn(&path, Overrides::default(), BoundCache::default()).unwrap();
-        loader.request(saved);
+        loader.request(saved, &Inputs::default());
         let start = Instant::now();
         let r = loop {
             if let Some(r) = loader.try_result() {

@@ -66,7 +66,30 @@ struct Viewer {
     right_was_down: bool,
     quit: bool,
     rate: Rate,
+    /// The time and parameters the file is loaded with (`[`, `]`, `,`, `.` change them).
+    inputs: crate::compile::Inputs,
+    /// Whether `inputs` changed since the last load was asked for.
+    inputs_changed: bool,
+    /// The parameter `,` and `.` step (`P` selects the next).
+    selected_param: usize,
 }
+
+/// The value of `p` moved by `sign` steps of [`PARAM_STEPS`] to its range
+/// (or to its size, at least 1, without one), kept in its range.
+fn stepped(p: &crate::compile::Param, sign: f64) -> f64 {
+    let step = match p.range {
+        Some((lo, hi)) if hi > lo => (hi - lo) / PARAM_STEPS,
+        _ => p.value.abs().max(1.0) / PARAM_STEPS,
+    };
+    let (lo, hi) = p.range.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
+    (p.value + sign * step).clamp(lo, hi)
+}
+
+/// How far `[` and `]` move the time `t`.
+const TIME_STEP: f64 = 0.05;
+
+/// `,` and `.` move a parameter by its range over this many steps.
+const PARAM_STEPS: f64 = 20.0;
 
 /// Opens the window and runs until it is closed (or `quit_after` passes).
 pub fn run(opts: ViewOptions) -> Result<(), ViewError> {
@@ -114,6 +137,9 @@ pub fn run(opts: ViewOptions) -> Result<(), ViewError> {
         right_was_down: false,
         quit: false,
         rate: Rate::default(),
+        inputs: opts.inputs.clone(),
+        inputs_changed: false,
+        selected_param: 0,
         opts,
     };
     v.restart(None);
@@ -123,7 +149,10 @@ pub fn run(opts: ViewOptions) -> Result<(), ViewError> {
     let mut last_update = Instant::now();
     while window.is_open() && !v.quit && v.opts.quit_after.is_none_or(|q| start.elapsed() < q) {
         if let Some(saved) = watcher.poll() {
-            loader.request(saved);
+            loader.request(saved, &v.inputs);
+        }
+        if std::mem::take(&mut v.inputs_changed) {
+            loader.request(SystemTime::now(), &v.inputs);
         }
         if let Some(r) = loader.try_result() {
             match r.result {
@@ -240,6 +269,40 @@ impl Viewer {
         self.shown = Some(f);
     }
 
+    /// Moves the time `t` by `sign` steps and reloads.
+    fn step_time(&mut self, sign: f64) {
+        self.inputs.time += sign * TIME_STEP;
+        self.inputs_changed = true;
+        say!("t = {}", crate::json::Number(self.inputs.time));
+    }
+
+    /// Selects the file's next parameter for `,` and `.`.
+    fn select_next_param(&mut self) {
+        let params = &self.loaded.surface.params;
+        match params.is_empty() {
+            true => say!("the file has no `param`"),
+            false => {
+                self.selected_param = (self.selected_param + 1) % params.len();
+                let p = &params[self.selected_param];
+                say!("param {} = {}", p.name, crate::json::Number(p.value));
+            }
+        }
+    }
+
+    /// Moves the selected parameter by `sign` steps (a twentieth of its
+    /// range, or of its size without one), within its range, and reloads.
+    fn step_param(&mut self, sign: f64) {
+        let Some(p) = self.loaded.surface.params.get(self.selected_param) else {
+            say!("the file has no `param`");
+            return;
+        };
+        let value = stepped(p, sign);
+        self.inputs.params.retain(|(n, _)| *n != p.name);
+        self.inputs.params.push((p.name.clone(), value));
+        self.inputs_changed = true;
+        say!("param {} = {}", p.name, crate::json::Number(value));
+    }
+
     fn move_camera(&mut self) {
         self.restart(Some(Cause::Camera { at: Instant::now() }));
     }
@@ -255,7 +318,14 @@ impl Viewer {
                 Key::Down => self.orbit.turn(0.0, -KEY_STEP_DEG),
                 Key::Equal | Key::NumPadPlus => self.orbit.zoom(1.0),
                 Key::Minus | Key::NumPadMinus => self.orbit.zoom(-1.0),
+                Key::LeftBracket => self.step_time(-1.0),
+                Key::RightBracket => self.step_time(1.0),
+                Key::Comma => self.step_param(-1.0),
+                Key::Period => self.step_param(1.0),
                 _ => continue,
+            }
+            if matches!(key, Key::LeftBracket | Key::RightBracket | Key::Comma | Key::Period) {
+                continue;
             }
             moved = true;
         }
@@ -271,6 +341,7 @@ impl Viewer {
                     self.restart(None);
                 }
                 Key::S => self.save(),
+                Key::P => self.select_next_param(),
                 Key::H => say!("{KEYS}"),
                 Key::Q => self.quit = true,
                 _ => {}
@@ -428,6 +499,21 @@ fn title(name: &str, shown: Option<&Shown>, error: Option<&str>, aa: u32, region
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn param_steps_are_a_twentieth_of_the_range_and_stay_in_it() {
+        let p = |value, range| crate::compile::Param {
+            name: "r".into(),
+            value,
+            default: value,
+            range,
+        };
+        assert!((stepped(&p(0.5, Some((0.0, 2.0))), 1.0) - 0.6).abs() < 1e-12);
+        assert_eq!(stepped(&p(1.95, Some((0.0, 2.0))), 1.0), 2.0);
+        assert_eq!(stepped(&p(0.0, Some((0.0, 2.0))), -1.0), 0.0);
+        assert!((stepped(&p(40.0, None), -1.0) - 38.0).abs() < 1e-12);
+        assert!((stepped(&p(0.0, None), 1.0) - 0.05).abs() < 1e-12);
+    }
 
     #[test]
     fn titles_show_progress_or_the_error() {
