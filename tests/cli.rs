@@ -812,3 +812,36 @@ fn an_animation_frame_is_the_render_at_its_time_and_a_rerun_resumes() {
     assert!(stderr(&o).contains("another animation"), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_camera_flags_frame_a_vm_model() {
+    let dir = test_dir("camera");
+    let model = dir.join("ball.vm");
+    std::fs::write(&model, "# a ball\n_x var-x\n_y var-y\n_z var-z\nxx square _x\nyy square _y\nzz square _z\ns1 add xx yy\ns2 add s1 zz\nr sqrt s2\nhalf const 0.5\nf sub r half\n").unwrap();
+    let model = model.to_str().unwrap();
+    let hits = |extra: &[&str]| {
+        let json = render_stats(model, "cam", "64x48", extra);
+        json_number(&json, "hit_pixels").unwrap()
+    };
+    let framed = hits(&[]);
+    let near = hits(&["--eye", "0,0,1.6", "--target", "0,0,0", "--fov", "60"]);
+    let far = hits(&["--eye", "0,0,12"]);
+    assert!(
+        near > 2.0 * framed && framed > far && far > 0.0,
+        "{near} {framed} {far}"
+    );
+    for (args, says) in [
+        (vec!["--fov", "40"], "need --eye"),
+        (vec!["--eye", "1,2"], "three finite numbers"),
+        (vec!["--eye", "0,0,3", "--target", "0,0,3"], "same point"),
+        (vec!["--fov", "180", "--eye", "0,0,3"], "between 0 and 180"),
+    ] {
+        let out = dir.join("bad.png");
+        let mut all = vec!["render", model, "-o", out.to_str().unwrap()];
+        all.extend(args);
+        let o = imp(&all, "");
+        assert_eq!(o.status.code(), Some(2), "{all:?}");
+        assert!(stderr(&o).contains(says), "{all:?}: {}", stderr(&o));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

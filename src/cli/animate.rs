@@ -240,7 +240,8 @@ fn render_frame(a: &AnimateArgs, text: &str, k: u32, cancel: &Arc<AtomicBool>) -
         time: a.time_of(k),
         params: a.surface.params.clone(),
     };
-    let loaded = compile_with_inputs(&a.surface.file, text, a.surface.bounds, &inputs)?;
+    let mut loaded = compile_with_inputs(&a.surface.file, text, a.surface.bounds, &inputs)?;
+    a.image.camera.apply(&mut loaded.surface)?;
     if k == 1 && !loaded.surface.uses_time && a.turntable.is_none() && a.frames > 1 {
         errln!(
             "warning: {} does not use the time t, and there is no --turntable: every frame is the same",

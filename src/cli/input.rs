@@ -66,6 +66,27 @@ pub fn load(args: &SurfaceArgs) -> Result<Loaded, CliError> {
     compile_text(&args.file, &text, args)
 }
 
+/// Parses `X,Y,Z`: three finite numbers.
+pub fn parse_point(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("a point is three numbers X,Y,Z, found `{s}`"))?;
+    match v[..] {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([x, y, z]),
+        _ => Err(format!("a point is three finite numbers X,Y,Z, found `{s}`")),
+    }
+}
+
+/// Parses `--fov`: degrees strictly between 0 and 180.
+pub fn parse_fov(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(d) if d > 0.0 && d < 180.0 => Ok(d),
+        _ => Err(format!("the field of view is degrees between 0 and 180, found `{s}`")),
+    }
+}
+
 /// Parses `--time`: a finite number.
 pub fn parse_time(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {

@@ -113,6 +113,38 @@ impl SurfaceArgs {
     }
 }
 
+/// The camera on the command line (`render`, `animate`, `view`): the only
+/// way to give a `.vm` tape one.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct CameraArgs {
+    /// The camera's eye, X,Y,Z (replaces the file's).
+    #[arg(long, value_name = "X,Y,Z", value_parser = input::parse_point, allow_hyphen_values = true)]
+    pub eye: Option<[f64; 3]>,
+    /// The point the camera looks at, X,Y,Z (default: the file's, else the box's centre).
+    #[arg(long, value_name = "X,Y,Z", value_parser = input::parse_point, allow_hyphen_values = true)]
+    pub target: Option<[f64; 3]>,
+    /// The vertical field of view in degrees, strictly between 0 and 180.
+    #[arg(long, value_name = "DEG", value_parser = input::parse_fov)]
+    pub fov: Option<f64>,
+}
+
+impl CameraArgs {
+    /// The parts of the camera given.
+    pub fn camera(&self) -> crate::compile::CameraOverride {
+        crate::compile::CameraOverride {
+            eye: self.eye,
+            target: self.target,
+            fov: self.fov,
+        }
+    }
+
+    /// Replaces the parts of `surface`'s camera that are given.
+    pub fn apply(&self, surface: &mut crate::compile::Surface) -> Result<(), CliError> {
+        surface.camera = self.camera().apply(surface.camera).map_err(CliError::Usage)?;
+        Ok(())
+    }
+}
+
 #[derive(clap::Args, Debug)]
 struct TapeArgs {
     #[command(flatten)]

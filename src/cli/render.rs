@@ -89,6 +89,8 @@ pub struct ImageArgs {
     /// Local bounds: no segment tests for crawling rays (for comparisons).
     #[arg(long)]
     no_segments: bool,
+    #[command(flatten)]
+    pub(crate) camera: super::CameraArgs,
 }
 
 impl ImageArgs {
@@ -416,7 +418,8 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
         .tile
         .map(|(i, n)| tiles::tile_rect(w, h, i, n).map_err(|e| CliError::Usage(format!("--tile: {e}"))))
         .transpose()?;
-    let loaded = load(&a.surface)?;
+    let mut loaded = load(&a.surface)?;
+    a.image.camera.apply(&mut loaded.surface)?;
     let chosen = choose_bound(&a.image, &loaded, time_limit)?;
     let surface = &loaded.surface;
     let field = TapeField::new(surface);

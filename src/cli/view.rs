@@ -25,6 +25,8 @@ pub struct ViewArgs {
     /// moves and the frame rate to stderr.
     #[arg(long)]
     timings: bool,
+    #[command(flatten)]
+    camera: super::CameraArgs,
 }
 
 /// Runs the viewer; exit 0 when the window closes, 2 on errors.
@@ -41,6 +43,7 @@ pub fn run(a: ViewArgs) -> Result<u8, CliError> {
         bounds: a.surface.bounds,
         lipschitz: a.lipschitz,
         inputs: a.surface.inputs(),
+        camera: a.camera.camera(),
         width: a.size.0,
         height: a.size.1,
         quit_after,

@@ -16,7 +16,7 @@ mod tests;
 mod value;
 mod vm;
 
-pub use surface::{Bounds, CameraSpec, Inputs, LightSpec, Param, Surface, DEFAULT_BOUNDS};
+pub use surface::{Bounds, CameraOverride, CameraSpec, Inputs, LightSpec, Param, Surface, DEFAULT_BOUNDS};
 pub use vm::compile_vm;
 
 use crate::json::Number;

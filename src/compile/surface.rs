@@ -49,6 +49,41 @@ pub struct CameraSpec {
     pub fov: Option<f64>,
 }
 
+/// A camera given outside the file (the command line's `--eye`, `--target`,
+/// `--fov`): each part given replaces the file's.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CameraOverride {
+    /// Eye position.
+    pub eye: Option<[f64; 3]>,
+    /// Point looked at.
+    pub target: Option<[f64; 3]>,
+    /// Vertical field of view in degrees.
+    pub fov: Option<f64>,
+}
+
+impl CameraOverride {
+    /// The file's camera `file` with the parts given here replaced; an
+    /// error where no eye is known (the default framing chooses its own
+    /// eye, target and field of view together) or the eye is the target.
+    pub fn apply(&self, file: Option<CameraSpec>) -> Result<Option<CameraSpec>, String> {
+        if *self == CameraOverride::default() {
+            return Ok(file);
+        }
+        let Some(eye) = self.eye.or(file.map(|c| c.eye)) else {
+            return Err("--target and --fov need --eye where the file has no camera".into());
+        };
+        let spec = CameraSpec {
+            eye,
+            target: self.target.or(file.and_then(|c| c.target)),
+            fov: self.fov.or(file.and_then(|c| c.fov)),
+        };
+        if spec.target == Some(eye) {
+            return Err("the camera's eye and target are the same point: it would look nowhere".into());
+        }
+        Ok(Some(spec))
+    }
+}
+
 /// A `light` statement.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LightSpec {

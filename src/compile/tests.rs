@@ -627,3 +627,35 @@ fn the_time_is_t_unless_the_file_defines_its_own() {
     let param = "fn g(t) = t * 2; surface g(x) - y;";
     assert!(close(f_with(param, &given(7.0, &[]), [1.0, 0.0, 0.0]), 2.0));
 }
+
+#[test]
+fn a_camera_from_outside_replaces_the_parts_it_gives() {
+    let file = Some(CameraSpec {
+        eye: [0.0, 0.0, 5.0],
+        target: Some([0.0, 1.0, 0.0]),
+        fov: Some(20.0),
+    });
+    let none = CameraOverride::default();
+    assert_eq!(none.apply(file), Ok(file));
+    assert_eq!(none.apply(None), Ok(None));
+    let fov = CameraOverride {
+        fov: Some(50.0),
+        ..none
+    };
+    let got = fov.apply(file).unwrap().unwrap();
+    assert_eq!(
+        (got.eye, got.target, got.fov),
+        ([0.0, 0.0, 5.0], Some([0.0, 1.0, 0.0]), Some(50.0))
+    );
+    assert!(fov.apply(None).unwrap_err().contains("need --eye"));
+    let eye = CameraOverride {
+        eye: Some([3.0, 0.0, 0.0]),
+        ..none
+    };
+    assert_eq!(eye.apply(None).unwrap().unwrap().target, None);
+    let onto_target = CameraOverride {
+        eye: Some([0.0, 1.0, 0.0]),
+        ..none
+    };
+    assert!(onto_target.apply(file).unwrap_err().contains("same point"));
+}

@@ -1,6 +1,6 @@
 //! Reading and compiling the viewed file, and choosing its Lipschitz bound.
 
-use crate::compile::{bound_advice, bound_floor_note, compile_named_with, Bounds, Inputs, Surface};
+use crate::compile::{bound_advice, bound_floor_note, compile_named_with, Bounds, CameraOverride, Inputs, Surface};
 use crate::lang::{decode_source, Diagnostic, SourceError};
 use crate::lipschitz::{global_bound, SearchOptions};
 use std::path::Path;
@@ -21,6 +21,8 @@ pub struct Overrides {
     pub lipschitz: Option<f64>,
     /// The time and parameters (`--time`, `--param`).
     pub inputs: Inputs,
+    /// The parts of the camera given (`--eye`, `--target`, `--fov`).
+    pub camera: CameraOverride,
 }
 
 /// A compiled surface ready to render.
@@ -98,6 +100,10 @@ pub fn load_text(name: &str, text: &str, over: &Overrides, cache: &mut BoundCach
     if let Some(message) = surface.unknown_param(name, &over.inputs) {
         return Err(LoadError::plain(format!("error: {message}")));
     }
+    surface.camera = over
+        .camera
+        .apply(surface.camera)
+        .map_err(|m| LoadError::plain(format!("error: {m}")))?;
     if let Some(b) = over.bounds {
         surface.bounds = b;
     }

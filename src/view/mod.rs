@@ -33,6 +33,8 @@ pub struct ViewOptions {
     pub lipschitz: Option<f64>,
     /// The file's time and parameters.
     pub inputs: crate::compile::Inputs,
+    /// The parts of the camera given on the command line.
+    pub camera: crate::compile::CameraOverride,
     /// Window (and image) width.
     pub width: u32,
     /// Window (and image) height.

@@ -98,6 +98,7 @@ pub fn run(opts: ViewOptions) -> Result<(), ViewError> {
         bounds: opts.bounds,
         lipschitz: opts.lipschitz,
         inputs: opts.inputs.clone(),
+        camera: opts.camera,
     };
     let loaded = load_file(&opts.path, &over, &mut cache).map_err(|e| ViewError::Load(e.message))?;
     if let Some(w) = &loaded.warning {
