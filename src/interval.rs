@@ -473,6 +473,140 @@ impl Interval {
         Interval::new(0.0, b.mag())
     }
 
+    /// The index `j` of the one linear piece of `fold(a, m)` (`self` is
+    /// `a`) that holds the whole interval, with its margin for rounding:
+    /// piece `j` is `a` in `[(j - 1/2) m, (j + 1/2) m]`, where the fold is
+    /// `(-1)^j (a - j m)`.
+    pub fn fold_piece(self, m: f64) -> Option<f64> {
+        let (lo, hi) = self.fold_pieces(m)?;
+        (lo == hi).then_some(lo)
+    }
+
+    /// The first and last linear pieces of `fold(a, m)` the interval meets
+    /// (see [`fold_piece`](Self::fold_piece)), each end moved out by a
+    /// rounding margin; none unless `m` and the interval are finite.
+    fn fold_pieces(self, m: f64) -> Option<(f64, f64)> {
+        if !(m > 0.0 && m.is_finite() && self.is_finite()) {
+            return None;
+        }
+        let slack = 1e-12 * (1.0 + self.mag() / m);
+        Some(((self.lo / m + 0.5 - slack).floor(), (self.hi / m + 0.5 + slack).floor()))
+    }
+
+    /// `fold(a, b)` (`self` is `a`; [`crate::tape::fold`]): for a constant
+    /// period `m = |b|`, the lines `(-1)^j (a - j m)` of the pieces the
+    /// interval meets and the peak between two of them; across more pieces,
+    /// or for a period that varies, every value `[-m/2, m/2]` allows.
+    pub fn fold(self, b: Interval) -> Interval {
+        if self.is_nan() || b.is_nan() || b.is_zero() {
+            return Interval::new(f64::NAN, f64::NAN);
+        }
+        let h = up(0.5 * b.mag(), 1);
+        let all = Interval::new(-h, h);
+        let m = b.lo.abs();
+        let Some((j_lo, j_hi)) = self.fold_pieces(m).filter(|(lo, hi)| b.lo == b.hi && hi - lo <= 1.0) else {
+            return all;
+        };
+        let line = |j: f64, a: Interval| {
+            let d = a.sub(Interval::point(j).mul(Interval::point(m)));
+            if j.rem_euclid(2.0) == 0.0 {
+                d
+            } else {
+                d.neg()
+            }
+        };
+        let v = if j_lo == j_hi {
+            line(j_lo, self)
+        } else {
+            // The two lines meet at the face between them, at +h after an
+            // even piece (a peak), -h after an odd one.
+            let peak = if j_lo.rem_euclid(2.0) == 0.0 { h } else { -h };
+            line(j_lo, Interval::point(self.lo))
+                .hull(line(j_hi, Interval::point(self.hi)))
+                .hull(Interval::point(peak))
+        };
+        // An end within rounding of a face may be given its neighbour's
+        // line, within rounding of the fold there (the lines meet at the face).
+        let slack = 1e-12 * (m + self.mag());
+        let v = v.add(Interval::new(-slack, slack));
+        Interval::new(v.lo.max(-h), v.hi.min(h))
+    }
+
+    /// The angles `atan2(b, a)` over the box `a x b`, on a branch continuous
+    /// over it: `(-pi, pi]` off the cut, else (the box reaching `a < 0,
+    /// b = 0`) the angles shifted by `2 pi` where `b < 0`, around `pi`. None
+    /// where the box may hold the origin or is not finite.
+    pub fn polar_angle(a: Interval, b: Interval) -> Option<Interval> {
+        if !(a.is_finite() && b.is_finite()) || a.is_nan() || b.is_nan() {
+            return None;
+        }
+        if b.atan2_continuous(a) {
+            return Some(b.atan2(a));
+        }
+        // Across the cut: the angles of the half-turned box, plus pi.
+        if a.hi < 0.0 {
+            let pi = Interval::new(std::f64::consts::PI, std::f64::consts::PI.next_up());
+            return Some(b.neg().atan2(a.neg()).add(pi));
+        }
+        None
+    }
+
+    /// The sector `(phi, s)` of [`crate::tape::polar_sector`] shared by the
+    /// whole box `a x b` (up to a whole turn of `phi`), with a margin for
+    /// rounding from its faces and its centre line; none where the box may
+    /// reach two (or the origin).
+    pub fn polar_sector(a: Interval, b: Interval, n: u8) -> Option<(f64, f64)> {
+        let t = Interval::polar_angle(a, b)?;
+        let w = std::f64::consts::TAU / f64::from(n);
+        let (lo, hi) = (t.lo / w, t.hi / w);
+        let k = lo.round();
+        let margin = 1e-9;
+        if hi.round() != k || (lo - k).abs() > 0.5 - margin || (hi - k).abs() > 0.5 - margin {
+            return None;
+        }
+        let phi = w * k;
+        if lo > k + margin {
+            Some((phi, 1.0))
+        } else if hi < k - margin {
+            Some((phi, -1.0))
+        } else {
+            None
+        }
+    }
+
+    /// `cos(phi)` and `sin(phi)` of a sector's angle from
+    /// [`polar_sector`](Self::polar_sector), widened to hold those of the
+    /// same turn computed at a point (its `phi` may differ by a whole turn,
+    /// and so by rounding).
+    pub fn polar_turn(phi: f64) -> (Interval, Interval) {
+        let p = Interval::point(phi);
+        let slack = Interval::new(-1e-14, 1e-14);
+        (p.cos().add(slack), p.sin().add(slack))
+    }
+
+    /// [`crate::tape::polar_fold`] over the box `a x b`: within one sector
+    /// its turn (and mirror); else the wedge `0 <= angle <= pi/n` at the
+    /// box's radii. Each widened by the rounding of the point's turn (a few
+    /// ulps of `|a| + |b|`).
+    pub fn polar_fold(a: Interval, b: Interval, n: u8) -> (Interval, Interval) {
+        if a.is_nan() || b.is_nan() {
+            let nan = Interval::new(f64::NAN, f64::NAN);
+            return (nan, nan);
+        }
+        let slack = 1e-14 * (a.mag() + b.mag());
+        let slack = Interval::new(-slack, slack);
+        if let Some((phi, s)) = Interval::polar_sector(a, b, n) {
+            let (cos, sin) = Interval::polar_turn(phi);
+            let x = a.mul(cos).add(b.mul(sin));
+            let z = b.mul(cos).sub(a.mul(sin));
+            let z = if s > 0.0 { z } else { z.neg() };
+            return (x.add(slack), z.add(slack));
+        }
+        let r = a.square().add(b.square()).sqrt();
+        let wedge = Interval::new(0.0, std::f64::consts::PI / f64::from(n));
+        (r.mul(wedge.cos()).add(slack), r.mul(wedge.sin()).add(slack))
+    }
+
     /// `and(a, b)` (`self` is `a`): `a` where it is 0, else `b`; undefined
     /// where `a` is.
     pub fn and(self, b: Interval) -> Interval {

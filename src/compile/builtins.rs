@@ -91,6 +91,11 @@ pub const TABLE: &[Builtin] = &[
     Builtin::new("smoothstep", Exactly(&["e0", "e1", "a"]),     smoothstep),
     Builtin::new("normalize",  Exactly(&["v"]),                 normalize),
     Builtin::new("rotate",     Exactly(&["v", "axis", "degrees"]), rotate_about),
+    Builtin::new("repeat",     Optional(&["v", "period"], &[("count", f64::INFINITY)]), repeat),
+    Builtin::new("polar",      Exactly(&["v", "n"]),            polar),
+    Builtin::new("mirror",     Exactly(&["v", "n"]),            mirror),
+    Builtin::new("twist",      Exactly(&["v", "k"]),            twist),
+    Builtin::new("bend",       Exactly(&["v", "k"]),            bend),
     Builtin::new("sphere",     Exactly(&["v", "r"]),            sphere),
     Builtin::new("box",        Exactly(&["v", "half_extents"]), box_of),
     Builtin::new("torus",      Exactly(&["v", "R", "r"]),       torus),
@@ -98,6 +103,10 @@ pub const TABLE: &[Builtin] = &[
     Builtin::new("capsule",    Exactly(&["v", "a", "b", "r"]),  capsule),
     Builtin::new("plane",      Exactly(&["v", "n", "d"]),       plane),
     Builtin::new("round_box",  Exactly(&["v", "half_extents", "r"]), round_box),
+    Builtin::new("cone",       Exactly(&["v", "r1", "r2", "h"]), cone),
+    Builtin::new("ellipsoid",  Exactly(&["v", "radii"]),        ellipsoid),
+    Builtin::new("hex_prism",  Exactly(&["v", "r", "h"]),       hex_prism),
+    Builtin::new("link",       Exactly(&["v", "le", "R", "r"]), link),
     Builtin::new("onion",      Exactly(&["d", "t"]),            |g, a, s| shell(g, true, a, s)),
     Builtin::new("rounded",    Exactly(&["d", "r"]),            |g, a, s| shell(g, false, a, s)),
     Builtin::new("wyvill",     Exactly(&["v", "R"]),            |g, a, s| kernel(g, Kernel::Wyvill, a, s)),
@@ -303,6 +312,180 @@ fn rotate_about(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnost
     })))
 }
 
+/// Most copies a limited `repeat` takes along one axis.
+pub const MAX_COPIES: f64 = 65535.0;
+/// Most copies `polar` takes (the tape op holds the number in a byte).
+pub const MAX_POLAR: f64 = 255.0;
+
+/// A constant of a call's argument `i`, one per component of `n` (a scalar
+/// broadcast), or an error naming `what`.
+fn constants(g: &Graph, args: Args, i: usize, what: &str) -> Result<[f64; 3], Diagnostic> {
+    let (v, span) = args[i];
+    match v {
+        Value::Scalar(_) => Ok([v.constant_scalar(g, span, what)?; 3]),
+        Value::Vector(_) => v.constant_vector(g, span, what),
+    }
+}
+
+/// `repeat(v, period [, count])`: mirrored repetition along each axis
+/// whose period is not 0 (hg_sdf's `pModMirror1`), each component
+/// `fold(v_i, period_i)`; with a count, that many copies centred on the
+/// origin, the end copies extended beyond (see [`limited_fold`]).
+fn repeat(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    if let (Value::Scalar(_), Some((Value::Vector(_), sp))) =
+        (args[0].0, args[1..].iter().find(|a| matches!(a.0, Value::Vector(_))))
+    {
+        return Err(Diagnostic::new(
+            *sp,
+            "type mismatch: repeat of a scalar takes a scalar period and count, found a vector",
+        ));
+    }
+    let period = constants(g, args, 1, "the period")?;
+    if let Some(&m) = period.iter().find(|m| !(m.is_finite() && **m >= 0.0)) {
+        return Err(Diagnostic::new(
+            args[1].1,
+            format!("a period must be positive (or 0: no repetition), found {}", Number(m)),
+        ));
+    }
+    let count = match args.get(2) {
+        None => [f64::INFINITY; 3],
+        Some(_) => constants(g, args, 2, "the count")?,
+    };
+    if let Some(&n) = count
+        .iter()
+        .find(|n| !(n.is_infinite() && **n > 0.0 || (1.0..=MAX_COPIES).contains(*n) && n.fract() == 0.0))
+    {
+        return Err(Diagnostic::new(
+            args[2].1,
+            format!(
+                "a count must be a whole number from 1 to {MAX_COPIES}, found {}",
+                Number(n)
+            ),
+        ));
+    }
+    let mut axis = 0;
+    Ok(map(g, &[args[0].0], |g, c| {
+        let (m, n) = (period[axis], count[axis]);
+        axis += 1;
+        if m == 0.0 || n == 1.0 {
+            return c[0];
+        }
+        if n.is_infinite() {
+            let mn = g.constant_node(m, span);
+            return g.binary(BinaryOp::Fold, c[0], mn, span);
+        }
+        limited_fold(g, c[0], m, n, span)
+    }))
+}
+
+/// `n` mirrored copies of period `m` centred on the origin: the fold about
+/// the first copy's centre `o` (0 for odd `n`, `m/2` for even), and past
+/// each end copy's centre `e = (n - 1) m / 2` the line the fold follows
+/// there, `s (a - e)` with `s = +-1`. The fold follows that line over half a
+/// period on each side of `e`, so `min` or `max` with it selects the line
+/// beyond `e + m/2` and the fold before `e - m/2`: continuous and
+/// 1-Lipschitz (the min and max rules keep slope 1).
+fn limited_fold(g: &mut Graph, a: NodeId, m: f64, n: f64, span: Span) -> NodeId {
+    let e = 0.5 * (n - 1.0) * m;
+    let o = if n % 2.0 == 0.0 { 0.5 * m } else { 0.0 };
+    let shift = g.constant_node(o, span);
+    let at = g.binary(BinaryOp::Sub, a, shift, span);
+    let mn = g.constant_node(m, span);
+    let mut u = g.binary(BinaryOp::Fold, at, mn, span);
+    // Upper end, then lower end: fold slope (-1)^j on piece j about `o`.
+    for (end, piece) in [(e, (e - o) / m), (-e, (-e - o) / m)] {
+        let rising = piece.rem_euclid(2.0) == 0.0;
+        let c = g.constant_node(end, span);
+        let line = g.binary(BinaryOp::Sub, a, c, span);
+        let line = if rising {
+            line
+        } else {
+            g.unary(UnaryOp::Neg, line, span)
+        };
+        // Beyond the upper end the line leaves the fold upwards if it
+        // rises (max keeps it), downwards if it falls (min); at the lower
+        // end the other way round.
+        let upward = rising == (end > 0.0);
+        u = g.binary(if upward { BinaryOp::Max } else { BinaryOp::Min }, u, line, span);
+    }
+    u
+}
+
+/// `polar(v, n)`: `n` copies around the y axis, by the dihedral fold of
+/// `(v.x, v.z)` into the wedge `0 <= atan2(z, x) <= pi/n` ([`crate::tape::polar_fold`]).
+fn polar(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of polar")?;
+    let n = args[1].0.constant_scalar(g, args[1].1, "the number of copies")?;
+    if !((1.0..=MAX_POLAR).contains(&n) && n.fract() == 0.0) {
+        return Err(Diagnostic::new(
+            args[1].1,
+            format!(
+                "the number of copies must be a whole number from 1 to {MAX_POLAR}, found {}",
+                Number(n)
+            ),
+        ));
+    }
+    let n = n as u8;
+    let x = g.binary(BinaryOp::PolarX(n), v[0], v[2], span);
+    let z = g.binary(BinaryOp::PolarZ(n), v[0], v[2], span);
+    Ok(Value::Vector([x, v[1], z]))
+}
+
+/// `mirror(v, n)`: the half space behind the plane through the origin with
+/// normal `n` reflected onto the side `n` points to, `v - 2 min(dot(v, k), 0) k`
+/// with `k = normalize(n)` (hg_sdf's `pReflect`); along an axis, `abs` of
+/// that component (or `-abs` for a negative axis).
+fn mirror(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of mirror")?;
+    let n = args[1].0.constant_vector(g, args[1].1, "the normal of mirror")?;
+    let norm = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    if !(norm > 0.0 && norm.is_finite()) {
+        return Err(Diagnostic::new(
+            args[1].1,
+            "the normal of mirror must be a non-zero vector",
+        ));
+    }
+    let k = n.map(|c| c / norm);
+    let axes: Vec<usize> = (0..3).filter(|&i| k[i] != 0.0).collect();
+    if let [i] = axes[..] {
+        let mut out = v;
+        out[i] = g.unary(UnaryOp::Abs, v[i], span);
+        if k[i] < 0.0 {
+            out[i] = g.unary(UnaryOp::Neg, out[i], span);
+        }
+        return Ok(Value::Vector(out));
+    }
+    let kn = k.map(|c| g.constant_node(c, span));
+    let d = dot(g, v, kn, span);
+    let zero = g.constant_node(0.0, span);
+    let behind = g.binary(BinaryOp::Min, d, zero, span);
+    let two = g.constant_node(-2.0, span);
+    let push = g.binary(BinaryOp::Mul, behind, two, span);
+    Ok(Value::Vector([0, 1, 2].map(|i| {
+        let t = g.binary(BinaryOp::Mul, push, kn[i], span);
+        g.binary(BinaryOp::Add, v[i], t, span)
+    })))
+}
+
+/// `twist(v, k)`: `v` turned about the y axis by `k v.y` radians,
+/// `rotate_y(v, deg(k v.y))` (Inigo Quilez's `opTwist`).
+fn twist(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of twist")?;
+    let k = args[1].0.scalar(args[1].1, "the twist rate")?;
+    let t = g.binary(BinaryOp::Mul, k, v[1], span);
+    Ok(Value::Vector(turn(g, v, t, 1, span)))
+}
+
+/// `bend(v, k)`: `v` turned about the z axis by `-k v.x` radians,
+/// `rotate_z(v, -deg(k v.x))` (Inigo Quilez's `opCheapBend`).
+fn bend(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of bend")?;
+    let k = args[1].0.scalar(args[1].1, "the bend rate")?;
+    let t = g.binary(BinaryOp::Mul, k, v[0], span);
+    let t = g.unary(UnaryOp::Neg, t, span);
+    Ok(Value::Vector(turn(g, v, t, 2, span)))
+}
+
 /// `a x b`.
 fn cross3(g: &mut Graph, a: [NodeId; 3], b: [NodeId; 3], span: Span) -> [NodeId; 3] {
     let mut term = |i: usize, j: usize| {
@@ -371,6 +554,109 @@ fn capsule(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
     let off = sub3(g, pa, along, span);
     let len = length(g, off, span);
     Ok(Value::Scalar(g.binary(BinaryOp::Sub, len, r, span)))
+}
+
+/// A capped cone around the y axis, radius `r1` at `y = -h` and `r2` at
+/// `y = h`: `max(side, |v.y| - h)` with `side` the signed distance to the
+/// line of its side in the plane `(hypot(v.x, v.z), v.y)`,
+/// `((rho - r1) 2h - (y + h)(r2 - r1)) / hypot(2h, r2 - r1)`. Exact inside
+/// and where the nearest point is on a face; below the distance (never
+/// above) near the rims.
+fn cone(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of cone")?;
+    let r1 = args[1].0.constant_scalar(g, args[1].1, "the bottom radius")?;
+    let r2 = args[2].0.constant_scalar(g, args[2].1, "the top radius")?;
+    let h = args[3].0.constant_scalar(g, args[3].1, "the half height")?;
+    if !(h > 0.0 && r1 >= 0.0 && r2 >= 0.0 && (r1 + r2).is_finite() && h.is_finite()) {
+        return Err(Diagnostic::new(
+            span,
+            "a cone needs radii of at least 0 and a positive half height, all finite",
+        ));
+    }
+    let len = (2.0 * h).hypot(r2 - r1);
+    let rho = g.binary(BinaryOp::Hypot, v[0], v[2], span);
+    let c = |g: &mut Graph, x: f64| g.constant_node(x, span);
+    let (r1n, hn) = (c(g, r1), c(g, h));
+    let dr = g.binary(BinaryOp::Sub, rho, r1n, span);
+    let kr = c(g, 2.0 * h / len);
+    let across = g.binary(BinaryOp::Mul, dr, kr, span);
+    let up = g.binary(BinaryOp::Add, v[1], hn, span);
+    let ky = c(g, (r2 - r1) / len);
+    let along = g.binary(BinaryOp::Mul, up, ky, span);
+    let side = g.binary(BinaryOp::Sub, across, along, span);
+    let ay = g.unary(UnaryOp::Abs, v[1], span);
+    let slab = g.binary(BinaryOp::Sub, ay, hn, span);
+    Ok(Value::Scalar(g.binary(BinaryOp::Max, side, slab, span)))
+}
+
+/// `(length(v / radii) - 1) min(radii)`: an ellipsoid, exact on its
+/// surface and 1-Lipschitz, so never above the distance (Inigo Quilez's
+/// sharper `k0 (k0 - 1) / k1` jumps at the centre, where no bound holds).
+fn ellipsoid(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of ellipsoid")?;
+    let r = constants(g, args, 1, "the radii of ellipsoid")?;
+    if !r.iter().all(|c| *c > 0.0 && c.is_finite()) {
+        return Err(Diagnostic::new(
+            args[1].1,
+            "the radii of an ellipsoid must be positive and finite",
+        ));
+    }
+    let q = [0, 1, 2].map(|i| {
+        let inv = g.constant_node(1.0 / r[i], span);
+        g.binary(BinaryOp::Mul, v[i], inv, span)
+    });
+    let len = length(g, q, span);
+    let one = g.constant_node(1.0, span);
+    let d = g.binary(BinaryOp::Sub, len, one, span);
+    let least = g.constant_node(r[0].min(r[1]).min(r[2]), span);
+    Ok(Value::Scalar(g.binary(BinaryOp::Mul, d, least, span)))
+}
+
+/// A hexagonal prism along z (Inigo Quilez's `sdHexPrism` shape): the
+/// hexagon of apothem `r` in the xy plane, `max(|y|, (sqrt(3) |x| + |y|) / 2) - r`
+/// (exact inside and off its corners, below the distance near them), made
+/// a prism of half length `h` by the exact box rule over that and `z`.
+fn hex_prism(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of hex_prism")?;
+    let r = args[1].0.constant_scalar(g, args[1].1, "the apothem")?;
+    let h = args[2].0.constant_scalar(g, args[2].1, "the half length")?;
+    if !(r > 0.0 && h > 0.0 && r.is_finite() && h.is_finite()) {
+        return Err(Diagnostic::new(
+            span,
+            "a hex_prism needs a positive apothem and half length",
+        ));
+    }
+    let ax = g.unary(UnaryOp::Abs, v[0], span);
+    let ay = g.unary(UnaryOp::Abs, v[1], span);
+    let kx = g.constant_node(0.75f64.sqrt(), span);
+    let half = g.constant_node(0.5, span);
+    let sx = g.binary(BinaryOp::Mul, ax, kx, span);
+    let sy = g.binary(BinaryOp::Mul, ay, half, span);
+    let slant = g.binary(BinaryOp::Add, sx, sy, span);
+    let hex = g.binary(BinaryOp::Max, ay, slant, span);
+    let zero = g.constant_node(0.0, span);
+    let index = g
+        .add_box([r, h, UNBOUNDED])
+        .ok_or_else(|| Diagnostic::new(span, "too many boxes (at most 65 535)"))?;
+    Ok(Value::Scalar(g.box_sdf([hex, v[2], zero], index, span)))
+}
+
+/// A chain link (Inigo Quilez's `sdLink`), exact: with
+/// `q = [v.x, max(|v.y| - le, 0), v.z]`, `hypot(hypot(q.x, q.y) - R, q.z) - r`,
+/// a torus of radii `R`, `r` in the xy plane stretched by `2 le` along y.
+fn link(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of link")?;
+    let le = args[1].0.scalar(args[1].1, "the half length")?;
+    let big = args[2].0.scalar(args[2].1, "the major radius")?;
+    let small = args[3].0.scalar(args[3].1, "the minor radius")?;
+    let ay = g.unary(UnaryOp::Abs, v[1], span);
+    let dy = g.binary(BinaryOp::Sub, ay, le, span);
+    let zero = g.constant_node(0.0, span);
+    let qy = g.binary(BinaryOp::Max, dy, zero, span);
+    let ring = g.binary(BinaryOp::Hypot, v[0], qy, span);
+    let d = g.binary(BinaryOp::Sub, ring, big, span);
+    let t = g.binary(BinaryOp::Hypot, d, v[2], span);
+    Ok(Value::Scalar(g.binary(BinaryOp::Sub, t, small, span)))
 }
 
 /// `dot(v, normalize(n)) + d`: the signed distance to a plane.
@@ -519,6 +805,15 @@ fn kernel(g: &mut Graph, kernel: Kernel, args: Args, span: Span) -> Result<Value
         }],
     );
     let index = g.add_blob_set(set, span)?;
+    // The kernel is radial about the origin: of a turned point, it is the
+    // kernel of the point's length, which the jets bound by 1 (the turn
+    // preserves length; its components' slopes do not show it).
+    let c = if turned_pair(g, c).is_some() {
+        let zero = g.constant_node(0.0, span);
+        [length(g, c, span), zero, zero]
+    } else {
+        c
+    };
     Ok(Value::Scalar(g.blobs(c, index, span)))
 }
 
@@ -546,10 +841,23 @@ fn map(g: &mut Graph, vals: &[Value], mut f: impl FnMut(&mut Graph, &[NodeId]) -
     }))
 }
 
-/// `|v|` as nested norms.
+/// `|v|` as nested norms, the inner one over a turned pair of components
+/// if there is one (so that [`Graph::unturned`] sees it).
 pub fn length(g: &mut Graph, c: [NodeId; 3], span: Span) -> NodeId {
-    let xy = g.binary(BinaryOp::Hypot, c[0], c[1], span);
-    g.binary(BinaryOp::Hypot, xy, c[2], span)
+    let (i, j, k) = match turned_pair(g, c) {
+        Some((i, j)) => (i, j, 3 - i - j),
+        None => (0, 1, 2),
+    };
+    let inner = g.binary(BinaryOp::Hypot, c[i], c[j], span);
+    g.binary(BinaryOp::Hypot, inner, c[k], span)
+}
+
+/// Two components of `c` that are a pair turned by an angle (see
+/// [`Graph::unturned`]).
+fn turned_pair(g: &Graph, c: [NodeId; 3]) -> Option<(usize, usize)> {
+    [(1, 2), (0, 2), (0, 1)]
+        .into_iter()
+        .find(|&(i, j)| g.unturned(c[i], c[j]).is_some())
 }
 
 fn dot(g: &mut Graph, a: [NodeId; 3], b: [NodeId; 3], span: Span) -> NodeId {
@@ -565,6 +873,12 @@ fn dot(g: &mut Graph, a: [NodeId; 3], b: [NodeId; 3], span: Span) -> NodeId {
 fn rotate(g: &mut Graph, v: [NodeId; 3], t: NodeId, axis: usize, span: Span) -> [NodeId; 3] {
     let rad = g.constant_node(std::f64::consts::PI / 180.0, span);
     let a = g.binary(BinaryOp::Mul, t, rad, span);
+    turn(g, v, a, axis, span)
+}
+
+/// Right-handed rotation by `a` radians about `axis`, in the form
+/// [`Graph::unturned`] recognises.
+fn turn(g: &mut Graph, v: [NodeId; 3], a: NodeId, axis: usize, span: Span) -> [NodeId; 3] {
     let c = g.unary(UnaryOp::Cos, a, span);
     let s = g.unary(UnaryOp::Sin, a, span);
     // (i, j) is the rotated plane, in the order that makes the turn right-handed.
@@ -757,17 +1071,19 @@ mod tests {
         let span = Span::default();
         for b in TABLE {
             for n in counts(b.params) {
-                // Each argument a scalar (x), a vector (p) or a constant (1):
-                // some choice must lower, none may panic.
+                // Each argument a scalar (x), a vector (p), a constant (1)
+                // or a constant vector ([1, 2, 3]): some choice must lower,
+                // none may panic.
                 let mut lowered = 0;
-                for choice in 0..3usize.pow(n as u32) {
+                for choice in 0..4usize.pow(n as u32) {
                     let mut g = Graph::new();
                     let args: Vec<(Value, Span)> = (0..n)
                         .map(|i| {
-                            let v = match choice / 3usize.pow(i as u32) % 3 {
+                            let v = match choice / 4usize.pow(i as u32) % 4 {
                                 0 => Value::Scalar(g.input(0, span)),
                                 1 => Value::Vector([0, 1, 2].map(|a| g.input(a, span))),
-                                _ => Value::Scalar(g.constant_node(1.0, span)),
+                                2 => Value::Scalar(g.constant_node(1.0, span)),
+                                _ => Value::Vector([1.0, 2.0, 3.0].map(|c| g.constant_node(c, span))),
                             };
                             (v, span)
                         })

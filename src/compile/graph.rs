@@ -218,6 +218,9 @@ impl Graph {
                 }
                 let a = self.strip_neg(a);
                 let b = self.strip_neg(b);
+                if let Some((p, q)) = self.unturned(a, b) {
+                    return self.binary(BinaryOp::Hypot, p, q, span);
+                }
                 return self.intern_commutative(op, a, b, span);
             }
             _ => {}
@@ -227,6 +230,95 @@ impl Graph {
         } else {
             self.intern(Node::Binary(op, a, b), span)
         }
+    }
+
+    /// The pair `(p, q)` that `(a, b)` (in either order) is turned from by an
+    /// angle `t`, as `[p cos t - q sin t, p sin t + q cos t]` (the form
+    /// rotations lower to), where `t` is built from ops defined everywhere:
+    /// then `hypot(a, b) = hypot(p, q)`. Written so, the norm's bound is
+    /// that of `(p, q)`; the turned components' slopes grow with the
+    /// angle's (`length(rotate_x(p, 100 * z))` bounded at 20 instead of 1).
+    pub fn unturned(&self, a: NodeId, b: NodeId) -> Option<(NodeId, NodeId)> {
+        self.turned(a, b).or_else(|| self.turned(b, a))
+    }
+
+    fn turned(&self, a: NodeId, b: NodeId) -> Option<(NodeId, NodeId)> {
+        let Node::Binary(BinaryOp::Sub, pc, qs) = self.node(a) else {
+            return None;
+        };
+        let Node::Binary(BinaryOp::Add, l, r) = self.node(b) else {
+            return None;
+        };
+        for (p, t) in self.factor_of(pc, UnaryOp::Cos) {
+            for (q, t2) in self.factor_of(qs, UnaryOp::Sin) {
+                if t != t2 || !self.defined_everywhere(t) {
+                    continue;
+                }
+                let sin = self.find(Node::Unary(UnaryOp::Sin, t));
+                let cos = self.find(Node::Unary(UnaryOp::Cos, t));
+                let ps = sin.and_then(|s| self.find_commutative(BinaryOp::Mul, p, s));
+                let qc = cos.and_then(|c| self.find_commutative(BinaryOp::Mul, q, c));
+                if let (Some(ps), Some(qc)) = (ps, qc) {
+                    if (l, r) == (ps.min(qc), ps.max(qc)) {
+                        return Some((p, q));
+                    }
+                }
+            }
+        }
+        None
+    }
+
+    /// The ways of reading node `m` as `e * op(t)`: each `(e, t)`.
+    fn factor_of(&self, m: NodeId, op: UnaryOp) -> Vec<(NodeId, NodeId)> {
+        let Node::Binary(BinaryOp::Mul, l, r) = self.node(m) else {
+            return Vec::new();
+        };
+        [(l, r), (r, l)]
+            .into_iter()
+            .filter_map(|(e, f)| match self.node(f) {
+                Node::Unary(o, t) if o == op => Some((e, t)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn find(&self, node: Node) -> Option<NodeId> {
+        self.index.get(&node).copied()
+    }
+
+    fn find_commutative(&self, op: BinaryOp, a: NodeId, b: NodeId) -> Option<NodeId> {
+        self.find(Node::Binary(op, a.min(b), a.max(b)))
+    }
+
+    /// Whether node `id` is built from the coordinates and finite constants
+    /// by ops defined everywhere (sums, products, sines, min, max, norms...):
+    /// no division, root, logarithm or step, so it is never undefined.
+    fn defined_everywhere(&self, id: NodeId) -> bool {
+        let mut todo = vec![id];
+        let mut seen = std::collections::HashSet::new();
+        while let Some(n) = todo.pop() {
+            if !seen.insert(n) {
+                continue;
+            }
+            let total = match self.node(n) {
+                Node::Const(Bits(v)) => v.is_finite(),
+                Node::Input(_) => true,
+                Node::Unary(op, _) => matches!(
+                    op,
+                    UnaryOp::Neg | UnaryOp::Abs | UnaryOp::Square | UnaryOp::Sin | UnaryOp::Cos | UnaryOp::Atan
+                ),
+                Node::Binary(op, _, _) => matches!(
+                    op,
+                    BinaryOp::Add | BinaryOp::Sub | BinaryOp::Mul | BinaryOp::Min | BinaryOp::Max | BinaryOp::Hypot
+                ),
+                _ => false,
+            };
+            if !total {
+                return false;
+            }
+            todo.extend(self.node(n).inputs());
+        }
+        true
     }
 
     fn intern_commutative(&mut self, op: BinaryOp, a: NodeId, b: NodeId, span: Span) -> NodeId {

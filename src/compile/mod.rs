@@ -13,6 +13,8 @@ mod schedule;
 mod surface;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod toolkit_tests;
 mod value;
 mod vm;
 

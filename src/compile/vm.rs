@@ -47,6 +47,7 @@ const BINARY: &[(&str, BinaryOp)] = &[
     ("atan2", BinaryOp::Atan2),
     ("compare", BinaryOp::Compare),
     ("mod", BinaryOp::Mod),
+    ("fold", BinaryOp::Fold),
     ("and", BinaryOp::And),
     ("or", BinaryOp::Or),
 ];

@@ -3,7 +3,7 @@
 use super::value::{run, run_lanes, TapeValue};
 use crate::blobs::BlobSet;
 use crate::noise::Noise;
-use crate::tape::{box_distance, box_gradient, BinaryOp, BlendOp, Tape, UnaryOp};
+use crate::tape::{box_distance, box_gradient, polar_sector, BinaryOp, BlendOp, Tape, UnaryOp};
 
 /// A value and its gradient with respect to (x, y, z).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -106,6 +106,19 @@ pub(crate) fn unary_slope(op: UnaryOp, a: f64, v: f64) -> f64 {
     }
 }
 
+/// The slopes of `fold(x, y) = h - |t - m|` (`m = |y|`, `h = m/2`,
+/// `t = x + h - 2 m q`, `q = floor((x + h) / 2m)`): `-sgn(t - m)` in `x`,
+/// and in `m`, `1/2 + sgn(t - m) (1/2 + 2q)` (at a peak, the rising side's).
+#[inline(always)]
+fn fold_slopes(x: f64, y: f64) -> (f64, f64) {
+    let m = y.abs();
+    let h = 0.5 * m;
+    let t = (x + h).rem_euclid(2.0 * m);
+    let q = ((x + h) / (2.0 * m)).floor();
+    let side = if t < m { -1.0 } else { 1.0 };
+    (-side, y.signum() * (0.5 + side * (0.5 + 2.0 * q)))
+}
+
 /// The slopes of `op(x, y)` in `x` and in `y` (at ties of min/max, the
 /// first operand's). Shared as [`unary_slope`] is.
 #[inline(always)]
@@ -156,6 +169,17 @@ pub(crate) fn binary_slopes(op: BinaryOp, x: f64, y: f64) -> (f64, f64) {
             } else {
                 (0.0, 0.0)
             }
+        }
+        BinaryOp::Fold => fold_slopes(x, y),
+        // The folded point is the point turned by -phi (and mirrored on the
+        // side s = -1): its rows of that orthogonal map.
+        BinaryOp::PolarX(n) => {
+            let (phi, _) = polar_sector(x, y, n);
+            (phi.cos(), phi.sin())
+        }
+        BinaryOp::PolarZ(n) => {
+            let (phi, s) = polar_sector(x, y, n);
+            (-s * phi.sin(), s * phi.cos())
         }
         BinaryOp::Hypot => {
             // f64::hypot does not underflow where x * x does.

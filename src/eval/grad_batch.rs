@@ -179,6 +179,9 @@ macro_rules! each_binary {
             BinaryOp::Mod => $f(BinaryOp::Mod),
             BinaryOp::And => $f(BinaryOp::And),
             BinaryOp::Or => $f(BinaryOp::Or),
+            BinaryOp::Fold => $f(BinaryOp::Fold),
+            BinaryOp::PolarX(n) => $f(BinaryOp::PolarX(n)),
+            BinaryOp::PolarZ(n) => $f(BinaryOp::PolarZ(n)),
         }
     };
 }

@@ -50,6 +50,9 @@ impl BinaryOp {
             BinaryOp::Mod => a.rem_euclid(b),
             BinaryOp::And => a.and(b),
             BinaryOp::Or => a.or(b),
+            BinaryOp::Fold => a.fold(b),
+            BinaryOp::PolarX(n) => Interval::polar_fold(a, b, n).0,
+            BinaryOp::PolarZ(n) => Interval::polar_fold(a, b, n).1,
         }
     }
 }
@@ -154,8 +157,8 @@ impl TapeValue for SoundInterval {
         SoundInterval::of(op.apply_interval(self.v), self.sound && !makes_nan)
     }
     fn binary(self, op: BinaryOp, b: SoundInterval) -> SoundInterval {
-        // A remainder by 0 is NaN.
-        let makes_nan = op == BinaryOp::Mod && b.v.contains(0.0);
+        // A remainder by 0 is NaN, and so is a fold of period 0.
+        let makes_nan = matches!(op, BinaryOp::Mod | BinaryOp::Fold) && b.v.contains(0.0);
         SoundInterval::of(op.apply_interval(self.v, b.v), self.sound && b.sound && !makes_nan)
     }
     fn blend(self, op: BlendOp, b: SoundInterval, k: f64) -> SoundInterval {

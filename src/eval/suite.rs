@@ -530,7 +530,16 @@ fn the_other_vm_opcodes_agree_across_evaluators() {
         UnaryOp::Round,
         UnaryOp::Not,
     ];
-    let binary = [BinaryOp::Mod, BinaryOp::And, BinaryOp::Or];
+    let binary = [
+        BinaryOp::Mod,
+        BinaryOp::And,
+        BinaryOp::Or,
+        BinaryOp::Fold,
+        BinaryOp::PolarX(1),
+        BinaryOp::PolarZ(2),
+        BinaryOp::PolarX(7),
+        BinaryOp::PolarZ(24),
+    ];
     for _ in 0..3000 {
         let [p, q] = [0, 1].map(|_| rng.point([-4.0; 3], [4.0; 3]));
         let a = Interval::new(p[0].min(q[0]), p[0].max(q[0]));
@@ -639,6 +648,21 @@ pub(crate) fn expr() -> impl Strategy<Value = String> {
             inner
                 .clone()
                 .prop_map(|a| format!("length([{a}, y, z].zxy - [0.2, 0, 0])")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("sphere(repeat([{a}, y, {b}], 0.7), 0.3)")),
+            inner
+                .clone()
+                .prop_map(|a| format!("repeat({a}, 0.6, 3) + repeat({a}, 0.4, 2)")),
+            (inner.clone(), inner.clone())
+                .prop_map(|(a, b)| format!("box(polar([{a}, y, {b}], 5) - [0.5, 0, 0], [0.2, 0.3, 0.1])")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("polar([{a}, y, {b}], 2).z")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("mirror([{a}, {b}, z], [1, 2, 0]).x")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("length(twist([{a}, y, {b}], 1.5)) - 0.5")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("twist([{a}, {b}, z], 0.7).x")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("bend([{a}, y, {b}], {a}).y")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("cone([{a}, y, {b}], 0.5, 0.2, 0.4)")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("ellipsoid([{a}, {b}, z], [0.5, 0.7, 0.4])")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("hex_prism([{a}, y, {b}], 0.4, 0.3)")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("link([{a}, {b}, z], 0.2, 0.4, 0.1)")),
         ]
     })
 }
@@ -646,7 +670,7 @@ pub(crate) fn expr() -> impl Strategy<Value = String> {
 /// The opcodes of the `.vm` format and their operand counts: those `.imp`
 /// files cannot spell (ln, tan, the inverse trigonometric functions,
 /// atan2, the steps, mod, compare, not, and, or) among them.
-const VM_OPS: [(&str, usize); 28] = [
+const VM_OPS: [(&str, usize); 29] = [
     ("const", 0),
     ("neg", 1),
     ("abs", 1),
@@ -673,6 +697,7 @@ const VM_OPS: [(&str, usize); 28] = [
     ("atan2", 2),
     ("compare", 2),
     ("mod", 2),
+    ("fold", 2),
     ("and", 2),
     ("or", 2),
 ];

@@ -214,12 +214,12 @@ impl Jet {
             BinaryOp::Add => Jet {
                 v,
                 g: zip(|x, y, _, _| x.add(y)),
-                k: up(a.k + b.k),
+                k: sum_bound(&a, &b),
             },
             BinaryOp::Sub => Jet {
                 v,
                 g: zip(|x, y, _, _| x.sub(y)),
-                k: up(a.k + b.k),
+                k: sum_bound(&a, &b),
             },
             BinaryOp::Mul => Jet {
                 v,
@@ -304,6 +304,25 @@ impl Jet {
                 }
                 .tighten()
             }
+            // Slope 1 in `a` for a constant period (`-1` on odd pieces,
+            // either sign where the box holds a face); no bound for a period
+            // that varies.
+            BinaryOp::Fold => {
+                if b.k != 0.0 || b.v.lo != b.v.hi {
+                    return Jet::infinite(v);
+                }
+                let slope = match a.v.fold_piece(b.v.lo.abs()) {
+                    Some(j) if j.rem_euclid(2.0) == 0.0 => Interval::point(1.0),
+                    Some(_) => Interval::point(-1.0),
+                    None => Interval::new(-1.0, 1.0),
+                };
+                Jet {
+                    v,
+                    g: a.g.map(|g| g.mul(slope)),
+                    k: a.k,
+                }
+            }
+            BinaryOp::PolarX(n) | BinaryOp::PolarZ(n) => polar(op, n, a, b, v),
             BinaryOp::Hypot => {
                 // |d hypot / dx_i| <= sqrt(da_i^2 + db_i^2) (Cauchy-Schwarz).
                 let mut g = zip(|x, y, _, _| {
@@ -390,14 +409,70 @@ impl Jet {
     }
 }
 
+/// A bound of |grad (a +- b)|: the least of `k_a + k_b` and, by
+/// `|ga +- gb|^2 = |ga|^2 + |gb|^2 +- 2 ga . gb`,
+/// `sqrt(k_a^2 + k_b^2 + 2 |ga . gb|max)`: `k_a` and `k_b` in quadrature
+/// where the gradients are orthogonal, as a radius and a height are
+/// (`hypot(x, z) - y`, a cone's side).
+fn sum_bound(a: &Jet, b: &Jet) -> f64 {
+    let plain = up(a.k + b.k);
+    if !(SQUARES_SAFE.contains(&a.k) && SQUARES_SAFE.contains(&b.k)) {
+        return plain;
+    }
+    let dot = (0..3).fold(Interval::point(0.0), |acc, i| acc.add(a.g[i].mul(b.g[i])));
+    let ortho = up(up(a.k * a.k + b.k * b.k + 2.0 * dot.mag()).sqrt());
+    plain.min(ortho)
+}
+
+/// A coordinate of the dihedral fold of `(a, b)` for `n` copies. The fold
+/// is a continuous piecewise isometry, so each coordinate is 1-Lipschitz in
+/// `(a, b)`: `k <= sigma(J)` of the 2-row Jacobian of `(a, b)`. Its slopes
+/// in `(a, b)` are a row of the turn by `-phi` (mirrored where `s = -1`):
+/// exact within one sector, else the hull over the sectors' angles where
+/// the box misses the origin, else `[-1, 1]`.
+fn polar(op: BinaryOp, n: u8, a: Jet, b: Jet, v: Interval) -> Jet {
+    let unit = Interval::new(-1.0, 1.0);
+    let ((cos, sin), sides) = match Interval::polar_sector(a.v, b.v, n) {
+        Some((phi, s)) => (Interval::polar_turn(phi), Interval::point(s)),
+        None => {
+            let phi = match Interval::polar_angle(a.v, b.v) {
+                // Every sector index the box's angles round to (round is
+                // monotone; the margin covers the rounding of `t / w`).
+                Some(t) => {
+                    let w = std::f64::consts::TAU / f64::from(n);
+                    let k = Interval::new((t.lo / w - 1e-9).round(), (t.hi / w + 1e-9).round());
+                    k.mul(Interval::point(w))
+                }
+                None => Interval::new(-std::f64::consts::PI, std::f64::consts::PI),
+            };
+            ((phi.cos(), phi.sin()), unit)
+        }
+    };
+    let (sa, sb) = match op {
+        BinaryOp::PolarX(_) => (cos, sin),
+        _ => (sin.neg().mul(sides), cos.mul(sides)),
+    };
+    let g = [0, 1, 2].map(|i| a.g[i].mul(sa).add(b.g[i].mul(sb)));
+    Jet {
+        v,
+        g,
+        k: up(jacobian_norm(&[a, b])),
+    }
+    .tighten()
+}
+
 /// Upper bound of the spectral norm of the Jacobian of `u = (args)` (up to
-/// three rows) over the box: the least of the Frobenius bound `sqrt(sum k_i^2)`, and
+/// three rows) over the box: the least of the Frobenius bound `sqrt(sum k_i^2)`,
 /// `sigma(J_mid) + |J_rad|_F` (Weyl), which is exact for affine maps such as
-/// the scalings and rotations that noise and blob arguments usually go through.
+/// the scalings and rotations that noise and blob arguments usually go through,
+/// and `sqrt(|M|_1 |M|_inf)` (Schur's test) for `M` the entries' magnitudes,
+/// exact where each row and column holds one entry: folds and mirrors of
+/// separate axes (`repeat(p, ...)`), whose slopes are `[-1, 1]` across a face.
 fn jacobian_norm(args: &[Jet]) -> f64 {
     let frob = norm_up(args.iter().map(|a| a.k));
     let mut mid = [[0.0; 3]; 3];
     let mut rad = [0.0; 9];
+    let mut mag = [[0.0; 3]; 3];
     for (r, (row, arg)) in mid.iter_mut().zip(args).enumerate() {
         for (c, (m, g)) in row.iter_mut().zip(arg.g).enumerate() {
             if !g.is_finite() {
@@ -405,10 +480,42 @@ fn jacobian_norm(args: &[Jet]) -> f64 {
             }
             *m = g.mid();
             rad[3 * r + c] = (g.hi - *m).max(*m - g.lo);
+            mag[r][c] = g.mag();
         }
     }
     let weyl = up(spectral_norm_bound(&mid) + norm_up(rad));
-    frob.min(weyl)
+    let rows = mag.iter().map(|row| up(row.iter().sum())).fold(0.0, f64::max);
+    let columns = (0..3)
+        .map(|c| up(mag.iter().map(|row| row[c]).sum()))
+        .fold(0.0, f64::max);
+    // Roots first: the product of two tiny sums would underflow.
+    let schur = up(up(rows.sqrt()) * up(columns.sqrt()));
+    frob.min(weyl).min(schur).min(gram_bound(args))
+}
+
+/// `sigma(J)` from the Gram matrix `J J^T` of the rows `grad u_i`: its
+/// largest eigenvalue is at most its largest absolute row sum (Gershgorin),
+/// `max_i (k_i^2 + sum_j |grad u_i . grad u_j|max)`. Rows on separate
+/// coordinates (a profile's radius and height, `hex_prism`'s outline and z)
+/// are orthogonal: `sigma <= max k_i`.
+fn gram_bound(args: &[Jet]) -> f64 {
+    if !args.iter().all(|a| a.k == 0.0 || SQUARES_SAFE.contains(&a.k)) {
+        return f64::INFINITY;
+    }
+    let dot = |a: &Jet, b: &Jet| {
+        (0..3)
+            .fold(Interval::point(0.0), |acc, i| acc.add(a.g[i].mul(b.g[i])))
+            .mag()
+    };
+    let row = |i: usize| {
+        let off: f64 = (0..args.len())
+            .filter(|&j| j != i)
+            .map(|j| dot(&args[i], &args[j]))
+            .sum();
+        up(args[i].k * args[i].k + off)
+    };
+    let most = (0..args.len()).map(row).fold(0.0, f64::max);
+    up(up(most).sqrt())
 }
 
 /// Evaluates jets of a tape over boxes.

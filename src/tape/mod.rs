@@ -9,7 +9,10 @@ mod op;
 mod regalloc;
 
 pub use code::{Code, Instr};
-pub use op::{box_distance, box_gradient, compare, max_nan, min_nan, BinaryOp, BlendOp, Op, Reg, UnaryOp};
+pub use op::{
+    box_distance, box_gradient, compare, fold, max_nan, min_nan, polar_fold, polar_sector, BinaryOp, BlendOp, Op, Reg,
+    UnaryOp,
+};
 pub(crate) use regalloc::Registers;
 
 use crate::blobs::BlobSet;

@@ -78,6 +78,16 @@ pub enum BinaryOp {
     And,
     /// `a` where `a != 0`, else `b` (the `.vm` opcode `or`).
     Or,
+    /// The mirrored repetition of `a` with period `m = |b|`, a triangle
+    /// wave: `m/2 - |mod(a + m/2, 2m) - m|`, in `[-m/2, m/2]`, equal to `a`
+    /// on `[-m/2, m/2]` and mirrored at every cell face. Continuous, slope
+    /// 1 in `a` (hg_sdf's `pModMirror1`).
+    Fold,
+    /// The x of the point `(a, b)` folded into the wedge `0 <= angle <= pi/n`
+    /// of the dihedral group of `n` copies (see [`polar_fold`]).
+    PolarX(u8),
+    /// The z (the second coordinate) of the same fold.
+    PolarZ(u8),
 }
 
 /// Polynomial smooth minimum and maximum with a constant blend width.
@@ -204,7 +214,7 @@ impl Op {
             Op::Const { out, value } => (0, [out, 0, 0, 0], value.to_bits()),
             Op::Input { out, axis } => (1, [out, 0, 0, 0], u64::from(axis)),
             Op::Unary { op, out, a } => (2, [out, a, 0, 0], op as u64),
-            Op::Binary { op, out, a, b } => (3, [out, a, b, 0], op as u64),
+            Op::Binary { op, out, a, b } => (3, [out, a, b, 0], op.word()),
             Op::BinaryImm {
                 op,
                 imm_left,
@@ -213,7 +223,7 @@ impl Op {
                 imm,
             } => {
                 state.write_u64(imm.to_bits());
-                (4, [out, a, u16::from(imm_left), 0], op as u64)
+                (4, [out, a, u16::from(imm_left), 0], op.word())
             }
             Op::Blend { op, out, a, b, k } => {
                 state.write_u64(k.to_bits());
@@ -386,6 +396,31 @@ impl BinaryOp {
                     b
                 }
             }
+            BinaryOp::Fold => fold(a, b),
+            BinaryOp::PolarX(n) => polar_fold(a, b, n).0,
+            BinaryOp::PolarZ(n) => polar_fold(a, b, n).1,
+        }
+    }
+
+    /// A word that tells the op from every other (its constant included),
+    /// for tape fingerprints.
+    pub fn word(self) -> u64 {
+        match self {
+            BinaryOp::Add => 0,
+            BinaryOp::Sub => 1,
+            BinaryOp::Mul => 2,
+            BinaryOp::Div => 3,
+            BinaryOp::Min => 4,
+            BinaryOp::Max => 5,
+            BinaryOp::Hypot => 6,
+            BinaryOp::Compare => 7,
+            BinaryOp::Atan2 => 8,
+            BinaryOp::Mod => 9,
+            BinaryOp::And => 10,
+            BinaryOp::Or => 11,
+            BinaryOp::Fold => 12,
+            BinaryOp::PolarX(n) => 13 | u64::from(n) << 8,
+            BinaryOp::PolarZ(n) => 14 | u64::from(n) << 8,
         }
     }
 
@@ -400,6 +435,9 @@ impl BinaryOp {
                 | BinaryOp::Mod
                 | BinaryOp::And
                 | BinaryOp::Or
+                | BinaryOp::Fold
+                | BinaryOp::PolarX(_)
+                | BinaryOp::PolarZ(_)
         )
     }
 
@@ -418,6 +456,9 @@ impl BinaryOp {
             BinaryOp::Mod => "mod",
             BinaryOp::And => "and",
             BinaryOp::Or => "or",
+            BinaryOp::Fold => "fold",
+            BinaryOp::PolarX(_) => "polar_x",
+            BinaryOp::PolarZ(_) => "polar_z",
         }
     }
 }
@@ -464,6 +505,40 @@ pub fn compare(a: f64, b: f64) -> f64 {
     } else {
         f64::NAN
     }
+}
+
+/// [`BinaryOp::Fold`]: `h - |mod(a + h, 2m) - m|` with `m = |b|`, `h = m/2`
+/// (NaN for `b = 0`, as `mod` by 0).
+#[inline(always)]
+pub fn fold(a: f64, b: f64) -> f64 {
+    let m = b.abs();
+    let h = 0.5 * m;
+    h - ((a + h).rem_euclid(2.0 * m) - m).abs()
+}
+
+/// The sector of the point `(a, b)` in the dihedral fold of `n` copies:
+/// the angle `phi = k w` (`w = 2 pi / n`) of the nearest copy's centre line
+/// and the side `s` (1 or -1) of it, so that the folded point is the point
+/// turned by `-phi` and, where `s = -1`, mirrored: `(a cos phi + b sin phi,
+/// s (b cos phi - a sin phi))`. At the origin, `(0, 1)`.
+#[inline(always)]
+pub fn polar_sector(a: f64, b: f64, n: u8) -> (f64, f64) {
+    let w = std::f64::consts::TAU / f64::from(n);
+    let t = b.atan2(a);
+    let phi = w * (t / w).round();
+    (phi, if t >= phi { 1.0 } else { -1.0 })
+}
+
+/// The dihedral fold of `(a, b)` for `n` copies around the origin: with
+/// `t = atan2(b, a)` and `w = 2 pi / n`, the angle `t' = |t - w round(t / w)|`
+/// in `[0, pi/n]` at the same radius, `(r cos t', r sin t')`. Each wedge is
+/// turned (and every other one mirrored) onto the first, so the map is a
+/// continuous piecewise isometry: 1-Lipschitz, its Jacobian orthogonal.
+#[inline(always)]
+pub fn polar_fold(a: f64, b: f64, n: u8) -> (f64, f64) {
+    let (phi, s) = polar_sector(a, b, n);
+    let (sin, cos) = phi.sin_cos();
+    (a * cos + b * sin, s * (b * cos - a * sin))
 }
 
 /// `min(a, b)`, NaN if either is: an undefined operand (a square root of a
