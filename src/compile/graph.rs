@@ -239,7 +239,43 @@ impl Graph {
     /// that of `(p, q)`; the turned components' slopes grow with the
     /// angle's (`length(rotate_x(p, 100 * z))` bounded at 20 instead of 1).
     pub fn unturned(&self, a: NodeId, b: NodeId) -> Option<(NodeId, NodeId)> {
-        self.turned(a, b).or_else(|| self.turned(b, a))
+        [(a, b), (b, a)]
+            .into_iter()
+            .find_map(|(a, b)| self.turned(a, b).or_else(|| self.turned_by_constant(a, b)))
+    }
+
+    /// [`unturned`](Self::unturned) for a constant angle, whose cosine and
+    /// sine are folded to constants `c`, `s` (`c^2 + s^2 = 1` up to rounding;
+    /// the norm then differs from the pair's by about an ulp).
+    fn turned_by_constant(&self, a: NodeId, b: NodeId) -> Option<(NodeId, NodeId)> {
+        let Node::Binary(BinaryOp::Sub, pc, qs) = self.node(a) else {
+            return None;
+        };
+        let Node::Binary(BinaryOp::Add, l, r) = self.node(b) else {
+            return None;
+        };
+        let (p, c) = self.scaled(pc)?;
+        let (q, sn) = self.scaled(qs)?;
+        if (c * c + sn * sn - 1.0).abs() > 4.0 * f64::EPSILON {
+            return None;
+        }
+        let ps = self.find(Node::Const(Bits(sn)))?;
+        let qc = self.find(Node::Const(Bits(c)))?;
+        let ps = self.find_commutative(BinaryOp::Mul, p, ps)?;
+        let qc = self.find_commutative(BinaryOp::Mul, q, qc)?;
+        ((l, r) == (ps.min(qc), ps.max(qc))).then_some((p, q))
+    }
+
+    /// Node `m` read as `e * c` for a constant `c` that is not 0 or 1.
+    fn scaled(&self, m: NodeId) -> Option<(NodeId, f64)> {
+        let Node::Binary(BinaryOp::Mul, l, r) = self.node(m) else {
+            return None;
+        };
+        match (self.constant(l), self.constant(r)) {
+            (Some(c), None) => Some((r, c)),
+            (None, Some(c)) => Some((l, c)),
+            _ => None,
+        }
     }
 
     fn turned(&self, a: NodeId, b: NodeId) -> Option<(NodeId, NodeId)> {
