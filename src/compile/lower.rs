@@ -13,8 +13,12 @@ use std::collections::HashMap;
 
 /// Most nested lowering steps (expression depth summed over inlined calls).
 pub const MAX_DEPTH: usize = 2000;
-/// Most expression nodes lowered in all, inlined calls included: a guard
-/// against exponential inlining (`fn f2(v) = f1(f1(v))` ...).
+/// Most nodes in all: expression nodes lowered, inlined calls included,
+/// plus the graph nodes they make. A guard against exponential inlining
+/// (`fn f2(v) = f1(f1(v))` ...), checked before each call is expanded
+/// (by the callee's expression count, known from its definition) and as
+/// the graph grows (a vector function makes several graph nodes per
+/// expression node).
 pub const MAX_WORK: usize = 20_000_000;
 
 /// What a global name stands for.
@@ -66,6 +70,9 @@ pub struct Lowerer<'a> {
     pub declared: std::collections::HashSet<&'a str>,
     depth: usize,
     work: usize,
+    /// The expression nodes one call of each user function lowers, its
+    /// callees' bodies included.
+    fn_costs: HashMap<&'a str, usize>,
 }
 
 /// Built-in variable and constant names.
@@ -92,6 +99,7 @@ impl<'a> Lowerer<'a> {
             declared: Default::default(),
             depth: 0,
             work: 0,
+            fn_costs: HashMap::new(),
         }
     }
 
@@ -112,18 +120,65 @@ impl<'a> Lowerer<'a> {
                 format!("`{}` is already defined", name.name),
             ));
         }
+        if let Def::Fn { params, body } = def {
+            let cost = self.call_cost(params, body);
+            self.fn_costs.insert(&name.name, cost);
+        }
         self.globals.insert(&name.name, Global { def, order });
         Ok(())
+    }
+
+    /// The expression nodes a call of the function `params -> body` lowers:
+    /// one per node of the body, plus each called user function's cost
+    /// (its callees are defined before it, so their costs are known).
+    fn call_cost(&self, params: &[Ident], body: &Expr) -> usize {
+        let mut cost = 0usize;
+        let mut todo = vec![body];
+        while let Some(e) = todo.pop() {
+            cost = cost.saturating_add(1);
+            match &e.kind {
+                ExprKind::Num(_) | ExprKind::Name(_) => {}
+                ExprKind::Call { name, args } => {
+                    if !params.iter().any(|p| p.name == name.name) {
+                        if let Some(c) = self.fn_costs.get(name.name.as_str()) {
+                            cost = cost.saturating_add(*c);
+                        }
+                    }
+                    todo.extend(args);
+                }
+                ExprKind::Vector(v) => todo.extend(v.iter()),
+                ExprKind::Sum(first, rest) => {
+                    todo.push(first);
+                    todo.extend(rest.iter().map(|(_, t)| t));
+                }
+                ExprKind::Product(first, rest) => {
+                    todo.push(first);
+                    todo.extend(rest.iter().map(|(_, t)| t));
+                }
+                ExprKind::Neg { operand, .. } => todo.push(operand),
+                ExprKind::Pow(base, exponents) => {
+                    todo.push(base);
+                    todo.extend(exponents);
+                }
+                ExprKind::Component(inner, _) => todo.push(inner),
+            }
+        }
+        cost
+    }
+
+    /// The error of a surface over [`MAX_WORK`] nodes, at `span`.
+    fn too_large(span: Span) -> Diagnostic {
+        Diagnostic::new(
+            span,
+            "the surface is too large: over 20 million nodes (counting each call of a function anew)",
+        )
     }
 
     /// Lowers `e` in `scope`.
     pub fn expr(&mut self, e: &Expr, scope: &Scope) -> Result<Value, Diagnostic> {
         self.work += 1;
-        if self.work > MAX_WORK {
-            return Err(Diagnostic::new(
-                e.span,
-                "the surface is too large: over 20 million nodes (counting each call of a function anew)",
-            ));
+        if self.work + self.graph.nodes().len() > MAX_WORK {
+            return Err(Self::too_large(e.span));
         }
         self.depth += 1;
         if self.depth > MAX_DEPTH {
@@ -377,6 +432,12 @@ impl<'a> Lowerer<'a> {
             Def::Fn { params, body } => {
                 let names: Vec<&str> = params.iter().map(|p| p.name.as_str()).collect();
                 expect_arity(name, &vals, &names, span)?;
+                // Counted before it is expanded: a call too large is refused
+                // at once, not after lowering most of it.
+                let cost = self.fn_costs.get(name.name.as_str()).copied().unwrap_or(0);
+                if self.work.saturating_add(self.graph.nodes().len()).saturating_add(cost) > MAX_WORK {
+                    return Err(Self::too_large(span));
+                }
                 let bound: HashMap<&str, Value> = names.iter().copied().zip(vals.iter().map(|(v, _)| *v)).collect();
                 let inner = Scope {
                     params: &bound,

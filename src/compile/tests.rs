@@ -531,6 +531,30 @@ fn exponential_inlining_is_an_error_not_a_hang() {
     assert!(start.elapsed().as_secs() < 30);
 }
 
+/// A chain of vector functions makes several graph nodes per expression
+/// node: they count too, and a call is counted before it is expanded.
+#[test]
+fn exponential_vector_inlining_is_refused_early() {
+    let mut src = String::from("fn f0(v) = rotate_x(v, 10);\n");
+    for i in 1..23 {
+        src += &format!("fn f{i}(v) = f{}(f{}(v));\n", i - 1, i - 1);
+    }
+    src += "surface length(f22(p)) - 1;\n";
+    let start = std::time::Instant::now();
+    assert!(err(&src).contains("too large: over 20 million nodes"));
+    assert!(start.elapsed().as_secs() < 10, "{:?}", start.elapsed());
+    // Far beyond the limit, the first call is refused before any expansion.
+    let mut src = String::from("fn f0(a) = a + 1;\n");
+    for i in 1..60 {
+        src += &format!("fn f{i}(a) = f{}(f{}(a));\n", i - 1, i - 1);
+    }
+    src += "surface f59(x);\n";
+    let start = std::time::Instant::now();
+    let e = err(&src);
+    assert!(e.contains("too large") && e.contains("surface f59(x);"), "{e}");
+    assert!(start.elapsed().as_millis() < 500, "{:?}", start.elapsed());
+}
+
 #[test]
 fn deep_call_chains_are_an_error_not_an_overflow() {
     let mut src = String::from("fn f0(a) = a + 1;\n");
