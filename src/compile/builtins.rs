@@ -61,8 +61,8 @@ pub const TABLE: &[Builtin] = &[
     Builtin::new("exp",        Exactly(&["a"]),                 |g, a, s| unary(g, UnaryOp::Exp, a, s)),
     Builtin::new("sin",        Exactly(&["a"]),                 |g, a, s| unary(g, UnaryOp::Sin, a, s)),
     Builtin::new("cos",        Exactly(&["a"]),                 |g, a, s| unary(g, UnaryOp::Cos, a, s)),
-    Builtin::new("min",        AtLeast(2),                      |g, a, s| Ok(fold(g, BinaryOp::Min, a, s))),
-    Builtin::new("max",        AtLeast(2),                      |g, a, s| Ok(fold(g, BinaryOp::Max, a, s))),
+    Builtin::new("min",        AtLeast(2),                      |g, a, s| fold(g, BinaryOp::Min, a, s)),
+    Builtin::new("max",        AtLeast(2),                      |g, a, s| fold(g, BinaryOp::Max, a, s)),
     Builtin::new("clamp",      Exactly(&["a", "lo", "hi"]),     clamp),
     Builtin::new("mix",        Exactly(&["a", "b", "t"]),       mix),
     Builtin::new("hypot",      Exactly(&["a", "b"]),            hypot),
@@ -81,9 +81,9 @@ pub const TABLE: &[Builtin] = &[
     Builtin::new("atan2",      Exactly(&["y", "x"]),            atan2),
     Builtin::new("log",        Exactly(&["a"]),                 |g, a, s| unary(g, UnaryOp::Ln, a, s)),
     Builtin::new("pow",        Exactly(&["a", "b"]),            pow),
-    Builtin::new("floor",      Exactly(&["a"]),                 |g, a, s| Ok(each(g, UnaryOp::Floor, a, s))),
-    Builtin::new("ceil",       Exactly(&["a"]),                 |g, a, s| Ok(each(g, UnaryOp::Ceil, a, s))),
-    Builtin::new("round",      Exactly(&["a"]),                 |g, a, s| Ok(each(g, UnaryOp::Round, a, s))),
+    Builtin::new("floor",      Exactly(&["a"]),                 |g, a, s| each(g, UnaryOp::Floor, a, s)),
+    Builtin::new("ceil",       Exactly(&["a"]),                 |g, a, s| each(g, UnaryOp::Ceil, a, s)),
+    Builtin::new("round",      Exactly(&["a"]),                 |g, a, s| each(g, UnaryOp::Round, a, s)),
     Builtin::new("fract",      Exactly(&["a"]),                 fract),
     Builtin::new("mod",        Exactly(&["a", "b"]),            modulo),
     Builtin::new("sign",       Exactly(&["a"]),                 sign),
@@ -103,6 +103,11 @@ pub const TABLE: &[Builtin] = &[
     Builtin::new("capsule",    Exactly(&["v", "a", "b", "r"]),  capsule),
     Builtin::new("plane",      Exactly(&["v", "n", "d"]),       plane),
     Builtin::new("round_box",  Exactly(&["v", "half_extents", "r"]), round_box),
+    Builtin::new("circle",     Exactly(&["q", "r"]),            circle),
+    Builtin::new("rect",       Exactly(&["q", "half_extents"]), rect),
+    Builtin::new("polygon",    AtLeast(4),                      polygon),
+    Builtin::new("extrude",    Exactly(&["d", "z", "h"]),       extrude),
+    Builtin::new("revolve",    Exactly(&["v", "offset"]),       revolve),
     Builtin::new("cone",       Exactly(&["v", "r1", "r2", "h"]), cone),
     Builtin::new("ellipsoid",  Exactly(&["v", "radii"]),        ellipsoid),
     Builtin::new("hex_prism",  Exactly(&["v", "r", "h"]),       hex_prism),
@@ -191,7 +196,7 @@ fn arity_error(name: &str, takes: &str, found: usize, span: Span) -> Diagnostic 
 
 /// `|a|`, componentwise.
 fn abs(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0], |g, c| g.unary(UnaryOp::Abs, c[0], span)))
+    map(g, span, &[args[0].0], |g, c| g.unary(UnaryOp::Abs, c[0], span))
 }
 
 /// `op(a)` of one scalar.
@@ -201,8 +206,8 @@ fn unary(g: &mut Graph, op: UnaryOp, args: Args, span: Span) -> Result<Value, Di
 }
 
 /// `op(a)`, componentwise.
-fn each(g: &mut Graph, op: UnaryOp, args: Args, span: Span) -> Value {
-    map(g, &[args[0].0], |g, c| g.unary(op, c[0], span))
+fn each(g: &mut Graph, op: UnaryOp, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    map(g, span, &[args[0].0], |g, c| g.unary(op, c[0], span))
 }
 
 /// `atan2(y, x)`: the angle of the point `(x, y)`, in radians.
@@ -223,46 +228,46 @@ fn pow(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
 
 /// `fract(a) = a - floor(a)`, componentwise.
 fn fract(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0], |g, c| {
+    map(g, span, &[args[0].0], |g, c| {
         let f = g.unary(UnaryOp::Floor, c[0], span);
         g.binary(BinaryOp::Sub, c[0], f, span)
-    }))
+    })
 }
 
 /// `mod(a, b) = a - b floor(a / b)` (the sign of `b`), componentwise.
 fn modulo(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0, args[1].0], |g, c| {
+    map(g, span, &[args[0].0, args[1].0], |g, c| {
         let q = g.binary(BinaryOp::Div, c[0], c[1], span);
         let f = g.unary(UnaryOp::Floor, q, span);
         let m = g.binary(BinaryOp::Mul, c[1], f, span);
         g.binary(BinaryOp::Sub, c[0], m, span)
-    }))
+    })
 }
 
 /// `sign(a)`: -1, 0 or 1, componentwise.
 fn sign(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0], |g, c| {
+    map(g, span, &[args[0].0], |g, c| {
         let zero = g.constant_node(0.0, span);
         g.binary(BinaryOp::Compare, c[0], zero, span)
-    }))
+    })
 }
 
 /// `step(edge, a)`: 0 where `a < edge`, else 1, componentwise; as
 /// `1 - max(sign(edge - a), 0)`, by comparison (no rounding of `edge - a`).
 fn step(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0, args[1].0], |g, c| {
+    map(g, span, &[args[0].0, args[1].0], |g, c| {
         let below = g.binary(BinaryOp::Compare, c[0], c[1], span);
         let zero = g.constant_node(0.0, span);
         let m = g.binary(BinaryOp::Max, below, zero, span);
         let one = g.constant_node(1.0, span);
         g.binary(BinaryOp::Sub, one, m, span)
-    }))
+    })
 }
 
 /// GLSL's `smoothstep(e0, e1, a)`: `t^2 (3 - 2t)` with
 /// `t = clamp((a - e0) / (e1 - e0), 0, 1)`, componentwise.
 fn smoothstep(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0, args[1].0, args[2].0], |g, c| {
+    map(g, span, &[args[0].0, args[1].0, args[2].0], |g, c| {
         let num = g.binary(BinaryOp::Sub, c[2], c[0], span);
         let den = g.binary(BinaryOp::Sub, c[1], c[0], span);
         let q = g.binary(BinaryOp::Div, num, den, span);
@@ -274,7 +279,7 @@ fn smoothstep(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic
         let three = g.constant_node(3.0, span);
         let rest = g.binary(BinaryOp::Sub, three, two_t, span);
         g.binary(BinaryOp::Mul, t2, rest, span)
-    }))
+    })
 }
 
 /// `v / |v|`.
@@ -317,13 +322,25 @@ pub const MAX_COPIES: f64 = 65535.0;
 /// Most copies `polar` takes (the tape op holds the number in a byte).
 pub const MAX_POLAR: f64 = 255.0;
 
-/// A constant of a call's argument `i`, one per component of `n` (a scalar
-/// broadcast), or an error naming `what`.
-fn constants(g: &Graph, args: Args, i: usize, what: &str) -> Result<[f64; 3], Diagnostic> {
+/// The constants of a call's argument `i`, one per component, or an error
+/// naming `what`.
+fn constants(g: &Graph, args: Args, i: usize, what: &str) -> Result<Vec<f64>, Diagnostic> {
+    let (v, span) = args[i];
+    v.components()
+        .iter()
+        .map(|&n| {
+            g.constant(n)
+                .ok_or_else(|| Diagnostic::new(span, format!("{what} must be a constant (it depends on x, y or z)")))
+        })
+        .collect()
+}
+
+/// [`constants`] of a scalar (broadcast) or a vector.
+fn constants3(g: &Graph, args: Args, i: usize, what: &str) -> Result<[f64; 3], Diagnostic> {
     let (v, span) = args[i];
     match v {
         Value::Scalar(_) => Ok([v.constant_scalar(g, span, what)?; 3]),
-        Value::Vector(_) => v.constant_vector(g, span, what),
+        _ => v.constant_vector(g, span, what),
     }
 }
 
@@ -332,12 +349,15 @@ fn constants(g: &Graph, args: Args, i: usize, what: &str) -> Result<[f64; 3], Di
 /// `fold(v_i, period_i)`; with a count, that many copies centred on the
 /// origin, the end copies extended beyond (see [`limited_fold`]).
 fn repeat(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    if let (Value::Scalar(_), Some((Value::Vector(_), sp))) =
-        (args[0].0, args[1..].iter().find(|a| matches!(a.0, Value::Vector(_))))
-    {
+    let size = args[0].0.components().len();
+    if let Some((v, sp)) = args[1..].iter().find(|a| ![1, size].contains(&a.0.components().len())) {
         return Err(Diagnostic::new(
             *sp,
-            "type mismatch: repeat of a scalar takes a scalar period and count, found a vector",
+            format!(
+                "type mismatch: repeat of {} takes periods and counts of its size or scalars, found {}",
+                args[0].0.type_name(),
+                v.type_name()
+            ),
         ));
     }
     let period = constants(g, args, 1, "the period")?;
@@ -348,7 +368,7 @@ fn repeat(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
         ));
     }
     let count = match args.get(2) {
-        None => [f64::INFINITY; 3],
+        None => vec![f64::INFINITY],
         Some(_) => constants(g, args, 2, "the count")?,
     };
     if let Some(&n) = count
@@ -364,8 +384,9 @@ fn repeat(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
         ));
     }
     let mut axis = 0;
-    Ok(map(g, &[args[0].0], |g, c| {
-        let (m, n) = (period[axis], count[axis]);
+    map(g, span, &[args[0].0], |g, c| {
+        let at = |c: &[f64]| c[axis.min(c.len() - 1)];
+        let (m, n) = (at(&period), at(&count));
         axis += 1;
         if m == 0.0 || n == 1.0 {
             return c[0];
@@ -375,7 +396,7 @@ fn repeat(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
             return g.binary(BinaryOp::Fold, c[0], mn, span);
         }
         limited_fold(g, c[0], m, n, span)
-    }))
+    })
 }
 
 /// `n` mirrored copies of period `m` centred on the origin: the fold about
@@ -594,7 +615,7 @@ fn cone(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
 /// sharper `k0 (k0 - 1) / k1` jumps at the centre, where no bound holds).
 fn ellipsoid(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
     let v = args[0].0.vector(args[0].1, "the point of ellipsoid")?;
-    let r = constants(g, args, 1, "the radii of ellipsoid")?;
+    let r = constants3(g, args, 1, "the radii of ellipsoid")?;
     if !r.iter().all(|c| *c > 0.0 && c.is_finite()) {
         return Err(Diagnostic::new(
             args[1].1,
@@ -673,7 +694,7 @@ fn plane(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
 /// by `r`.
 fn round_box(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
     let r = args[2].0.scalar(args[2].1, "the rounding radius")?;
-    let inner = map(g, &[args[1].0], |g, c| g.binary(BinaryOp::Sub, c[0], r, span));
+    let inner = map(g, span, &[args[1].0], |g, c| g.binary(BinaryOp::Sub, c[0], r, span))?;
     let boxed = box_of(g, &[args[0], (inner, args[1].1)], span)?;
     let d = boxed.scalar(span, "a box")?;
     Ok(Value::Scalar(g.binary(BinaryOp::Sub, d, r, span)))
@@ -691,9 +712,9 @@ fn shell(g: &mut Graph, onion: bool, args: Args, span: Span) -> Result<Value, Di
 }
 
 /// `min` or `max` of all the arguments, componentwise.
-fn fold(g: &mut Graph, op: BinaryOp, args: Args, span: Span) -> Value {
+fn fold(g: &mut Graph, op: BinaryOp, args: Args, span: Span) -> Result<Value, Diagnostic> {
     let vals: Vec<Value> = args.iter().map(|a| a.0).collect();
-    map(g, &vals, |g, c| {
+    map(g, span, &vals, |g, c| {
         let mut acc = c[0];
         for &x in &c[1..] {
             acc = g.binary(op, acc, x, span);
@@ -703,18 +724,18 @@ fn fold(g: &mut Graph, op: BinaryOp, args: Args, span: Span) -> Value {
 }
 
 fn clamp(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0, args[1].0, args[2].0], |g, c| {
+    map(g, span, &[args[0].0, args[1].0, args[2].0], |g, c| {
         let m = g.binary(BinaryOp::Max, c[0], c[1], span);
         g.binary(BinaryOp::Min, m, c[2], span)
-    }))
+    })
 }
 
 fn mix(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0, args[1].0, args[2].0], |g, c| {
+    map(g, span, &[args[0].0, args[1].0, args[2].0], |g, c| {
         let d = g.binary(BinaryOp::Sub, c[1], c[0], span);
         let dt = g.binary(BinaryOp::Mul, d, c[2], span);
         g.binary(BinaryOp::Add, c[0], dt, span)
-    }))
+    })
 }
 
 fn hypot(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
@@ -731,15 +752,140 @@ fn smooth(g: &mut Graph, op: BlendOp, args: Args, span: Span) -> Result<Value, D
     Ok(Value::Scalar(blend(g, op, a, b, k, args[2].1, span)?))
 }
 
+/// `length` of a vector or a 2-vector.
 fn length_of(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    if let Value::Vec2([a, b]) = args[0].0 {
+        return Ok(Value::Scalar(g.binary(BinaryOp::Hypot, a, b, span)));
+    }
     let c = args[0].0.vector(args[0].1, "the argument of length")?;
     Ok(Value::Scalar(length(g, c, span)))
 }
 
+/// `dot` of two vectors or two 2-vectors.
 fn dot_of(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    if let Value::Vec2(a) = args[0].0 {
+        let b = args[1].0.vec2(args[1].1, "the second argument of dot")?;
+        return Ok(Value::Scalar(dot2(g, a, b, span)));
+    }
     let a = args[0].0.vector(args[0].1, "the first argument of dot")?;
     let b = args[1].0.vector(args[1].1, "the second argument of dot")?;
     Ok(Value::Scalar(dot(g, a, b, span)))
+}
+
+fn dot2(g: &mut Graph, a: [NodeId; 2], b: [NodeId; 2], span: Span) -> NodeId {
+    let x = g.binary(BinaryOp::Mul, a[0], b[0], span);
+    let y = g.binary(BinaryOp::Mul, a[1], b[1], span);
+    g.binary(BinaryOp::Add, x, y, span)
+}
+
+/// `circle(q, r) = length(q) - r`, exact.
+fn circle(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let [a, b] = args[0].0.vec2(args[0].1, "the point of circle")?;
+    let r = args[1].0.scalar(args[1].1, "the radius")?;
+    let len = g.binary(BinaryOp::Hypot, a, b, span);
+    Ok(Value::Scalar(g.binary(BinaryOp::Sub, len, r, span)))
+}
+
+/// `rect(q, h)`: the exact distance to the rectangle of half extents `h`
+/// (a 2-vector or a scalar), `box` in two dimensions: by the box op, whose
+/// rule is exact, over `(q.x, q.y, 0)` for constant extents.
+fn rect(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let [a, b] = args[0].0.vec2(args[0].1, "the point of rect")?;
+    let h = match args[1].0 {
+        Value::Scalar(h) => [h, h],
+        other => other.vec2(args[1].1, "the half extents of rect")?,
+    };
+    let zero = g.constant_node(0.0, span);
+    let far = g.constant_node(UNBOUNDED, span);
+    let args3 = [
+        (Value::Vector([a, b, zero]), args[0].1),
+        (Value::Vector([h[0], h[1], far]), args[1].1),
+    ];
+    box_of(g, &args3, span)
+}
+
+/// `polygon(q, a, b, c, ...)`: a convex polygon of constant corners
+/// (2-vectors, counter-clockwise), the largest of its edges' signed line
+/// distances `dot(q - a, n)` (`n` the edge's outward unit normal). Exact
+/// inside and where the nearest point is on an edge, below the distance
+/// (never above) off the corners; 1-Lipschitz.
+fn polygon(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let q = args[0].0.vec2(args[0].1, "the point of polygon")?;
+    let mut corners = Vec::with_capacity(args.len() - 1);
+    for (v, sp) in &args[1..] {
+        let c = v.vec2(*sp, "a corner of polygon")?;
+        let at = |n: NodeId| {
+            g.constant(n)
+                .ok_or_else(|| Diagnostic::new(*sp, "a corner of polygon must be a constant"))
+        };
+        corners.push([at(c[0])?, at(c[1])?]);
+    }
+    let n = corners.len();
+    let edge = |i: usize| {
+        let (a, b) = (corners[i], corners[(i + 1) % n]);
+        [b[0] - a[0], b[1] - a[1]]
+    };
+    // Convex and counter-clockwise: every turn from an edge to the next is left.
+    for i in 0..n {
+        let (e, f) = (edge(i), edge((i + 1) % n));
+        let turn = e[0] * f[1] - e[1] * f[0];
+        if turn <= 0.0 || turn.is_nan() {
+            return Err(Diagnostic::new(
+                args[1 + (i + 1) % n].1,
+                "a polygon's corners must go counter-clockwise around a convex outline (this corner turns right or not at all)",
+            ));
+        }
+    }
+    let mut d: Option<NodeId> = None;
+    for (i, corner) in corners.iter().enumerate() {
+        let e = edge(i);
+        let len = e[0].hypot(e[1]);
+        let normal = [e[1] / len, -e[0] / len];
+        let offset = normal[0] * corner[0] + normal[1] * corner[1];
+        let nx = g.constant_node(normal[0], span);
+        let ny = g.constant_node(normal[1], span);
+        let along = {
+            let x = g.binary(BinaryOp::Mul, q[0], nx, span);
+            let y = g.binary(BinaryOp::Mul, q[1], ny, span);
+            g.binary(BinaryOp::Add, x, y, span)
+        };
+        let off = g.constant_node(offset, span);
+        let line = g.binary(BinaryOp::Sub, along, off, span);
+        d = Some(match d {
+            None => line,
+            Some(acc) => g.binary(BinaryOp::Max, acc, line, span),
+        });
+    }
+    Ok(Value::Scalar(d.expect("three corners or more")))
+}
+
+/// `extrude(d, z, h)`: the 2D distance `d` made a solid of half length `h`
+/// along `z`, `min(max(d, w), 0) + length(max([d, w], 0))` with
+/// `w = |z| - h`: exact where `d` is.
+fn extrude(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let d = args[0].0.scalar(args[0].1, "the profile's distance")?;
+    let z = args[1].0.scalar(args[1].1, "the coordinate along the extrusion")?;
+    let h = args[2].0.scalar(args[2].1, "the half length")?;
+    let az = g.unary(UnaryOp::Abs, z, span);
+    let w = g.binary(BinaryOp::Sub, az, h, span);
+    let zero = g.constant_node(0.0, span);
+    let m = g.binary(BinaryOp::Max, d, w, span);
+    let inside = g.binary(BinaryOp::Min, m, zero, span);
+    let od = g.binary(BinaryOp::Max, d, zero, span);
+    let ow = g.binary(BinaryOp::Max, w, zero, span);
+    let outside = g.binary(BinaryOp::Hypot, od, ow, span);
+    Ok(Value::Scalar(g.binary(BinaryOp::Add, inside, outside, span)))
+}
+
+/// `revolve(v, offset) = [length(v.xz) - offset, v.y]`: the point of the
+/// profile plane that a solid of revolution about the y axis sees (a 2D
+/// shape of it, revolved; `circle(revolve(p, R), r)` is a torus).
+fn revolve(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of revolve")?;
+    let offset = args[1].0.scalar(args[1].1, "the offset")?;
+    let ring = g.binary(BinaryOp::Hypot, v[0], v[2], span);
+    let r = g.binary(BinaryOp::Sub, ring, offset, span);
+    Ok(Value::Vec2([r, v[1]]))
 }
 
 fn cross(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
@@ -767,6 +913,12 @@ fn box_of(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
     let h = match args[1].0 {
         Value::Vector(h) => h,
         Value::Scalar(h) => [h; 3],
+        Value::Vec2(_) => {
+            return Err(Diagnostic::new(
+                args[1].1,
+                "type mismatch: the half extents of box must be a scalar or a vector, found a 2-vector",
+            ))
+        }
     };
     // Constant extents: one op with its exact 1-Lipschitz rule (the
     // spelled-out formula bounds at 2 where its two terms meet).
@@ -823,22 +975,34 @@ fn noise(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
     Ok(Value::Scalar(g.noise(c, index, span)))
 }
 
-/// Applies `f` componentwise when any argument is a vector (scalars are
-/// broadcast), or once to the scalars.
-fn map(g: &mut Graph, vals: &[Value], mut f: impl FnMut(&mut Graph, &[NodeId]) -> NodeId) -> Value {
-    let any_vector = vals.iter().any(|v| matches!(v, Value::Vector(_)));
-    let comp = |v: &Value, i: usize| match v {
-        Value::Scalar(s) => *s,
-        Value::Vector(c) => c[i],
-    };
-    if !any_vector {
-        let c: Vec<NodeId> = vals.iter().map(|v| comp(v, 0)).collect();
-        return Value::Scalar(f(g, &c));
+/// Applies `f` componentwise when any argument is a vector or a 2-vector
+/// (scalars are broadcast), or once to the scalars; vectors of both sizes
+/// together are a type error at `span`.
+fn map(
+    g: &mut Graph,
+    span: Span,
+    vals: &[Value],
+    mut f: impl FnMut(&mut Graph, &[NodeId]) -> NodeId,
+) -> Result<Value, Diagnostic> {
+    let size = vals.iter().map(|v| v.components().len()).max().unwrap_or(1);
+    if vals.iter().any(|v| ![1, size].contains(&v.components().len())) {
+        return Err(Diagnostic::new(
+            span,
+            "type mismatch: a vector and a 2-vector together (componentwise arguments must match)",
+        ));
     }
-    Value::Vector([0, 1, 2].map(|i| {
-        let c: Vec<NodeId> = vals.iter().map(|v| comp(v, i)).collect();
+    let mut at = |i: usize| {
+        let c: Vec<NodeId> = vals
+            .iter()
+            .map(|v| v.components()[i.min(v.components().len() - 1)])
+            .collect();
         f(g, &c)
-    }))
+    };
+    Ok(match size {
+        1 => Value::Scalar(at(0)),
+        2 => Value::Vec2([at(0), at(1)]),
+        _ => Value::Vector([at(0), at(1), at(2)]),
+    })
 }
 
 /// `|v|` as nested norms, the inner one over a turned pair of components
@@ -1071,19 +1235,25 @@ mod tests {
         let span = Span::default();
         for b in TABLE {
             for n in counts(b.params) {
-                // Each argument a scalar (x), a vector (p), a constant (1)
-                // or a constant vector ([1, 2, 3]): some choice must lower,
-                // none may panic.
+                // Each argument a scalar (x), a vector (p), a 2-vector
+                // (p.xz), a constant (1), a constant vector ([1, 2, 3]) or a
+                // constant 2-vector (corner i of a convex polygon on a circle):
+                // some choice must lower, none may panic.
                 let mut lowered = 0;
-                for choice in 0..4usize.pow(n as u32) {
+                for choice in 0..6usize.pow(n as u32) {
                     let mut g = Graph::new();
                     let args: Vec<(Value, Span)> = (0..n)
                         .map(|i| {
-                            let v = match choice / 4usize.pow(i as u32) % 4 {
+                            let v = match choice / 6usize.pow(i as u32) % 6 {
                                 0 => Value::Scalar(g.input(0, span)),
                                 1 => Value::Vector([0, 1, 2].map(|a| g.input(a, span))),
-                                2 => Value::Scalar(g.constant_node(1.0, span)),
-                                _ => Value::Vector([1.0, 2.0, 3.0].map(|c| g.constant_node(c, span))),
+                                2 => Value::Vec2([0, 2].map(|a| g.input(a, span))),
+                                3 => Value::Scalar(g.constant_node(1.0, span)),
+                                4 => Value::Vector([1.0, 2.0, 3.0].map(|c| g.constant_node(c, span))),
+                                _ => {
+                                    let t = i as f64 * std::f64::consts::TAU / 7.0;
+                                    Value::Vec2([t.cos(), t.sin()].map(|c| g.constant_node(c, span)))
+                                }
                             };
                             (v, span)
                         })

@@ -147,6 +147,7 @@ impl<'a> Lowerer<'a> {
                     todo.extend(args);
                 }
                 ExprKind::Vector(v) => todo.extend(v.iter()),
+                ExprKind::Vector2(v) => todo.extend(v.iter()),
                 ExprKind::Sum(first, rest) => {
                     todo.push(first);
                     todo.extend(rest.iter().map(|(_, t)| t));
@@ -205,6 +206,13 @@ impl<'a> Lowerer<'a> {
                 }
                 Ok(Value::Vector(out))
             }
+            ExprKind::Vector2(items) => {
+                let mut out = [0; 2];
+                for (o, item) in out.iter_mut().zip(items.iter()) {
+                    *o = self.expr(item, scope)?.scalar(item.span, "a vector component")?;
+                }
+                Ok(Value::Vec2(out))
+            }
             ExprKind::Sum(first, rest) => {
                 let mut acc = self.expr(first, scope)?;
                 for (op, term) in rest {
@@ -235,32 +243,7 @@ impl<'a> Lowerer<'a> {
             ExprKind::Component(base, fields) => {
                 let mut v = self.expr(base, scope)?;
                 for f in fields {
-                    let comps = match v {
-                        Value::Vector(c) => c,
-                        Value::Scalar(_) => {
-                            return Err(Diagnostic::new(
-                                f.span,
-                                format!("type mismatch: `.{}` needs a vector, found a scalar", f.name),
-                            ))
-                        }
-                    };
-                    let axis = |c: char| match c {
-                        'x' => Some(0),
-                        'y' => Some(1),
-                        'z' => Some(2),
-                        _ => None,
-                    };
-                    let picked: Option<Vec<usize>> = f.name.chars().map(axis).collect();
-                    v = match picked.as_deref() {
-                        Some(&[i]) => Value::Scalar(comps[i]),
-                        Some(&[i, j, k]) => Value::Vector([comps[i], comps[j], comps[k]]),
-                        _ => {
-                            return Err(Diagnostic::new(
-                                f.span,
-                                format!("unknown component `.{}` (use .x, .y, .z or three of them)", f.name),
-                            ))
-                        }
-                    };
+                    v = component(v, f)?;
                 }
                 Ok(v)
             }
@@ -357,6 +340,7 @@ impl<'a> Lowerer<'a> {
                     todo.extend(args);
                 }
                 ExprKind::Vector(v) => todo.extend(v.iter()),
+                ExprKind::Vector2(v) => todo.extend(v.iter()),
                 ExprKind::Sum(first, rest) => {
                     todo.push(first);
                     todo.extend(rest.iter().map(|(_, t)| t));
@@ -457,6 +441,9 @@ impl<'a> Lowerer<'a> {
             (Value::Vector(a), Value::Vector(b)) => Ok(Value::Vector(
                 [0, 1, 2].map(|i| self.graph.binary(op, a[i], b[i], span)),
             )),
+            (Value::Vec2(a), Value::Vec2(b)) => {
+                Ok(Value::Vec2([0, 1].map(|i| self.graph.binary(op, a[i], b[i], span))))
+            }
             (a, b) => Err(Diagnostic::new(
                 b_span,
                 format!(
@@ -485,14 +472,18 @@ impl<'a> Lowerer<'a> {
         match (a, b, op) {
             (Value::Scalar(a), Value::Scalar(b), _) => Ok(Value::Scalar(self.graph.binary(bop, a, b, span))),
             (Value::Vector(v), Value::Scalar(s), _) => Ok(Value::Vector(v.map(|c| self.graph.binary(bop, c, s, span)))),
+            (Value::Vec2(v), Value::Scalar(s), _) => Ok(Value::Vec2(v.map(|c| self.graph.binary(bop, c, s, span)))),
             (Value::Scalar(s), Value::Vector(v), MulOp::Mul) => {
                 Ok(Value::Vector(v.map(|c| self.graph.binary(bop, s, c, span))))
             }
-            (Value::Scalar(_), Value::Vector(_), MulOp::Div) => Err(Diagnostic::new(
+            (Value::Scalar(s), Value::Vec2(v), MulOp::Mul) => {
+                Ok(Value::Vec2(v.map(|c| self.graph.binary(bop, s, c, span))))
+            }
+            (Value::Scalar(_), b, MulOp::Div) => Err(Diagnostic::new(
                 b_span,
-                "type mismatch: cannot divide a scalar by a vector",
+                format!("type mismatch: cannot divide a scalar by {}", b.type_name()),
             )),
-            (Value::Vector(_), Value::Vector(_), _) => Err(Diagnostic::new(
+            (_, _, _) => Err(Diagnostic::new(
                 a_span.to(b_span),
                 format!(
                     "type mismatch: cannot {} two vectors (use dot or cross)",
@@ -507,6 +498,7 @@ impl<'a> Lowerer<'a> {
         match v {
             Value::Scalar(a) => Value::Scalar(self.graph.unary(UnaryOp::Neg, a, span)),
             Value::Vector(c) => Value::Vector(c.map(|a| self.graph.unary(UnaryOp::Neg, a, span))),
+            Value::Vec2(c) => Value::Vec2(c.map(|a| self.graph.unary(UnaryOp::Neg, a, span))),
         }
     }
 
@@ -611,6 +603,44 @@ impl<'a> Lowerer<'a> {
             defs.first().map_or(Span::default(), |d| d.span),
         )
     }
+}
+
+/// The swizzle `.f` of `v`: one component (a scalar), two (a 2-vector) or
+/// three (a vector), in any order, repeats allowed, of those `v` has
+/// (`x y z` of a vector, `x y` of a 2-vector).
+fn component(v: Value, f: &Ident) -> Result<Value, Diagnostic> {
+    let comps = v.components();
+    if let Value::Scalar(_) = v {
+        return Err(Diagnostic::new(
+            f.span,
+            format!("type mismatch: `.{}` needs a vector, found a scalar", f.name),
+        ));
+    }
+    let axis = |c: char| match c {
+        'x' => Some(0),
+        'y' => Some(1),
+        'z' => Some(2),
+        _ => None,
+    };
+    let picked: Option<Vec<usize>> = f.name.chars().map(axis).collect();
+    let Some(picked) = picked.filter(|p| p.iter().all(|&i| i < comps.len())) else {
+        let has = if comps.len() == 2 { ".x and .y" } else { ".x, .y and .z" };
+        return Err(Diagnostic::new(
+            f.span,
+            format!("unknown component `.{}` of {} (it has {has})", f.name, v.type_name()),
+        ));
+    };
+    Ok(match picked[..] {
+        [i] => Value::Scalar(comps[i]),
+        [i, j] => Value::Vec2([comps[i], comps[j]]),
+        [i, j, k] => Value::Vector([comps[i], comps[j], comps[k]]),
+        _ => {
+            return Err(Diagnostic::new(
+                f.span,
+                format!("unknown component `.{}` (use one, two or three of x, y, z)", f.name),
+            ))
+        }
+    })
 }
 
 /// Edit distance counting a swap of neighbours as one edit, like an

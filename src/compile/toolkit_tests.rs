@@ -255,7 +255,7 @@ fn toolkit_errors_say_what_is_wrong() {
         ),
         (
             "surface repeat(x, [1, 1, 1]);",
-            "repeat of a scalar takes a scalar period and count",
+            "repeat of a scalar takes periods and counts of its size or scalars, found a vector",
         ),
         (
             "surface sphere(polar(p, 0), 1);",
@@ -278,5 +278,111 @@ fn toolkit_errors_say_what_is_wrong() {
     ] {
         let e = err(src);
         assert!(e.contains(want) && e.starts_with("t.imp:1:"), "{src}: {e}");
+    }
+}
+
+/// 2-vectors: literals, swizzles, arithmetic, and the profile built-ins
+/// against their formulas.
+#[test]
+fn profiles_match_their_formulas() {
+    type Reference = fn([f64; 3]) -> f64;
+    let cases: &[(&str, Reference)] = &[
+        ("length(p.xz - [1, 0.5]) + dot(p.zy, [2, 3])", |p| {
+            (p[0] - 1.0).hypot(p[2] - 0.5) + 2.0 * p[2] + 3.0 * p[1]
+        }),
+        ("(2 * p.yx / 4 - [x, 1]).y + abs(-p.zz).x", |p| {
+            p[0] / 2.0 - 1.0 + p[2].abs()
+        }),
+        ("circle(p.xz, 1)", |p| p[0].hypot(p[2]) - 1.0),
+        ("rect(p.xy, [1, 0.5])", |p| {
+            let d = [p[0].abs() - 1.0, p[1].abs() - 0.5];
+            d[0].max(0.0).hypot(d[1].max(0.0)) + d[0].max(d[1]).min(0.0)
+        }),
+        ("circle(revolve(p, 1), 0.3)", |p| {
+            (p[0].hypot(p[2]) - 1.0).hypot(p[1]) - 0.3
+        }),
+        ("extrude(circle(p.xy, 0.5), z, 0.3)", |p| {
+            let (d, w) = (p[0].hypot(p[1]) - 0.5, p[2].abs() - 0.3);
+            d.max(w).min(0.0) + d.max(0.0).hypot(w.max(0.0))
+        }),
+        ("polygon(p.xz, [1, -1], [1, 1], [-1, 0])", |p| {
+            let edges: [([f64; 2], [f64; 2]); 3] = [
+                ([1.0, -1.0], [1.0, 1.0]),
+                ([1.0, 1.0], [-1.0, 0.0]),
+                ([-1.0, 0.0], [1.0, -1.0]),
+            ];
+            edges
+                .iter()
+                .map(|(a, b)| {
+                    let e = [b[0] - a[0], b[1] - a[1]];
+                    let l = e[0].hypot(e[1]);
+                    ((p[0] - a[0]) * e[1] - (p[2] - a[1]) * e[0]) / l
+                })
+                .fold(f64::NEG_INFINITY, f64::max)
+        }),
+        ("repeat(p.xz, 1.5).y", |p| {
+            folded(p[2], 1.5, 0.0, f64::NEG_INFINITY, f64::INFINITY)
+        }),
+    ];
+    let mut rng = Rng::new(34);
+    for &(src, reference) in cases {
+        let t = tape(&format!("surface {src};"));
+        let mut ev = PointEval::new(&t);
+        for _ in 0..2000 {
+            let p = rng.point([-3.0; 3], [3.0; 3]);
+            let (got, want) = (ev.eval(p), reference(p));
+            assert!(
+                (got - want).abs() <= 1e-9 * (1.0 + want.abs()),
+                "{src} at {p:?}: {got} vs {want}"
+            );
+        }
+    }
+    let mut rng = Rng::new(35);
+    for (src, most) in [
+        ("circle(p.xz, 1)", 1.0 + 1e-9),
+        ("rect(p.xy, [1, 0.5])", 1.0 + 1e-9),
+        ("circle(revolve(p, 1), 0.3)", 1.0 + 1e-9),
+        ("max(polygon(p.xz, [1, -1], [1, 1], [-1, 0]), abs(y) - 0.2)", 1.0 + 1e-9),
+        ("extrude(rect(p.xy, [0.8, 0.4]), z, 0.3)", 2.0 + 1e-9),
+    ] {
+        let (l, sampled) = sound_bound(src, 2.0, &mut rng);
+        assert!(l <= most, "{src}: bound {l} above {most} (sampled {sampled})");
+    }
+    for (src, want) in [
+        (
+            "surface sphere(p, [1, 2]);",
+            "t.imp:1:19: error: type mismatch: the radius must be a scalar, found a 2-vector",
+        ),
+        (
+            "surface length(p.xy + p);",
+            "t.imp:1:23: error: type mismatch: cannot add a 2-vector and a vector",
+        ),
+        (
+            "surface length(p.xy.xz);",
+            "t.imp:1:21: error: unknown component `.xz` of a 2-vector (it has .x and .y)",
+        ),
+        (
+            "surface min(p.xy, p).x;",
+            "t.imp:1:9: error: type mismatch: a vector and a 2-vector together",
+        ),
+        (
+            "surface circle(p, 1);",
+            "t.imp:1:16: error: type mismatch: the point of circle must be a 2-vector, found a vector",
+        ),
+        (
+            "surface polygon(p.xz, [0, 0], [1, 0], [1, 1], [2, 0.5]);",
+            "t.imp:1:39: error: a polygon's corners must go counter-clockwise",
+        ),
+        (
+            "surface polygon(p.xz, [0, 0], [1, x], [1, 1]);",
+            "t.imp:1:31: error: a corner of polygon must be a constant",
+        ),
+        (
+            "surface [1] + x;",
+            "t.imp:1:9: error: a vector has 2 or 3 components, this one has 1",
+        ),
+    ] {
+        let e = err(src);
+        assert!(e.starts_with(want), "{src}: {e}");
     }
 }

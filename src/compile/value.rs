@@ -1,4 +1,5 @@
-//! Typed values during lowering: a scalar node or a vec3 of scalar nodes.
+//! Typed values during lowering: a scalar node, or a vec3 or vec2 of scalar
+//! nodes.
 
 use super::graph::{Graph, NodeId};
 use crate::lang::{Diagnostic, Span};
@@ -10,6 +11,8 @@ pub enum Value {
     Scalar(NodeId),
     /// Three numbers (vec3 is lowered to scalars at once).
     Vector([NodeId; 3]),
+    /// Two numbers: a point of a 2D profile.
+    Vec2([NodeId; 2]),
 }
 
 impl Value {
@@ -18,6 +21,27 @@ impl Value {
         match self {
             Value::Scalar(_) => "a scalar",
             Value::Vector(_) => "a vector",
+            Value::Vec2(_) => "a 2-vector",
+        }
+    }
+
+    /// The components: one, three or two.
+    pub fn components(&self) -> &[NodeId] {
+        match self {
+            Value::Scalar(n) => std::slice::from_ref(n),
+            Value::Vector(c) => c,
+            Value::Vec2(c) => c,
+        }
+    }
+
+    /// The 2-vector's nodes, or a type error naming `what` at `span`.
+    pub fn vec2(self, span: Span, what: &str) -> Result<[NodeId; 2], Diagnostic> {
+        match self {
+            Value::Vec2(v) => Ok(v),
+            other => Err(Diagnostic::new(
+                span,
+                format!("type mismatch: {what} must be a 2-vector, found {}", other.type_name()),
+            )),
         }
     }
 
@@ -25,9 +49,9 @@ impl Value {
     pub fn scalar(self, span: Span, what: &str) -> Result<NodeId, Diagnostic> {
         match self {
             Value::Scalar(n) => Ok(n),
-            Value::Vector(_) => Err(Diagnostic::new(
+            other => Err(Diagnostic::new(
                 span,
-                format!("type mismatch: {what} must be a scalar, found a vector"),
+                format!("type mismatch: {what} must be a scalar, found {}", other.type_name()),
             )),
         }
     }
@@ -36,9 +60,9 @@ impl Value {
     pub fn vector(self, span: Span, what: &str) -> Result<[NodeId; 3], Diagnostic> {
         match self {
             Value::Vector(v) => Ok(v),
-            Value::Scalar(_) => Err(Diagnostic::new(
+            other => Err(Diagnostic::new(
                 span,
-                format!("type mismatch: {what} must be a vector, found a scalar"),
+                format!("type mismatch: {what} must be a vector, found {}", other.type_name()),
             )),
         }
     }

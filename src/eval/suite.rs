@@ -663,6 +663,11 @@ pub(crate) fn expr() -> impl Strategy<Value = String> {
             (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("ellipsoid([{a}, {b}, z], [0.5, 0.7, 0.4])")),
             (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("hex_prism([{a}, y, {b}], 0.4, 0.3)")),
             (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("link([{a}, {b}, z], 0.2, 0.4, 0.1)")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("circle(revolve([{a}, {b}, z], 0.6), 0.2)")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("rect([{a}, {b}], [0.5, 0.3])")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("extrude(circle([{a}, y], 0.4), {b}, 0.3)")),
+            (inner.clone(), inner.clone())
+                .prop_map(|(a, b)| format!("polygon([{a}, {b}], [1, -1], [1, 1], [-1, 0]) + length([x, {a}].yx)")),
         ]
     })
 }

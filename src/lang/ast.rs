@@ -149,6 +149,8 @@ pub enum ExprKind {
     Name(String),
     /// `[a, b, c]`
     Vector(Box<[Expr; 3]>),
+    /// `[a, b]`: a 2-vector (a point of a profile).
+    Vector2(Box<[Expr; 2]>),
     /// `first op1 t1 op2 t2 ...`, evaluated left to right.
     Sum(Box<Expr>, Vec<(AddOp, Expr)>),
     /// `first op1 f1 op2 f2 ...`, evaluated left to right.

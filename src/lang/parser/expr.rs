@@ -76,14 +76,13 @@ impl Frame {
             Frame::Vector { start, items } => {
                 let span = Span::new(start, end);
                 let n = items.len();
-                let three: Box<[Expr; 3]> = items
-                    .into_boxed_slice()
-                    .try_into()
-                    .map_err(|_| Diagnostic::new(span, format!("a vector has 3 components, this one has {n}")))?;
-                Ok(Expr {
-                    kind: ExprKind::Vector(three),
-                    span,
-                })
+                let kind = match <Box<[Expr; 2]>>::try_from(items.into_boxed_slice()) {
+                    Ok(two) => ExprKind::Vector2(two),
+                    Err(items) => ExprKind::Vector(items.try_into().map_err(|_| {
+                        Diagnostic::new(span, format!("a vector has 2 or 3 components, this one has {n}"))
+                    })?),
+                };
+                Ok(Expr { kind, span })
             }
         }
     }

@@ -56,7 +56,7 @@ impl Wanted {
             Wanted::Expression => "an expression",
             Wanted::Name => "a name",
             Wanted::Token(rule) => token_word(rule).unwrap_or("a token"),
-            Wanted::Component => "`.x`, `.y`, `.z` or three of them (`.zxy`)",
+            Wanted::Component => "`.x`, `.y`, `.z` or two or three of them (`.xz`, `.zxy`)",
         }
     }
 }

@@ -13,6 +13,7 @@ fn sx(e: &Expr) -> String {
         ExprKind::Num(v) => format!("{v}"),
         ExprKind::Name(n) => n.clone(),
         ExprKind::Vector(v) => format!("[{} {} {}]", sx(&v[0]), sx(&v[1]), sx(&v[2])),
+        ExprKind::Vector2(v) => format!("[{} {}]", sx(&v[0]), sx(&v[1])),
         ExprKind::Sum(first, rest) => {
             let mut items = vec![sx(first)];
             for (op, t) in rest {
@@ -173,6 +174,7 @@ fn strip_expr(e: &mut Expr) {
     match &mut e.kind {
         ExprKind::Num(_) | ExprKind::Name(_) => {}
         ExprKind::Vector(v) => v.iter_mut().for_each(strip_expr),
+        ExprKind::Vector2(v) => v.iter_mut().for_each(strip_expr),
         ExprKind::Sum(first, rest) => {
             strip_expr(first);
             rest.iter_mut().for_each(|(_, t)| strip_expr(t));
@@ -545,19 +547,19 @@ fn vector_literal() {
 }
 
 #[test]
-fn vector_needs_three_components() {
+fn vector_needs_two_or_three_components() {
     fails(
-        "surface [1, 2];",
+        "surface [1];",
         1,
         9,
-        "a vector has 3 components, this one has 2",
-        "  | surface [1, 2];\n  |         ^^^^^^",
+        "a vector has 2 or 3 components, this one has 1",
+        "  | surface [1];\n  |         ^^^",
     );
     fails(
         "surface [1, 2, 3, 4];",
         1,
         9,
-        "a vector has 3 components, this one has 4",
+        "a vector has 2 or 3 components, this one has 4",
         "  | surface [1, 2, 3, 4];\n  |         ^^^^^^^^^^^^",
     );
     fails(
@@ -613,6 +615,8 @@ fn components() {
     assert_eq!(sxs("(p + q).x"), "(comp (sum p + q) x)");
     assert_eq!(sxs("p .y"), "(comp p y)");
     assert_eq!(sxs("p.zxy.x"), "(comp p zxy x)");
+    assert_eq!(sxs("p.xz.y"), "(comp p xz y)");
+    assert_eq!(sxs("[1, x]"), "[1 x]");
 }
 
 #[test]
@@ -621,15 +625,15 @@ fn only_x_y_z_are_components() {
         "surface v.w;",
         1,
         10,
-        "expected `.x`, `.y`, `.z` or three of them (`.zxy`), found `.w`",
+        "expected `.x`, `.y`, `.z` or two or three of them (`.xz`, `.zxy`), found `.w`",
         "  | surface v.w;\n  |          ^^",
     );
     fails(
-        "surface p.xy;",
+        "surface p.xyzx;",
         1,
         10,
-        "expected `.x`, `.y`, `.z` or three of them (`.zxy`), found `.xy`",
-        "  | surface p.xy;\n  |          ^^^",
+        "expected `.x`, `.y`, `.z` or two or three of them (`.xz`, `.zxy`), found `.xyzx`",
+        "  | surface p.xyzx;\n  |          ^^^^^",
     );
     fails(
         "surface 1 .5;",
@@ -1270,6 +1274,7 @@ fn check_spans(src: &str, p: &Program) {
             ExprKind::Num(v) => assert_eq!(t.parse::<f64>().ok(), Some(*v), "{t}"),
             ExprKind::Name(n) => assert_eq!(t, n),
             ExprKind::Vector(v) => v.iter().for_each(|c| expr(src, c, e.span)),
+            ExprKind::Vector2(v) => v.iter().for_each(|c| expr(src, c, e.span)),
             ExprKind::Sum(first, rest) => {
                 expr(src, first, e.span);
                 rest.iter().for_each(|(_, t)| expr(src, t, e.span));
