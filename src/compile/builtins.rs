@@ -5,8 +5,9 @@
 //! constant width become one `smin`/`smax` op, kernels become one-blob sets,
 //! and noise octaves become `noise` ops on scaled inputs.
 //!
-//! `abs`, `min`, `max`, `clamp` and `mix` also apply componentwise to vectors
-//! (as in GLSL), with scalars broadcast.
+//! `abs`, `min`, `max`, `clamp`, `mix`, the steps and `repeat` also apply
+//! componentwise to vectors and 2-vectors (as in GLSL), with scalars
+//! broadcast.
 //!
 //! [`TABLE`] lists each built-in once, with the arguments it takes and its
 //! lowering: name lookup, arity checks and "did you mean" all read it, so a
