@@ -589,7 +589,8 @@ fn cone(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
     let r1 = args[1].0.constant_scalar(g, args[1].1, "the bottom radius")?;
     let r2 = args[2].0.constant_scalar(g, args[2].1, "the top radius")?;
     let h = args[3].0.constant_scalar(g, args[3].1, "the half height")?;
-    if !(h > 0.0 && r1 >= 0.0 && r2 >= 0.0 && (r1 + r2).is_finite() && h.is_finite()) {
+    // Finite sizes whose side's length (below) is finite too.
+    if !(h > 0.0 && r1 >= 0.0 && r2 >= 0.0 && (2.0 * h).hypot(r2 - r1).is_finite()) {
         return Err(Diagnostic::new(
             span,
             "a cone needs radii of at least 0 and a positive half height, all finite",
@@ -617,7 +618,8 @@ fn cone(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
 fn ellipsoid(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
     let v = args[0].0.vector(args[0].1, "the point of ellipsoid")?;
     let r = constants3(g, args, 1, "the radii of ellipsoid")?;
-    if !r.iter().all(|c| *c > 0.0 && c.is_finite()) {
+    // Positive, finite, and with finite reciprocals (the point is divided by them).
+    if !r.iter().all(|c| *c > 0.0 && c.is_finite() && (1.0 / c).is_finite()) {
         return Err(Diagnostic::new(
             args[1].1,
             "the radii of an ellipsoid must be positive and finite",

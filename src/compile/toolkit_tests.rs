@@ -271,6 +271,14 @@ fn toolkit_errors_say_what_is_wrong() {
             "the radii of an ellipsoid must be positive",
         ),
         (
+            "surface ellipsoid(p, 1e-320);",
+            "the radii of an ellipsoid must be positive",
+        ),
+        (
+            "surface cone(p, 1, 1, 1e308);",
+            "a cone needs radii of at least 0 and a positive half height",
+        ),
+        (
             "surface cone(p, 1, 1, 0);",
             "a cone needs radii of at least 0 and a positive half height",
         ),
