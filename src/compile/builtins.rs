@@ -5,8 +5,9 @@
 //! constant width become one `smin`/`smax` op, kernels become one-blob sets,
 //! and noise octaves become `noise` ops on scaled inputs.
 //!
-//! `abs`, `min`, `max`, `clamp` and `mix` also apply componentwise to vectors
-//! (as in GLSL), with scalars broadcast.
+//! `abs`, `min`, `max`, `clamp`, `mix`, the steps and `repeat` also apply
+//! componentwise to vectors and 2-vectors (as in GLSL), with scalars
+//! broadcast.
 //!
 //! [`TABLE`] lists each built-in once, with the arguments it takes and its
 //! lowering: name lookup, arity checks and "did you mean" all read it, so a
@@ -61,8 +62,8 @@ pub const TABLE: &[Builtin] = &[
     Builtin::new("exp",        Exactly(&["a"]),                 |g, a, s| unary(g, UnaryOp::Exp, a, s)),
     Builtin::new("sin",        Exactly(&["a"]),                 |g, a, s| unary(g, UnaryOp::Sin, a, s)),
     Builtin::new("cos",        Exactly(&["a"]),                 |g, a, s| unary(g, UnaryOp::Cos, a, s)),
-    Builtin::new("min",        AtLeast(2),                      |g, a, s| Ok(fold(g, BinaryOp::Min, a, s))),
-    Builtin::new("max",        AtLeast(2),                      |g, a, s| Ok(fold(g, BinaryOp::Max, a, s))),
+    Builtin::new("min",        AtLeast(2),                      |g, a, s| fold(g, BinaryOp::Min, a, s)),
+    Builtin::new("max",        AtLeast(2),                      |g, a, s| fold(g, BinaryOp::Max, a, s)),
     Builtin::new("clamp",      Exactly(&["a", "lo", "hi"]),     clamp),
     Builtin::new("mix",        Exactly(&["a", "b", "t"]),       mix),
     Builtin::new("hypot",      Exactly(&["a", "b"]),            hypot),
@@ -81,9 +82,9 @@ pub const TABLE: &[Builtin] = &[
     Builtin::new("atan2",      Exactly(&["y", "x"]),            atan2),
     Builtin::new("log",        Exactly(&["a"]),                 |g, a, s| unary(g, UnaryOp::Ln, a, s)),
     Builtin::new("pow",        Exactly(&["a", "b"]),            pow),
-    Builtin::new("floor",      Exactly(&["a"]),                 |g, a, s| Ok(each(g, UnaryOp::Floor, a, s))),
-    Builtin::new("ceil",       Exactly(&["a"]),                 |g, a, s| Ok(each(g, UnaryOp::Ceil, a, s))),
-    Builtin::new("round",      Exactly(&["a"]),                 |g, a, s| Ok(each(g, UnaryOp::Round, a, s))),
+    Builtin::new("floor",      Exactly(&["a"]),                 |g, a, s| each(g, UnaryOp::Floor, a, s)),
+    Builtin::new("ceil",       Exactly(&["a"]),                 |g, a, s| each(g, UnaryOp::Ceil, a, s)),
+    Builtin::new("round",      Exactly(&["a"]),                 |g, a, s| each(g, UnaryOp::Round, a, s)),
     Builtin::new("fract",      Exactly(&["a"]),                 fract),
     Builtin::new("mod",        Exactly(&["a", "b"]),            modulo),
     Builtin::new("sign",       Exactly(&["a"]),                 sign),
@@ -91,6 +92,11 @@ pub const TABLE: &[Builtin] = &[
     Builtin::new("smoothstep", Exactly(&["e0", "e1", "a"]),     smoothstep),
     Builtin::new("normalize",  Exactly(&["v"]),                 normalize),
     Builtin::new("rotate",     Exactly(&["v", "axis", "degrees"]), rotate_about),
+    Builtin::new("repeat",     Optional(&["v", "period"], &[("count", f64::INFINITY)]), repeat),
+    Builtin::new("polar",      Exactly(&["v", "n"]),            polar),
+    Builtin::new("mirror",     Exactly(&["v", "n"]),            mirror),
+    Builtin::new("twist",      Exactly(&["v", "k"]),            twist),
+    Builtin::new("bend",       Exactly(&["v", "k"]),            bend),
     Builtin::new("sphere",     Exactly(&["v", "r"]),            sphere),
     Builtin::new("box",        Exactly(&["v", "half_extents"]), box_of),
     Builtin::new("torus",      Exactly(&["v", "R", "r"]),       torus),
@@ -98,6 +104,15 @@ pub const TABLE: &[Builtin] = &[
     Builtin::new("capsule",    Exactly(&["v", "a", "b", "r"]),  capsule),
     Builtin::new("plane",      Exactly(&["v", "n", "d"]),       plane),
     Builtin::new("round_box",  Exactly(&["v", "half_extents", "r"]), round_box),
+    Builtin::new("circle",     Exactly(&["q", "r"]),            circle),
+    Builtin::new("rect",       Exactly(&["q", "half_extents"]), rect),
+    Builtin::new("polygon",    AtLeast(4),                      polygon),
+    Builtin::new("extrude",    Exactly(&["d", "z", "h"]),       extrude),
+    Builtin::new("revolve",    Exactly(&["v", "offset"]),       revolve),
+    Builtin::new("cone",       Exactly(&["v", "r1", "r2", "h"]), cone),
+    Builtin::new("ellipsoid",  Exactly(&["v", "radii"]),        ellipsoid),
+    Builtin::new("hex_prism",  Exactly(&["v", "r", "h"]),       hex_prism),
+    Builtin::new("link",       Exactly(&["v", "le", "R", "r"]), link),
     Builtin::new("onion",      Exactly(&["d", "t"]),            |g, a, s| shell(g, true, a, s)),
     Builtin::new("rounded",    Exactly(&["d", "r"]),            |g, a, s| shell(g, false, a, s)),
     Builtin::new("wyvill",     Exactly(&["v", "R"]),            |g, a, s| kernel(g, Kernel::Wyvill, a, s)),
@@ -182,7 +197,7 @@ fn arity_error(name: &str, takes: &str, found: usize, span: Span) -> Diagnostic 
 
 /// `|a|`, componentwise.
 fn abs(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0], |g, c| g.unary(UnaryOp::Abs, c[0], span)))
+    map(g, span, &[args[0].0], |g, c| g.unary(UnaryOp::Abs, c[0], span))
 }
 
 /// `op(a)` of one scalar.
@@ -192,8 +207,8 @@ fn unary(g: &mut Graph, op: UnaryOp, args: Args, span: Span) -> Result<Value, Di
 }
 
 /// `op(a)`, componentwise.
-fn each(g: &mut Graph, op: UnaryOp, args: Args, span: Span) -> Value {
-    map(g, &[args[0].0], |g, c| g.unary(op, c[0], span))
+fn each(g: &mut Graph, op: UnaryOp, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    map(g, span, &[args[0].0], |g, c| g.unary(op, c[0], span))
 }
 
 /// `atan2(y, x)`: the angle of the point `(x, y)`, in radians.
@@ -214,46 +229,46 @@ fn pow(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
 
 /// `fract(a) = a - floor(a)`, componentwise.
 fn fract(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0], |g, c| {
+    map(g, span, &[args[0].0], |g, c| {
         let f = g.unary(UnaryOp::Floor, c[0], span);
         g.binary(BinaryOp::Sub, c[0], f, span)
-    }))
+    })
 }
 
 /// `mod(a, b) = a - b floor(a / b)` (the sign of `b`), componentwise.
 fn modulo(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0, args[1].0], |g, c| {
+    map(g, span, &[args[0].0, args[1].0], |g, c| {
         let q = g.binary(BinaryOp::Div, c[0], c[1], span);
         let f = g.unary(UnaryOp::Floor, q, span);
         let m = g.binary(BinaryOp::Mul, c[1], f, span);
         g.binary(BinaryOp::Sub, c[0], m, span)
-    }))
+    })
 }
 
 /// `sign(a)`: -1, 0 or 1, componentwise.
 fn sign(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0], |g, c| {
+    map(g, span, &[args[0].0], |g, c| {
         let zero = g.constant_node(0.0, span);
         g.binary(BinaryOp::Compare, c[0], zero, span)
-    }))
+    })
 }
 
 /// `step(edge, a)`: 0 where `a < edge`, else 1, componentwise; as
 /// `1 - max(sign(edge - a), 0)`, by comparison (no rounding of `edge - a`).
 fn step(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0, args[1].0], |g, c| {
+    map(g, span, &[args[0].0, args[1].0], |g, c| {
         let below = g.binary(BinaryOp::Compare, c[0], c[1], span);
         let zero = g.constant_node(0.0, span);
         let m = g.binary(BinaryOp::Max, below, zero, span);
         let one = g.constant_node(1.0, span);
         g.binary(BinaryOp::Sub, one, m, span)
-    }))
+    })
 }
 
 /// GLSL's `smoothstep(e0, e1, a)`: `t^2 (3 - 2t)` with
 /// `t = clamp((a - e0) / (e1 - e0), 0, 1)`, componentwise.
 fn smoothstep(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0, args[1].0, args[2].0], |g, c| {
+    map(g, span, &[args[0].0, args[1].0, args[2].0], |g, c| {
         let num = g.binary(BinaryOp::Sub, c[2], c[0], span);
         let den = g.binary(BinaryOp::Sub, c[1], c[0], span);
         let q = g.binary(BinaryOp::Div, num, den, span);
@@ -265,7 +280,7 @@ fn smoothstep(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic
         let three = g.constant_node(3.0, span);
         let rest = g.binary(BinaryOp::Sub, three, two_t, span);
         g.binary(BinaryOp::Mul, t2, rest, span)
-    }))
+    })
 }
 
 /// `v / |v|`.
@@ -301,6 +316,196 @@ fn rotate_about(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnost
         let sum = g.binary(BinaryOp::Add, vc, ks, span);
         g.binary(BinaryOp::Add, sum, kk, span)
     })))
+}
+
+/// Most copies a limited `repeat` takes along one axis.
+pub const MAX_COPIES: f64 = 65535.0;
+/// Most copies `polar` takes (the tape op holds the number in a byte).
+pub const MAX_POLAR: f64 = 255.0;
+
+/// The constants of a call's argument `i`, one per component, or an error
+/// naming `what`.
+fn constants(g: &Graph, args: Args, i: usize, what: &str) -> Result<Vec<f64>, Diagnostic> {
+    let (v, span) = args[i];
+    v.components()
+        .iter()
+        .map(|&n| {
+            g.constant(n)
+                .ok_or_else(|| Diagnostic::new(span, format!("{what} must be a constant (it depends on x, y or z)")))
+        })
+        .collect()
+}
+
+/// [`constants`] of a scalar (broadcast) or a vector.
+fn constants3(g: &Graph, args: Args, i: usize, what: &str) -> Result<[f64; 3], Diagnostic> {
+    let (v, span) = args[i];
+    match v {
+        Value::Scalar(_) => Ok([v.constant_scalar(g, span, what)?; 3]),
+        _ => v.constant_vector(g, span, what),
+    }
+}
+
+/// `repeat(v, period [, count])`: mirrored repetition along each axis
+/// whose period is not 0 (hg_sdf's `pModMirror1`), each component
+/// `fold(v_i, period_i)`; with a count, that many copies centred on the
+/// origin, the end copies extended beyond (see [`limited_fold`]).
+fn repeat(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let size = args[0].0.components().len();
+    if let Some((v, sp)) = args[1..].iter().find(|a| ![1, size].contains(&a.0.components().len())) {
+        return Err(Diagnostic::new(
+            *sp,
+            format!(
+                "type mismatch: repeat of {} takes periods and counts of its size or scalars, found {}",
+                args[0].0.type_name(),
+                v.type_name()
+            ),
+        ));
+    }
+    let period = constants(g, args, 1, "the period")?;
+    if let Some(&m) = period.iter().find(|m| !(m.is_finite() && **m >= 0.0)) {
+        return Err(Diagnostic::new(
+            args[1].1,
+            format!("a period must be positive (or 0: no repetition), found {}", Number(m)),
+        ));
+    }
+    let count = match args.get(2) {
+        None => vec![f64::INFINITY],
+        Some(_) => constants(g, args, 2, "the count")?,
+    };
+    if let Some(&n) = count
+        .iter()
+        .find(|n| !(n.is_infinite() && **n > 0.0 || (1.0..=MAX_COPIES).contains(*n) && n.fract() == 0.0))
+    {
+        return Err(Diagnostic::new(
+            args[2].1,
+            format!(
+                "a count must be a whole number from 1 to {MAX_COPIES}, found {}",
+                Number(n)
+            ),
+        ));
+    }
+    let mut axis = 0;
+    map(g, span, &[args[0].0], |g, c| {
+        let at = |c: &[f64]| c[axis.min(c.len() - 1)];
+        let (m, n) = (at(&period), at(&count));
+        axis += 1;
+        if m == 0.0 || n == 1.0 {
+            return c[0];
+        }
+        if n.is_infinite() {
+            let mn = g.constant_node(m, span);
+            return g.binary(BinaryOp::Fold, c[0], mn, span);
+        }
+        limited_fold(g, c[0], m, n, span)
+    })
+}
+
+/// `n` mirrored copies of period `m` centred on the origin: the fold about
+/// the first copy's centre `o` (0 for odd `n`, `m/2` for even), and past
+/// each end copy's centre `e = (n - 1) m / 2` the line the fold follows
+/// there, `s (a - e)` with `s = +-1`. The fold follows that line over half a
+/// period on each side of `e`, so `min` or `max` with it selects the line
+/// beyond `e + m/2` and the fold before `e - m/2`: continuous and
+/// 1-Lipschitz (the min and max rules keep slope 1).
+fn limited_fold(g: &mut Graph, a: NodeId, m: f64, n: f64, span: Span) -> NodeId {
+    let e = 0.5 * (n - 1.0) * m;
+    let o = if n % 2.0 == 0.0 { 0.5 * m } else { 0.0 };
+    let shift = g.constant_node(o, span);
+    let at = g.binary(BinaryOp::Sub, a, shift, span);
+    let mn = g.constant_node(m, span);
+    let mut u = g.binary(BinaryOp::Fold, at, mn, span);
+    // Upper end, then lower end: fold slope (-1)^j on piece j about `o`.
+    for (end, piece) in [(e, (e - o) / m), (-e, (-e - o) / m)] {
+        let rising = piece.rem_euclid(2.0) == 0.0;
+        let c = g.constant_node(end, span);
+        let line = g.binary(BinaryOp::Sub, a, c, span);
+        let line = if rising {
+            line
+        } else {
+            g.unary(UnaryOp::Neg, line, span)
+        };
+        // Beyond the upper end the line leaves the fold upwards if it
+        // rises (max keeps it), downwards if it falls (min); at the lower
+        // end the other way round.
+        let upward = rising == (end > 0.0);
+        u = g.binary(if upward { BinaryOp::Max } else { BinaryOp::Min }, u, line, span);
+    }
+    u
+}
+
+/// `polar(v, n)`: `n` copies around the y axis, by the dihedral fold of
+/// `(v.x, v.z)` into the wedge `0 <= atan2(z, x) <= pi/n` ([`crate::tape::polar_fold`]).
+fn polar(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of polar")?;
+    let n = args[1].0.constant_scalar(g, args[1].1, "the number of copies")?;
+    if !((1.0..=MAX_POLAR).contains(&n) && n.fract() == 0.0) {
+        return Err(Diagnostic::new(
+            args[1].1,
+            format!(
+                "the number of copies must be a whole number from 1 to {MAX_POLAR}, found {}",
+                Number(n)
+            ),
+        ));
+    }
+    let n = n as u8;
+    let x = g.binary(BinaryOp::PolarX(n), v[0], v[2], span);
+    let z = g.binary(BinaryOp::PolarZ(n), v[0], v[2], span);
+    Ok(Value::Vector([x, v[1], z]))
+}
+
+/// `mirror(v, n)`: the half space behind the plane through the origin with
+/// normal `n` reflected onto the side `n` points to, `v - 2 min(dot(v, k), 0) k`
+/// with `k = normalize(n)` (hg_sdf's `pReflect`); along an axis, `abs` of
+/// that component (or `-abs` for a negative axis).
+fn mirror(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of mirror")?;
+    let n = args[1].0.constant_vector(g, args[1].1, "the normal of mirror")?;
+    let norm = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    if !(norm > 0.0 && norm.is_finite()) {
+        return Err(Diagnostic::new(
+            args[1].1,
+            "the normal of mirror must be a non-zero vector",
+        ));
+    }
+    let k = n.map(|c| c / norm);
+    let axes: Vec<usize> = (0..3).filter(|&i| k[i] != 0.0).collect();
+    if let [i] = axes[..] {
+        let mut out = v;
+        out[i] = g.unary(UnaryOp::Abs, v[i], span);
+        if k[i] < 0.0 {
+            out[i] = g.unary(UnaryOp::Neg, out[i], span);
+        }
+        return Ok(Value::Vector(out));
+    }
+    let kn = k.map(|c| g.constant_node(c, span));
+    let d = dot(g, v, kn, span);
+    let zero = g.constant_node(0.0, span);
+    let behind = g.binary(BinaryOp::Min, d, zero, span);
+    let two = g.constant_node(-2.0, span);
+    let push = g.binary(BinaryOp::Mul, behind, two, span);
+    Ok(Value::Vector([0, 1, 2].map(|i| {
+        let t = g.binary(BinaryOp::Mul, push, kn[i], span);
+        g.binary(BinaryOp::Add, v[i], t, span)
+    })))
+}
+
+/// `twist(v, k)`: `v` turned about the y axis by `k v.y` radians,
+/// `rotate_y(v, deg(k v.y))` (Inigo Quilez's `opTwist`).
+fn twist(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of twist")?;
+    let k = args[1].0.scalar(args[1].1, "the twist rate")?;
+    let t = g.binary(BinaryOp::Mul, k, v[1], span);
+    Ok(Value::Vector(turn(g, v, t, 1, span)))
+}
+
+/// `bend(v, k)`: `v` turned about the z axis by `-k v.x` radians,
+/// `rotate_z(v, -deg(k v.x))` (Inigo Quilez's `opCheapBend`).
+fn bend(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of bend")?;
+    let k = args[1].0.scalar(args[1].1, "the bend rate")?;
+    let t = g.binary(BinaryOp::Mul, k, v[0], span);
+    let t = g.unary(UnaryOp::Neg, t, span);
+    Ok(Value::Vector(turn(g, v, t, 2, span)))
 }
 
 /// `a x b`.
@@ -373,6 +578,111 @@ fn capsule(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
     Ok(Value::Scalar(g.binary(BinaryOp::Sub, len, r, span)))
 }
 
+/// A capped cone around the y axis, radius `r1` at `y = -h` and `r2` at
+/// `y = h`: `max(side, |v.y| - h)` with `side` the signed distance to the
+/// line of its side in the plane `(hypot(v.x, v.z), v.y)`,
+/// `((rho - r1) 2h - (y + h)(r2 - r1)) / hypot(2h, r2 - r1)`. Exact inside
+/// and where the nearest point is on a face; below the distance (never
+/// above) near the rims.
+fn cone(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of cone")?;
+    let r1 = args[1].0.constant_scalar(g, args[1].1, "the bottom radius")?;
+    let r2 = args[2].0.constant_scalar(g, args[2].1, "the top radius")?;
+    let h = args[3].0.constant_scalar(g, args[3].1, "the half height")?;
+    // Finite sizes whose side's length (below) is finite too.
+    if !(h > 0.0 && r1 >= 0.0 && r2 >= 0.0 && (2.0 * h).hypot(r2 - r1).is_finite()) {
+        return Err(Diagnostic::new(
+            span,
+            "a cone needs radii of at least 0 and a positive half height, all finite",
+        ));
+    }
+    let len = (2.0 * h).hypot(r2 - r1);
+    let rho = g.binary(BinaryOp::Hypot, v[0], v[2], span);
+    let c = |g: &mut Graph, x: f64| g.constant_node(x, span);
+    let (r1n, hn) = (c(g, r1), c(g, h));
+    let dr = g.binary(BinaryOp::Sub, rho, r1n, span);
+    let kr = c(g, 2.0 * h / len);
+    let across = g.binary(BinaryOp::Mul, dr, kr, span);
+    let up = g.binary(BinaryOp::Add, v[1], hn, span);
+    let ky = c(g, (r2 - r1) / len);
+    let along = g.binary(BinaryOp::Mul, up, ky, span);
+    let side = g.binary(BinaryOp::Sub, across, along, span);
+    let ay = g.unary(UnaryOp::Abs, v[1], span);
+    let slab = g.binary(BinaryOp::Sub, ay, hn, span);
+    Ok(Value::Scalar(g.binary(BinaryOp::Max, side, slab, span)))
+}
+
+/// `(length(v / radii) - 1) min(radii)`: an ellipsoid, exact on its
+/// surface and 1-Lipschitz, so never above the distance (Inigo Quilez's
+/// sharper `k0 (k0 - 1) / k1` jumps at the centre, where no bound holds).
+fn ellipsoid(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of ellipsoid")?;
+    let r = constants3(g, args, 1, "the radii of ellipsoid")?;
+    // Positive, finite, and with finite reciprocals (the point is divided by them).
+    if !r.iter().all(|c| *c > 0.0 && c.is_finite() && (1.0 / c).is_finite()) {
+        return Err(Diagnostic::new(
+            args[1].1,
+            "the radii of an ellipsoid must be positive and finite",
+        ));
+    }
+    let q = [0, 1, 2].map(|i| {
+        let inv = g.constant_node(1.0 / r[i], span);
+        g.binary(BinaryOp::Mul, v[i], inv, span)
+    });
+    let len = length(g, q, span);
+    let one = g.constant_node(1.0, span);
+    let d = g.binary(BinaryOp::Sub, len, one, span);
+    let least = g.constant_node(r[0].min(r[1]).min(r[2]), span);
+    Ok(Value::Scalar(g.binary(BinaryOp::Mul, d, least, span)))
+}
+
+/// A hexagonal prism along z (Inigo Quilez's `sdHexPrism` shape): the
+/// hexagon of apothem `r` in the xy plane, `max(|y|, (sqrt(3) |x| + |y|) / 2) - r`
+/// (exact inside and off its corners, below the distance near them), made
+/// a prism of half length `h` by the exact box rule over that and `z`.
+fn hex_prism(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of hex_prism")?;
+    let r = args[1].0.constant_scalar(g, args[1].1, "the apothem")?;
+    let h = args[2].0.constant_scalar(g, args[2].1, "the half length")?;
+    if !(r > 0.0 && h > 0.0 && r.is_finite() && h.is_finite()) {
+        return Err(Diagnostic::new(
+            span,
+            "a hex_prism needs a positive apothem and half length",
+        ));
+    }
+    let ax = g.unary(UnaryOp::Abs, v[0], span);
+    let ay = g.unary(UnaryOp::Abs, v[1], span);
+    let kx = g.constant_node(0.75f64.sqrt(), span);
+    let half = g.constant_node(0.5, span);
+    let sx = g.binary(BinaryOp::Mul, ax, kx, span);
+    let sy = g.binary(BinaryOp::Mul, ay, half, span);
+    let slant = g.binary(BinaryOp::Add, sx, sy, span);
+    let hex = g.binary(BinaryOp::Max, ay, slant, span);
+    let zero = g.constant_node(0.0, span);
+    let index = g
+        .add_box([r, h, UNBOUNDED])
+        .ok_or_else(|| Diagnostic::new(span, "too many boxes (at most 65 535)"))?;
+    Ok(Value::Scalar(g.box_sdf([hex, v[2], zero], index, span)))
+}
+
+/// A chain link (Inigo Quilez's `sdLink`), exact: with
+/// `q = [v.x, max(|v.y| - le, 0), v.z]`, `hypot(hypot(q.x, q.y) - R, q.z) - r`,
+/// a torus of radii `R`, `r` in the xy plane stretched by `2 le` along y.
+fn link(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of link")?;
+    let le = args[1].0.scalar(args[1].1, "the half length")?;
+    let big = args[2].0.scalar(args[2].1, "the major radius")?;
+    let small = args[3].0.scalar(args[3].1, "the minor radius")?;
+    let ay = g.unary(UnaryOp::Abs, v[1], span);
+    let dy = g.binary(BinaryOp::Sub, ay, le, span);
+    let zero = g.constant_node(0.0, span);
+    let qy = g.binary(BinaryOp::Max, dy, zero, span);
+    let ring = g.binary(BinaryOp::Hypot, v[0], qy, span);
+    let d = g.binary(BinaryOp::Sub, ring, big, span);
+    let t = g.binary(BinaryOp::Hypot, d, v[2], span);
+    Ok(Value::Scalar(g.binary(BinaryOp::Sub, t, small, span)))
+}
+
 /// `dot(v, normalize(n)) + d`: the signed distance to a plane.
 fn plane(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
     let v = args[0].0.vector(args[0].1, "the point of plane")?;
@@ -387,7 +697,7 @@ fn plane(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
 /// by `r`.
 fn round_box(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
     let r = args[2].0.scalar(args[2].1, "the rounding radius")?;
-    let inner = map(g, &[args[1].0], |g, c| g.binary(BinaryOp::Sub, c[0], r, span));
+    let inner = map(g, span, &[args[1].0], |g, c| g.binary(BinaryOp::Sub, c[0], r, span))?;
     let boxed = box_of(g, &[args[0], (inner, args[1].1)], span)?;
     let d = boxed.scalar(span, "a box")?;
     Ok(Value::Scalar(g.binary(BinaryOp::Sub, d, r, span)))
@@ -405,9 +715,9 @@ fn shell(g: &mut Graph, onion: bool, args: Args, span: Span) -> Result<Value, Di
 }
 
 /// `min` or `max` of all the arguments, componentwise.
-fn fold(g: &mut Graph, op: BinaryOp, args: Args, span: Span) -> Value {
+fn fold(g: &mut Graph, op: BinaryOp, args: Args, span: Span) -> Result<Value, Diagnostic> {
     let vals: Vec<Value> = args.iter().map(|a| a.0).collect();
-    map(g, &vals, |g, c| {
+    map(g, span, &vals, |g, c| {
         let mut acc = c[0];
         for &x in &c[1..] {
             acc = g.binary(op, acc, x, span);
@@ -417,18 +727,18 @@ fn fold(g: &mut Graph, op: BinaryOp, args: Args, span: Span) -> Value {
 }
 
 fn clamp(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0, args[1].0, args[2].0], |g, c| {
+    map(g, span, &[args[0].0, args[1].0, args[2].0], |g, c| {
         let m = g.binary(BinaryOp::Max, c[0], c[1], span);
         g.binary(BinaryOp::Min, m, c[2], span)
-    }))
+    })
 }
 
 fn mix(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
-    Ok(map(g, &[args[0].0, args[1].0, args[2].0], |g, c| {
+    map(g, span, &[args[0].0, args[1].0, args[2].0], |g, c| {
         let d = g.binary(BinaryOp::Sub, c[1], c[0], span);
         let dt = g.binary(BinaryOp::Mul, d, c[2], span);
         g.binary(BinaryOp::Add, c[0], dt, span)
-    }))
+    })
 }
 
 fn hypot(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
@@ -445,15 +755,140 @@ fn smooth(g: &mut Graph, op: BlendOp, args: Args, span: Span) -> Result<Value, D
     Ok(Value::Scalar(blend(g, op, a, b, k, args[2].1, span)?))
 }
 
+/// `length` of a vector or a 2-vector.
 fn length_of(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    if let Value::Vec2([a, b]) = args[0].0 {
+        return Ok(Value::Scalar(g.binary(BinaryOp::Hypot, a, b, span)));
+    }
     let c = args[0].0.vector(args[0].1, "the argument of length")?;
     Ok(Value::Scalar(length(g, c, span)))
 }
 
+/// `dot` of two vectors or two 2-vectors.
 fn dot_of(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    if let Value::Vec2(a) = args[0].0 {
+        let b = args[1].0.vec2(args[1].1, "the second argument of dot")?;
+        return Ok(Value::Scalar(dot2(g, a, b, span)));
+    }
     let a = args[0].0.vector(args[0].1, "the first argument of dot")?;
     let b = args[1].0.vector(args[1].1, "the second argument of dot")?;
     Ok(Value::Scalar(dot(g, a, b, span)))
+}
+
+fn dot2(g: &mut Graph, a: [NodeId; 2], b: [NodeId; 2], span: Span) -> NodeId {
+    let x = g.binary(BinaryOp::Mul, a[0], b[0], span);
+    let y = g.binary(BinaryOp::Mul, a[1], b[1], span);
+    g.binary(BinaryOp::Add, x, y, span)
+}
+
+/// `circle(q, r) = length(q) - r`, exact.
+fn circle(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let [a, b] = args[0].0.vec2(args[0].1, "the point of circle")?;
+    let r = args[1].0.scalar(args[1].1, "the radius")?;
+    let len = g.binary(BinaryOp::Hypot, a, b, span);
+    Ok(Value::Scalar(g.binary(BinaryOp::Sub, len, r, span)))
+}
+
+/// `rect(q, h)`: the exact distance to the rectangle of half extents `h`
+/// (a 2-vector or a scalar), `box` in two dimensions: by the box op, whose
+/// rule is exact, over `(q.x, q.y, 0)` for constant extents.
+fn rect(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let [a, b] = args[0].0.vec2(args[0].1, "the point of rect")?;
+    let h = match args[1].0 {
+        Value::Scalar(h) => [h, h],
+        other => other.vec2(args[1].1, "the half extents of rect")?,
+    };
+    let zero = g.constant_node(0.0, span);
+    let far = g.constant_node(UNBOUNDED, span);
+    let args3 = [
+        (Value::Vector([a, b, zero]), args[0].1),
+        (Value::Vector([h[0], h[1], far]), args[1].1),
+    ];
+    box_of(g, &args3, span)
+}
+
+/// `polygon(q, a, b, c, ...)`: a convex polygon of constant corners
+/// (2-vectors, counter-clockwise), the largest of its edges' signed line
+/// distances `dot(q - a, n)` (`n` the edge's outward unit normal). Exact
+/// inside and where the nearest point is on an edge, below the distance
+/// (never above) off the corners; 1-Lipschitz.
+fn polygon(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let q = args[0].0.vec2(args[0].1, "the point of polygon")?;
+    let mut corners = Vec::with_capacity(args.len() - 1);
+    for (v, sp) in &args[1..] {
+        let c = v.vec2(*sp, "a corner of polygon")?;
+        let at = |n: NodeId| {
+            g.constant(n)
+                .ok_or_else(|| Diagnostic::new(*sp, "a corner of polygon must be a constant"))
+        };
+        corners.push([at(c[0])?, at(c[1])?]);
+    }
+    let n = corners.len();
+    let edge = |i: usize| {
+        let (a, b) = (corners[i], corners[(i + 1) % n]);
+        [b[0] - a[0], b[1] - a[1]]
+    };
+    // Convex and counter-clockwise: every turn from an edge to the next is left.
+    for i in 0..n {
+        let (e, f) = (edge(i), edge((i + 1) % n));
+        let turn = e[0] * f[1] - e[1] * f[0];
+        if turn <= 0.0 || turn.is_nan() {
+            return Err(Diagnostic::new(
+                args[1 + (i + 1) % n].1,
+                "a polygon's corners must go counter-clockwise around a convex outline (this corner turns right or not at all)",
+            ));
+        }
+    }
+    let mut d: Option<NodeId> = None;
+    for (i, corner) in corners.iter().enumerate() {
+        let e = edge(i);
+        let len = e[0].hypot(e[1]);
+        let normal = [e[1] / len, -e[0] / len];
+        let offset = normal[0] * corner[0] + normal[1] * corner[1];
+        let nx = g.constant_node(normal[0], span);
+        let ny = g.constant_node(normal[1], span);
+        let along = {
+            let x = g.binary(BinaryOp::Mul, q[0], nx, span);
+            let y = g.binary(BinaryOp::Mul, q[1], ny, span);
+            g.binary(BinaryOp::Add, x, y, span)
+        };
+        let off = g.constant_node(offset, span);
+        let line = g.binary(BinaryOp::Sub, along, off, span);
+        d = Some(match d {
+            None => line,
+            Some(acc) => g.binary(BinaryOp::Max, acc, line, span),
+        });
+    }
+    Ok(Value::Scalar(d.expect("three corners or more")))
+}
+
+/// `extrude(d, z, h)`: the 2D distance `d` made a solid of half length `h`
+/// along `z`, `min(max(d, w), 0) + length(max([d, w], 0))` with
+/// `w = |z| - h`: exact where `d` is.
+fn extrude(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let d = args[0].0.scalar(args[0].1, "the profile's distance")?;
+    let z = args[1].0.scalar(args[1].1, "the coordinate along the extrusion")?;
+    let h = args[2].0.scalar(args[2].1, "the half length")?;
+    let az = g.unary(UnaryOp::Abs, z, span);
+    let w = g.binary(BinaryOp::Sub, az, h, span);
+    let zero = g.constant_node(0.0, span);
+    let m = g.binary(BinaryOp::Max, d, w, span);
+    let inside = g.binary(BinaryOp::Min, m, zero, span);
+    let od = g.binary(BinaryOp::Max, d, zero, span);
+    let ow = g.binary(BinaryOp::Max, w, zero, span);
+    let outside = g.binary(BinaryOp::Hypot, od, ow, span);
+    Ok(Value::Scalar(g.binary(BinaryOp::Add, inside, outside, span)))
+}
+
+/// `revolve(v, offset) = [length(v.xz) - offset, v.y]`: the point of the
+/// profile plane that a solid of revolution about the y axis sees (a 2D
+/// shape of it, revolved; `circle(revolve(p, R), r)` is a torus).
+fn revolve(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
+    let v = args[0].0.vector(args[0].1, "the point of revolve")?;
+    let offset = args[1].0.scalar(args[1].1, "the offset")?;
+    let ring = g.binary(BinaryOp::Hypot, v[0], v[2], span);
+    let r = g.binary(BinaryOp::Sub, ring, offset, span);
+    Ok(Value::Vec2([r, v[1]]))
 }
 
 fn cross(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
@@ -481,6 +916,12 @@ fn box_of(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
     let h = match args[1].0 {
         Value::Vector(h) => h,
         Value::Scalar(h) => [h; 3],
+        Value::Vec2(_) => {
+            return Err(Diagnostic::new(
+                args[1].1,
+                "type mismatch: the half extents of box must be a scalar or a vector, found a 2-vector",
+            ))
+        }
     };
     // Constant extents: one op with its exact 1-Lipschitz rule (the
     // spelled-out formula bounds at 2 where its two terms meet).
@@ -519,6 +960,15 @@ fn kernel(g: &mut Graph, kernel: Kernel, args: Args, span: Span) -> Result<Value
         }],
     );
     let index = g.add_blob_set(set, span)?;
+    // The kernel is radial about the origin: of a turned point, it is the
+    // kernel of the point's length, which the jets bound by 1 (the turn
+    // preserves length; its components' slopes do not show it).
+    let c = if turned_pair(g, c).is_some() {
+        let zero = g.constant_node(0.0, span);
+        [length(g, c, span), zero, zero]
+    } else {
+        c
+    };
     Ok(Value::Scalar(g.blobs(c, index, span)))
 }
 
@@ -528,28 +978,53 @@ fn noise(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
     Ok(Value::Scalar(g.noise(c, index, span)))
 }
 
-/// Applies `f` componentwise when any argument is a vector (scalars are
-/// broadcast), or once to the scalars.
-fn map(g: &mut Graph, vals: &[Value], mut f: impl FnMut(&mut Graph, &[NodeId]) -> NodeId) -> Value {
-    let any_vector = vals.iter().any(|v| matches!(v, Value::Vector(_)));
-    let comp = |v: &Value, i: usize| match v {
-        Value::Scalar(s) => *s,
-        Value::Vector(c) => c[i],
-    };
-    if !any_vector {
-        let c: Vec<NodeId> = vals.iter().map(|v| comp(v, 0)).collect();
-        return Value::Scalar(f(g, &c));
+/// Applies `f` componentwise when any argument is a vector or a 2-vector
+/// (scalars are broadcast), or once to the scalars; vectors of both sizes
+/// together are a type error at `span`.
+fn map(
+    g: &mut Graph,
+    span: Span,
+    vals: &[Value],
+    mut f: impl FnMut(&mut Graph, &[NodeId]) -> NodeId,
+) -> Result<Value, Diagnostic> {
+    let size = vals.iter().map(|v| v.components().len()).max().unwrap_or(1);
+    if vals.iter().any(|v| ![1, size].contains(&v.components().len())) {
+        return Err(Diagnostic::new(
+            span,
+            "type mismatch: a vector and a 2-vector together (componentwise arguments must match)",
+        ));
     }
-    Value::Vector([0, 1, 2].map(|i| {
-        let c: Vec<NodeId> = vals.iter().map(|v| comp(v, i)).collect();
+    let mut at = |i: usize| {
+        let c: Vec<NodeId> = vals
+            .iter()
+            .map(|v| v.components()[i.min(v.components().len() - 1)])
+            .collect();
         f(g, &c)
-    }))
+    };
+    Ok(match size {
+        1 => Value::Scalar(at(0)),
+        2 => Value::Vec2([at(0), at(1)]),
+        _ => Value::Vector([at(0), at(1), at(2)]),
+    })
 }
 
-/// `|v|` as nested norms.
+/// `|v|` as nested norms, the inner one over a turned pair of components
+/// if there is one (so that [`Graph::unturned`] sees it).
 pub fn length(g: &mut Graph, c: [NodeId; 3], span: Span) -> NodeId {
-    let xy = g.binary(BinaryOp::Hypot, c[0], c[1], span);
-    g.binary(BinaryOp::Hypot, xy, c[2], span)
+    let (i, j, k) = match turned_pair(g, c) {
+        Some((i, j)) => (i, j, 3 - i - j),
+        None => (0, 1, 2),
+    };
+    let inner = g.binary(BinaryOp::Hypot, c[i], c[j], span);
+    g.binary(BinaryOp::Hypot, inner, c[k], span)
+}
+
+/// Two components of `c` that are a pair turned by an angle (see
+/// [`Graph::unturned`]).
+fn turned_pair(g: &Graph, c: [NodeId; 3]) -> Option<(usize, usize)> {
+    [(1, 2), (0, 2), (0, 1)]
+        .into_iter()
+        .find(|&(i, j)| g.unturned(c[i], c[j]).is_some())
 }
 
 fn dot(g: &mut Graph, a: [NodeId; 3], b: [NodeId; 3], span: Span) -> NodeId {
@@ -565,6 +1040,12 @@ fn dot(g: &mut Graph, a: [NodeId; 3], b: [NodeId; 3], span: Span) -> NodeId {
 fn rotate(g: &mut Graph, v: [NodeId; 3], t: NodeId, axis: usize, span: Span) -> [NodeId; 3] {
     let rad = g.constant_node(std::f64::consts::PI / 180.0, span);
     let a = g.binary(BinaryOp::Mul, t, rad, span);
+    turn(g, v, a, axis, span)
+}
+
+/// Right-handed rotation by `a` radians about `axis`, in the form
+/// [`Graph::unturned`] recognises.
+fn turn(g: &mut Graph, v: [NodeId; 3], a: NodeId, axis: usize, span: Span) -> [NodeId; 3] {
     let c = g.unary(UnaryOp::Cos, a, span);
     let s = g.unary(UnaryOp::Sin, a, span);
     // (i, j) is the rotated plane, in the order that makes the turn right-handed.
@@ -757,17 +1238,25 @@ mod tests {
         let span = Span::default();
         for b in TABLE {
             for n in counts(b.params) {
-                // Each argument a scalar (x), a vector (p) or a constant (1):
+                // Each argument a scalar (x), a vector (p), a 2-vector
+                // (p.xz), a constant (1), a constant vector ([1, 2, 3]) or a
+                // constant 2-vector (corner i of a convex polygon on a circle):
                 // some choice must lower, none may panic.
                 let mut lowered = 0;
-                for choice in 0..3usize.pow(n as u32) {
+                for choice in 0..6usize.pow(n as u32) {
                     let mut g = Graph::new();
                     let args: Vec<(Value, Span)> = (0..n)
                         .map(|i| {
-                            let v = match choice / 3usize.pow(i as u32) % 3 {
+                            let v = match choice / 6usize.pow(i as u32) % 6 {
                                 0 => Value::Scalar(g.input(0, span)),
                                 1 => Value::Vector([0, 1, 2].map(|a| g.input(a, span))),
-                                _ => Value::Scalar(g.constant_node(1.0, span)),
+                                2 => Value::Vec2([0, 2].map(|a| g.input(a, span))),
+                                3 => Value::Scalar(g.constant_node(1.0, span)),
+                                4 => Value::Vector([1.0, 2.0, 3.0].map(|c| g.constant_node(c, span))),
+                                _ => {
+                                    let t = i as f64 * std::f64::consts::TAU / 7.0;
+                                    Value::Vec2([t.cos(), t.sin()].map(|c| g.constant_node(c, span)))
+                                }
                             };
                             (v, span)
                         })

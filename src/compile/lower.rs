@@ -13,8 +13,12 @@ use std::collections::HashMap;
 
 /// Most nested lowering steps (expression depth summed over inlined calls).
 pub const MAX_DEPTH: usize = 2000;
-/// Most expression nodes lowered in all, inlined calls included: a guard
-/// against exponential inlining (`fn f2(v) = f1(f1(v))` ...).
+/// Most nodes in all: expression nodes lowered, inlined calls included,
+/// plus the graph nodes they make. A guard against exponential inlining
+/// (`fn f2(v) = f1(f1(v))` ...), checked before each call is expanded
+/// (by the callee's expression count, known from its definition) and as
+/// the graph grows (a vector function makes several graph nodes per
+/// expression node).
 pub const MAX_WORK: usize = 20_000_000;
 
 /// What a global name stands for.
@@ -70,6 +74,9 @@ pub struct Lowerer<'a> {
     pub uses_time: bool,
     depth: usize,
     work: usize,
+    /// The expression nodes one call of each user function lowers, its
+    /// callees' bodies included.
+    fn_costs: HashMap<&'a str, usize>,
 }
 
 /// The name of the time, set from outside the file (`--time`); unlike the
@@ -102,6 +109,7 @@ impl<'a> Lowerer<'a> {
             uses_time: false,
             depth: 0,
             work: 0,
+            fn_costs: HashMap::new(),
         }
     }
 
@@ -122,18 +130,66 @@ impl<'a> Lowerer<'a> {
                 format!("`{}` is already defined", name.name),
             ));
         }
+        if let Def::Fn { params, body } = def {
+            let cost = self.call_cost(params, body);
+            self.fn_costs.insert(&name.name, cost);
+        }
         self.globals.insert(&name.name, Global { def, order });
         Ok(())
+    }
+
+    /// The expression nodes a call of the function `params -> body` lowers:
+    /// one per node of the body, plus each called user function's cost
+    /// (its callees are defined before it, so their costs are known).
+    fn call_cost(&self, params: &[Ident], body: &Expr) -> usize {
+        let mut cost = 0usize;
+        let mut todo = vec![body];
+        while let Some(e) = todo.pop() {
+            cost = cost.saturating_add(1);
+            match &e.kind {
+                ExprKind::Num(_) | ExprKind::Name(_) => {}
+                ExprKind::Call { name, args } => {
+                    if !params.iter().any(|p| p.name == name.name) {
+                        if let Some(c) = self.fn_costs.get(name.name.as_str()) {
+                            cost = cost.saturating_add(*c);
+                        }
+                    }
+                    todo.extend(args);
+                }
+                ExprKind::Vector(v) => todo.extend(v.iter()),
+                ExprKind::Vector2(v) => todo.extend(v.iter()),
+                ExprKind::Sum(first, rest) => {
+                    todo.push(first);
+                    todo.extend(rest.iter().map(|(_, t)| t));
+                }
+                ExprKind::Product(first, rest) => {
+                    todo.push(first);
+                    todo.extend(rest.iter().map(|(_, t)| t));
+                }
+                ExprKind::Neg { operand, .. } => todo.push(operand),
+                ExprKind::Pow(base, exponents) => {
+                    todo.push(base);
+                    todo.extend(exponents);
+                }
+                ExprKind::Component(inner, _) => todo.push(inner),
+            }
+        }
+        cost
+    }
+
+    /// The error of a surface over [`MAX_WORK`] nodes, at `span`.
+    fn too_large(span: Span) -> Diagnostic {
+        Diagnostic::new(
+            span,
+            "the surface is too large: over 20 million nodes (counting each call of a function anew)",
+        )
     }
 
     /// Lowers `e` in `scope`.
     pub fn expr(&mut self, e: &Expr, scope: &Scope) -> Result<Value, Diagnostic> {
         self.work += 1;
-        if self.work > MAX_WORK {
-            return Err(Diagnostic::new(
-                e.span,
-                "the surface is too large: over 20 million nodes (counting each call of a function anew)",
-            ));
+        if self.work + self.graph.nodes().len() > MAX_WORK {
+            return Err(Self::too_large(e.span));
         }
         self.depth += 1;
         if self.depth > MAX_DEPTH {
@@ -159,6 +215,13 @@ impl<'a> Lowerer<'a> {
                     *o = self.expr(item, scope)?.scalar(item.span, "a vector component")?;
                 }
                 Ok(Value::Vector(out))
+            }
+            ExprKind::Vector2(items) => {
+                let mut out = [0; 2];
+                for (o, item) in out.iter_mut().zip(items.iter()) {
+                    *o = self.expr(item, scope)?.scalar(item.span, "a vector component")?;
+                }
+                Ok(Value::Vec2(out))
             }
             ExprKind::Sum(first, rest) => {
                 let mut acc = self.expr(first, scope)?;
@@ -190,32 +253,7 @@ impl<'a> Lowerer<'a> {
             ExprKind::Component(base, fields) => {
                 let mut v = self.expr(base, scope)?;
                 for f in fields {
-                    let comps = match v {
-                        Value::Vector(c) => c,
-                        Value::Scalar(_) => {
-                            return Err(Diagnostic::new(
-                                f.span,
-                                format!("type mismatch: `.{}` needs a vector, found a scalar", f.name),
-                            ))
-                        }
-                    };
-                    let axis = |c: char| match c {
-                        'x' => Some(0),
-                        'y' => Some(1),
-                        'z' => Some(2),
-                        _ => None,
-                    };
-                    let picked: Option<Vec<usize>> = f.name.chars().map(axis).collect();
-                    v = match picked.as_deref() {
-                        Some(&[i]) => Value::Scalar(comps[i]),
-                        Some(&[i, j, k]) => Value::Vector([comps[i], comps[j], comps[k]]),
-                        _ => {
-                            return Err(Diagnostic::new(
-                                f.span,
-                                format!("unknown component `.{}` (use .x, .y, .z or three of them)", f.name),
-                            ))
-                        }
-                    };
+                    v = component(v, f)?;
                 }
                 Ok(v)
             }
@@ -321,6 +359,7 @@ impl<'a> Lowerer<'a> {
                     todo.extend(args);
                 }
                 ExprKind::Vector(v) => todo.extend(v.iter()),
+                ExprKind::Vector2(v) => todo.extend(v.iter()),
                 ExprKind::Sum(first, rest) => {
                     todo.push(first);
                     todo.extend(rest.iter().map(|(_, t)| t));
@@ -397,6 +436,12 @@ impl<'a> Lowerer<'a> {
             Def::Fn { params, body } => {
                 let names: Vec<&str> = params.iter().map(|p| p.name.as_str()).collect();
                 expect_arity(name, &vals, &names, span)?;
+                // Counted before it is expanded: a call too large is refused
+                // at once, not after lowering most of it.
+                let cost = self.fn_costs.get(name.name.as_str()).copied().unwrap_or(0);
+                if self.work.saturating_add(self.graph.nodes().len()).saturating_add(cost) > MAX_WORK {
+                    return Err(Self::too_large(span));
+                }
                 let bound: HashMap<&str, Value> = names.iter().copied().zip(vals.iter().map(|(v, _)| *v)).collect();
                 let inner = Scope {
                     params: &bound,
@@ -416,6 +461,9 @@ impl<'a> Lowerer<'a> {
             (Value::Vector(a), Value::Vector(b)) => Ok(Value::Vector(
                 [0, 1, 2].map(|i| self.graph.binary(op, a[i], b[i], span)),
             )),
+            (Value::Vec2(a), Value::Vec2(b)) => {
+                Ok(Value::Vec2([0, 1].map(|i| self.graph.binary(op, a[i], b[i], span))))
+            }
             (a, b) => Err(Diagnostic::new(
                 b_span,
                 format!(
@@ -444,14 +492,18 @@ impl<'a> Lowerer<'a> {
         match (a, b, op) {
             (Value::Scalar(a), Value::Scalar(b), _) => Ok(Value::Scalar(self.graph.binary(bop, a, b, span))),
             (Value::Vector(v), Value::Scalar(s), _) => Ok(Value::Vector(v.map(|c| self.graph.binary(bop, c, s, span)))),
+            (Value::Vec2(v), Value::Scalar(s), _) => Ok(Value::Vec2(v.map(|c| self.graph.binary(bop, c, s, span)))),
             (Value::Scalar(s), Value::Vector(v), MulOp::Mul) => {
                 Ok(Value::Vector(v.map(|c| self.graph.binary(bop, s, c, span))))
             }
-            (Value::Scalar(_), Value::Vector(_), MulOp::Div) => Err(Diagnostic::new(
+            (Value::Scalar(s), Value::Vec2(v), MulOp::Mul) => {
+                Ok(Value::Vec2(v.map(|c| self.graph.binary(bop, s, c, span))))
+            }
+            (Value::Scalar(_), b, MulOp::Div) => Err(Diagnostic::new(
                 b_span,
-                "type mismatch: cannot divide a scalar by a vector",
+                format!("type mismatch: cannot divide a scalar by {}", b.type_name()),
             )),
-            (Value::Vector(_), Value::Vector(_), _) => Err(Diagnostic::new(
+            (_, _, _) => Err(Diagnostic::new(
                 a_span.to(b_span),
                 format!(
                     "type mismatch: cannot {} two vectors (use dot or cross)",
@@ -466,6 +518,7 @@ impl<'a> Lowerer<'a> {
         match v {
             Value::Scalar(a) => Value::Scalar(self.graph.unary(UnaryOp::Neg, a, span)),
             Value::Vector(c) => Value::Vector(c.map(|a| self.graph.unary(UnaryOp::Neg, a, span))),
+            Value::Vec2(c) => Value::Vec2(c.map(|a| self.graph.unary(UnaryOp::Neg, a, span))),
         }
     }
 
@@ -570,6 +623,44 @@ impl<'a> Lowerer<'a> {
             defs.first().map_or(Span::default(), |d| d.span),
         )
     }
+}
+
+/// The swizzle `.f` of `v`: one component (a scalar), two (a 2-vector) or
+/// three (a vector), in any order, repeats allowed, of those `v` has
+/// (`x y z` of a vector, `x y` of a 2-vector).
+fn component(v: Value, f: &Ident) -> Result<Value, Diagnostic> {
+    let comps = v.components();
+    if let Value::Scalar(_) = v {
+        return Err(Diagnostic::new(
+            f.span,
+            format!("type mismatch: `.{}` needs a vector, found a scalar", f.name),
+        ));
+    }
+    let axis = |c: char| match c {
+        'x' => Some(0),
+        'y' => Some(1),
+        'z' => Some(2),
+        _ => None,
+    };
+    let picked: Option<Vec<usize>> = f.name.chars().map(axis).collect();
+    let Some(picked) = picked.filter(|p| p.iter().all(|&i| i < comps.len())) else {
+        let has = if comps.len() == 2 { ".x and .y" } else { ".x, .y and .z" };
+        return Err(Diagnostic::new(
+            f.span,
+            format!("unknown component `.{}` of {} (it has {has})", f.name, v.type_name()),
+        ));
+    };
+    Ok(match picked[..] {
+        [i] => Value::Scalar(comps[i]),
+        [i, j] => Value::Vec2([comps[i], comps[j]]),
+        [i, j, k] => Value::Vector([comps[i], comps[j], comps[k]]),
+        _ => {
+            return Err(Diagnostic::new(
+                f.span,
+                format!("unknown component `.{}` (use one, two or three of x, y, z)", f.name),
+            ))
+        }
+    })
 }
 
 /// Edit distance counting a swap of neighbours as one edit, like an
