@@ -3,7 +3,7 @@
 //! The pipeline, one module a stage: [`lang`] (grammar, syntax tree, errors
 //! with spans) -> [`compile`] (graph, folding, sharing, registers) -> [`tape`]
 //! (the bytecode) -> [`eval`] (point, batch, interval and gradient
-//! evaluators) -> [`prune`] (shorter tapes over boxes) -> [`lipschitz`] (sound bounds of |grad f|) -> [`render`], and [`view`], the
+//! evaluators) -> [`prune`] (shorter tapes over boxes) -> [`lipschitz`] (sound bounds of |grad f|) -> [`render`] and [`mesh`], and [`view`], the
 //! live preview window.
 
 #![warn(missing_docs)]
@@ -19,6 +19,7 @@ pub mod interval;
 pub mod json;
 pub mod lang;
 pub mod lipschitz;
+pub mod mesh;
 pub mod noise;
 pub mod prune;
 pub mod render;

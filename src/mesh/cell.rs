@@ -1,0 +1,157 @@
+//! One cell of the grid: its corners, edges and faces, and the pieces of
+//! surface crossing it.
+//!
+//! Corner `c` has bit `a` set at the cell's high side along axis `a`. Edge
+//! `a * 4 + bu + 2 * bv` runs along axis `a`, at corner bit `bu` of axis
+//! `u = (a + 1) % 3` and `bv` of axis `v = (a + 2) % 3`; `(u, v, a)` is
+//! right-handed, which fixes the winding of the quads.
+
+/// No vertex (an edge without a crossing).
+pub const NONE: u32 = u32::MAX;
+
+/// The two axes across axis `a`, `(u, v)`, right-handed with `a`.
+pub fn across(a: usize) -> (usize, usize) {
+    ((a + 1) % 3, (a + 2) % 3)
+}
+
+/// The corners at the ends of edge `e`, low end first.
+pub fn edge_corners(e: usize) -> (usize, usize) {
+    let a = e / 4;
+    let (u, v) = across(a);
+    let low = ((e & 1) << u) | (((e >> 1) & 1) << v);
+    (low, low | (1 << a))
+}
+
+/// Face `(a, s)` (axis `a`, side `s`): its corners in cyclic order, and
+/// the edge from each corner to the next.
+fn face(a: usize, s: usize) -> ([usize; 4], [usize; 4]) {
+    let (u, v) = across(a);
+    let corner = |bu: usize, bv: usize| (s << a) | (bu << u) | (bv << v);
+    let corners = [corner(0, 0), corner(1, 0), corner(1, 1), corner(0, 1)];
+    let edges = [u * 4 + 2 * s, v * 4 + s + 2, u * 4 + 1 + 2 * s, v * 4 + s];
+    (corners, edges)
+}
+
+/// Whether a corner value is inside the solid (NaN is not).
+pub fn inside(v: f64) -> bool {
+    v < 0.0
+}
+
+/// Links the crossed edges of face `(a, s)` in pairs, the segments of the
+/// surface on the face. A face with four crossings is ambiguous: the
+/// bilinear interpolant's value at its saddle decides whether the inside
+/// corners are joined across the face. The rule reads the face's four
+/// values only, so both cells sharing the face pair its edges alike, which
+/// keeps the mesh closed.
+fn link_face(values: &[f64; 8], a: usize, s: usize, partner: &mut [[u8; 2]; 12]) {
+    let (corners, edges) = face(a, s);
+    let v = corners.map(|c| values[c]);
+    let crossed: Vec<usize> = (0..4).filter(|&i| inside(v[i]) != inside(v[(i + 1) % 4])).collect();
+    let mut link = |e1: usize, e2: usize| {
+        for (e, other) in [(e1, e2), (e2, e1)] {
+            let slot = usize::from(partner[e][0] != u8::MAX);
+            partner[e][slot] = other as u8;
+        }
+    };
+    match crossed[..] {
+        [i, j] => link(edges[i], edges[j]),
+        [_, _, _, _] => {
+            let saddle = (v[0] * v[2] - v[1] * v[3]) / (v[0] + v[2] - v[1] - v[3]);
+            // Cut off the corners that stay apart: the outside ones where
+            // the inside is joined through the saddle, else the inside ones.
+            let cut_inside = !inside(saddle);
+            for i in (0..4).filter(|&i| inside(v[i]) == cut_inside) {
+                link(edges[(i + 3) % 4], edges[i]);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// The pieces of surface in a cell with corner values `values`: for each
+/// edge, the piece its crossing belongs to (`NONE` if not crossed), and the
+/// number of pieces. A piece is a cycle of crossed edges linked face by
+/// face; each gets a vertex of its own, so two sheets through one cell
+/// never share a vertex (manifold dual contouring's split).
+pub fn pieces(values: &[f64; 8]) -> ([u32; 12], u32) {
+    let mut partner = [[u8::MAX; 2]; 12];
+    for a in 0..3 {
+        for s in 0..2 {
+            link_face(values, a, s, &mut partner);
+        }
+    }
+    let mut piece = [NONE; 12];
+    let mut count = 0;
+    for start in 0..12 {
+        if partner[start][0] == u8::MAX || piece[start] != NONE {
+            continue;
+        }
+        // Each crossed edge lies on two faces, so has two partners: walk
+        // the cycle until it closes.
+        let (mut prev, mut at) = (usize::MAX, start);
+        loop {
+            piece[at] = count;
+            let [p, q] = partner[at].map(usize::from);
+            let next = if p != prev { p } else { q };
+            (prev, at) = (at, next);
+            if at == start || piece[at] != NONE {
+                break;
+            }
+        }
+        count += 1;
+    }
+    (piece, count)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn values(inside_mask: u8) -> [f64; 8] {
+        std::array::from_fn(|c| if inside_mask >> c & 1 == 1 { -1.0 } else { 1.0 })
+    }
+
+    #[test]
+    fn edges_join_corners_along_their_axis() {
+        for e in 0..12 {
+            let (lo, hi) = edge_corners(e);
+            assert_eq!(hi ^ lo, 1 << (e / 4), "edge {e}");
+            assert_eq!(lo & (1 << (e / 4)), 0);
+        }
+    }
+
+    #[test]
+    fn face_edges_join_consecutive_corners() {
+        for a in 0..3 {
+            for s in 0..2 {
+                let (c, e) = face(a, s);
+                for i in 0..4 {
+                    let (lo, hi) = edge_corners(e[i]);
+                    let ends = [c[i].min(c[(i + 1) % 4]), c[i].max(c[(i + 1) % 4])];
+                    assert_eq!([lo, hi], ends, "face {a} {s} edge {i}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn every_configuration_splits_into_cycles_covering_the_crossed_edges() {
+        for mask in 0..=255u8 {
+            let v = values(mask);
+            let (piece, count) = pieces(&v);
+            for (e, p) in piece.iter().enumerate() {
+                let (lo, hi) = edge_corners(e);
+                assert_eq!(*p != NONE, inside(v[lo]) != inside(v[hi]), "mask {mask} edge {e}");
+            }
+            for p in 0..count {
+                let size = piece.iter().filter(|&&q| q == p).count();
+                assert!(size >= 3, "mask {mask}: piece {p} has {size} edges");
+            }
+        }
+        // One inside corner: one triangle; two opposite corners: two.
+        assert_eq!(pieces(&values(0b1)).1, 1);
+        assert_eq!(pieces(&values(0b1000_0001)).1, 2);
+        // Half the cube inside: one quad.
+        assert_eq!(pieces(&values(0b0101_0101)).1, 1);
+    }
+}
