@@ -28,6 +28,7 @@ mod bench;
 mod check;
 mod eval;
 mod input;
+mod mesh;
 mod render;
 mod view;
 
@@ -79,6 +80,8 @@ enum Command {
     Render(render::RenderArgs),
     /// Open a window showing the progressive render; follows the file as it is saved.
     View(view::ViewArgs),
+    /// Write a watertight triangle mesh of the surface (STL, OBJ or PLY).
+    Mesh(mesh::MeshArgs),
 }
 
 /// Options shared by every command that reads a surface.
@@ -191,5 +194,6 @@ fn run(cli: Cli) -> Result<u8, CliError> {
         Command::Bench(a) => bench::run(a),
         Command::Render(a) => render::run(a),
         Command::View(a) => view::run(a),
+        Command::Mesh(a) => mesh::run(a),
     }
 }

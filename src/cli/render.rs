@@ -245,7 +245,7 @@ fn check_outputs(a: &RenderArgs) -> Result<(), CliError> {
 
 /// Checks, before a render, that the output `path` of `flag` can be
 /// written: not a directory, in a directory that exists.
-fn writable(flag: &str, path: &Path) -> Result<(), CliError> {
+pub(super) fn writable(flag: &str, path: &Path) -> Result<(), CliError> {
     if path.is_dir() {
         return Err(CliError::Usage(format!("{flag} {} is a directory", path.display())));
     }
@@ -292,7 +292,7 @@ fn clear_frames(dir: &Path) -> Result<(), CliError> {
 
 /// Whether `a` and `b` name one file: the same inode where both exist, else
 /// the same name in the same (canonical) directory.
-fn same_file(a: &Path, b: &Path) -> bool {
+pub(super) fn same_file(a: &Path, b: &Path) -> bool {
     use std::os::unix::fs::MetadataExt;
     if let (Ok(ma), Ok(mb)) = (std::fs::metadata(a), std::fs::metadata(b)) {
         return (ma.dev(), ma.ino()) == (mb.dev(), mb.ino());

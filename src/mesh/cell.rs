@@ -68,12 +68,26 @@ fn link_face(values: &[f64; 8], a: usize, s: usize, partner: &mut [[u8; 2]; 12])
     }
 }
 
+/// The two faces edge `e` lies on, as `(axis, side)`.
+fn faces_of(e: usize) -> [(usize, usize); 2] {
+    let (u, v) = across(e / 4);
+    [(u, e & 1), (v, (e >> 1) & 1)]
+}
+
+/// The face two edges of a segment share.
+fn common_face(e1: usize, e2: usize) -> Option<(usize, usize)> {
+    let f2 = faces_of(e2);
+    faces_of(e1).into_iter().find(|f| f2.contains(f))
+}
+
 /// The pieces of surface in a cell with corner values `values`: for each
-/// edge, the piece its crossing belongs to (`NONE` if not crossed), and the
-/// number of pieces. A piece is a cycle of crossed edges linked face by
-/// face; each gets a vertex of its own, so two sheets through one cell
-/// never share a vertex (manifold dual contouring's split).
-pub fn pieces(values: &[f64; 8]) -> ([u32; 12], u32) {
+/// edge, the piece its crossing belongs to (`NONE` if not crossed), the
+/// number of pieces, and the segments where a cycle was cut in two (see
+/// [`split_at_face`]).
+/// A piece is a cycle of crossed edges linked face by face; each gets a
+/// vertex of its own, so two sheets through one cell never share a vertex
+/// (manifold dual contouring's split).
+pub fn pieces(values: &[f64; 8]) -> ([u32; 12], u32, Vec<[u8; 2]>) {
     let mut partner = [[u8::MAX; 2]; 12];
     for a in 0..3 {
         for s in 0..2 {
@@ -82,15 +96,18 @@ pub fn pieces(values: &[f64; 8]) -> ([u32; 12], u32) {
     }
     let mut piece = [NONE; 12];
     let mut count = 0;
+    let mut cuts = Vec::new();
     for start in 0..12 {
         if partner[start][0] == u8::MAX || piece[start] != NONE {
             continue;
         }
         // Each crossed edge lies on two faces, so has two partners: walk
         // the cycle until it closes.
+        let mut cycle = Vec::with_capacity(12);
         let (mut prev, mut at) = (usize::MAX, start);
         loop {
             piece[at] = count;
+            cycle.push(at);
             let [p, q] = partner[at].map(usize::from);
             let next = if p != prev { p } else { q };
             (prev, at) = (at, next);
@@ -98,9 +115,39 @@ pub fn pieces(values: &[f64; 8]) -> ([u32; 12], u32) {
                 break;
             }
         }
+        if let Some((second, cut)) = split_at_face(&cycle) {
+            for &e in &second {
+                piece[e] = count + 1;
+            }
+            count += 1;
+            cuts.extend(cut);
+        }
         count += 1;
     }
-    (piece, count)
+    (piece, count, cuts)
+}
+
+/// A cycle that crosses one face twice (both segments of an ambiguous
+/// face) would make its vertex and the neighbour's across that face share
+/// two quads' edges: four triangles on one edge. Such a cycle is cut in
+/// two arcs, one segment each; this returns the arc to move to a piece of
+/// its own, and the two segments cut (from the first arc to the second,
+/// and back). Each cut leaves a hole between the arcs' vertices and the
+/// neighbour's across the cut segment, which `connect::seam` closes.
+fn split_at_face(cycle: &[usize]) -> Option<(Vec<usize>, [[u8; 2]; 2])> {
+    let k = cycle.len();
+    let face = |j: usize| common_face(cycle[j], cycle[(j + 1) % k]);
+    let (j1, j2) = (0..k).find_map(|j1| (j1 + 1..k).find(|&j2| face(j1) == face(j2)).map(|j2| (j1, j2)))?;
+    // Segment j runs from crossing j to j + 1; the first arc holds j1 and
+    // its end, up to (not including) the start of segment j2.
+    let second = (j2..k).chain(0..j1).map(|j| cycle[j]).collect();
+    let e = |j: usize| cycle[j % k] as u8;
+    Some((second, [[e(j2 + k - 1), e(j2)], [e(j1 + k - 1), e(j1)]]))
+}
+
+/// The face two crossed edges of a segment share, as `(axis, side)`.
+pub fn segment_face(e1: usize, e2: usize) -> (usize, usize) {
+    common_face(e1, e2).expect("a segment's edges share a face")
 }
 
 #[cfg(test)]
@@ -138,7 +185,7 @@ mod tests {
     fn every_configuration_splits_into_cycles_covering_the_crossed_edges() {
         for mask in 0..=255u8 {
             let v = values(mask);
-            let (piece, count) = pieces(&v);
+            let (piece, count, _) = pieces(&v);
             for (e, p) in piece.iter().enumerate() {
                 let (lo, hi) = edge_corners(e);
                 assert_eq!(*p != NONE, inside(v[lo]) != inside(v[hi]), "mask {mask} edge {e}");
@@ -153,5 +200,34 @@ mod tests {
         assert_eq!(pieces(&values(0b1000_0001)).1, 2);
         // Half the cube inside: one quad.
         assert_eq!(pieces(&values(0b0101_0101)).1, 1);
+    }
+
+    #[test]
+    fn a_cycle_through_both_segments_of_a_face_is_split() {
+        // Inside 000, 001, 011, 111, 110: face z = 0 is ambiguous (000 and
+        // 110 inside) and, with the inside corners apart there, one cycle
+        // runs through both of its segments.
+        let mask = 0b1101_1001;
+        let mut v = values(mask);
+        // The saddle of face z = 0 (corners 0, 1, 3, 2) outside.
+        v[1] = 2.0;
+        v[2] = 2.0;
+        let (piece, count, cuts) = pieces(&v);
+        assert!(cuts.len() == 2 && count == 2, "{piece:?}");
+        for [a, b] in cuts.iter().map(|c| c.map(usize::from)) {
+            assert!(piece[a] != piece[b] && common_face(a, b).is_some(), "{piece:?} {a} {b}");
+        }
+        for a in 0..3 {
+            for s in 0..2 {
+                let (c, e) = face(a, s);
+                let crossed: Vec<usize> = (0..4)
+                    .filter(|&i| inside(v[c[i]]) != inside(v[c[(i + 1) % 4]]))
+                    .collect();
+                if crossed.len() == 4 {
+                    let owners: Vec<u32> = crossed.iter().map(|&i| piece[e[i]]).collect();
+                    assert!(owners.iter().any(|&o| o != owners[0]), "face {a} {s}: {owners:?}");
+                }
+            }
+        }
     }
 }

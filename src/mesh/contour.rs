@@ -32,6 +32,20 @@ pub struct Brick {
     pub cells: Vec<SurfaceCell>,
     /// The vertices.
     pub vertices: Vec<[f64; 3]>,
+    /// Their unit normals (`[0, 0, 0]` where the gradient is undefined).
+    pub normals: Vec<[f64; 3]>,
+    /// The segments where cycles were cut in two, each a seam to close.
+    pub cuts: Vec<Cut>,
+}
+
+/// A segment where a cell's cycle was cut in two: its cell, and its
+/// crossed edges, one in each part.
+#[derive(Clone, Copy, Debug)]
+pub struct Cut {
+    /// [`Grid::key`] of the cell.
+    pub key: u64,
+    /// The segment's edges.
+    pub edges: [u8; 2],
 }
 
 /// Per-thread buffers of the evaluators.
@@ -53,7 +67,7 @@ fn eval(tape: &Tape, xs: &[f64], ys: &[f64], zs: &[f64]) -> Vec<f64> {
 }
 
 /// f and its gradient at `points`.
-pub fn gradients(tape: &Tape, points: &[[f64; 3]]) -> Vec<Grad> {
+fn gradients(tape: &Tape, points: &[[f64; 3]]) -> Vec<Grad> {
     let [xs, ys, zs] = columns(points);
     let mut grads = vec![Grad::default(); points.len()];
     SCRATCH.with_borrow_mut(|s| eval_grads_with_registers(tape, &mut s.grads, &xs, &ys, &zs, &mut grads));
@@ -146,7 +160,11 @@ pub fn contour(grid: &Grid, tape: &Tape, at: [usize; 3], size: [usize; 3]) -> Br
     let hermite = hermite_data(grid, tape, &mut crossings);
     let mut brick = Brick::default();
     for (i, mask, v, edge_slot) in cells {
-        let (piece, count) = pieces(&v);
+        let (piece, count, cuts) = pieces(&v);
+        brick.cuts.extend(cuts.into_iter().map(|edges| Cut {
+            key: Grid::key(i),
+            edges,
+        }));
         // The vertex stays in its cell, and in the box: every crossing is.
         let (lo, hi) = (grid.corner(i), grid.corner([i[0] + 1, i[1] + 1, i[2] + 1]));
         let (lo, hi) = (
@@ -168,6 +186,14 @@ pub fn contour(grid: &Grid, tape: &Tape, at: [usize; 3], size: [usize; 3]) -> Br
             vertex: piece.map(|p| if p == NONE { NONE } else { base + p }),
         });
     }
+    // The brick's tape serves its vertices too: they lie in its cells.
+    let grads = gradients(tape, &brick.vertices);
+    brick.normals = brick
+        .vertices
+        .iter()
+        .zip(&grads)
+        .map(|(p, g)| normal_at(grid, *p, g).unwrap_or([0.0; 3]))
+        .collect();
     brick
 }
 
@@ -199,7 +225,7 @@ fn hermite_data(grid: &Grid, tape: &Tape, crossings: &mut [Crossing]) -> Vec<([f
 /// The unit normal of the capped field at `p` where f and its gradient are
 /// `g`: the box's where the box term is the larger (none where f is
 /// undefined).
-pub fn normal_at(grid: &Grid, p: [f64; 3], g: &Grad) -> Option<[f64; 3]> {
+fn normal_at(grid: &Grid, p: [f64; 3], g: &Grad) -> Option<[f64; 3]> {
     if grid.box_distance(p) >= g.v {
         return Some(grid.box_normal(p));
     }

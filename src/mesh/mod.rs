@@ -9,9 +9,10 @@
 //! in each cell (one per [`cell`] cycle, which keeps the mesh manifold) by
 //! the quadratic error of the tangent planes ([`qef`]), which keeps sharp
 //! edges and corners. Each crossed edge then gives a quad of the four
-//! cells around it. [`write`] saves the mesh as STL, OBJ or PLY.
+//! cells around it ([`connect`]). [`write`] saves the mesh as STL, OBJ or PLY.
 
 mod cell;
+mod connect;
 mod contour;
 mod grid;
 mod octree;
@@ -24,10 +25,9 @@ pub use topology::Topology;
 pub use write::{write_mesh, Format};
 
 use crate::compile::Bounds;
-use crate::eval::BATCH;
 use crate::tape::Tape;
-use cell::{across, NONE};
-use contour::{gradients, normal_at, Brick, SurfaceCell};
+use cell::NONE;
+use contour::{Brick, Cut, SurfaceCell};
 use rayon::prelude::*;
 use std::sync::atomic::Ordering;
 
@@ -62,6 +62,8 @@ pub struct MeshStats {
     pub mean_tape_len: Option<f64>,
     /// Cells the surface crosses.
     pub surface_cells: usize,
+    /// Cycles of crossed edges split in two (at ambiguous faces).
+    pub splits: u64,
 }
 
 /// Meshes the surface of `tape` in `bounds` with cubic cells of side
@@ -89,9 +91,11 @@ pub fn mesh(
         .map_or(1, |&n| n.next_power_of_two())
         .max(octree::BRICK);
     let bricks = walk.descend(tape, [0; 3], size);
-    let (cells, positions) = gather(bricks);
-    let triangles = connect(&cells, &positions);
-    let normals = normals(&grid, tape, &positions);
+    let cuts: Vec<Cut> = bricks.iter().flat_map(|b| b.cuts.iter().copied()).collect();
+    let (cells, positions, normals) = gather(bricks);
+    let cells = connect::Cells(&cells);
+    let mut triangles = connect::triangles(&cells, &positions);
+    triangles.extend(cuts.iter().flat_map(|c| connect::seam(&cells, c)));
     let c = &walk.counts;
     let bricks = c.bricks.load(Ordering::Relaxed);
     let stats = MeshStats {
@@ -102,7 +106,8 @@ pub fn mesh(
         lipschitz_skips: c.lipschitz_skips.load(Ordering::Relaxed),
         bricks,
         mean_tape_len: (bricks > 0).then(|| c.brick_tape_ops.load(Ordering::Relaxed) as f64 / bricks as f64),
-        surface_cells: cells.len(),
+        surface_cells: cells.0.len(),
+        splits: cuts.len() as u64 / 2,
     };
     let mesh = Mesh {
         positions,
@@ -112,15 +117,17 @@ pub fn mesh(
     Ok((mesh, stats))
 }
 
-/// The bricks' cells with vertex numbers into one list of positions,
+/// The bricks' cells with vertex numbers into one list of vertices,
 /// sorted by key (for lookups, and an output that does not depend on the
 /// order the threads finished in).
-fn gather(bricks: Vec<Brick>) -> (Vec<SurfaceCell>, Vec<[f64; 3]>) {
+fn gather(bricks: Vec<Brick>) -> (Vec<SurfaceCell>, Vec<[f64; 3]>, Vec<[f64; 3]>) {
     let mut cells = Vec::new();
     let mut positions = Vec::new();
+    let mut normals = Vec::new();
     for b in bricks {
         let base = positions.len() as u32;
         positions.extend_from_slice(&b.vertices);
+        normals.extend_from_slice(&b.normals);
         cells.extend(b.cells.into_iter().map(|mut c| {
             for v in c.vertex.iter_mut().filter(|v| **v != NONE) {
                 *v += base;
@@ -129,76 +136,7 @@ fn gather(bricks: Vec<Brick>) -> (Vec<SurfaceCell>, Vec<[f64; 3]>) {
         }));
     }
     cells.par_sort_unstable_by_key(|c| c.key);
-    (cells, positions)
-}
-
-/// Two triangles per crossed edge, from the vertices of the four cells
-/// around it, wound so that they face the edge's outside end. Each cell
-/// owns the three edges at its low corner.
-fn connect(cells: &[SurfaceCell], positions: &[[f64; 3]]) -> Vec<[u32; 3]> {
-    let find = |i: [usize; 3], e: usize| -> Option<u32> {
-        let at = cells.binary_search_by_key(&Grid::key(i), |c| c.key).ok()?;
-        Some(cells[at].vertex[e]).filter(|&v| v != NONE)
-    };
-    cells
-        .par_iter()
-        .flat_map_iter(|c| {
-            let i = Grid::unkey(c.key);
-            (0..3)
-                .filter_map(move |a| {
-                    let e = a * 4;
-                    if c.vertex[e] == NONE {
-                        return None;
-                    }
-                    let (u, v) = across(a);
-                    let step = |i: [usize; 3], axis: usize| {
-                        let mut j = i;
-                        j[axis] = j[axis].checked_sub(1)?;
-                        Some(j)
-                    };
-                    let iu = step(i, u)?;
-                    let iv = step(i, v)?;
-                    let iuv = step(iu, v)?;
-                    // Counter-clockwise about +a: (u-, v-), (u+, v-), (u+, v+), (u-, v+).
-                    let quad = [find(iuv, e + 3)?, find(iv, e + 2)?, c.vertex[e], find(iu, e + 1)?];
-                    let outward_plus = c.inside & 1 == 1;
-                    Some(split(quad, outward_plus, positions))
-                })
-                .flatten()
-        })
-        .collect()
-}
-
-/// The quad `q` (counter-clockwise about the edge's axis) as two triangles
-/// facing `+axis` if `plus`, else `-axis`, split along its shorter diagonal.
-fn split(q: [u32; 4], plus: bool, positions: &[[f64; 3]]) -> [[u32; 3]; 2] {
-    let q = if plus { q } else { [q[3], q[2], q[1], q[0]] };
-    let dist = |a: u32, b: u32| {
-        let (p, r) = (positions[a as usize], positions[b as usize]);
-        (0..3).map(|k| (p[k] - r[k]).powi(2)).sum::<f64>()
-    };
-    if dist(q[0], q[2]) <= dist(q[1], q[3]) {
-        [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]
-    } else {
-        [[q[0], q[1], q[3]], [q[1], q[2], q[3]]]
-    }
-}
-
-/// The unit normal of the capped field at each vertex (`[0, 0, 0]` where
-/// it is undefined).
-fn normals(grid: &Grid, tape: &Tape, positions: &[[f64; 3]]) -> Vec<[f64; 3]> {
-    positions
-        .par_chunks(BATCH)
-        .flat_map_iter(|chunk| {
-            let grads = gradients(tape, chunk);
-            let out: Vec<[f64; 3]> = chunk
-                .iter()
-                .zip(&grads)
-                .map(|(p, g)| normal_at(grid, *p, g).unwrap_or([0.0; 3]))
-                .collect();
-            out
-        })
-        .collect()
+    (cells, positions, normals)
 }
 
 #[cfg(test)]

@@ -186,3 +186,15 @@ fn the_octree_skips_empty_boxes_by_intervals_and_by_the_bound() {
     assert_eq!(plain.triangles.len(), bounded.triangles.len());
     assert_eq!(a.surface_cells, b.surface_cells);
 }
+
+#[test]
+fn cycles_cut_at_ambiguous_faces_are_sealed() {
+    // Noise makes many ambiguous faces; some cells' cycles run through
+    // both segments of one, and are cut in two.
+    let s = example("noisy_sphere.imp");
+    let h = 3.2 / 64.0;
+    let (m, stats) = mesh(&s.tape, &s.bounds, h, None, &|_| {}).unwrap();
+    assert!(stats.splits > 0, "{stats:?}");
+    // (Not `near`: |f| / |grad f| misjudges the distance where noise bends.)
+    closed(&m);
+}

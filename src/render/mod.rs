@@ -63,7 +63,8 @@ pub use error::RenderError;
 pub use field::Field;
 pub use frame::{Frame, RenderOutput};
 pub use output::{
-    depth_to_gray16, is_stdout, stage_depth_png, stage_png, stage_text, write_depth_png, write_frame, write_png, Staged,
+    depth_to_gray16, is_stdout, stage, stage_depth_png, stage_png, stage_text, write_depth_png, write_frame, write_png,
+    Staged,
 };
 pub use progressive::{ProgressiveRender, SETTLE_STEPS};
 pub use setup::bound_search::bound_search_options;

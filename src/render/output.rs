@@ -110,7 +110,10 @@ fn resolve_links(path: &Path) -> PathBuf {
 /// Writes what `write` produces to a temporary sibling of `path` (synced
 /// to disk), to be committed there; or, where `path` is not a regular
 /// file or is `-` (standard output), to memory.
-fn stage(path: &Path, write: impl FnOnce(&mut dyn Write) -> Result<(), RenderError>) -> Result<Staged, RenderError> {
+pub fn stage(
+    path: &Path,
+    write: impl FnOnce(&mut dyn Write) -> Result<(), RenderError>,
+) -> Result<Staged, RenderError> {
     if is_stdout(path) {
         let mut bytes = Vec::new();
         write(&mut bytes)?;
