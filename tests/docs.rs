@@ -212,6 +212,10 @@ fn cli_md_names_every_json_key_of_check_bench_and_render() {
     render.push(png.to_string_lossy().into_owned());
     render.push("--stats".into());
     render.push(stats.to_string_lossy().into_owned());
+    let mut mesh = words("mesh EXAMPLE/sphere.imp --resolution 8 -o");
+    mesh.push(dir.0.join("out.stl").to_string_lossy().into_owned());
+    mesh.push("--stats".into());
+    mesh.push(stats.to_string_lossy().into_owned());
     let runs: Vec<(Vec<String>, Option<&Path>)> = vec![
         (words("check --json --samples 100 EXAMPLE/sphere.imp"), None),
         // An unbounded bound names its culprit: `unbounded_at`'s keys.
@@ -219,6 +223,7 @@ fn cli_md_names_every_json_key_of_check_bench_and_render() {
         (words("check --json no-such-file.imp"), None),
         (words("bench --json --points 64 EXAMPLE/sphere.imp"), None),
         (render, Some(&stats)),
+        (mesh, Some(&stats)),
     ];
     let mut missing = BTreeSet::new();
     for (args, file) in &runs {

@@ -82,12 +82,12 @@ fn common_face(e1: usize, e2: usize) -> Option<(usize, usize)> {
 
 /// The pieces of surface in a cell with corner values `values`: for each
 /// edge, the piece its crossing belongs to (`NONE` if not crossed), the
-/// number of pieces, and the segments where a cycle was cut in two (see
-/// [`split_at_face`]).
+/// number of pieces, and for each cycle split into arcs (see [`arcs`]) the
+/// segments cut, in the cycle's order.
 /// A piece is a cycle of crossed edges linked face by face; each gets a
 /// vertex of its own, so two sheets through one cell never share a vertex
 /// (manifold dual contouring's split).
-pub fn pieces(values: &[f64; 8]) -> ([u32; 12], u32, Vec<[u8; 2]>) {
+pub fn pieces(values: &[f64; 8]) -> ([u32; 12], u32, Vec<Vec<[u8; 2]>>) {
     let mut partner = [[u8::MAX; 2]; 12];
     for a in 0..3 {
         for s in 0..2 {
@@ -96,7 +96,7 @@ pub fn pieces(values: &[f64; 8]) -> ([u32; 12], u32, Vec<[u8; 2]>) {
     }
     let mut piece = [NONE; 12];
     let mut count = 0;
-    let mut cuts = Vec::new();
+    let mut splits = Vec::new();
     for start in 0..12 {
         if partner[start][0] == u8::MAX || piece[start] != NONE {
             continue;
@@ -115,34 +115,95 @@ pub fn pieces(values: &[f64; 8]) -> ([u32; 12], u32, Vec<[u8; 2]>) {
                 break;
             }
         }
-        if let Some((second, cut)) = split_at_face(&cycle) {
-            for &e in &second {
-                piece[e] = count + 1;
+        let (runs, cuts) = arcs(&cycle);
+        for run in &runs {
+            for &e in run {
+                piece[e] = count;
             }
             count += 1;
-            cuts.extend(cut);
         }
-        count += 1;
+        if !cuts.is_empty() {
+            splits.push(cuts);
+        }
     }
-    (piece, count, cuts)
+    (piece, count, splits)
 }
 
 /// A cycle that crosses one face twice (both segments of an ambiguous
 /// face) would make its vertex and the neighbour's across that face share
-/// two quads' edges: four triangles on one edge. Such a cycle is cut in
-/// two arcs, one segment each; this returns the arc to move to a piece of
-/// its own, and the two segments cut (from the first arc to the second,
-/// and back). Each cut leaves a hole between the arcs' vertices and the
-/// neighbour's across the cut segment, which `connect::seam` closes.
-fn split_at_face(cycle: &[usize]) -> Option<(Vec<usize>, [[u8; 2]; 2])> {
+/// two quads' edges: four triangles on one edge. Such a cycle is cut into
+/// arcs, each a vertex of its own, so that the two segments of each such
+/// face fall in different arcs. Cuts are made only at segments alone on
+/// their face (a cut's seam joins the arcs to the neighbour across it, whose
+/// edge must not come from another segment); where no lone segment lies
+/// between a face's two, [`halves`] cuts next to them instead, which can
+/// still leave a shared edge where the cycle crosses several ambiguous
+/// faces. Returns the arcs (the whole cycle if none is needed) and the
+/// segments cut, each from one arc to the next. Each cut leaves a hole
+/// that `connect::seam` closes, and three arcs or more leave one between
+/// their vertices (`connect::hub`).
+fn arcs(cycle: &[usize]) -> (Vec<Vec<usize>>, Vec<[u8; 2]>) {
     let k = cycle.len();
-    let face = |j: usize| common_face(cycle[j], cycle[(j + 1) % k]);
-    let (j1, j2) = (0..k).find_map(|j1| (j1 + 1..k).find(|&j2| face(j1) == face(j2)).map(|j2| (j1, j2)))?;
-    // Segment j runs from crossing j to j + 1; the first arc holds j1 and
-    // its end, up to (not including) the start of segment j2.
+    let faces: Vec<_> = (0..k).map(|j| common_face(cycle[j], cycle[(j + 1) % k])).collect();
+    let doubled = |j: usize| faces.iter().filter(|&&f| f == faces[j]).count() > 1;
+    let whole = || (vec![cycle.to_vec()], Vec::new());
+    let Some(single) = (0..k).find(|&j| !doubled(j)) else {
+        return halves(cycle, &faces);
+    };
+    if (0..k).all(|j| !doubled(j)) {
+        return whole();
+    }
+    // Walk the segments from the one after a single segment, which closes
+    // the walk and is a cut. Segment t (in walk order) runs from crossing
+    // t to t + 1 of the walk.
+    let seg = |t: usize| (single + 1 + t) % k;
+    let mut cuts_at = Vec::new();
+    let mut arc_start = 0;
+    for t in 0..k - 1 {
+        if !doubled(seg(t)) {
+            continue;
+        }
+        let Some(p) = (arc_start..t).rev().find(|&q| faces[seg(q)] == faces[seg(t)]) else {
+            continue;
+        };
+        let Some(s) = (p + 1..t).rev().find(|&q| !doubled(seg(q))) else {
+            return halves(cycle, &faces);
+        };
+        cuts_at.push(s);
+        arc_start = s + 1;
+    }
+    cuts_at.push(k - 1);
+    let crossing = |t: usize| cycle[(single + 1 + t) % k];
+    let mut runs = Vec::new();
+    let mut from = 0;
+    for &s in &cuts_at {
+        runs.push((from..=s).map(crossing).collect());
+        from = s + 1;
+    }
+    let cuts = cuts_at
+        .iter()
+        .map(|&s| [crossing(s) as u8, crossing(s + 1) as u8])
+        .collect();
+    (runs, cuts)
+}
+
+/// The cycle in two arcs at its first doubled face, cut next to that
+/// face's two segments: the fallback where no cut at a lone segment
+/// separates them.
+fn halves(cycle: &[usize], faces: &[Option<(usize, usize)>]) -> (Vec<Vec<usize>>, Vec<[u8; 2]>) {
+    let k = cycle.len();
+    let Some((j1, j2)) = (0..k).find_map(|j1| (j1 + 1..k).find(|&j2| faces[j1] == faces[j2]).map(|j2| (j1, j2))) else {
+        return (vec![cycle.to_vec()], Vec::new());
+    };
+    // Segment j runs from crossing j to j + 1: the first arc holds segment
+    // j1, up to (not including) the start of segment j2.
+    let first = (j1..j2).map(|j| cycle[j]).collect();
     let second = (j2..k).chain(0..j1).map(|j| cycle[j]).collect();
     let e = |j: usize| cycle[j % k] as u8;
-    Some((second, [[e(j2 + k - 1), e(j2)], [e(j1 + k - 1), e(j1)]]))
+    (
+        vec![first, second],
+        vec![[e(j2 + k - 1), e(j2)], [e(j1 + k - 1), e(j1)]],
+    )
 }
 
 /// The face two crossed edges of a segment share, as `(axis, side)`.
@@ -190,9 +251,10 @@ mod tests {
                 let (lo, hi) = edge_corners(e);
                 assert_eq!(*p != NONE, inside(v[lo]) != inside(v[hi]), "mask {mask} edge {e}");
             }
+            // A whole cycle has three edges at least; an arc, two.
             for p in 0..count {
                 let size = piece.iter().filter(|&&q| q == p).count();
-                assert!(size >= 3, "mask {mask}: piece {p} has {size} edges");
+                assert!(size >= 2, "mask {mask}: piece {p} has {size} edges");
             }
         }
         // One inside corner: one triangle; two opposite corners: two.
@@ -212,9 +274,9 @@ mod tests {
         // The saddle of face z = 0 (corners 0, 1, 3, 2) outside.
         v[1] = 2.0;
         v[2] = 2.0;
-        let (piece, count, cuts) = pieces(&v);
-        assert!(cuts.len() == 2 && count == 2, "{piece:?}");
-        for [a, b] in cuts.iter().map(|c| c.map(usize::from)) {
+        let (piece, count, splits) = pieces(&v);
+        assert!(splits.len() == 1 && splits[0].len() == 2 && count == 2, "{piece:?}");
+        for [a, b] in splits[0].iter().map(|c| c.map(usize::from)) {
             assert!(piece[a] != piece[b] && common_face(a, b).is_some(), "{piece:?} {a} {b}");
         }
         for a in 0..3 {

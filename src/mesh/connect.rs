@@ -2,7 +2,7 @@
 //! cells around it, and the seams where a cell's cycle was cut in two.
 
 use super::cell::{across, segment_face, NONE};
-use super::contour::{Cut, SurfaceCell};
+use super::contour::{Split, SurfaceCell};
 use super::grid::Grid;
 use rayon::prelude::*;
 
@@ -81,45 +81,52 @@ fn split(q: [u32; 4], positions: &[[f64; 3]]) -> [[u32; 3]; 2] {
     }
 }
 
-/// The triangles closing the hole a cut leaves. The segment `[e1, e2]` of
-/// cell `A` lies on a face shared with cell `N`; its ends have the vertices
-/// `A(e1) != A(e2)` on this side and `N(e1), N(e2)` on the other (equal
-/// unless `N` cut its cycle at this segment too, in which case the cell
-/// with the smaller key closes it). The quads of `e1` and `e2` each hold
-/// one side of the hole; the polygon `A(e1), A(e2), N(e2), N(e1)` fills it,
-/// wound against the quad of `e1` along their shared edge.
-pub fn seam(cells: &Cells, cut: &Cut) -> Vec<[u32; 3]> {
-    let i = Grid::unkey(cut.key);
-    let [e1, e2] = cut.edges.map(usize::from);
+/// The vertices at a cut segment `[e1, e2]` of cell `i`, which lies on a
+/// face shared with cell `N`: `A(e1) != A(e2)` on this side and `N(e1),
+/// N(e2)` on the other, `N`'s key, and whether the quad of `e1` runs from
+/// `A(e1)` to `N(e1)`.
+struct Sides {
+    a: [u32; 2],
+    n: [u32; 2],
+    n_key: u64,
+    forward: bool,
+}
+
+fn sides(cells: &Cells, i: [usize; 3], cut: [u8; 2]) -> Option<Sides> {
+    let [e1, e2] = cut.map(usize::from);
     let (g, side) = segment_face(e1, e2);
-    let Some(n) = step(i, g, if side == 1 { 1 } else { -1 }) else {
-        return Vec::new();
-    };
+    let n = step(i, g, if side == 1 { 1 } else { -1 })?;
     // The same edge seen from N: the bit of axis g flips.
     let mirror = |e: usize| e ^ if g == (e / 4 + 1) % 3 { 1 } else { 2 };
-    let (Some(a1), Some(a2), Some(n1), Some(n2)) = (
-        cells.vertex(i, e1),
-        cells.vertex(i, e2),
-        cells.vertex(n, mirror(e1)),
-        cells.vertex(n, mirror(e2)),
-    ) else {
+    let a = [cells.vertex(i, e1)?, cells.vertex(i, e2)?];
+    let nv = [cells.vertex(n, mirror(e1))?, cells.vertex(n, mirror(e2))?];
+    // The quad of e1 is owned by the cell at whose low corner e1 is.
+    let axis = e1 / 4;
+    let (u, v) = across(axis);
+    let owner = step(step(i, u, (e1 & 1) as isize)?, v, (e1 >> 1 & 1) as isize)?;
+    let q = cells.quad(owner, axis)?;
+    let at = q.iter().position(|&x| x == a[0])?;
+    Some(Sides {
+        a,
+        n: nv,
+        n_key: Grid::key(n),
+        forward: q[(at + 1) % 4] == nv[0],
+    })
+}
+
+/// The triangles closing the hole a cut leaves: the polygon `A(e1), A(e2),
+/// N(e2), N(e1)` (see [`Sides`]; `N(e1) = N(e2)` unless `N` cut its cycle
+/// at this segment too, in which case the cell with the smaller key closes
+/// it), wound against the quad of `e1` along their shared edge.
+pub fn seam(cells: &Cells, key: u64, cut: [u8; 2]) -> Vec<[u32; 3]> {
+    let Some(s) = sides(cells, Grid::unkey(key), cut) else {
         return Vec::new();
     };
-    if n1 != n2 && Grid::key(n) < cut.key {
+    if s.n[0] != s.n[1] && s.n_key < key {
         return Vec::new();
     }
-    // The quad of e1 is owned by the cell at whose low corner e1 is.
-    let a = e1 / 4;
-    let (u, v) = across(a);
-    let owner = [(u, e1 & 1), (v, e1 >> 1 & 1)]
-        .into_iter()
-        .try_fold(i, |at, (axis, bit)| step(at, axis, bit as isize));
-    let Some(q) = owner.and_then(|o| cells.quad(o, a)) else {
-        return Vec::new();
-    };
-    let at = q.iter().position(|&x| x == a1).unwrap_or(0);
-    let forward = q[(at + 1) % 4] == n1;
-    let mut ring = if forward {
+    let ([a1, a2], [n1, n2]) = (s.a, s.n);
+    let mut ring = if s.forward {
         vec![n1, a1, a2, n2]
     } else {
         vec![a1, n1, n2, a2]
@@ -128,6 +135,30 @@ pub fn seam(cells: &Cells, cut: &Cut) -> Vec<[u32; 3]> {
     if ring.first() == ring.last() {
         ring.pop();
     }
+    fan(&ring)
+}
+
+/// The triangles between the arcs' vertices of a cycle cut three times or
+/// more: each seam holds one edge between consecutive arcs' vertices, and
+/// the polygon of those vertices, wound against the seams, closes the rest.
+pub fn hub(cells: &Cells, split: &Split) -> Vec<[u32; 3]> {
+    let i = Grid::unkey(split.key);
+    if split.cuts.len() < 3 {
+        return Vec::new();
+    }
+    let ring: Option<Vec<u32>> = split.cuts.iter().map(|c| cells.vertex(i, usize::from(c[0]))).collect();
+    let (Some(mut ring), Some(first)) = (ring, sides(cells, i, split.cuts[0])) else {
+        return Vec::new();
+    };
+    // A forward seam runs from arc r's vertex to arc r + 1's.
+    if first.forward {
+        ring.reverse();
+    }
+    fan(&ring)
+}
+
+/// A polygon as a fan of triangles from its first vertex.
+fn fan(ring: &[u32]) -> Vec<[u32; 3]> {
     (1..ring.len().saturating_sub(1))
         .map(|d| [ring[0], ring[d], ring[d + 1]])
         .collect()

@@ -34,18 +34,18 @@ pub struct Brick {
     pub vertices: Vec<[f64; 3]>,
     /// Their unit normals (`[0, 0, 0]` where the gradient is undefined).
     pub normals: Vec<[f64; 3]>,
-    /// The segments where cycles were cut in two, each a seam to close.
-    pub cuts: Vec<Cut>,
+    /// The cycles cut into arcs, each cut a seam to close.
+    pub splits: Vec<Split>,
 }
 
-/// A segment where a cell's cycle was cut in two: its cell, and its
-/// crossed edges, one in each part.
-#[derive(Clone, Copy, Debug)]
-pub struct Cut {
+/// A cell's cycle cut into arcs: its cell, and the segments cut (each by
+/// its crossed edges, from one arc to the next), in the cycle's order.
+#[derive(Clone, Debug)]
+pub struct Split {
     /// [`Grid::key`] of the cell.
     pub key: u64,
-    /// The segment's edges.
-    pub edges: [u8; 2],
+    /// The segments cut.
+    pub cuts: Vec<[u8; 2]>,
 }
 
 /// Per-thread buffers of the evaluators.
@@ -160,10 +160,10 @@ pub fn contour(grid: &Grid, tape: &Tape, at: [usize; 3], size: [usize; 3]) -> Br
     let hermite = hermite_data(grid, tape, &mut crossings);
     let mut brick = Brick::default();
     for (i, mask, v, edge_slot) in cells {
-        let (piece, count, cuts) = pieces(&v);
-        brick.cuts.extend(cuts.into_iter().map(|edges| Cut {
+        let (piece, count, splits) = pieces(&v);
+        brick.splits.extend(splits.into_iter().map(|cuts| Split {
             key: Grid::key(i),
-            edges,
+            cuts,
         }));
         // The vertex stays in its cell, and in the box: every crossing is.
         let (lo, hi) = (grid.corner(i), grid.corner([i[0] + 1, i[1] + 1, i[2] + 1]));

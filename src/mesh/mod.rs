@@ -27,7 +27,7 @@ pub use write::{write_mesh, Format};
 use crate::compile::Bounds;
 use crate::tape::Tape;
 use cell::NONE;
-use contour::{Brick, Cut, SurfaceCell};
+use contour::{Brick, Split, SurfaceCell};
 use rayon::prelude::*;
 use std::sync::atomic::Ordering;
 
@@ -62,7 +62,7 @@ pub struct MeshStats {
     pub mean_tape_len: Option<f64>,
     /// Cells the surface crosses.
     pub surface_cells: usize,
-    /// Cycles of crossed edges split in two (at ambiguous faces).
+    /// Cycles of crossed edges cut into arcs (at ambiguous faces).
     pub splits: u64,
 }
 
@@ -91,11 +91,14 @@ pub fn mesh(
         .map_or(1, |&n| n.next_power_of_two())
         .max(octree::BRICK);
     let bricks = walk.descend(tape, [0; 3], size);
-    let cuts: Vec<Cut> = bricks.iter().flat_map(|b| b.cuts.iter().copied()).collect();
+    let splits: Vec<Split> = bricks.iter().flat_map(|b| b.splits.iter().cloned()).collect();
     let (cells, positions, normals) = gather(bricks);
     let cells = connect::Cells(&cells);
     let mut triangles = connect::triangles(&cells, &positions);
-    triangles.extend(cuts.iter().flat_map(|c| connect::seam(&cells, c)));
+    for split in &splits {
+        triangles.extend(split.cuts.iter().flat_map(|&c| connect::seam(&cells, split.key, c)));
+        triangles.extend(connect::hub(&cells, split));
+    }
     let c = &walk.counts;
     let bricks = c.bricks.load(Ordering::Relaxed);
     let stats = MeshStats {
@@ -107,7 +110,7 @@ pub fn mesh(
         bricks,
         mean_tape_len: (bricks > 0).then(|| c.brick_tape_ops.load(Ordering::Relaxed) as f64 / bricks as f64),
         surface_cells: cells.0.len(),
-        splits: cuts.len() as u64 / 2,
+        splits: splits.len() as u64,
     };
     let mesh = Mesh {
         positions,
