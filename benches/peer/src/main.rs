@@ -10,6 +10,7 @@
 
 mod fidget_side;
 mod imp_side;
+mod mesh_side;
 mod models;
 
 use clap::{Parser, Subcommand};
@@ -59,6 +60,13 @@ struct Args {
 
 #[derive(Subcommand, Debug)]
 enum Cmd {
+    /// Meshing: imp's mesher against fidget's at the same octree depths
+    /// (alternating, medians of --runs; --models and --threads apply).
+    Mesh {
+        /// Octree depths (2^depth cells along each axis of [-1, 1]^3).
+        #[arg(long, value_delimiter = ',', default_values_t = [7u8, 8])]
+        depths: Vec<u8>,
+    },
     /// One fidget render as a whole process (timed by the benchmark):
     /// read the file, render, shade, write a PNG.
     FidgetOnce {
@@ -412,6 +420,9 @@ fn run(args: Args) -> Result<(), String> {
     {
         return fidget_once(eval, *size, *threads, out, file);
     }
+    if let Some(Cmd::Mesh { depths }) = &args.cmd {
+        return mesh_table(&args, depths);
+    }
     let (names, sizes, runs) = if args.quick {
         (vec!["colonnade".to_string(), "csg100".to_string()], vec![512], 1)
     } else {
@@ -489,6 +500,44 @@ fn run(args: Args) -> Result<(), String> {
         args.threads,
         start.elapsed().as_secs_f64()
     );
+    Ok(())
+}
+
+/// Times both meshers per model and depth, in alternating order, and
+/// prints a Markdown table of the medians.
+fn mesh_table(args: &Args, depths: &[u8]) -> Result<(), String> {
+    let imp_pool = rayon_pool(args.threads)?;
+    let fidget_pool = fidget::render::ThreadPool::Custom(rayon_pool(args.threads)?);
+    println!("| model | depth | imp s | fidget s | imp / fidget | imp triangles | fidget triangles |");
+    println!("| --- | ---: | ---: | ---: | ---: | ---: | ---: |");
+    for name in &args.models {
+        let m = models::model(name, &args.models_dir)?;
+        for &depth in depths {
+            let (mut ti, mut tf) = (Vec::new(), Vec::new());
+            let (mut ni, mut nf) = (0, 0);
+            for run in 0..args.runs {
+                let imp_run = || imp_pool.install(|| mesh_side::imp(&format!("{name}.vm"), &m.text, depth));
+                let fidget_run = || mesh_side::fidget(&m.text, depth, &fidget_pool);
+                let (i, f) = if run % 2 == 0 {
+                    let i = imp_run()?;
+                    (i, fidget_run()?)
+                } else {
+                    let f = fidget_run()?;
+                    (imp_run()?, f)
+                };
+                ti.push(i.seconds);
+                tf.push(f.seconds);
+                (ni, nf) = (i.triangles, f.triangles);
+            }
+            println!(
+                "| {name} | {depth} | {:.3} | {:.3} | {:.2} | {ni} | {nf} |",
+                median(&ti),
+                median(&tf),
+                ratio(&ti, &tf)
+            );
+        }
+    }
+    println!("\n{} threads per tool, medians of {} runs.", args.threads, args.runs);
     Ok(())
 }
 
