@@ -2,7 +2,7 @@
 # Renders the README gallery (docs/gallery/*.png) and the flip-book of the
 # progressive refinement (docs/flipbook.png: a few --frames side by side),
 # and README's meshing picture: csg.imp's exported mesh, drawn by
-# examples/mesh_png.rs, beside its render.
+# benches/peer/src/mesh_png.rs, beside its render.
 # Needs ImageMagick (`convert`) for the flip-book strip.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,7 +14,8 @@ for f in examples/*.imp; do
 done
 mesh=$(mktemp -d)
 ./target/release/imp mesh examples/csg.imp -o "$mesh/csg.stl" --resolution 64
-cargo run --release --quiet --example mesh_png -- examples/csg.imp "$mesh/csg.stl" docs/gallery/csg_mesh.png 480x360
+cargo run --release --quiet --manifest-path benches/peer/Cargo.toml --bin mesh_png -- \
+  examples/csg.imp "$mesh/csg.stl" docs/gallery/csg_mesh.png 480x360
 ./target/release/imp render examples/csg.imp -o docs/gallery/csg_render.png --size 480x360 --aa 3
 rm -rf "$mesh"
 frames=$(mktemp -d)

@@ -1,11 +1,13 @@
 //! Draws a binary STL written by `imp mesh` to a PNG, from the camera,
 //! lights and colours of the `.imp` file it came from: flat-shaded
 //! triangles with their edges drawn dark, by a z-buffer. It makes the
-//! README's picture of an exported mesh beside imp's render of the file:
+//! README's picture of an exported mesh beside imp's render of the file
+//! (a binary of the peer crate, which has imp, glam and image already):
 //!
 //! ```text
 //! imp mesh examples/csg.imp -o csg.stl --resolution 64
-//! cargo run --release --example mesh_png -- examples/csg.imp csg.stl docs/gallery/csg_mesh.png 640x480
+//! cargo run --release --manifest-path benches/peer/Cargo.toml --bin mesh_png -- \
+//!     examples/csg.imp csg.stl docs/gallery/csg_mesh.png 480x360
 //! ```
 
 use glam::DVec3;
