@@ -30,6 +30,7 @@ mod check;
 mod eval;
 mod input;
 mod merge;
+mod mesh;
 mod render;
 mod view;
 
@@ -85,6 +86,8 @@ enum Command {
     Merge(merge::MergeArgs),
     /// Render a PNG sequence over the time t and a turntable, and an animated PNG.
     Animate(animate::AnimateArgs),
+    /// Write a watertight triangle mesh of the surface (STL, OBJ or PLY).
+    Mesh(mesh::MeshArgs),
 }
 
 /// Options shared by every command that reads a surface.
@@ -247,5 +250,6 @@ fn run(cli: Cli) -> Result<u8, CliError> {
         Command::View(a) => view::run(a),
         Command::Merge(a) => merge::run(a),
         Command::Animate(a) => animate::run(a),
+        Command::Mesh(a) => mesh::run(a),
     }
 }
