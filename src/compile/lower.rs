@@ -146,33 +146,14 @@ impl<'a> Lowerer<'a> {
         let mut todo = vec![body];
         while let Some(e) = todo.pop() {
             cost = cost.saturating_add(1);
-            match &e.kind {
-                ExprKind::Num(_) | ExprKind::Name(_) => {}
-                ExprKind::Call { name, args } => {
-                    if !params.iter().any(|p| p.name == name.name) {
-                        if let Some(c) = self.fn_costs.get(name.name.as_str()) {
-                            cost = cost.saturating_add(*c);
-                        }
+            if let ExprKind::Call { name, .. } = &e.kind {
+                if !params.iter().any(|p| p.name == name.name) {
+                    if let Some(c) = self.fn_costs.get(name.name.as_str()) {
+                        cost = cost.saturating_add(*c);
                     }
-                    todo.extend(args);
                 }
-                ExprKind::Vector(v) => todo.extend(v.iter()),
-                ExprKind::Vector2(v) => todo.extend(v.iter()),
-                ExprKind::Sum(first, rest) => {
-                    todo.push(first);
-                    todo.extend(rest.iter().map(|(_, t)| t));
-                }
-                ExprKind::Product(first, rest) => {
-                    todo.push(first);
-                    todo.extend(rest.iter().map(|(_, t)| t));
-                }
-                ExprKind::Neg { operand, .. } => todo.push(operand),
-                ExprKind::Pow(base, exponents) => {
-                    todo.push(base);
-                    todo.extend(exponents);
-                }
-                ExprKind::Component(inner, _) => todo.push(inner),
             }
+            e.push_operands(&mut todo);
         }
         cost
     }
@@ -340,13 +321,10 @@ impl<'a> Lowerer<'a> {
         let mut todo = vec![body];
         while let Some(e) = todo.pop() {
             match &e.kind {
-                ExprKind::Num(_) => {}
-                ExprKind::Name(n) => {
-                    if !is_param(n) && !BUILTIN_NAMES.contains(&n.as_str()) && !self.is_time(n) {
-                        self.visible(n, e.span, &scope, Kind::Value)?;
-                    }
+                ExprKind::Name(n) if !is_param(n) && !BUILTIN_NAMES.contains(&n.as_str()) && !self.is_time(n) => {
+                    self.visible(n, e.span, &scope, Kind::Value)?;
                 }
-                ExprKind::Call { name: callee, args } => {
+                ExprKind::Call { name: callee, .. } => {
                     if callee.name == name {
                         return Err(Diagnostic::new(
                             callee.span,
@@ -356,25 +334,10 @@ impl<'a> Lowerer<'a> {
                     if !is_param(&callee.name) && builtins::find(&callee.name).is_none() {
                         self.visible(&callee.name, callee.span, &scope, Kind::Function)?;
                     }
-                    todo.extend(args);
                 }
-                ExprKind::Vector(v) => todo.extend(v.iter()),
-                ExprKind::Vector2(v) => todo.extend(v.iter()),
-                ExprKind::Sum(first, rest) => {
-                    todo.push(first);
-                    todo.extend(rest.iter().map(|(_, t)| t));
-                }
-                ExprKind::Product(first, rest) => {
-                    todo.push(first);
-                    todo.extend(rest.iter().map(|(_, t)| t));
-                }
-                ExprKind::Neg { operand, .. } => todo.push(operand),
-                ExprKind::Pow(base, exponents) => {
-                    todo.push(base);
-                    todo.extend(exponents);
-                }
-                ExprKind::Component(inner, _) => todo.push(inner),
+                _ => {}
             }
+            e.push_operands(&mut todo);
         }
         Ok(())
     }

@@ -184,3 +184,30 @@ pub enum ExprKind {
         args: Vec<Expr>,
     },
 }
+
+impl Expr {
+    /// Pushes the expressions directly inside this one onto `out` (for
+    /// walks over a tree without recursion).
+    pub fn push_operands<'e>(&'e self, out: &mut Vec<&'e Expr>) {
+        match &self.kind {
+            ExprKind::Num(_) | ExprKind::Name(_) => {}
+            ExprKind::Vector(v) => out.extend(v.iter()),
+            ExprKind::Vector2(v) => out.extend(v.iter()),
+            ExprKind::Sum(first, rest) => {
+                out.push(first);
+                out.extend(rest.iter().map(|(_, t)| t));
+            }
+            ExprKind::Product(first, rest) => {
+                out.push(first);
+                out.extend(rest.iter().map(|(_, t)| t));
+            }
+            ExprKind::Neg { operand, .. } => out.push(operand),
+            ExprKind::Pow(base, exponents) => {
+                out.push(base);
+                out.extend(exponents);
+            }
+            ExprKind::Component(inner, _) => out.push(inner),
+            ExprKind::Call { args, .. } => out.extend(args),
+        }
+    }
+}
