@@ -511,6 +511,7 @@ fn the_docs_relative_links_and_images_exist() {
         "docs/cli.md",
         "docs/rendering.md",
         "docs/language.md",
+        "docs/farms.md",
     ] {
         let text = read(doc);
         let base = root().join(doc).parent().unwrap().to_path_buf();
