@@ -547,13 +547,21 @@ fn cylinder(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> 
     let dx = g.binary(BinaryOp::Sub, ring, r, span);
     let ay = g.unary(UnaryOp::Abs, v[1], span);
     let dy = g.binary(BinaryOp::Sub, ay, h, span);
+    Ok(Value::Scalar(capped(g, dx, dy, span)))
+}
+
+/// The exact distance to a region bounded by two levels at right angles,
+/// from the signed distances `a` and `b` to each:
+/// `min(max(a, b), 0) + length(max([a, b], 0))` (a capped cylinder's, an
+/// extrusion's).
+fn capped(g: &mut Graph, a: NodeId, b: NodeId, span: Span) -> NodeId {
     let zero = g.constant_node(0.0, span);
-    let m = g.binary(BinaryOp::Max, dx, dy, span);
+    let m = g.binary(BinaryOp::Max, a, b, span);
     let inside = g.binary(BinaryOp::Min, m, zero, span);
-    let ox = g.binary(BinaryOp::Max, dx, zero, span);
-    let oy = g.binary(BinaryOp::Max, dy, zero, span);
-    let outside = g.binary(BinaryOp::Hypot, ox, oy, span);
-    Ok(Value::Scalar(g.binary(BinaryOp::Add, inside, outside, span)))
+    let oa = g.binary(BinaryOp::Max, a, zero, span);
+    let ob = g.binary(BinaryOp::Max, b, zero, span);
+    let outside = g.binary(BinaryOp::Hypot, oa, ob, span);
+    g.binary(BinaryOp::Add, inside, outside, span)
 }
 
 /// The capsule around the segment from `a` to `b`, exact:
@@ -871,13 +879,7 @@ fn extrude(g: &mut Graph, args: Args, span: Span) -> Result<Value, Diagnostic> {
     let h = args[2].0.scalar(args[2].1, "the half length")?;
     let az = g.unary(UnaryOp::Abs, z, span);
     let w = g.binary(BinaryOp::Sub, az, h, span);
-    let zero = g.constant_node(0.0, span);
-    let m = g.binary(BinaryOp::Max, d, w, span);
-    let inside = g.binary(BinaryOp::Min, m, zero, span);
-    let od = g.binary(BinaryOp::Max, d, zero, span);
-    let ow = g.binary(BinaryOp::Max, w, zero, span);
-    let outside = g.binary(BinaryOp::Hypot, od, ow, span);
-    Ok(Value::Scalar(g.binary(BinaryOp::Add, inside, outside, span)))
+    Ok(Value::Scalar(capped(g, d, w, span)))
 }
 
 /// `revolve(v, offset) = [length(v.xz) - offset, v.y]`: the point of the
