@@ -2,7 +2,7 @@
 //! turntable, and an animated PNG of it; resumable, and one frame at a
 //! time (`--frame K`) for render farms.
 
-use super::input::{compile_with_inputs, read_text};
+use super::input::{compile_with_inputs, finite_numbers, read_text};
 use super::render::{choose_bound, warn_of, ImageArgs};
 use super::{CliError, SurfaceArgs};
 use crate::compile::Inputs;
@@ -50,15 +50,8 @@ pub struct AnimateArgs {
 }
 
 fn parse_time_range(s: &str) -> Result<(f64, f64), String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|t| t.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| format!("a time range is two numbers A,B, found `{s}`"))?;
-    match v[..] {
-        [a, b] if a.is_finite() && b.is_finite() => Ok((a, b)),
-        _ => Err(format!("a time range is two finite numbers A,B, found `{s}`")),
-    }
+    let [a, b] = finite_numbers(s, "a time range is two", "A,B")?;
+    Ok((a, b))
 }
 
 fn parse_degrees(s: &str) -> Result<f64, String> {

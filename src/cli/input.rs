@@ -68,14 +68,20 @@ pub fn load(args: &SurfaceArgs) -> Result<Loaded, CliError> {
 
 /// Parses `X,Y,Z`: three finite numbers.
 pub fn parse_point(s: &str) -> Result<[f64; 3], String> {
+    finite_numbers(s, "a point is three", "X,Y,Z")
+}
+
+/// Parses `N` comma-separated finite numbers; an error says what they are
+/// (`lead`, e.g. "a point is three", and their names).
+pub fn finite_numbers<const N: usize>(s: &str, lead: &str, names: &str) -> Result<[f64; N], String> {
     let v: Vec<f64> = s
         .split(',')
         .map(|t| t.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .map_err(|_| format!("a point is three numbers X,Y,Z, found `{s}`"))?;
-    match v[..] {
-        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([x, y, z]),
-        _ => Err(format!("a point is three finite numbers X,Y,Z, found `{s}`")),
+        .map_err(|_| format!("{lead} numbers {names}, found `{s}`"))?;
+    match <[f64; N]>::try_from(v) {
+        Ok(a) if a.iter().all(|c| c.is_finite()) => Ok(a),
+        _ => Err(format!("{lead} finite numbers {names}, found `{s}`")),
     }
 }
 
@@ -132,15 +138,6 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
 
 /// Parses `x0,y0,z0,x1,y1,z1`.
 pub fn parse_bounds(s: &str) -> Result<Bounds, String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|t| t.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| format!("bounds must be six numbers x0,y0,z0,x1,y1,z1, found `{s}`"))?;
-    if v.len() != 6 || v.iter().any(|x| !x.is_finite()) {
-        return Err(format!(
-            "bounds must be six finite numbers x0,y0,z0,x1,y1,z1, found `{s}`"
-        ));
-    }
+    let v: [f64; 6] = finite_numbers(s, "bounds must be six", "x0,y0,z0,x1,y1,z1")?;
     Bounds::new([v[0], v[1], v[2]], [v[3], v[4], v[5]])
 }
