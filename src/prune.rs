@@ -20,7 +20,7 @@
 //! the same terms in another order (and, for Blinn blobs, truncate
 //! differently).
 
-use crate::eval::{run, SoundInterval};
+use crate::eval::{apply_op, SoundInterval, TapeValue};
 use crate::interval::Interval;
 use crate::tape::{BinaryOp, BlendOp, Op, Reg, Registers, Tape};
 
@@ -40,8 +40,8 @@ pub struct Pruned {
 enum Fate {
     /// Kept, reading the values its inputs became.
     Keep,
-    /// Equal, in the box, to the value of an earlier op.
-    Same(u32),
+    /// Equal, in the box, to its `k`-th input.
+    Input(usize),
     /// Equal, in the box, to a constant.
     Const(f64),
 }
@@ -51,18 +51,31 @@ fn pick(choices: [(bool, Fate); 2]) -> Fate {
     choices.into_iter().find(|c| c.0).map_or(Fate::Keep, |c| c.1)
 }
 
-/// Reusable scratch space for pruning tapes (one per thread).
+/// No op: an input slot past the last, or an op no live op reads.
+const NONE: u32 = u32::MAX;
+/// The `last_use` of the output op, which no op reads.
+const OUTPUT: u32 = u32::MAX - 1;
+/// In an op's first input slot: the op is a constant in the box.
+const CONSTANT: u32 = u32::MAX - 2;
+
+/// Reusable scratch space for pruning tapes (one per thread): every buffer
+/// is kept from prune to prune, so a prune allocates only the tape it
+/// returns.
 #[derive(Default)]
 pub struct Pruner {
+    /// The interval register file.
     regs: Vec<SoundInterval>,
-    values: Vec<Interval>,
-    sound: Vec<bool>,
-    /// Per op, the op numbers of its inputs (`u32::MAX` past the last).
+    /// Per register, the op whose value it holds in the box (decided
+    /// choices followed).
+    source: Vec<u32>,
+    /// Per op, the ops its inputs are in the box ([`NONE`] past the last;
+    /// [`CONSTANT`] first: the op is a constant there).
     args: Vec<[u32; 3]>,
-    fate: Vec<Fate>,
-    /// Per op, the op whose value it is once choices are followed.
-    same: Vec<u32>,
-    live: Vec<bool>,
+    /// The ops that are constants in the box, in order, with their values.
+    consts: Vec<(u32, f64)>,
+    /// Per op, the last op of the pruned tape that reads it ([`NONE`]: not
+    /// in the pruned tape; [`OUTPUT`]: its output).
+    last_use: Vec<u32>,
 }
 
 impl Pruner {
@@ -71,171 +84,167 @@ impl Pruner {
         Pruner::default()
     }
 
-    /// `tape` specialised to the box `[lo, hi]`.
+    /// `tape` specialised to the box `[lo, hi]`, in three linear passes:
+    /// forward, the intervals and what each op is in the box; backward,
+    /// which ops the output still needs; forward, those ops with registers
+    /// allocated anew.
     pub fn prune(&mut self, tape: &Tape, lo: [f64; 3], hi: [f64; 3]) -> Pruned {
-        let n = tape.len();
-        self.number_inputs(tape);
-        self.values.clear();
-        self.sound.clear();
         let inputs = [0, 1, 2].map(|a| Interval::new(lo[a], hi[a]));
-        let (values, sound) = (&mut self.values, &mut self.sound);
-        run(tape, &mut self.regs, inputs, |_, v: &SoundInterval| {
-            values.push(v.v);
-            sound.push(v.sound);
-        });
-        self.fate.clear();
-        for (i, op) in tape.ops().iter().enumerate() {
-            let fate = self.decide(tape, i, op);
-            self.fate.push(fate);
-        }
-        let root = n - 1;
-        let range = self.sound[root].then_some(self.values[root]);
-        // Follow choices to the op each value is, then mark what the output needs.
-        self.same.clear();
-        for i in 0..n {
-            let s = match self.fate[i] {
-                Fate::Same(j) => self.same[j as usize],
-                _ => i as u32,
-            };
-            self.same.push(s);
-        }
-        let out = self.same[root] as usize;
-        self.live.clear();
-        self.live.resize(n, false);
-        self.live[out] = true;
-        let mut changed = out != root;
-        for i in (0..=out).rev() {
-            if !self.live[i] {
-                changed = true;
-                continue;
-            }
-            match self.fate[i] {
-                Fate::Keep => {
-                    for a in 0..3 {
-                        let arg = self.args[i][a];
-                        if arg != u32::MAX {
-                            self.live[self.same[arg as usize] as usize] = true;
-                        }
-                    }
-                }
-                Fate::Const(_) => changed = true,
-                Fate::Same(_) => unreachable!("a live op is its own value"),
-            }
-        }
-        let tape = if changed { self.emit(tape, out) } else { None };
+        self.decide_all(tape, inputs);
+        let output = usize::from(tape.output());
+        let out = self.source[output] as usize;
+        let range = Some(self.regs[output]).filter(|v| v.sound).map(|v| v.v);
+        let kept = self.mark_live(out);
+        let constants = self.consts.iter().any(|&(i, _)| self.is_live(i as usize));
+        let tape = if kept < tape.len() || constants {
+            self.emit(tape, out, kept)
+        } else {
+            None
+        };
         Pruned { tape, range }
     }
 
-    /// Fills `args`: for each op, the ops that wrote the registers it reads.
-    fn number_inputs(&mut self, tape: &Tape) {
-        let mut writer = vec![u32::MAX; tape.registers()];
+    /// The forward pass: encloses every op's value over the box and decides
+    /// what it is there, with its inputs (`args`) already followed through
+    /// earlier decisions.
+    fn decide_all(&mut self, tape: &Tape, inputs: [Interval; 3]) {
+        self.regs.resize(tape.registers(), SoundInterval::constant(0.0));
+        self.source.resize(tape.registers(), NONE);
         self.args.clear();
+        self.consts.clear();
         for (i, op) in tape.ops().iter().enumerate() {
-            let mut a = [u32::MAX; 3];
-            for (slot, r) in a.iter_mut().zip(op.inputs()) {
-                *slot = writer[r as usize];
+            let mut args = [NONE; 3];
+            for (slot, r) in args.iter_mut().zip(op.inputs()) {
+                *slot = self.source[usize::from(r)];
             }
-            self.args.push(a);
-            writer[op.out() as usize] = i as u32;
+            let source = match decide(tape, op, &self.regs) {
+                Fate::Keep => i as u32,
+                Fate::Input(k) => args[k],
+                Fate::Const(c) => {
+                    self.consts.push((i as u32, c));
+                    args = [CONSTANT, NONE, NONE];
+                    i as u32
+                }
+            };
+            self.args.push(args);
+            let out = usize::from(op.out());
+            self.regs[out] = apply_op(tape, op, &inputs, &self.regs);
+            self.source[out] = source;
         }
     }
 
-    /// The op numbers of op `i`'s inputs.
-    fn inputs_of(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
-        self.args[i].iter().take_while(|&&a| a != u32::MAX).map(|&a| a as usize)
+    fn is_live(&self, i: usize) -> bool {
+        self.last_use.get(i).is_some_and(|&u| u != NONE)
     }
 
-    /// The interval of op `i`'s `k`-th input.
-    fn value(&self, i: usize, k: usize) -> Interval {
-        self.values[self.args[i][k] as usize]
-    }
-
-    /// The fate of op `i`, from the sound intervals of its inputs.
-    fn decide(&mut self, tape: &Tape, i: usize, op: &Op) -> Fate {
-        let sound = |k: usize| self.sound[self.args[i][k] as usize];
-        let arg = |k: usize| Fate::Same(self.args[i][k]);
-        match *op {
-            Op::Binary {
-                op: op @ (BinaryOp::Min | BinaryOp::Max),
-                ..
-            } if sound(0) && sound(1) => {
-                let (a, b) = (self.value(i, 0), self.value(i, 1));
-                let (first, second) = match op {
-                    BinaryOp::Min => (a.hi <= b.lo, b.hi <= a.lo),
-                    _ => (a.lo >= b.hi, b.lo >= a.hi),
-                };
-                pick([(first, arg(0)), (second, arg(1))])
+    /// The backward pass from the output op `out`: sets `last_use` of every
+    /// op the output needs, and returns how many there are.
+    fn mark_live(&mut self, out: usize) -> usize {
+        self.last_use.clear();
+        self.last_use.resize(out + 1, NONE);
+        self.last_use[out] = OUTPUT;
+        let mut kept = 0;
+        for i in (0..=out).rev() {
+            if self.last_use[i] == NONE {
+                continue;
             }
-            Op::BinaryImm {
-                op: op @ (BinaryOp::Min | BinaryOp::Max),
-                imm,
-                ..
-            } if sound(0) => {
-                let a = self.value(i, 0);
-                let (operand, constant) = match op {
-                    BinaryOp::Min => (a.hi <= imm, a.lo >= imm),
-                    _ => (a.lo >= imm, a.hi <= imm),
-                };
-                pick([(operand, arg(0)), (constant, Fate::Const(imm))])
-            }
-            Op::Blend { op, k, .. } if sound(0) && sound(1) => {
-                // Where |a - b| >= k the blend is exactly min (smin) or max
-                // (smax). The relative margin makes the float difference at
-                // every point at least k: `fl(b - a) >= fl(b.lo - a.hi)` by
-                // monotone rounding.
-                let (a, b) = (self.value(i, 0), self.value(i, 1));
-                let apart = |low: Interval, high: Interval| high.lo - low.hi >= k * (1.0 + 1e-9);
-                let (first, second) = match op {
-                    BlendOp::SMin => (apart(a, b), apart(b, a)),
-                    BlendOp::SMax => (apart(b, a), apart(a, b)),
-                };
-                pick([(first, arg(0)), (second, arg(1))])
-            }
-            Op::Blobs { index, .. } if (0..3).all(sound) => {
-                let lo = [0, 1, 2].map(|k| self.value(i, k).lo);
-                let hi = [0, 1, 2].map(|k| self.value(i, k).hi);
-                // No support meets the box: the sum is 0 at every point of it.
-                if !tape.blob_sets()[index as usize].meets_any(lo, hi) {
-                    Fate::Const(0.0)
-                } else {
-                    Fate::Keep
+            kept += 1;
+            for a in self.args[i].iter().take_while(|&&a| a < CONSTANT) {
+                let u = &mut self.last_use[*a as usize];
+                if *u == NONE {
+                    *u = i as u32;
                 }
             }
-            _ => Fate::Keep,
         }
+        kept
     }
 
-    /// The tape of the live ops up to `out` (its output), registers allocated
-    /// anew; `None` in the unlikely case that it needs more than 65 536.
-    fn emit(&self, tape: &Tape, out: usize) -> Option<Tape> {
-        let mut last_use = vec![u32::MAX; out + 1];
-        for i in (0..=out).filter(|&i| self.live[i] && self.fate[i] == Fate::Keep) {
-            for a in self.inputs_of(i) {
-                last_use[self.same[a] as usize] = i as u32;
-            }
-        }
-        let mut regs = Registers::new(last_use);
-        let mut ops = Vec::new();
-        let mut spans = Vec::new();
-        for i in (0..=out).filter(|&i| self.live[i]) {
+    /// The tape of the `kept` live ops up to `out` (its output), registers
+    /// allocated anew: an op's register is taken before its inputs' are
+    /// released, so that no output aliases an input. `None` in the
+    /// unlikely case that it needs more than 65 536 registers.
+    fn emit(&self, tape: &Tape, out: usize, kept: usize) -> Option<Tape> {
+        // `Registers` reads `u32::MAX` as never read: the output, and the
+        // ops left out (which it never sees).
+        let last_use = self.last_use.iter().map(|&u| if u == OUTPUT { NONE } else { u });
+        let mut regs = Registers::new(last_use.collect());
+        let mut ops = Vec::with_capacity(kept);
+        let mut spans = Vec::with_capacity(kept);
+        let mut consts = self.consts.iter();
+        for i in (0..=out).filter(|&i| self.last_use[i] != NONE) {
             let r = regs.take(i)?;
-            let op = match self.fate[i] {
-                Fate::Const(value) => Op::Const { out: r, value },
-                _ => {
-                    let mut inputs: [Reg; 3] = [0; 3];
-                    for (slot, a) in inputs.iter_mut().zip(self.inputs_of(i)) {
-                        *slot = regs.of(self.same[a] as usize);
-                    }
-                    tape.ops()[i].with_registers(r, inputs)
-                }
+            let op = if self.args[i][0] == CONSTANT {
+                let value = consts.find(|c| c.0 as usize == i).map_or(0.0, |c| c.1);
+                Op::Const { out: r, value }
+            } else {
+                let args = self.args[i];
+                let inputs = args.map(|a| if a < CONSTANT { regs.of(a as usize) } else { 0 });
+                regs.release(i, args.iter().take_while(|&&a| a < CONSTANT).map(|&a| a as usize));
+                tape.ops()[i].with_registers(r, inputs)
             };
             ops.push(op);
             spans.push(tape.span(i));
-            if self.fate[i] == Fate::Keep {
-                regs.release(i, self.inputs_of(i).map(|a| self.same[a] as usize));
-            }
         }
         Some(tape.with_ops(ops, spans, regs.count()))
+    }
+}
+
+/// The fate of `op` in the box, from the sound intervals of its inputs in
+/// `regs` (read before the op writes its output).
+fn decide(tape: &Tape, op: &Op, regs: &[SoundInterval]) -> Fate {
+    let reg = |r: Reg| regs[usize::from(r)];
+    let both = |a: Reg, b: Reg| (reg(a).sound && reg(b).sound).then(|| (reg(a).v, reg(b).v));
+    match *op {
+        Op::Binary {
+            op: op @ (BinaryOp::Min | BinaryOp::Max),
+            a,
+            b,
+            ..
+        } => {
+            let Some((a, b)) = both(a, b) else { return Fate::Keep };
+            let (first, second) = match op {
+                BinaryOp::Min => (a.hi <= b.lo, b.hi <= a.lo),
+                _ => (a.lo >= b.hi, b.lo >= a.hi),
+            };
+            pick([(first, Fate::Input(0)), (second, Fate::Input(1))])
+        }
+        Op::BinaryImm {
+            op: op @ (BinaryOp::Min | BinaryOp::Max),
+            a,
+            imm,
+            ..
+        } if reg(a).sound => {
+            let a = reg(a).v;
+            let (operand, constant) = match op {
+                BinaryOp::Min => (a.hi <= imm, a.lo >= imm),
+                _ => (a.lo >= imm, a.hi <= imm),
+            };
+            pick([(operand, Fate::Input(0)), (constant, Fate::Const(imm))])
+        }
+        Op::Blend { op, a, b, k, .. } => {
+            // Where |a - b| >= k the blend is exactly min (smin) or max
+            // (smax). The relative margin makes the float difference at
+            // every point at least k: `fl(b - a) >= fl(b.lo - a.hi)` by
+            // monotone rounding.
+            let Some((a, b)) = both(a, b) else { return Fate::Keep };
+            let apart = |low: Interval, high: Interval| high.lo - low.hi >= k * (1.0 + 1e-9);
+            let (first, second) = match op {
+                BlendOp::SMin => (apart(a, b), apart(b, a)),
+                BlendOp::SMax => (apart(b, a), apart(a, b)),
+            };
+            pick([(first, Fate::Input(0)), (second, Fate::Input(1))])
+        }
+        Op::Blobs { x, y, z, index, .. } if [x, y, z].iter().all(|&r| reg(r).sound) => {
+            let lo = [x, y, z].map(|r| reg(r).v.lo);
+            let hi = [x, y, z].map(|r| reg(r).v.hi);
+            // No support meets the box: the sum is 0 at every point of it.
+            if tape.blob_sets()[index as usize].meets_any(lo, hi) {
+                Fate::Keep
+            } else {
+                Fate::Const(0.0)
+            }
+        }
+        _ => Fate::Keep,
     }
 }
 

@@ -634,11 +634,12 @@ pub(crate) fn stats_json(out: &RenderOutput, loaded: &Loaded, chosen: &ChosenBou
 /// more than [`BUILD_QUIET`] (large `--local-cells` grids take minutes),
 /// at most every [`BUILD_EVERY`], and its time once built.
 fn build_progress_line() -> BuildProgress {
-    let start = std::time::Instant::now();
+    // The build's first report: it may start after the first preview.
+    let start = std::sync::OnceLock::new();
     // Milliseconds since `start` of the last line shown (0: none yet).
     let shown = AtomicU64::new(0);
     BuildProgress(Arc::new(move |share: f64| {
-        let now = start.elapsed();
+        let now = start.get_or_init(std::time::Instant::now).elapsed();
         let ms = now.as_millis() as u64;
         let last = shown.load(Ordering::Relaxed);
         if share >= 1.0 {

@@ -61,6 +61,14 @@ fn apply<T: TapeValue>(tape: &Tape, op: &Op, inputs: &[T::Input; 3], reg: impl F
     }
 }
 
+/// The value of `op` (an op of `tape`) reading the register file `regs`:
+/// one step of [`run`], for a caller that runs its own loop (the pruner
+/// looks at an op's inputs before the op writes its output).
+#[inline(always)]
+pub fn apply_op<T: TapeValue>(tape: &Tape, op: &Op, inputs: &[T::Input; 3], regs: &[T]) -> T {
+    apply(tape, op, inputs, |a| regs[usize::from(a)])
+}
+
 /// Runs `tape` on `inputs` in the register file `regs` (grown as needed),
 /// calling `inspect(i, value)` after op `i`; returns the output.
 pub fn run<T: TapeValue>(

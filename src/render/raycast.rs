@@ -4,7 +4,7 @@ use crate::render::error::RenderError;
 use crate::render::field::Field;
 use crate::render::frame::RenderOutput;
 use crate::render::march::{run_rays, RayMarch};
-use crate::render::setup::context::Ctx;
+use crate::render::setup::context::{Ctx, Grids};
 use crate::render::setup::options::{Method, RenderOptions};
 use crate::render::setup::scene::Scene;
 use crate::render::shading::image::shade_final;
@@ -15,7 +15,7 @@ use rayon::prelude::*;
 /// rays stepped together (one batched round per step) with the shared hit rule.
 /// A stop leaves unfinished pixels as background and `complete: false`.
 pub(crate) fn render(field: &dyn Field, scene: &Scene, opts: &RenderOptions) -> Result<RenderOutput, RenderError> {
-    let ctx = Ctx::new(field, scene, opts)?;
+    let ctx = Ctx::new(field, scene, opts, Grids::Planned)?;
     let mut px = Pixels::new(&ctx)?;
     let mut rays = Vec::new();
     rays.try_reserve_exact(ctx.len()).map_err(|e| RenderError::TooLarge {

@@ -148,6 +148,18 @@ impl LocalBounds {
         refine: &dyn Fn(&Active) -> u32,
         build: &Build,
     ) -> Option<LocalBounds> {
+        let (grid, cells) = Self::grid(field, lipschitz, cells, build)?;
+        Some(grid.with_fine(field, &cells, refine, build))
+    }
+
+    /// [`Self::build_with`] without fine cells (nor the look at the cells
+    /// where f may vanish that chooses them).
+    pub fn build_without_fine(field: &dyn Field, lipschitz: f64, cells: u32, build: &Build) -> Option<LocalBounds> {
+        Self::grid(field, lipschitz, cells, build).map(|(grid, _)| grid)
+    }
+
+    /// The grid without fine cells, and its cells' own facts.
+    fn grid(field: &dyn Field, lipschitz: f64, cells: u32, build: &Build) -> Option<(LocalBounds, Vec<CellFacts>)> {
         let (lo, hi) = field.bounds();
         let n = cells.max(1) as usize;
         let size = (hi - lo) / n as f64;
@@ -192,22 +204,9 @@ impl LocalBounds {
             .par_chunks(levels)
             .map(|h| h.iter().take_while(|h| !h.may_vanish).count() as u8)
             .collect();
-        let coarse = Coarse {
-            lo,
-            hi,
-            n,
-            cells: &cells,
-        };
-        let fine = Fine::build(
-            field,
-            lipschitz,
-            &coarse,
-            refine(&Active::of(field, coarse.cells, box_of)) as usize,
-            build,
-        );
         let extent = hi - lo;
         let scale = DVec3::select(extent.cmpgt(DVec3::ZERO), n as f64 / extent, DVec3::ZERO);
-        Some(LocalBounds {
+        let grid = LocalBounds {
             lo,
             hi,
             n,
@@ -218,8 +217,38 @@ impl LocalBounds {
             reach,
             facts,
             quiet,
-            fine,
-        })
+            fine: None,
+        };
+        Some((grid, cells))
+    }
+
+    /// The grid with `m^3` fine cells in each cell where f may vanish, `m =
+    /// refine(those cells)` (none if `m < 2`); `cells` are its cells' own
+    /// facts ([`Self::cell_facts`]).
+    fn with_fine(
+        mut self,
+        field: &dyn Field,
+        cells: &[CellFacts],
+        refine: &dyn Fn(&Active) -> u32,
+        build: &Build,
+    ) -> Self {
+        let (lo, hi, n) = (self.lo, self.hi, self.n);
+        let coarse = Coarse { lo, hi, n, cells };
+        let active = Active::of(field, cells, |i| grid_cell_box(lo, hi, n, i));
+        self.fine = Fine::build(field, self.lipschitz, &coarse, refine(&active) as usize, build);
+        self
+    }
+
+    /// The grid with fine cells as [`Self::build_with`] adds them, for a
+    /// grid built without.
+    pub fn refined(self, field: &dyn Field, refine: &dyn Fn(&Active) -> u32, build: &Build) -> Self {
+        let cells = self.cell_facts();
+        self.with_fine(field, &cells, refine, build)
+    }
+
+    /// Every cell's own facts (its narrowest neighbourhood's), in cell order.
+    fn cell_facts(&self) -> Vec<CellFacts> {
+        self.facts.iter().step_by(self.reach.len()).copied().collect()
     }
 
     /// Bytes a grid of `cells^3` cells takes while being built (its

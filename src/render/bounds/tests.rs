@@ -1009,3 +1009,42 @@ fn cells_built_on_pruned_tapes_hold_and_are_no_looser() {
         }
     }
 }
+
+#[test]
+fn fine_cells_added_later_are_the_fine_cells_of_a_whole_build() {
+    let s = surface(CLEBSCH);
+    let field = TapeField::new(&s);
+    let l = global(&s);
+    let build = crate::render::bounds::cell::Build {
+        cancelled: &|| false,
+        progress: &|_| {},
+        prune: true,
+    };
+    let whole = LocalBounds::build_with(&field, l, 8, &|_| 2, &build).expect("local bounds");
+    let bare = LocalBounds::build_without_fine(&field, l, 8, &build).expect("local bounds");
+    assert_eq!((bare.refine(), bare.refined_cells()), (1, 0), "no fine cells");
+    let later = bare.clone().refined(&field, &|_| 2, &build);
+    assert!(whole.refined_cells() > 0);
+    assert_eq!(
+        (later.refine(), later.refined_cells()),
+        (whole.refine(), whole.refined_cells())
+    );
+    let mut rng = Rng::new(3);
+    let mut f = PointEval::new(&s.tape);
+    let (mut finer, mut points) = (0, 0);
+    for _ in 0..2000 {
+        let p = DVec3::from_array(rng.point(s.bounds.lo, s.bounds.hi));
+        let v = f.eval(p.to_array()).abs();
+        if !v.is_finite() {
+            continue;
+        }
+        points += 1;
+        let (a, b) = (whole.empty_radius(p, v), later.empty_radius(p, v));
+        assert_eq!(a.to_bits(), b.to_bits(), "at {p}: {a} against {b}");
+        finer += usize::from(b > bare.empty_radius(p, v));
+    }
+    assert!(
+        points > 1000 && finer > 0,
+        "the fine cells changed no radius of {points}"
+    );
+}

@@ -77,6 +77,21 @@ impl MarchParams {
         self
     }
 
+    /// The local bounds in use, if any.
+    pub fn local_bounds(&self) -> Option<&LocalBounds> {
+        self.local.as_deref()
+    }
+
+    /// Uses `local` from now on in place of the local bounds held (the
+    /// marchers' states hold no fact of the old ones, only empty distances,
+    /// which stay true), with the longest segment its cells set.
+    pub fn replace_local(&mut self, local: LocalBounds) {
+        if self.segment_cost > 0 {
+            self.max_segment = local.cell_size().min_element();
+        }
+        self.local = Some(Arc::new(local));
+    }
+
     /// The same parameters with segment tests for crawling rays, whose jets
     /// cost `jet_cost` units ([`Field::local_cost`](crate::render::Field::local_cost)) each; only with local
     /// bounds, whose cells set the longest segment.

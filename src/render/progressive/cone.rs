@@ -42,7 +42,8 @@ pub(crate) struct Cone {
     pub d: f64,
     /// Evaluations spent on this cone and its ancestors.
     pub steps: u32,
-    /// Whether it is one of the first, coarsest samples.
+    /// Whether it is one of the first, coarsest samples, still settling
+    /// (not yet held back from a split by a pending grid).
     pub coarse: bool,
     /// State after the latest step.
     pub state: ConeState,

@@ -13,7 +13,7 @@ use crate::render::frame::{Frame, RenderOutput};
 use crate::render::march::{Outcome, RayMarch};
 use crate::render::progressive::cone::{Cone, ConeState};
 use crate::render::rounds::{eval_round_by_tape, CHUNK};
-use crate::render::setup::context::Ctx;
+use crate::render::setup::context::{Ctx, Grids};
 use crate::render::setup::options::{Method, Rect, RenderOptions};
 use crate::render::setup::scene::Scene;
 use crate::render::shading::image::shade_final;
@@ -82,7 +82,7 @@ struct RoundScratch {
 impl<'f> ProgressiveRender<'f> {
     /// Validates the setting and lays out the first grid of samples (no evaluation yet).
     pub fn new(field: &'f dyn Field, scene: &Scene, opts: &RenderOptions) -> Result<Self, RenderError> {
-        let ctx = Ctx::new(field, scene, opts)?;
+        let ctx = Ctx::new(field, scene, opts, Grids::CoarseFirst)?;
         let px = Pixels::new(&ctx)?;
         let (w, h, s) = (opts.width, opts.height, opts.initial_size);
         let count = w.div_ceil(s) as usize * h.div_ceil(s) as usize;
@@ -130,6 +130,13 @@ impl<'f> ProgressiveRender<'f> {
             self.stopped = true;
             return false;
         }
+        if self.ctx.grid_pending() && self.preview_ready() {
+            // The preview is out: now the planned grid of local bounds, for
+            // the rest of the render. The moment depends on the samples'
+            // states only, so every machine switches at the same pass.
+            self.ctx.finish_grid();
+            self.release_before_grid();
+        }
         self.passes += 1;
         if self.live() == 0 {
             self.shading_pass();
@@ -146,6 +153,7 @@ impl<'f> ProgressiveRender<'f> {
                 if !self.queues.waiting.is_empty() {
                     self.release_waiting();
                 } else if self.queues.held_cones.is_empty() && self.queues.held_rays.is_empty() {
+                    // Nothing marches (cones may wait for the planned grid).
                     break;
                 } else {
                     self.release_held();
@@ -164,6 +172,7 @@ impl<'f> ProgressiveRender<'f> {
                 .iter()
                 .chain(&self.queues.held_cones)
                 .chain(&self.queues.waiting)
+                .chain(&self.queues.before_grid)
                 .flat_map(|c| [c.tapes.far, c.tapes.near]);
             let rays = self
                 .queues
@@ -256,6 +265,7 @@ impl<'f> ProgressiveRender<'f> {
         self.queues.cones.len()
             + self.queues.held_cones.len()
             + self.queues.waiting.len()
+            + self.queues.before_grid.len()
             + self.queues.rays.len()
             + self.queues.held_rays.len()
     }
@@ -286,6 +296,7 @@ impl<'f> ProgressiveRender<'f> {
         for cone in moved.drain(..) {
             match cone.state {
                 ConeState::Background => self.background(&cone),
+                _ if self.ctx.grid_pending() => self.queues.before_grid.push(cone),
                 _ if cone.rect.w <= 2 && cone.rect.h <= 2 && self.marching_rays() >= self.queues.ray_cap => {
                     self.queues.waiting.push(cone)
                 }
@@ -379,6 +390,7 @@ impl<'f> ProgressiveRender<'f> {
             .iter()
             .chain(&self.queues.held_cones)
             .chain(&self.queues.waiting)
+            .chain(&self.queues.before_grid)
             .map(|c| (c.rect, c.point(mp.eye), c.axis))
             .chain(self.queues.rays.iter().chain(&self.queues.held_rays).map(|r| {
                 let (x, y) = self.ctx.pixel(r.id);

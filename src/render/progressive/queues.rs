@@ -4,7 +4,7 @@
 
 use super::ProgressiveRender;
 use crate::render::march::RayMarch;
-use crate::render::progressive::cone::Cone;
+use crate::render::progressive::cone::{Cone, ConeState};
 use crate::render::progressive::SETTLE_STEPS;
 use crate::render::setup::options::Rect;
 
@@ -25,6 +25,11 @@ pub(super) struct Queues {
     /// Cones that would split into pixel rays, waiting for fewer marching
     /// rays than `ray_cap`.
     pub waiting: Vec<Cone>,
+    /// Cones that would split before the render's planned grid of local
+    /// bounds is built: they split by its facts once it is (so that the
+    /// coarse first grid's weaker bounds do not split them early, which
+    /// would cost their descendants' steps for the rest of the render).
+    pub before_grid: Vec<Cone>,
     /// Most pixel rays marching at once ([`RAY_CAP`]).
     pub ray_cap: usize,
     pub rays: Vec<RayMarch>,
@@ -41,6 +46,7 @@ impl Queues {
             cones,
             held_cones: Vec::new(),
             waiting: Vec::new(),
+            before_grid: Vec::new(),
             ray_cap: RAY_CAP,
             rays: Vec::new(),
             held_rays: Vec::new(),
@@ -114,6 +120,18 @@ impl ProgressiveRender<'_> {
     /// march once the regions are done.
     pub(super) fn marching_rays(&self) -> usize {
         self.queues.rays.len()
+    }
+
+    /// The cones that waited for the planned grid march again, and split
+    /// if its bounds say so at their next step.
+    pub(super) fn release_before_grid(&mut self) {
+        for mut cone in std::mem::take(&mut self.queues.before_grid) {
+            cone.state = ConeState::March;
+            // It wanted to split, which is settled for the preview: no
+            // longer a first sample that marches outside the regions.
+            cone.coarse = false;
+            self.push_cone(cone);
+        }
     }
 
     /// Splits waiting cones into their pixel rays while fewer than

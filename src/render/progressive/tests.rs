@@ -105,6 +105,7 @@ fn regions_refine_first_and_the_rest_waits() {
         .queues
         .cones
         .iter()
+        .chain(&pr.queues.before_grid)
         .filter(|c| !c.rect.intersects(&region))
         .map(|c| (c.rect, c.r, c.steps))
         .collect();
@@ -136,4 +137,36 @@ fn regions_refine_first_and_the_rest_waits() {
     let plain = crate::render::render(&field, &scene, &opts, None).unwrap();
     assert_eq!(steered.hit, plain.hit);
     assert_eq!(steered.image, plain.image);
+}
+
+#[test]
+fn the_first_preview_comes_before_the_planned_grid_and_splits_wait_for_it() {
+    let src = "bounds [-1.4, -1.4, -1.4] .. [1.4, 1.4, 1.4]; surface x^4 + y^4 + z^4 - (x^2 + y^2 + z^2) + 0.3;";
+    let surface = crate::compile::compile_source(src).expect("compiles");
+    let field = crate::render::TapeField::new(&surface);
+    let scene = Scene::new(Camera::new(DVec3::new(0.3, 0.8, 4.0), DVec3::ZERO, 40.0));
+    let mut opts = RenderOptions::new(96, 72, 10.0);
+    opts.local_cells = Some(24);
+    let mut pr = ProgressiveRender::new(&field, &scene, &opts).unwrap();
+    assert!(pr.ctx.grid_pending(), "a coarse grid first");
+    assert_eq!(pr.ctx.local_cells, 8);
+    while !pr.preview_ready() {
+        assert!(pr.step());
+        // No sample split on the coarse grid's bounds: they wait.
+        assert!(pr.queues.rays.is_empty() && pr.queues.cones.iter().all(|c| c.coarse));
+    }
+    assert!(pr.ctx.grid_pending(), "the preview was ready before the planned grid");
+    assert!(!pr.queues.before_grid.is_empty());
+    let waited = pr.queues.before_grid.len();
+    assert!(pr.step());
+    assert!(!pr.ctx.grid_pending() && pr.queues.before_grid.is_empty());
+    assert_eq!(pr.ctx.local_cells, 24);
+    let steps_before = pr.ctx.field.count();
+    while pr.step() {}
+    let out = pr.into_output();
+    assert!(out.stats.complete && out.stats.local_cells == 24 && out.stats.evaluations > steps_before);
+    // The same hits as the ray caster, which builds the planned grid at once.
+    opts.method = crate::render::Method::Raycast;
+    let cast = crate::render::render(&field, &scene, &opts, None).unwrap();
+    assert_eq!(out.hit, cast.hit, "{waited} samples waited");
 }

@@ -41,6 +41,34 @@ pub(crate) struct Ctx<'f> {
     pub opts: RenderOptions,
     /// Clock and stop conditions.
     pub stop: Stop,
+    /// What is still to build of the planned grid of local bounds.
+    pending: Option<Pending>,
+}
+
+/// Cells per axis of the first grid of a [`Grids::CoarseFirst`] render: a
+/// 64th or less of the planned grid's jets, so the first preview comes
+/// soon.
+const FIRST_CELLS: u32 = 8;
+
+/// What a [`Grids::CoarseFirst`] render still has to build of its planned
+/// grid of local bounds.
+#[derive(Clone, Copy, Debug)]
+enum Pending {
+    /// The planned grid, finer than the first.
+    Grid(Plan),
+    /// The fine cells of the planned grid, which is the first.
+    Fine(Plan),
+}
+
+/// Which grids of local bounds a render builds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Grids {
+    /// The planned grid, before anything is marched.
+    Planned,
+    /// A coarse grid of [`FIRST_CELLS`] per axis, without fine cells,
+    /// first; the planned one when [`Ctx::finish_grid`] is called (the
+    /// progressive render calls it once its first preview is ready).
+    CoarseFirst,
 }
 
 /// Refuses a grid of local bounds larger than the memory the system has
@@ -72,7 +100,7 @@ fn available_memory() -> Option<u64> {
 
 impl<'f> Ctx<'f> {
     /// Validates everything and starts the clock.
-    pub fn new(field: &'f dyn Field, scene: &Scene, opts: &RenderOptions) -> Result<Self, RenderError> {
+    pub fn new(field: &'f dyn Field, scene: &Scene, opts: &RenderOptions, grids: Grids) -> Result<Self, RenderError> {
         opts.validate()?;
         scene.validate()?;
         let (lo, hi) = field.bounds();
@@ -93,69 +121,17 @@ impl<'f> Ctx<'f> {
             .max(scene.camera.eye.distance(lo))
             .max(f64::MIN_POSITIVE);
         let stop = Stop::new(opts.time_limit, opts.cancel.clone());
-        let mut mp = MarchParams::new(opts.lipschitz, (lo, hi), view.eye, opts.max_steps);
-        let (mut bound, mut bound_build_s, mut local_cells) = (BoundMode::Global, 0.0, 0);
-        let (mut local_refine, mut refined_cells) = (0, 0);
+        let mp = MarchParams::new(opts.lipschitz, (lo, hi), view.eye, opts.max_steps);
         // Counted from here on: the local bounds' probe of f is evaluations too.
         let counting = CountingField::new(field);
-        if opts.bound == BoundMode::Local {
-            // The whole image's: every part of it gets the same grid.
-            let pixels = full_width as usize * full_height as usize;
-            let plan = match (opts.local_cells, opts.local_refine) {
-                (Some(cells), Some(_)) => Plan { cells, budget: 0.0 },
-                (cells, _) => {
-                    let plan = crate::render::bounds::plan::plan(
-                        &counting,
-                        crate::render::bounds::local::DEFAULT_CELLS,
-                        pixels,
-                        opts.lipschitz,
-                    );
-                    Plan {
-                        cells: cells.unwrap_or(plan.cells),
-                        ..plan
-                    }
-                }
-            };
-            let cells = plan.cells;
-            check_grid_memory(cells)?;
-            let cost = counting.local_cost();
-            let refine = |active: &Active| {
-                opts.local_refine
-                    .unwrap_or_else(|| crate::render::bounds::plan::affordable_refine(&plan, cost, active))
-            };
-            // The cells' jets take most of a build; their merges into
-            // neighbourhoods, the last tenth shown, the rest.
-            let report = |share: f64| {
-                if let Some(p) = &opts.build_progress {
-                    (p.0)(share);
-                }
-            };
-            let progress = |share: f64| report(0.9 * share);
-            let cancelled = || stop.should_stop();
-            let build = Build {
-                cancelled: &cancelled,
-                progress: &progress,
-                prune: opts.prune,
-            };
-            let built = LocalBounds::build_with(&counting, opts.lipschitz, cells, &refine, &build);
-            report(1.0);
-            if let Some(local) = built {
-                (local_refine, refined_cells) = (local.refine() as u32, local.refined_cells() as u64);
-                mp = mp.with_local(local);
-                if opts.segments {
-                    mp = mp.with_segments(cost);
-                }
-                (bound, bound_build_s, local_cells) = (BoundMode::Local, stop.elapsed_s(), cells);
-            }
-        }
-        Ok(Self {
+        let mut ctx = Self {
             field: counting,
             view,
-            bound_build_s,
-            local_cells,
-            local_refine,
-            refined_cells,
-            bound,
+            bound_build_s: 0.0,
+            local_cells: 0,
+            local_refine: 0,
+            refined_cells: 0,
+            bound: BoundMode::Global,
             mp,
             lighting: Lighting::new(scene, lo, hi),
             footprint: Footprint {
@@ -164,9 +140,145 @@ impl<'f> Ctx<'f> {
             },
             opts: opts.clone(),
             stop,
-        })
+            pending: None,
+        };
+        if opts.bound == BoundMode::Local {
+            let plan = ctx.plan_grid();
+            check_grid_memory(plan.cells)?;
+            let first = Plan {
+                cells: FIRST_CELLS,
+                budget: 0.0,
+            };
+            match grids {
+                Grids::CoarseFirst if plan.cells > FIRST_CELLS => {
+                    ctx.build_grid(first, Some(1), false);
+                    ctx.pending = Some(Pending::Grid(plan));
+                }
+                Grids::CoarseFirst if plan.cells == FIRST_CELLS && opts.local_refine != Some(1) => {
+                    ctx.build_grid(first, Some(1), false);
+                    ctx.pending = Some(Pending::Fine(plan));
+                }
+                _ => ctx.build_grid(plan, opts.local_refine, true),
+            }
+            if ctx.bound == BoundMode::Local {
+                // The plan's sampling of f is part of the build.
+                ctx.bound_build_s = ctx.stop.elapsed_s();
+            }
+        }
+        Ok(ctx)
     }
 
+    /// How fine a grid of local bounds the options and the field ask for.
+    fn plan_grid(&self) -> Plan {
+        let opts = &self.opts;
+        let (full_width, full_height) = opts.full_size();
+        // The whole image's: every part of it gets the same grid.
+        let pixels = full_width as usize * full_height as usize;
+        match (opts.local_cells, opts.local_refine) {
+            (Some(cells), Some(_)) => Plan { cells, budget: 0.0 },
+            (cells, _) => {
+                let plan = crate::render::bounds::plan::plan(
+                    &self.field,
+                    crate::render::bounds::local::DEFAULT_CELLS,
+                    pixels,
+                    opts.lipschitz,
+                );
+                Plan {
+                    cells: cells.unwrap_or(plan.cells),
+                    ..plan
+                }
+            }
+        }
+    }
+
+    /// Builds the grid of `plan` (`refine` fine cells per cell if given, else
+    /// as the plan affords) and marches with it from now on; keeps the
+    /// bounds held if the field has no local bounds or the render stopped.
+    /// Only the planned grid's build is `reported` to the options' progress
+    /// line: the first, coarse one is too short to show.
+    fn build_grid(&mut self, plan: Plan, refine: Option<u32>, reported: bool) {
+        let start = self.stop.elapsed_s();
+        let cost = self.field.local_cost();
+        let refine_given = refine;
+        let refine = |active: &Active| {
+            refine.unwrap_or_else(|| crate::render::bounds::plan::affordable_refine(&plan, cost, active))
+        };
+        let opts = &self.opts;
+        // The cells' jets take most of a build; their merges into
+        // neighbourhoods, the last tenth shown, the rest.
+        let report = |share: f64| {
+            if let Some(p) = opts.build_progress.as_ref().filter(|_| reported) {
+                (p.0)(share);
+            }
+        };
+        let progress = |share: f64| report(0.9 * share);
+        let stop = &self.stop;
+        let cancelled = || stop.should_stop();
+        let build = Build {
+            cancelled: &cancelled,
+            progress: &progress,
+            prune: opts.prune,
+        };
+        let built = match refine_given {
+            Some(1) => LocalBounds::build_without_fine(&self.field, opts.lipschitz, plan.cells, &build),
+            _ => LocalBounds::build_with(&self.field, opts.lipschitz, plan.cells, &refine, &build),
+        };
+        report(1.0);
+        if let Some(local) = built {
+            (self.local_refine, self.refined_cells) = (local.refine() as u32, local.refined_cells() as u64);
+            if self.bound == BoundMode::Local {
+                self.mp.replace_local(local);
+            } else {
+                self.mp = self.mp.clone().with_local(local);
+                if opts.segments {
+                    self.mp = self.mp.clone().with_segments(cost);
+                }
+            }
+            (self.bound, self.local_cells) = (BoundMode::Local, plan.cells);
+        }
+        self.bound_build_s += self.stop.elapsed_s() - start;
+    }
+
+    /// True while the grid of local bounds that the render plans is not
+    /// built yet ([`Grids::CoarseFirst`]).
+    pub fn grid_pending(&self) -> bool {
+        self.pending.is_some()
+    }
+
+    /// Builds the planned grid of local bounds, if still pending, and
+    /// marches with it from now on.
+    pub fn finish_grid(&mut self) {
+        match self.pending.take() {
+            Some(Pending::Grid(plan)) => self.build_grid(plan, self.opts.local_refine, true),
+            Some(Pending::Fine(plan)) => self.refine_grid(plan),
+            None => {}
+        }
+    }
+
+    /// Adds to the grid in use the fine cells that `plan` affords (or the
+    /// options ask for).
+    fn refine_grid(&mut self, plan: Plan) {
+        let Some(local) = self.mp.local_bounds().cloned() else {
+            return;
+        };
+        let start = self.stop.elapsed_s();
+        let cost = self.field.local_cost();
+        let asked = self.opts.local_refine;
+        let refine = |active: &Active| {
+            asked.unwrap_or_else(|| crate::render::bounds::plan::affordable_refine(&plan, cost, active))
+        };
+        let stop = &self.stop;
+        let cancelled = || stop.should_stop();
+        let build = Build {
+            cancelled: &cancelled,
+            progress: &|_| {},
+            prune: self.opts.prune,
+        };
+        let local = local.refined(&self.field, &refine, &build);
+        (self.local_refine, self.refined_cells) = (local.refine() as u32, local.refined_cells() as u64);
+        self.mp.replace_local(local);
+        self.bound_build_s += self.stop.elapsed_s() - start;
+    }
     /// Number of pixels.
     pub fn len(&self) -> usize {
         self.opts.width as usize * self.opts.height as usize

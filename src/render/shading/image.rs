@@ -62,6 +62,7 @@ pub(crate) fn shade_final(ctx: &Ctx, px: &mut Pixels, extras: bool) -> (RgbImage
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::render::setup::context::Grids;
     use crate::render::shading::lighting::facing_normal;
     use crate::render::shading::pixels::sphere_hits;
     use crate::render::testutil::sdf_sphere;
@@ -76,7 +77,13 @@ mod tests {
         let eye = DVec3::new(0.4, 0.7, 2.6);
         let scene = Scene::new(Camera::new(eye, DVec3::ZERO, 60.0));
         let field = sdf_sphere(DVec3::ZERO, 1.0);
-        let ctx = Ctx::new(&field, &scene, &RenderOptions::new(w as u32, h as u32, 1.0)).expect("context");
+        let ctx = Ctx::new(
+            &field,
+            &scene,
+            &RenderOptions::new(w as u32, h as u32, 1.0),
+            Grids::Planned,
+        )
+        .expect("context");
         let mut px = sphere_hits(&ctx, eye);
         let (image, complete) = shade_final(&ctx, &mut px, true);
         assert!(complete);

@@ -135,6 +135,7 @@ fn neighbours_normal(ctx: &Ctx, px: &Pixels, i: usize) -> Option<DVec3> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::render::setup::context::Grids;
     use crate::render::shading::pixels::sphere_hits;
     use crate::render::testutil::sdf_sphere;
     use crate::render::{Camera, Field, RenderOptions, Scene, TapeField};
@@ -160,7 +161,7 @@ mod tests {
         let eye = DVec3::new(0.4, 0.7, 4.0);
         let scene = Scene::new(Camera::new(eye, DVec3::ZERO, 40.0));
         let field = FlatGradient(sdf_sphere(DVec3::ZERO, 1.0));
-        let ctx = Ctx::new(&field, &scene, &RenderOptions::new(w, h, 1.0)).expect("context");
+        let ctx = Ctx::new(&field, &scene, &RenderOptions::new(w, h, 1.0), Grids::Planned).expect("context");
         let mut px = sphere_hits(&ctx, eye);
         ensure_normals(&ctx, &mut px);
         let mut checked = 0;
@@ -203,7 +204,7 @@ mod tests {
         let field = TapeField::new(&surface);
         let scene = crate::render::scene_of(&surface, 96, 72);
         let out = crate::render::render(&field, &scene, &RenderOptions::new(96, 72, 1.0), None).expect("renders");
-        let ctx = Ctx::new(&field, &scene, &RenderOptions::new(96, 72, 1.0)).expect("context");
+        let ctx = Ctx::new(&field, &scene, &RenderOptions::new(96, 72, 1.0), Grids::Planned).expect("context");
         let pixels: Vec<usize> = (0..ctx.len()).filter(|&i| out.hit[i]).collect();
         let points: Vec<DVec3> = pixels
             .iter()
