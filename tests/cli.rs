@@ -479,6 +479,41 @@ fn a_surface_undefined_everywhere_is_named_by_check_and_render() {
 }
 
 #[test]
+fn a_render_that_hits_nothing_says_why() {
+    const BLANK: &str = "warning: the render hit nothing: ";
+    let outside = TempFile::new(
+        "outside.imp",
+        "bounds [-1, -1, -1] .. [1, 1, 1];\nsurface length(p - [5, 0, 0]) - 1;\n",
+    );
+    let e = render_stderr(outside.path());
+    assert!(e.contains(BLANK) && e.contains("f > 0 all over the bounds box"), "{e}");
+    let inside = TempFile::new(
+        "inside.imp",
+        "bounds [-1, -1, -1] .. [1, 1, 1];\nsurface length(p) - 9;\n",
+    );
+    let e = render_stderr(inside.path());
+    assert!(e.contains(BLANK) && e.contains("f < 0 all over"), "{e}");
+    // Looking away from the box.
+    let png = std::env::temp_dir().join(format!("imp-away-{}.png", std::process::id()));
+    let away = &["--eye", "0,0,10", "--target", "0,0,20", "--size", "32x24", "-o"];
+    let o = imp(
+        &[&["render", "examples/sphere.imp"], &away[..], &[png.to_str().unwrap()]].concat(),
+        "",
+    );
+    let _ = std::fs::remove_file(&png);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("behind the camera or outside its view"),
+        "{}",
+        stderr(&o)
+    );
+    // A render that hits says nothing where stderr is no terminal.
+    let sphere = TempFile::new("hits.imp", "surface length(p) - 1;\n");
+    let e = render_stderr(sphere.path());
+    assert!(e.is_empty(), "{e}");
+}
+
+#[test]
 fn render_bound_flag_and_stats() {
     let f = TempFile::new(
         "torus4.imp",

@@ -7,8 +7,8 @@ use crate::json::Json;
 use crate::lipschitz::global_bound;
 use crate::render::{
     bound_search_options, is_stdout, render, scene_of, stage_depth_png, stage_png, stage_text, tiles, write_frame,
-    BoundMode, BuildProgress, Frame, Method, Rect, RenderError, RenderOptions, RenderOutput, Scene, TapeField, MAX_AA,
-    MAX_LOCAL_CELLS, MAX_LOCAL_REFINE,
+    BlankCause, BoundMode, BuildProgress, Frame, Method, Rect, RenderError, RenderOptions, RenderOutput, Scene,
+    TapeField, MAX_AA, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE,
 };
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -461,6 +461,9 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
         _ => out,
     };
     warn_of(&out, surface, &a.image);
+    if tile.is_none() && out.stats.complete && !out.hit.contains(&true) {
+        warn_blank(surface, &field, &scene, (w, h));
+    }
     // Every output is staged before any replaces its path: a failure (a
     // depth or stats path that cannot be written) leaves all as they were.
     let io = |e: RenderError| CliError::Io(e.to_string());
@@ -483,14 +486,50 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     for file in staged {
         file.commit().map_err(io)?;
     }
+    let to = match is_stdout(&a.output) {
+        true => "standard output".to_string(),
+        false => a.output.display().to_string(),
+    };
     if !out.stats.complete {
-        let to = match is_stdout(&a.output) {
-            true => "standard output".to_string(),
-            false => a.output.display().to_string(),
-        };
         errln!("stopped early: wrote the image so far to {to}");
+    } else if std::io::stderr().is_terminal() {
+        errln!("{}", summary(&to, &out));
     }
     Ok(0)
+}
+
+/// The line a finished render prints where stderr is a terminal: where
+/// the image went, its size, the time and the pixels that hit.
+fn summary(to: &str, out: &RenderOutput) -> String {
+    let (w, h) = out.image.dimensions();
+    let hits = out.hit.iter().filter(|&&h| h).count();
+    format!(
+        "wrote {to}: {w}x{h}, {:.2} s, {} hit pixels ({:.1} %)",
+        out.stats.total_s,
+        grouped(hits),
+        100.0 * hits as f64 / (f64::from(w) * f64::from(h)).max(1.0)
+    )
+}
+
+/// `n` with thin groups of three digits, as the docs write numbers.
+fn grouped(n: usize) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(' ');
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// The warning for a finished render that hit no pixel, with its likely
+/// cause (a field undefined everywhere has its own warning already).
+fn warn_blank(surface: &Surface, field: &TapeField, scene: &Scene, (w, h): (u32, u32)) {
+    if !crate::compile::undefined_everywhere(&surface.tape, &surface.bounds, 4096) {
+        errln!("{}", BlankCause::of(field, &scene.camera, w, h).warning());
+    }
 }
 
 /// Renders, with a progress line where stderr is a terminal and the

@@ -36,6 +36,7 @@
 //! # Ok(()) }
 //! ```
 
+mod blank;
 mod bounds;
 mod counting;
 mod error;
@@ -57,6 +58,7 @@ mod tests;
 mod testutil;
 pub mod tiles;
 
+pub use blank::BlankCause;
 pub use bounds::cell::CellFacts;
 pub use bounds::local::{Active, LocalBounds, DEFAULT_CELLS};
 pub use counting::CountingField;

@@ -168,6 +168,30 @@ impl View {
         self.dir_whole(x + fx, y + fy)
     }
 
+    /// How far the point `p` lies in front of the eye, along the view axis.
+    pub fn depth(&self, p: DVec3) -> f64 {
+        (p - self.eye).dot(self.forward)
+    }
+
+    /// The whole image's coordinates of the point `p` (as [`dir`](Self::dir)
+    /// takes them), or `None` when `p` is not in front of the eye.
+    pub fn project(&self, p: DVec3) -> Option<(f64, f64)> {
+        let d = p - self.eye;
+        let depth = self.depth(p);
+        if depth.is_nan() || depth <= 0.0 {
+            return None;
+        }
+        let (u, v) = (d.dot(self.right) / depth, d.dot(self.up) / depth);
+        let sx = (u / (self.tan_half * self.aspect) + 1.0) * 0.5 * self.width;
+        let sy = (1.0 - v / self.tan_half) * 0.5 * self.height;
+        Some((sx, sy))
+    }
+
+    /// The whole image's width and height in pixels.
+    pub fn size(&self) -> (f64, f64) {
+        (self.width, self.height)
+    }
+
     /// Width of one pixel at unit distance on the axis (the footprint grows as `t` times this).
     pub fn pixel_angle(&self) -> f64 {
         2.0 * self.tan_half / self.height
