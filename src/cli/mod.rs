@@ -129,6 +129,9 @@ pub struct CameraArgs {
     /// The vertical field of view in degrees, strictly between 0 and 180.
     #[arg(long, value_name = "DEG", value_parser = input::parse_fov)]
     pub fov: Option<f64>,
+    /// The direction that is up in the image, X,Y,Z (default: the file's, else +y).
+    #[arg(long, value_name = "X,Y,Z", value_parser = input::parse_point, allow_hyphen_values = true)]
+    pub up: Option<[f64; 3]>,
 }
 
 impl CameraArgs {
@@ -138,6 +141,7 @@ impl CameraArgs {
             eye: self.eye,
             target: self.target,
             fov: self.fov,
+            up: self.up,
         }
     }
 

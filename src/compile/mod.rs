@@ -404,7 +404,7 @@ impl Settings {
                 }
                 self.lipschitz = Some((k, e.span));
             }
-            StmtKind::Camera { eye, target, fov } => {
+            StmtKind::Camera { eye, target, fov, up } => {
                 self.once("camera", stmt.span)?;
                 let Some(eye) = eye else {
                     return Err(Diagnostic::new(stmt.span, "a camera needs an `eye` position"));
@@ -434,7 +434,20 @@ impl Settings {
                         Some(d)
                     }
                 };
-                self.camera = Some(CameraSpec { eye, target, fov });
+                let up = match up {
+                    None => None,
+                    Some(u) => {
+                        let v = vector(l, u, "the camera's up direction")?;
+                        if v == [0.0; 3] {
+                            return Err(Diagnostic::new(
+                                u.span,
+                                "the camera's up direction is zero: it points nowhere",
+                            ));
+                        }
+                        Some(v)
+                    }
+                };
+                self.camera = Some(CameraSpec { eye, target, fov, up });
             }
             StmtKind::Light { position, intensity } => {
                 let position = match vector(l, position, "the light position") {

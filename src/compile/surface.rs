@@ -47,10 +47,12 @@ pub struct CameraSpec {
     pub target: Option<[f64; 3]>,
     /// Vertical field of view in degrees (default 35).
     pub fov: Option<f64>,
+    /// The direction that is up in the image (default +y).
+    pub up: Option<[f64; 3]>,
 }
 
 /// A camera given outside the file (the command line's `--eye`, `--target`,
-/// `--fov`): each part given replaces the file's.
+/// `--fov`, `--up`): each part given replaces the file's.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct CameraOverride {
     /// Eye position.
@@ -59,6 +61,8 @@ pub struct CameraOverride {
     pub target: Option<[f64; 3]>,
     /// Vertical field of view in degrees.
     pub fov: Option<f64>,
+    /// The direction that is up in the image.
+    pub up: Option<[f64; 3]>,
 }
 
 impl CameraOverride {
@@ -70,15 +74,19 @@ impl CameraOverride {
             return Ok(file);
         }
         let Some(eye) = self.eye.or(file.map(|c| c.eye)) else {
-            return Err("--target and --fov need --eye where the file has no camera".into());
+            return Err("--target, --fov and --up need --eye where the file has no camera".into());
         };
         let spec = CameraSpec {
             eye,
             target: self.target.or(file.and_then(|c| c.target)),
             fov: self.fov.or(file.and_then(|c| c.fov)),
+            up: self.up.or(file.and_then(|c| c.up)),
         };
         if spec.target == Some(eye) {
             return Err("the camera's eye and target are the same point: it would look nowhere".into());
+        }
+        if spec.up == Some([0.0; 3]) {
+            return Err("the camera's up direction is zero: it points nowhere".into());
         }
         Ok(Some(spec))
     }

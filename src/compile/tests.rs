@@ -232,7 +232,8 @@ fn settings_are_read() {
         Some(CameraSpec {
             eye: [0.0, 1.0, 5.0],
             target: Some([0.0; 3]),
-            fov: Some(40.0)
+            fov: Some(40.0),
+            up: None,
         })
     );
     assert_eq!(s.lights.len(), 2);
@@ -658,6 +659,7 @@ fn a_camera_from_outside_replaces_the_parts_it_gives() {
         eye: [0.0, 0.0, 5.0],
         target: Some([0.0, 1.0, 0.0]),
         fov: Some(20.0),
+        up: None,
     });
     let none = CameraOverride::default();
     assert_eq!(none.apply(file), Ok(file));
@@ -682,4 +684,23 @@ fn a_camera_from_outside_replaces_the_parts_it_gives() {
         ..none
     };
     assert!(onto_target.apply(file).unwrap_err().contains("same point"));
+    let up = CameraOverride {
+        up: Some([0.0, 0.0, 1.0]),
+        ..none
+    };
+    assert_eq!(up.apply(file).unwrap().unwrap().up, Some([0.0, 0.0, 1.0]));
+    assert!(up.apply(None).unwrap_err().contains("need --eye"));
+    let zero = CameraOverride {
+        up: Some([0.0; 3]),
+        ..none
+    };
+    assert!(zero.apply(file).unwrap_err().contains("zero"));
+}
+
+#[test]
+fn a_camera_statement_takes_an_up_direction() {
+    let s = compile_source("camera eye [0, 0, 5] up [1, 0, 0]; surface length(p) - 1;").unwrap();
+    assert_eq!(s.camera.unwrap().up, Some([1.0, 0.0, 0.0]));
+    let e = compile_source("camera eye [0, 0, 5] up [0, 0, 0]; surface length(p) - 1;").unwrap_err();
+    assert!(e.message.contains("up direction is zero"), "{}", e.message);
 }

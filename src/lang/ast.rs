@@ -84,6 +84,8 @@ pub enum StmtKind {
         target: Option<Expr>,
         /// `fov` scalar, vertical, degrees.
         fov: Option<Expr>,
+        /// `up` vec3: the direction that is up in the image (default +y).
+        up: Option<Expr>,
     },
     /// `light POS [INTENSITY];`
     Light {

@@ -333,14 +333,61 @@ fn camera_inside_the_surface_sees_the_inner_wall() {
         assert!(out.hit.iter().all(|&h| h), "{method}");
         assert!(out.depth.iter().all(|t| (t - 1.5).abs() < 1e-3), "{method}");
     }
-    // Degenerate camera: eye == target looks along -z.
-    let camera = Camera::new(DVec3::new(0.0, 0.0, 1.9), DVec3::new(0.0, 0.0, 1.9), 40.0);
-    let out = run(
-        &sdf_sphere(DVec3::ZERO, 1.0),
-        &Scene::new(camera),
-        &options(32, 24, 1.0, Method::Progressive),
+}
+
+#[test]
+fn a_camera_that_looks_nowhere_is_an_error() {
+    let eye = DVec3::new(0.0, 0.0, 1.9);
+    let sphere = sdf_sphere(DVec3::ZERO, 1.0);
+    let looks = |camera: Camera| {
+        crate::render::render(
+            &sphere,
+            &Scene::new(camera),
+            &options(32, 24, 1.0, Method::Progressive),
+            None,
+        )
+    };
+    assert!(
+        matches!(looks(Camera::new(eye, eye, 40.0)), Err(RenderError::BadScene(_))),
+        "eye at the target"
     );
-    assert!(out.hit[12 * 32 + 16] && (out.depth[12 * 32 + 16] - 0.9).abs() < 1e-3);
+    let down = Camera::new(eye, DVec3::ZERO, 40.0);
+    assert!(
+        matches!(looks(down.with_up(Some(DVec3::Z))), Err(RenderError::BadScene(_))),
+        "up along the view"
+    );
+    assert!(matches!(
+        looks(down.with_up(Some(DVec3::ZERO))),
+        Err(RenderError::BadScene(_))
+    ));
+    // Looking along the default up (+y) is fine: the image's up is then -z or +z.
+    let out = looks(Camera::new(DVec3::new(0.0, 3.0, 0.0), DVec3::ZERO, 40.0)).expect("renders");
+    assert!(out.hit[12 * 32 + 16]);
+    // A given up turns the image: the sphere moved off the axis to +x shows
+    // on the right with up +y, at the bottom with up -x (away from +x).
+    let ball = sdf_sphere(DVec3::new(0.6, 0.0, 0.0), 0.3);
+    let side = |up| {
+        let out = crate::render::render(
+            &ball,
+            &Scene::new(down.with_up(up)),
+            &options(32, 24, 1.0, Method::Progressive),
+            None,
+        )
+        .unwrap();
+        let hits: Vec<(usize, usize)> = (0..out.hit.len())
+            .filter(|&i| out.hit[i])
+            .map(|i| (i % 32, i / 32))
+            .collect();
+        let n = hits.len().max(1) as f64;
+        (
+            hits.iter().map(|h| h.0 as f64).sum::<f64>() / n,
+            hits.iter().map(|h| h.1 as f64).sum::<f64>() / n,
+        )
+    };
+    let (x, y) = side(Some(DVec3::Y));
+    assert!(x > 20.0 && (y - 12.0).abs() < 2.0, "({x}, {y})");
+    let (x, y) = side(Some(DVec3::NEG_X));
+    assert!((x - 16.0).abs() < 2.0 && y > 16.0, "({x}, {y})");
 }
 
 #[test]

@@ -13,11 +13,16 @@ pub const ZOOM_STEP: f64 = 1.15;
 /// camera never looks straight down, where its up vector would flip.
 const MAX_PITCH_DEG: f64 = 89.0;
 
-/// A camera as yaw and pitch around its target at a distance.
+/// A camera as yaw and pitch around its target at a distance, in the frame
+/// whose vertical is the camera's up (+y unless given).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Orbit {
     target: DVec3,
-    /// Angle around +y from +z towards +x, degrees.
+    /// The camera's given up, if any.
+    up: Option<DVec3>,
+    /// Turns +y onto the up direction: the orbit's frame.
+    frame: glam::DQuat,
+    /// Angle around the vertical from the frame's +z towards its +x, degrees.
     yaw: f64,
     /// Elevation above the target, degrees.
     pitch: f64,
@@ -31,7 +36,9 @@ pub struct Orbit {
 impl Orbit {
     /// The orbit that reproduces `camera`.
     pub fn new(camera: &Camera) -> Self {
-        let offset = camera.eye - camera.target;
+        let vertical = camera.up.and_then(|u| u.try_normalize()).unwrap_or(DVec3::Y);
+        let frame = glam::DQuat::from_rotation_arc(DVec3::Y, vertical);
+        let offset = frame.inverse() * (camera.eye - camera.target);
         let distance = offset.length();
         let (distance, offset) = if distance.is_finite() && distance > 1e-9 {
             (distance, offset / distance)
@@ -40,6 +47,8 @@ impl Orbit {
         };
         Self {
             target: camera.target,
+            up: camera.up,
+            frame,
             yaw: offset.x.atan2(offset.z).to_degrees(),
             pitch: offset.y.clamp(-1.0, 1.0).asin().to_degrees(),
             distance,
@@ -67,7 +76,12 @@ impl Orbit {
     pub fn camera(&self) -> Camera {
         let (yaw, pitch) = (self.yaw.to_radians(), self.pitch.to_radians());
         let dir = DVec3::new(pitch.cos() * yaw.sin(), pitch.sin(), pitch.cos() * yaw.cos());
-        Camera::new(self.target + dir * self.distance, self.target, self.fov_deg)
+        Camera::new(
+            self.target + self.frame * dir * self.distance,
+            self.target,
+            self.fov_deg,
+        )
+        .with_up(self.up)
     }
 }
 
@@ -100,6 +114,21 @@ mod tests {
         assert!((eye.length() - 5.0).abs() < 1e-9 && eye.y < 5.0 && eye.z > 0.0);
         let (f, r, u) = o.camera().basis();
         assert!(f.is_finite() && r.is_finite() && u.is_finite());
+    }
+
+    #[test]
+    fn an_orbit_turns_around_the_cameras_up() {
+        let cam = Camera::new(DVec3::new(5.0, 0.0, 0.0), DVec3::ZERO, 35.0).with_up(Some(DVec3::Z));
+        let mut o = Orbit::new(&cam);
+        assert!(close(o.camera().eye, cam.eye) && o.camera().up == Some(DVec3::Z));
+        // A quarter turn stays in the plane across z; a pitch leaves it, but
+        // never reaches the pole, where up would lie along the view.
+        o.turn(90.0, 0.0);
+        let eye = o.camera().eye;
+        assert!(eye.z.abs() < 1e-9 && (eye.length() - 5.0).abs() < 1e-9, "{eye}");
+        o.turn(0.0, 500.0);
+        let top = o.camera();
+        assert!(top.eye.z > 4.9 && top.is_proper(), "{:?}", top.eye);
     }
 
     #[test]

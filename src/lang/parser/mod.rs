@@ -287,7 +287,7 @@ impl<'s> Builder<'s> {
     fn camera(&self, pair: P<'s>) -> Result<StmtKind, Diagnostic> {
         let stmt_span = span_of(&pair);
         let mut camera_kw = Span::new(stmt_span.start, stmt_span.start);
-        let (mut eye, mut target, mut fov) = (None, None, None);
+        let (mut eye, mut target, mut fov, mut up) = (None, None, None, None);
         let mut inner = pair.into_inner();
         while let Some(p) = inner.next() {
             let slot = match p.as_rule() {
@@ -298,6 +298,7 @@ impl<'s> Builder<'s> {
                 Rule::kw_eye => &mut eye,
                 Rule::kw_target => &mut target,
                 Rule::kw_fov => &mut fov,
+                Rule::kw_up => &mut up,
                 _ => return Err(internal(span_of(&p))),
             };
             let value = match inner.next() {
@@ -318,7 +319,7 @@ impl<'s> Builder<'s> {
                 "`camera` needs an `eye` position, e.g. `camera eye [0, 1, 5];`",
             ));
         }
-        Ok(StmtKind::Camera { eye, target, fov })
+        Ok(StmtKind::Camera { eye, target, fov, up })
     }
 
     /// The next part, which must be an expression.

@@ -156,8 +156,8 @@ fn strip(p: &mut Program) {
             | StmtKind::Color(e)
             | StmtKind::Background(e)
             | StmtKind::Seed(e) => strip_expr(e),
-            StmtKind::Camera { eye, target, fov } => {
-                for e in [eye, target, fov].into_iter().flatten() {
+            StmtKind::Camera { eye, target, fov, up } => {
+                for e in [eye, target, fov, up].into_iter().flatten() {
                     strip_expr(e);
                 }
             }
@@ -332,13 +332,14 @@ fn surface_lipschitz_color_background_seed_statements() {
 #[test]
 fn camera_statement_parts_in_any_order() {
     let s = one("camera eye [0, 1.5, 5] target [0, 0, 0] fov 35;");
-    let StmtKind::Camera { eye, target, fov } = s.kind else {
+    let StmtKind::Camera { eye, target, fov, up } = s.kind else {
         panic!()
     };
+    assert!(up.is_none());
     assert_eq!(eye.map(|e| sx(&e)).as_deref(), Some("[0 1.5 5]"));
     assert_eq!(target.map(|e| sx(&e)).as_deref(), Some("[0 0 0]"));
     assert_eq!(fov.map(|e| (sx(&e), e.span)), Some(("35".into(), sp(44, 46))));
-    let StmtKind::Camera { eye, target, fov } = one("camera fov 20 eye e;").kind else {
+    let StmtKind::Camera { eye, target, fov, .. } = one("camera fov 20 eye e;").kind else {
         panic!()
     };
     assert_eq!(eye.map(|e| sx(&e)).as_deref(), Some("e"));
@@ -350,6 +351,12 @@ fn camera_statement_parts_in_any_order() {
     };
     assert_eq!(eye.map(|e| sx(&e)).as_deref(), Some("target"));
     assert_eq!(target.map(|e| sx(&e)).as_deref(), Some("eye"));
+    // `up`, too: a part of `camera`, a name elsewhere.
+    let StmtKind::Camera { eye, up, .. } = one("camera up [0, 0, 1] eye up;").kind else {
+        panic!()
+    };
+    assert_eq!(eye.map(|e| sx(&e)).as_deref(), Some("up"));
+    assert_eq!(up.map(|e| sx(&e)).as_deref(), Some("[0 0 1]"));
 }
 
 #[test]
@@ -1333,7 +1340,7 @@ fn check_spans(src: &str, p: &Program) {
             | StmtKind::Color(e)
             | StmtKind::Background(e)
             | StmtKind::Seed(e) => exprs.push(e),
-            StmtKind::Camera { eye, target, fov } => exprs.extend([eye, target, fov].into_iter().flatten()),
+            StmtKind::Camera { eye, target, fov, up } => exprs.extend([eye, target, fov, up].into_iter().flatten()),
             StmtKind::Light { position, intensity } => {
                 exprs.push(position);
                 exprs.extend(intensity.as_ref());

@@ -13,7 +13,8 @@ pub(crate) fn box_corners(lo: DVec3, hi: DVec3) -> [DVec3; 8] {
     })
 }
 
-/// A pinhole camera: vertical field of view, up is +y, right-handed.
+/// A pinhole camera: vertical field of view, right-handed, `up` (+y by
+/// default) up in the image.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Camera {
     /// Position of the eye.
@@ -23,6 +24,9 @@ pub struct Camera {
     /// Vertical field of view in degrees, strictly between 0 and 180 (others
     /// give [`Camera::DEFAULT_FOV`]).
     pub fov_deg: f64,
+    /// The direction that is up in the image (its part across the view
+    /// direction), if given; else +y, or ±z looking straight along y.
+    pub up: Option<DVec3>,
 }
 
 impl Camera {
@@ -31,7 +35,29 @@ impl Camera {
 
     /// A camera at `eye` looking at `target`.
     pub fn new(eye: DVec3, target: DVec3, fov_deg: f64) -> Self {
-        Self { eye, target, fov_deg }
+        Self {
+            eye,
+            target,
+            fov_deg,
+            up: None,
+        }
+    }
+
+    /// The same camera with `up` up in the image (`None`: the default).
+    pub fn with_up(self, up: Option<DVec3>) -> Self {
+        Self { up, ..self }
+    }
+
+    /// Whether the eye and target are apart and a given `up` is not zero
+    /// nor along the view direction (within a millionth of a radian): else
+    /// the camera looks nowhere or has no up.
+    pub fn is_proper(&self) -> bool {
+        let unit = |v: DVec3| (v / v.abs().max_element()).try_normalize();
+        match (unit(self.target - self.eye), self.up.map(unit)) {
+            (None, _) | (_, Some(None)) => false,
+            (Some(d), Some(Some(u))) => d.cross(u).length() > 1e-6,
+            (Some(_), None) => true,
+        }
     }
 
     /// A 3/4 view from above-front (+z is front, +x right, +y up) of the box
@@ -73,9 +99,11 @@ impl Camera {
         }
     }
 
-    /// Orthonormal `(forward, right, up)`. Degenerate cameras never give NaN: with
-    /// `eye == target` the camera looks along -z; looking straight up or down, the
-    /// image's up is -z (looking down) or +z (looking up), so right stays +x.
+    /// Orthonormal `(forward, right, up)`, the image's up the part of the
+    /// camera's `up` across the view. Degenerate cameras never give NaN: with
+    /// `eye == target` the camera looks along -z; looking along `up` (+y),
+    /// the image's up is -z (looking down) or +z (looking up), so right stays
+    /// +x; looking along any other `up` that is also along z, it is +x.
     /// A target however far from the eye sets the direction (the difference
     /// is scaled to its largest component before normalising, whose squares
     /// would overflow beyond about 1e154).
@@ -85,9 +113,15 @@ impl Camera {
             d = self.target * 0.5 - self.eye * 0.5;
         }
         let forward = (d / d.abs().max_element()).try_normalize().unwrap_or(DVec3::NEG_Z);
-        let mut right = forward.cross(DVec3::Y);
+        let up = self.up.unwrap_or(DVec3::Y);
+        let world_up = (up / up.abs().max_element()).try_normalize().unwrap_or(DVec3::Y);
+        let mut right = forward.cross(world_up);
         if right.length() < 1e-9 {
-            let up = if forward.y < 0.0 { DVec3::NEG_Z } else { DVec3::Z };
+            let up = match (forward.z.abs() < 0.9, forward.y < 0.0) {
+                (true, true) => DVec3::NEG_Z,
+                (true, false) => DVec3::Z,
+                (false, _) => DVec3::X,
+            };
             right = forward.cross(up);
         }
         let right = right.normalize();

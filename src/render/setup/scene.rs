@@ -58,12 +58,16 @@ impl Scene {
         }
     }
 
-    /// The scene turned `degrees` about the vertical (+y) axis through the
-    /// camera's target, as on a turntable seen from a still camera: the
+    /// The scene turned `degrees` about the camera's up (+y unless given)
+    /// through the camera's target, as on a turntable seen from a still camera: the
     /// camera and the lights go round the surface together.
     pub fn turned(&self, degrees: f64) -> Scene {
         let centre = self.camera.target;
-        let turn = glam::DQuat::from_rotation_y(degrees.to_radians());
+        // About the camera's up: a turntable spins the way the image stands.
+        let turn = match self.camera.up.and_then(|u| u.try_normalize()) {
+            Some(axis) => glam::DQuat::from_axis_angle(axis, degrees.to_radians()),
+            None => glam::DQuat::from_rotation_y(degrees.to_radians()),
+        };
         let around = |p: DVec3| centre + turn * (p - centre);
         let mut scene = self.clone();
         scene.camera.eye = around(self.camera.eye);
@@ -103,6 +107,14 @@ impl Scene {
         }
         if !self.camera.fov_deg.is_finite() {
             return bad("camera fov");
+        }
+        if !self.camera.up.unwrap_or(DVec3::Y).is_finite() {
+            return bad("camera up");
+        }
+        if !self.camera.is_proper() {
+            return Err(RenderError::BadScene(
+                "the camera looks nowhere: its eye is its target, or its up direction lies along the view".into(),
+            ));
         }
         if !self.color.is_finite() {
             return bad("surface colour");
