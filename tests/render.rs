@@ -737,3 +737,62 @@ fn pruned_renders_march_exactly_as_unpruned_ones() {
         us.evaluations
     );
 }
+
+/// The mean colour of the hit pixels of `src` rendered at 64x48 from `eye`,
+/// and of those left and right of the middle column.
+fn hit_colours(src: &str, eye: DVec3) -> [[f64; 3]; 3] {
+    let s = compile_source(src).expect("compiles");
+    let mut scene = scene_of(&s, 64, 48);
+    scene.camera = Camera::new(eye, DVec3::ZERO, 40.0);
+    scene.lights.clear();
+    let out = draw(&s, &scene, 64, 48, bound(&s), Method::Progressive);
+    let mut sums = [[0.0; 3]; 3];
+    let mut counts = [0.0; 3];
+    for (i, px) in out.image.pixels().enumerate() {
+        if !out.hit[i] {
+            continue;
+        }
+        let side = if i % 64 < 32 { 1 } else { 2 };
+        for k in [0, side] {
+            counts[k] += 1.0;
+            for (sum, &v) in sums[k].iter_mut().zip(&px.0) {
+                *sum += f64::from(v);
+            }
+        }
+    }
+    assert!(counts[1] > 0.0 && counts[2] > 0.0, "hits on both halves");
+    std::array::from_fn(|k| sums[k].map(|v| v / counts[k]))
+}
+
+#[test]
+fn the_two_sides_take_their_own_colours() {
+    // A plane through the box: seen from above its front (f = y grows
+    // toward the eye), from below its back.
+    let src = "bounds [-1, -1, -1] .. [1, 1, 1]; color [0.1, 0.9, 0.1] back [0.9, 0.1, 0.1]; surface y;";
+    let [above, ..] = hit_colours(src, DVec3::new(0.3, 3.0, 2.0));
+    assert!(above[1] > 2.0 * above[0], "green from above: {above:?}");
+    let [below, ..] = hit_colours(src, DVec3::new(0.3, -3.0, 2.0));
+    assert!(below[0] > 2.0 * below[1], "red from below: {below:?}");
+    // Without `back`, both sides take the front's colour.
+    let one = "bounds [-1, -1, -1] .. [1, 1, 1]; color [0.1, 0.9, 0.1]; surface y;";
+    let [below, ..] = hit_colours(one, DVec3::new(0.3, -3.0, 2.0));
+    assert!(below[1] > 2.0 * below[0], "green from below: {below:?}");
+}
+
+#[test]
+fn a_colour_field_colours_each_hit_by_its_point() {
+    // Red where x > 0, blue where x < 0, seen from +z: red on the right.
+    let src = "bounds [-1.2, -1.2, -1.2] .. [1.2, 1.2, 1.2]; \
+               color [step(0, x), 0.1, 1 - step(0, x)]; surface length(p) - 1;";
+    let [_, left, right] = hit_colours(src, DVec3::new(0.0, 0.0, 4.0));
+    assert!(right[0] > 3.0 * right[2], "red on the right: {right:?}");
+    assert!(left[2] > 3.0 * left[0], "blue on the left: {left:?}");
+    // A field on the back only: the front stays constant.
+    let back =
+        "bounds [-1, -1, -1] .. [1, 1, 1]; color [0.1, 0.9, 0.1] back [step(0, x), 0.1, 1 - step(0, x)]; surface y;";
+    let [_, left, right] = hit_colours(back, DVec3::new(0.0, -3.0, 0.5));
+    assert!(
+        right[0] > 3.0 * right[2] && left[2] > 3.0 * left[0],
+        "{left:?} {right:?}"
+    );
+}

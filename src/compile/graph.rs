@@ -65,7 +65,7 @@ impl Node {
 }
 
 /// The graph under construction.
-#[derive(Default, Debug)]
+#[derive(Clone, Default, Debug)]
 pub struct Graph {
     nodes: Vec<Node>,
     spans: Vec<Span>,

@@ -18,7 +18,7 @@ mod toolkit_tests;
 mod value;
 mod vm;
 
-pub use surface::{Bounds, CameraOverride, CameraSpec, Inputs, LightSpec, Param, Surface, DEFAULT_BOUNDS};
+pub use surface::{Bounds, CameraOverride, CameraSpec, Inputs, LightSpec, Paint, Param, Surface, Tint, DEFAULT_BOUNDS};
 pub use vm::compile_vm;
 
 use crate::json::Number;
@@ -225,6 +225,13 @@ pub fn compile_with(program: &Program, inputs: &Inputs) -> Result<Surface, Diagn
             "missing `surface` statement (a file has exactly one)",
         ));
     };
+    let color = match settings.color {
+        None => None,
+        Some((front, back)) => Some(Paint {
+            front: front.tint(&l.graph)?,
+            back: back.map(|b| b.tint(&l.graph)).transpose()?,
+        }),
+    };
     let tape = schedule::schedule(l.graph, out)?;
     let bounds = settings.bounds.unwrap_or(Bounds {
         lo: DEFAULT_BOUNDS.0,
@@ -237,7 +244,7 @@ pub fn compile_with(program: &Program, inputs: &Inputs) -> Result<Surface, Diagn
         lipschitz_span: settings.lipschitz.map(|(_, s)| s),
         camera: settings.camera,
         lights: settings.lights,
-        color: settings.color,
+        color,
         background: settings.background,
         seed,
         params,
@@ -363,9 +370,48 @@ struct Settings {
     lipschitz: Option<(f64, Span)>,
     camera: Option<CameraSpec>,
     lights: Vec<LightSpec>,
-    color: Option<[f64; 3]>,
+    /// The front's colour and the back's, as nodes of the graph until the
+    /// graph is final.
+    color: Option<(Shade, Option<Shade>)>,
     background: Option<[f64; 3]>,
     seen: HashMap<&'static str, Span>,
+}
+
+/// A side's colour while the file compiles: a constant, or the nodes of a
+/// vec3 expression of `p`.
+#[derive(Clone, Copy)]
+enum Shade {
+    Constant([f64; 3]),
+    Nodes([graph::NodeId; 3]),
+}
+
+impl Shade {
+    /// The colour of `e`: a finite constant, or its nodes.
+    fn of(l: &mut Lowerer, e: &lang::ast::Expr, scope: &Scope) -> Result<Shade, Diagnostic> {
+        let nodes = l.expr(e, scope)?.vector(e.span, "the colour")?;
+        let constant: Option<Vec<f64>> = nodes.iter().map(|&n| l.graph.constant(n)).collect();
+        match constant {
+            Some(c) if c.iter().all(|x| x.is_finite()) => Ok(Shade::Constant([c[0], c[1], c[2]])),
+            Some(_) => Err(Diagnostic::new(e.span, "the colour must be finite")),
+            None => Ok(Shade::Nodes(nodes)),
+        }
+    }
+
+    /// The side's colour once the graph is final: its three channels
+    /// scheduled as tapes of their own.
+    fn tint(self, graph: &graph::Graph) -> Result<Tint, Diagnostic> {
+        match self {
+            Shade::Constant(c) => Ok(Tint::Constant(c)),
+            Shade::Nodes(nodes) => {
+                let mut tapes = Vec::with_capacity(3);
+                for n in nodes {
+                    tapes.push(schedule::schedule(graph.clone(), n)?);
+                }
+                let [r, g, b]: [Tape; 3] = tapes.try_into().expect("three channels");
+                Ok(Tint::Field(std::sync::Arc::new([r, g, b])))
+            }
+        }
+    }
 }
 
 impl Settings {
@@ -471,9 +517,11 @@ impl Settings {
                 };
                 self.lights.push(LightSpec { position, intensity });
             }
-            StmtKind::Color(e) => {
+            StmtKind::Color { front, back } => {
                 self.once("color", stmt.span)?;
-                self.color = Some(vector(l, e, "the colour")?);
+                let front = Shade::of(l, front, scope)?;
+                let back = back.as_ref().map(|b| Shade::of(l, b, scope)).transpose()?;
+                self.color = Some((front, back));
             }
             StmtKind::Background(e) => {
                 self.once("background", stmt.span)?;

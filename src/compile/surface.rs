@@ -101,6 +101,36 @@ pub struct LightSpec {
     pub intensity: f64,
 }
 
+/// The colours of a surface (`color FRONT [back BACK];`), sRGB, each
+/// channel from 0 to 1.
+#[derive(Clone, Debug)]
+pub struct Paint {
+    /// Where f grows toward the eye: the outside.
+    pub front: Tint,
+    /// The inside, seen through an opening or from within; the front's
+    /// colour if not given.
+    pub back: Option<Tint>,
+}
+
+/// One side's colour.
+#[derive(Clone, Debug)]
+pub enum Tint {
+    /// The same everywhere.
+    Constant([f64; 3]),
+    /// Red, green and blue as functions of the point: a tape each.
+    Field(std::sync::Arc<[Tape; 3]>),
+}
+
+impl Tint {
+    /// The constant colour, if it is one.
+    pub fn constant(&self) -> Option<[f64; 3]> {
+        match self {
+            Tint::Constant(c) => Some(*c),
+            Tint::Field(_) => None,
+        }
+    }
+}
+
 /// A compiled file: the tape of f and the scene settings.
 #[derive(Clone, Debug)]
 pub struct Surface {
@@ -116,8 +146,8 @@ pub struct Surface {
     pub camera: Option<CameraSpec>,
     /// The lights, in order.
     pub lights: Vec<LightSpec>,
-    /// Surface colour.
-    pub color: Option<[f64; 3]>,
+    /// The surface's colours, if given.
+    pub color: Option<Paint>,
     /// Background colour.
     pub background: Option<[f64; 3]>,
     /// Noise seed.

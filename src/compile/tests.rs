@@ -238,7 +238,11 @@ fn settings_are_read() {
     );
     assert_eq!(s.lights.len(), 2);
     assert_eq!(s.lights[1].intensity, 1.0);
-    assert_eq!(s.color, Some([0.8, 0.6, 0.4]));
+    let paint = s.color.expect("a colour");
+    assert_eq!(
+        (paint.front.constant(), paint.back.is_none()),
+        (Some([0.8, 0.6, 0.4]), true)
+    );
     assert_eq!(s.background, Some([0.1; 3]));
     let d = compile_source("surface x;").unwrap();
     assert_eq!(

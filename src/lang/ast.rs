@@ -94,8 +94,13 @@ pub enum StmtKind {
         /// Intensity (scalar), default 1.
         intensity: Option<Expr>,
     },
-    /// `color RGB;`
-    Color(Expr),
+    /// `color RGB [back RGB];`: each a vec3, constant or a function of `p`.
+    Color {
+        /// The front's colour: where f grows toward the eye (outside).
+        front: Expr,
+        /// The back's colour, if it differs.
+        back: Option<Expr>,
+    },
     /// `background RGB;`
     Background(Expr),
     /// `seed N;`

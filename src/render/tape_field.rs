@@ -1,16 +1,16 @@
 //! A compiled [`Surface`] as a [`Field`], and its scene settings as a [`Scene`].
 
-use crate::compile::Surface;
+use crate::compile::{Paint, Surface, Tint};
 use crate::eval::{
-    eval_grad_with_registers, eval_grads_with_registers, eval_with_registers, run_lanes, Grad, GradRegisters,
-    SoundInterval, TapeValue,
+    eval_grad_with_registers, eval_grads_with_registers, eval_with_registers, run_lanes, BatchEval, Grad,
+    GradRegisters, SoundInterval, TapeValue,
 };
 use crate::interval::Interval;
 use crate::lipschitz::{Jet, JetEval, JetLanes};
 use crate::prune::{Pruned, Pruner};
 use crate::render::field::Field;
 use crate::render::setup::camera::Camera;
-use crate::render::setup::scene::{Light, Scene};
+use crate::render::setup::scene::{ColorField, Light, Scene};
 use crate::tape::Tape;
 use glam::DVec3;
 use std::cell::RefCell;
@@ -183,6 +183,43 @@ impl Field for TapeField<'_> {
     }
 }
 
+/// The colours of `paint` as a function of the point, if a side varies.
+fn color_field(paint: &Paint) -> Option<ColorField> {
+    let varies = |t: &Tint| matches!(t, Tint::Field(_));
+    if !varies(&paint.front) && !paint.back.as_ref().is_some_and(varies) {
+        return None;
+    }
+    let front = paint.front.clone();
+    let back = paint.back.clone().unwrap_or_else(|| front.clone());
+    Some(ColorField(std::sync::Arc::new(
+        move |points: &[DVec3], fronts: &[bool], out: &mut [DVec3]| {
+            let front = tint_at(&front, points);
+            let back = tint_at(&back, points);
+            for (k, o) in out.iter_mut().enumerate() {
+                *o = if fronts[k] { front[k] } else { back[k] };
+            }
+        },
+    )))
+}
+
+/// A side's colour at each of `points`: its tapes evaluated in one batch.
+fn tint_at(tint: &Tint, points: &[DVec3]) -> Vec<DVec3> {
+    match tint {
+        Tint::Constant(c) => vec![DVec3::from(*c); points.len()],
+        Tint::Field(tapes) => {
+            let [xs, ys, zs] = [0, 1, 2].map(|a| points.iter().map(|p| p[a]).collect::<Vec<f64>>());
+            let channels = tapes.each_ref().map(|tape| {
+                let mut v = vec![0.0; points.len()];
+                BatchEval::new(tape).eval(&xs, &ys, &zs, &mut v);
+                v
+            });
+            (0..points.len())
+                .map(|k| DVec3::new(channels[0][k], channels[1][k], channels[2][k]))
+                .collect()
+        }
+    }
+}
+
 /// The scene a surface file describes, with defaults for what it leaves out:
 /// a camera framing the bounds box, key and fill lights, default colours.
 pub fn scene_of(surface: &Surface, width: u32, height: u32) -> Scene {
@@ -202,8 +239,12 @@ pub fn scene_of(surface: &Surface, width: u32, height: u32) -> Scene {
             intensity: l.intensity,
         })
         .collect();
-    if let Some(c) = surface.color {
-        scene.color = DVec3::from(c);
+    if let Some(paint) = &surface.color {
+        if let Some(c) = paint.front.constant() {
+            scene.color = DVec3::from(c);
+        }
+        scene.back_color = paint.back.as_ref().and_then(Tint::constant).map(DVec3::from);
+        scene.color_field = color_field(paint);
     }
     if let Some(b) = surface.background {
         scene.background = DVec3::from(b);

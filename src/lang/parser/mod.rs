@@ -128,6 +128,7 @@ fn is_marker_keyword(rule: Rule) -> bool {
             | Rule::kw_seed
             | Rule::kw_param
             | Rule::kw_in
+            | Rule::kw_back
     )
 }
 
@@ -217,7 +218,10 @@ impl<'s> Builder<'s> {
                 position: self.next_expr(&mut parts)?,
                 intensity: self.opt_expr(&mut parts)?,
             },
-            Rule::color_stmt => StmtKind::Color(self.next_expr(&mut parts)?),
+            Rule::color_stmt => StmtKind::Color {
+                front: self.next_expr(&mut parts)?,
+                back: self.opt_expr(&mut parts)?,
+            },
             Rule::background_stmt => StmtKind::Background(self.next_expr(&mut parts)?),
             Rule::seed_stmt => StmtKind::Seed(self.next_expr(&mut parts)?),
             Rule::param_stmt => StmtKind::Param {

@@ -151,11 +151,13 @@ fn strip(p: &mut Program) {
                     b.strength.iter_mut().for_each(strip_expr);
                 }
             }
-            StmtKind::Surface(e)
-            | StmtKind::Lipschitz(e)
-            | StmtKind::Color(e)
-            | StmtKind::Background(e)
-            | StmtKind::Seed(e) => strip_expr(e),
+            StmtKind::Surface(e) | StmtKind::Lipschitz(e) | StmtKind::Background(e) | StmtKind::Seed(e) => {
+                strip_expr(e)
+            }
+            StmtKind::Color { front, back } => {
+                strip_expr(front);
+                back.iter_mut().for_each(strip_expr);
+            }
             StmtKind::Camera { eye, target, fov, up } => {
                 for e in [eye, target, fov, up].into_iter().flatten() {
                     strip_expr(e);
@@ -309,7 +311,8 @@ fn surface_lipschitz_color_background_seed_statements() {
         .map(|s| match &s.kind {
             StmtKind::Surface(e) => format!("surface {}", sx(e)),
             StmtKind::Lipschitz(e) => format!("lipschitz {}", sx(e)),
-            StmtKind::Color(e) => format!("color {}", sx(e)),
+            StmtKind::Color { front, back: None } => format!("color {}", sx(front)),
+            StmtKind::Color { front, back: Some(b) } => format!("color {} back {}", sx(front), sx(b)),
             StmtKind::Background(e) => format!("background {}", sx(e)),
             StmtKind::Seed(e) => format!("seed {}", sx(e)),
             other => panic!("{other:?}"),
@@ -1335,11 +1338,10 @@ fn check_spans(src: &str, p: &Program) {
                     exprs.extend(b.strength.as_ref());
                 }
             }
-            StmtKind::Surface(e)
-            | StmtKind::Lipschitz(e)
-            | StmtKind::Color(e)
-            | StmtKind::Background(e)
-            | StmtKind::Seed(e) => exprs.push(e),
+            StmtKind::Surface(e) | StmtKind::Lipschitz(e) | StmtKind::Background(e) | StmtKind::Seed(e) => {
+                exprs.push(e)
+            }
+            StmtKind::Color { front, back } => exprs.extend(std::iter::once(front).chain(back.as_ref())),
             StmtKind::Camera { eye, target, fov, up } => exprs.extend([eye, target, fov, up].into_iter().flatten()),
             StmtKind::Light { position, intensity } => {
                 exprs.push(position);

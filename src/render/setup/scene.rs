@@ -21,10 +21,37 @@ pub struct Scene {
     pub camera: Camera,
     /// Lights; empty means the default key and fill lights ([`Scene::default_lights`]).
     pub lights: Vec<Light>,
-    /// Surface colour (sRGB).
+    /// Surface colour (sRGB): the front's, where f grows toward the eye.
     pub color: DVec3,
+    /// The back's colour (sRGB), where f falls toward the eye (the inside,
+    /// seen through an opening); the front's if `None`.
+    pub back_color: Option<DVec3>,
+    /// Colours that vary over the surface, replacing `color` and
+    /// `back_color` where given.
+    pub color_field: Option<ColorField>,
     /// Background colour (sRGB), used for pixels that miss the surface.
     pub background: DVec3,
+}
+
+/// Colours as a function of the point: `(points, fronts, out)` sets
+/// `out[k]` to the sRGB colour (each channel 0 to 1) at `points[k]`, on
+/// its front if `fronts[k]`, else on its back.
+pub type ColorFn = dyn Fn(&[DVec3], &[bool], &mut [DVec3]) + Send + Sync;
+
+/// A [`ColorFn`] to share; equal only to itself.
+#[derive(Clone)]
+pub struct ColorField(pub std::sync::Arc<ColorFn>);
+
+impl std::fmt::Debug for ColorField {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("ColorField")
+    }
+}
+
+impl PartialEq for ColorField {
+    fn eq(&self, other: &Self) -> bool {
+        std::sync::Arc::ptr_eq(&self.0, &other.0)
+    }
 }
 
 impl Scene {
@@ -39,6 +66,8 @@ impl Scene {
             camera,
             lights: Vec::new(),
             color: Self::DEFAULT_COLOR,
+            back_color: None,
+            color_field: None,
             background: Self::DEFAULT_BACKGROUND,
         }
     }
@@ -116,7 +145,7 @@ impl Scene {
                 "the camera looks nowhere: its eye is its target, or its up direction lies along the view".into(),
             ));
         }
-        if !self.color.is_finite() {
+        if !self.color.is_finite() || !self.back_color.unwrap_or(self.color).is_finite() {
             return bad("surface colour");
         }
         if !self.background.is_finite() {

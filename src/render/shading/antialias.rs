@@ -4,7 +4,7 @@
 use crate::render::march::{run_rays, Footprint, Outcome, RayMarch, RaySpec};
 use crate::render::rounds::gradients;
 use crate::render::setup::context::Ctx;
-use crate::render::shading::lighting::{facing_normal, srgb8, ShadePoint};
+use crate::render::shading::lighting::{facing_normal, is_front, srgb8, ShadePoint};
 use crate::render::shading::pixels::Pixels;
 use crate::render::shading::shadow::shade_points;
 use glam::DVec3;
@@ -92,15 +92,23 @@ fn antialias_batch(ctx: &Ctx, px: &Pixels, edges: &[usize], raw: &mut [u8]) -> b
         .map(|&s| specs[s].origin + specs[s].dir * sub_t[s])
         .collect();
     let grads = gradients(&ctx.field, &points);
+    let fronts: Vec<bool> = hits
+        .iter()
+        .zip(&grads)
+        .map(|(&s, &g)| is_front(g, specs[s].dir))
+        .collect();
+    let albedos = ctx.lighting.albedos(&points, &fronts);
     let pts: Vec<ShadePoint> = hits
         .iter()
         .zip(points)
         .zip(grads)
-        .map(|((&s, p), g)| ShadePoint {
+        .zip(albedos)
+        .map(|(((&s, p), g), albedo)| ShadePoint {
             p,
             dir: specs[s].dir,
             w: footprint.at(sub_t[s]),
             n: facing_normal(g, specs[s].dir),
+            albedo,
         })
         .collect();
     let (shaded, complete) = shade_points(ctx, &pts, ctx.opts.shadows);

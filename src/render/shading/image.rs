@@ -4,7 +4,7 @@ use crate::render::setup::context::Ctx;
 use crate::render::shading::antialias::antialias;
 use crate::render::shading::lighting::{srgb8, ShadePoint};
 use crate::render::shading::normals::ensure_normals;
-use crate::render::shading::pixels::{hit_point, Pixels, SHADE_CHUNK};
+use crate::render::shading::pixels::{hit_albedos, hit_point, Pixels, SHADE_CHUNK};
 use crate::render::shading::shadow::shade_points;
 use image::RgbImage;
 use rayon::prelude::*;
@@ -19,9 +19,11 @@ fn shade_hits(ctx: &Ctx, px: &Pixels, raw: &mut [u8], shadows: bool) -> bool {
             .into_par_iter()
             .filter(|&i| px.is_hit(i))
             .collect();
+        let albedos = hit_albedos(ctx, px, &hits);
         let pts: Vec<ShadePoint> = hits
             .par_iter()
-            .map(|&i| hit_point(ctx, i, px.hit_t[i], px.normals[i].as_dvec3()))
+            .zip(albedos)
+            .map(|(&i, a)| hit_point(ctx, i, px.hit_t[i], px.normals[i].as_dvec3(), a))
             .collect();
         let (shaded, complete) = shade_points(ctx, &pts, shadows);
         if !complete {
@@ -93,7 +95,8 @@ mod tests {
                 hits[i / SHADE_CHUNK] += 1;
                 let p = eye + ctx.camera_ray(i, 0.0, 0).dir * px.hit_t[i];
                 let n = facing_normal(p, ctx.camera_ray(i, 0.0, 0).dir);
-                ctx.lighting.shade(&hit_point(&ctx, i, px.hit_t[i], n), |_| 1.0)
+                let albedo = ctx.lighting.albedo_at(p, true);
+                ctx.lighting.shade(&hit_point(&ctx, i, px.hit_t[i], n, albedo), |_| 1.0)
             } else {
                 ctx.lighting.background()
             };

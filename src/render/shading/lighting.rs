@@ -1,6 +1,6 @@
 //! Lambert + Blinn-Phong shading in linear light, sRGB encoding.
 
-use crate::render::setup::scene::{Light, Scene};
+use crate::render::setup::scene::{ColorField, Light, Scene};
 use glam::DVec3;
 
 /// Ambient term, as a fraction of the surface colour.
@@ -21,6 +21,8 @@ pub(crate) struct ShadePoint {
     pub w: f64,
     /// Unit normal facing the viewer.
     pub n: DVec3,
+    /// The surface's colour there, in linear light.
+    pub albedo: DVec3,
 }
 
 /// The shading normal: the normalized gradient turned toward the viewer, or the
@@ -31,6 +33,13 @@ pub(crate) fn facing_normal(grad: DVec3, dir: DVec3) -> DVec3 {
         Some(n) => n,
         None => -dir,
     }
+}
+
+/// Whether a hit whose gradient is `grad`, seen along `dir`, is on the
+/// surface's front: f grows toward the eye there (the outside, for a
+/// field negative inside). A zero or undefined gradient counts as front.
+pub(crate) fn is_front(grad: DVec3, dir: DVec3) -> bool {
+    grad.dot(dir).is_nan() || grad.dot(dir) <= 0.0
 }
 
 /// sRGB (display) component to linear light.
@@ -93,18 +102,58 @@ pub(crate) fn srgb8(c: DVec3) -> [u8; 3] {
 #[derive(Clone, Debug)]
 pub(crate) struct Lighting {
     lights: Vec<Light>,
+    /// The front's and the back's colours, in linear light.
     albedo: DVec3,
+    back_albedo: DVec3,
+    field: Option<ColorField>,
     background: DVec3,
+}
+
+/// sRGB (display) colour to linear light; a channel that is not finite is 0.
+fn linear(c: DVec3) -> DVec3 {
+    let channel = |v: f64| if v.is_finite() { srgb_to_linear(v) } else { 0.0 };
+    DVec3::new(channel(c.x), channel(c.y), channel(c.z))
 }
 
 impl Lighting {
     /// From the scene (default lights when it has none) for the box `lo..hi`.
     pub fn new(scene: &Scene, lo: DVec3, hi: DVec3) -> Self {
-        let lin = |c: DVec3| DVec3::new(srgb_to_linear(c.x), srgb_to_linear(c.y), srgb_to_linear(c.z));
         Self {
             lights: scene.effective_lights(lo, hi),
-            albedo: lin(scene.color),
-            background: lin(scene.background),
+            albedo: linear(scene.color),
+            back_albedo: linear(scene.back_color.unwrap_or(scene.color)),
+            field: scene.color_field.clone(),
+            background: linear(scene.background),
+        }
+    }
+
+    /// The surface's colours (linear light) at `points`, each on its front
+    /// if `fronts[k]` (where f grows toward the eye), else on its back.
+    pub fn albedos(&self, points: &[DVec3], fronts: &[bool]) -> Vec<DVec3> {
+        match &self.field {
+            Some(field) => {
+                let mut out = vec![DVec3::ZERO; points.len()];
+                (field.0)(points, fronts, &mut out);
+                out.into_iter().map(linear).collect()
+            }
+            None => fronts.iter().map(|&f| self.albedo_of(f)).collect(),
+        }
+    }
+
+    /// The colour (linear light) at one point, as [`Self::albedos`].
+    pub fn albedo_at(&self, p: DVec3, front: bool) -> DVec3 {
+        match self.field {
+            Some(_) => self.albedos(&[p], &[front])[0],
+            None => self.albedo_of(front),
+        }
+    }
+
+    /// The constant colour of a side.
+    fn albedo_of(&self, front: bool) -> DVec3 {
+        if front {
+            self.albedo
+        } else {
+            self.back_albedo
         }
     }
 
@@ -139,7 +188,7 @@ impl Lighting {
             let h = (l + view).normalize_or_zero();
             specular += k * pt.n.dot(h).max(0.0).powi(SHININESS);
         }
-        self.albedo * (AMBIENT + diffuse) + DVec3::splat(SPECULAR * specular)
+        pt.albedo * (AMBIENT + diffuse) + DVec3::splat(SPECULAR * specular)
     }
 }
 
@@ -202,6 +251,7 @@ mod tests {
             dir: DVec3::NEG_Z,
             w: 0.01,
             n,
+            albedo: lighting.albedo_at(DVec3::ZERO, true),
         };
         let top = lighting.shade(&pt(DVec3::new(0.0, 1.0, 1.0).normalize()), |_| 1.0);
         let bottom = lighting.shade(&pt(DVec3::new(0.0, -1.0, 1.0).normalize()), |_| 1.0);

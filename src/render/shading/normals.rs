@@ -4,7 +4,7 @@
 use crate::render::field::Field;
 use crate::render::rounds::gradients;
 use crate::render::setup::context::Ctx;
-use crate::render::shading::lighting::facing_normal;
+use crate::render::shading::lighting::{facing_normal, is_front};
 use crate::render::shading::pixels::{Pixels, SHADE_CHUNK};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -39,8 +39,9 @@ pub(crate) fn ensure_normals(ctx: &Ctx, px: &mut Pixels) {
             .into_par_iter()
             .map(|k| (facing_normal(grads[k], dirs[k]), is_flat(ctx, grads[k], points[k])))
             .collect();
-        for (&i, (n, is_flat)) in todo.iter().zip(normals) {
+        for ((k, &i), (n, is_flat)) in todo.iter().enumerate().zip(normals) {
             px.normals[i] = n.as_vec3();
+            px.back[i] = !is_front(grads[k], dirs[k]);
             if is_flat {
                 flat.push(i);
             }

@@ -18,6 +18,11 @@ pub(crate) struct Pixels {
     /// vector to 6e-8, far below what 8-bit shading shows, at half the
     /// memory.
     pub normals: Vec<Vec3>,
+    /// Whether the hit is on the surface's back ([`is_front`] is false),
+    /// set with its normal.
+    ///
+    /// [`is_front`]: crate::render::shading::lighting::is_front
+    pub back: Vec<bool>,
     /// Preview colour (sRGB, unshadowed) of a finished pixel, once computed;
     /// empty until the first preview (a render without previews never
     /// pays for it).
@@ -33,6 +38,7 @@ impl Pixels {
             ray_start: ctx.try_filled(n, 0.0)?,
             done: ctx.try_filled(n, false)?,
             normals: ctx.try_filled(n, Vec3::NAN)?,
+            back: ctx.try_filled(n, false)?,
             preview: Vec::new(),
         })
     }
@@ -52,15 +58,27 @@ impl Pixels {
     }
 }
 
-/// The shading point of pixel `i`'s hit at distance `t` with normal `n`.
-pub(crate) fn hit_point(ctx: &Ctx, i: usize, t: f64, n: DVec3) -> ShadePoint {
+/// The shading point of pixel `i`'s hit at distance `t` with normal `n`,
+/// of colour `albedo` (linear light).
+pub(crate) fn hit_point(ctx: &Ctx, i: usize, t: f64, n: DVec3, albedo: DVec3) -> ShadePoint {
     let dir = ctx.camera_ray(i, 0.0, 0).dir;
     ShadePoint {
         p: ctx.view.eye + dir * t,
         dir,
         w: ctx.footprint.at(t),
         n,
+        albedo,
     }
+}
+
+/// The colours (linear light) of pixels `hits`' hits, in one batch.
+pub(crate) fn hit_albedos(ctx: &Ctx, px: &Pixels, hits: &[usize]) -> Vec<DVec3> {
+    let points: Vec<DVec3> = hits
+        .iter()
+        .map(|&i| ctx.view.eye + ctx.camera_ray(i, 0.0, 0).dir * px.hit_t[i])
+        .collect();
+    let fronts: Vec<bool> = hits.iter().map(|&i| !px.back[i]).collect();
+    ctx.lighting.albedos(&points, &fronts)
 }
 
 /// Pixels shaded together (normals, the final pass): the per-hit

@@ -4,7 +4,7 @@
 use crate::render::rounds::gradients;
 use crate::render::setup::context::Ctx;
 use crate::render::setup::options::Rect;
-use crate::render::shading::lighting::{facing_normal, srgb8, ShadePoint};
+use crate::render::shading::lighting::{facing_normal, is_front, srgb8, ShadePoint};
 use crate::render::shading::normals::ensure_normals;
 use crate::render::shading::pixels::{hit_point, Pixels};
 use glam::DVec3;
@@ -27,16 +27,21 @@ pub(crate) fn preview(ctx: &Ctx, px: &mut Pixels, live: &[LiveSample]) -> RgbIma
         hit_t,
         done,
         normals,
+        back,
         preview,
         ..
     } = px;
     preview.par_iter_mut().enumerate().for_each(|(i, c)| {
         if c.is_none() && done[i] {
             *c = Some(match hit_t[i].is_finite() {
-                true => srgb8(
-                    ctx.lighting
-                        .shade(&hit_point(ctx, i, hit_t[i], normals[i].as_dvec3()), |_| 1.0),
-                ),
+                true => {
+                    let p = ctx.view.eye + ctx.camera_ray(i, 0.0, 0).dir * hit_t[i];
+                    let albedo = ctx.lighting.albedo_at(p, !back[i]);
+                    srgb8(
+                        ctx.lighting
+                            .shade(&hit_point(ctx, i, hit_t[i], normals[i].as_dvec3(), albedo), |_| 1.0),
+                    )
+                }
                 false => bg,
             });
         }
@@ -45,13 +50,16 @@ pub(crate) fn preview(ctx: &Ctx, px: &mut Pixels, live: &[LiveSample]) -> RgbIma
     let live: Vec<LiveSample> = live.iter().copied().filter(|&(_, p, _)| ctx.mp.clamp(p) == p).collect();
     let points: Vec<DVec3> = live.iter().map(|l| l.1).collect();
     let grads = gradients(&ctx.field, &points);
+    let fronts: Vec<bool> = live.iter().zip(&grads).map(|(l, &g)| is_front(g, l.2)).collect();
+    let albedos = ctx.lighting.albedos(&points, &fronts);
     let width = ctx.opts.width as usize;
-    for (&(rect, p, dir), g) in live.iter().zip(grads) {
+    for ((&(rect, p, dir), g), albedo) in live.iter().zip(grads).zip(albedos) {
         let pt = ShadePoint {
             p,
             dir,
             w: 0.0,
             n: facing_normal(g, dir),
+            albedo,
         };
         let c = srgb8(ctx.lighting.shade(&pt, |_| 1.0));
         for y in rect.y..rect.y + rect.h {
