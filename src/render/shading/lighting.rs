@@ -3,8 +3,12 @@
 use crate::render::setup::scene::{ColorField, Light, Scene};
 use glam::DVec3;
 
-/// Ambient term, as a fraction of the surface colour.
-const AMBIENT: f64 = 0.06;
+/// Ambient light from the sky (along the camera's up) and from the ground
+/// (against it), as fractions of the surface colour: a normal's share of
+/// each follows its angle to up, so that what no light reaches keeps its
+/// form instead of turning flat.
+const SKY: f64 = 0.12;
+const GROUND: f64 = 0.03;
 /// Strength of the (white) highlight.
 const SPECULAR: f64 = 0.25;
 /// Blinn-Phong exponent.
@@ -107,6 +111,8 @@ pub(crate) struct Lighting {
     back_albedo: DVec3,
     field: Option<ColorField>,
     background: DVec3,
+    /// Where the sky is: the camera's up.
+    up: DVec3,
 }
 
 /// sRGB (display) colour to linear light; a channel that is not finite is 0.
@@ -124,6 +130,7 @@ impl Lighting {
             back_albedo: linear(scene.back_color.unwrap_or(scene.color)),
             field: scene.color_field.clone(),
             background: linear(scene.background),
+            up: scene.camera.up.and_then(|u| u.try_normalize()).unwrap_or(DVec3::Y),
         }
     }
 
@@ -188,7 +195,9 @@ impl Lighting {
             let h = (l + view).normalize_or_zero();
             specular += k * pt.n.dot(h).max(0.0).powi(SHININESS);
         }
-        pt.albedo * (AMBIENT + diffuse) + DVec3::splat(SPECULAR * specular)
+        let sky = 0.5 + 0.5 * pt.n.dot(self.up);
+        let ambient = GROUND + (SKY - GROUND) * sky;
+        pt.albedo * (ambient + diffuse) + DVec3::splat(SPECULAR * specular)
     }
 }
 
@@ -257,6 +266,11 @@ mod tests {
         let bottom = lighting.shade(&pt(DVec3::new(0.0, -1.0, 1.0).normalize()), |_| 1.0);
         let shadowed = lighting.shade(&pt(DVec3::new(0.0, 1.0, 1.0).normalize()), |_| 0.0);
         assert!(top.x > bottom.x && top.x > shadowed.x);
-        assert!((shadowed - bottom).length() < 1e-12, "both ambient only");
+        // Unlit, a face keeps its form: more sky above than below.
+        assert!(shadowed.x > bottom.x && bottom.x > 0.0, "{shadowed} {bottom}");
+        let up = lighting.shade(&pt(DVec3::Y), |_| 0.0);
+        let down = lighting.shade(&pt(DVec3::NEG_Y), |_| 0.0);
+        let albedo = lighting.albedo_at(DVec3::ZERO, true);
+        assert!((up - albedo * SKY).length() < 1e-12 && (down - albedo * GROUND).length() < 1e-12);
     }
 }
