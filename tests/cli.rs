@@ -858,11 +858,13 @@ fn the_camera_flags_frame_a_vm_model() {
         let json = render_stats(model, "cam", "64x48", extra);
         json_number(&json, "hit_pixels").unwrap()
     };
+    // The default view frames the ball, not the box: a disc most of the
+    // image high. The flags move the camera.
     let framed = hits(&[]);
-    let near = hits(&["--eye", "0,0,1.6", "--target", "0,0,0", "--fov", "60"]);
+    let near = hits(&["--eye", "0,0,3", "--target", "0,0,0", "--fov", "15"]);
     let far = hits(&["--eye", "0,0,12"]);
     assert!(
-        near > 2.0 * framed && framed > far && far > 0.0,
+        framed > 0.35 * 64.0 * 48.0 && near > framed && framed > 4.0 * far && far > 0.0,
         "{near} {framed} {far}"
     );
     for (args, says) in [

@@ -796,3 +796,39 @@ fn a_colour_field_colours_each_hit_by_its_point() {
         "{left:?} {right:?}"
     );
 }
+
+/// Without a camera statement, the default view frames the surface: its
+/// hit pixels span at least 70 % of the image's smaller side, on every
+/// example (each with its camera removed). Noise hypertextures are held to
+/// 60 % for now: the intervals of noise are loose, so the cells where f may
+/// vanish reach well beyond the surface (the noisy sphere spans 67 %).
+#[test]
+fn the_default_view_frames_the_surface() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "imp"))
+        .collect();
+    files.sort();
+    let (w, h) = (64u32, 48u32);
+    let (mut spans, mut narrow) = (Vec::new(), 0);
+    for path in files {
+        let mut s = compile_source(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        s.camera = None;
+        let out = draw(&s, &scene_of(&s, w, h), w, h, bound(&s), Method::Progressive);
+        let hits: Vec<(u32, u32)> = (0..out.hit.len())
+            .filter(|&i| out.hit[i])
+            .map(|i| (i as u32 % w, i as u32 / w))
+            .collect();
+        let extent = |c: fn(&(u32, u32)) -> u32| {
+            let v: Vec<u32> = hits.iter().map(c).collect();
+            v.iter().max().map_or(0, |m| m + 1 - v.iter().min().unwrap())
+        };
+        let span = f64::from(extent(|p| p.0).max(extent(|p| p.1))) / f64::from(w.min(h));
+        spans.push(format!("{}: {span:.2}", path.file_name().unwrap().to_string_lossy()));
+        let noise = s.tape.ops().iter().any(|op| matches!(op, imp::tape::Op::Noise { .. }));
+        narrow += usize::from(span < if noise { 0.6 } else { 0.7 });
+    }
+    assert_eq!(narrow, 0, "{}", spans.join(", "));
+}

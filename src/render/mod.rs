@@ -72,6 +72,7 @@ pub use output::{
 pub use progressive::{ProgressiveRender, SETTLE_STEPS};
 pub use setup::bound_search::bound_search_options;
 pub use setup::camera::{Camera, View};
+pub use setup::framing::surface_framing;
 pub use setup::options::{
     BoundMode, BuildProgress, ImagePart, Method, Rect, RenderOptions, MAX_AA, MAX_DIMENSION, MAX_LOCAL_CELLS,
     MAX_LOCAL_REFINE, MAX_PIXELS,

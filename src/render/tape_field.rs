@@ -10,6 +10,7 @@ use crate::lipschitz::{Jet, JetEval, JetLanes};
 use crate::prune::{Pruned, Pruner};
 use crate::render::field::Field;
 use crate::render::setup::camera::Camera;
+use crate::render::setup::framing::surface_framing;
 use crate::render::setup::scene::{ColorField, Light, Scene};
 use crate::tape::Tape;
 use glam::DVec3;
@@ -221,11 +222,13 @@ fn tint_at(tint: &Tint, points: &[DVec3]) -> Vec<DVec3> {
 }
 
 /// The scene a surface file describes, with defaults for what it leaves out:
-/// a camera framing the bounds box, key and fill lights, default colours.
+/// a camera framing the surface ([`surface_framing`]), key and fill
+/// lights, default colours.
 pub fn scene_of(surface: &Surface, width: u32, height: u32) -> Scene {
     let lo = DVec3::from(surface.bounds.lo);
     let hi = DVec3::from(surface.bounds.hi);
-    let mut scene = Scene::framing(lo, hi, width, height);
+    let aspect = f64::from(width.max(1)) / f64::from(height.max(1));
+    let mut scene = Scene::new(surface_framing(&TapeField::new(surface), aspect));
     if let Some(c) = surface.camera {
         let target = c.target.map_or((lo + hi) * 0.5, DVec3::from);
         scene.camera = Camera::new(DVec3::from(c.eye), target, c.fov.unwrap_or(Camera::DEFAULT_FOV))

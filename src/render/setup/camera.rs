@@ -65,6 +65,18 @@ impl Camera {
     /// all eight corners fall inside the central 92% of an image of the given
     /// aspect (width / height).
     pub fn framing(lo: DVec3, hi: DVec3, aspect: f64) -> Self {
+        Self::framing_points(&box_corners(lo, hi), aspect, 0.92)
+    }
+
+    /// The view of [`Camera::framing`] that fits `points` (at least one)
+    /// inside the central `fill` of the image instead of a box's corners
+    /// inside 92 %, looking at the centre of their bounding box.
+    pub fn framing_points(points: &[DVec3], aspect: f64, fill: f64) -> Self {
+        let (lo, hi) = points
+            .iter()
+            .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(l, h), &p| {
+                (l.min(p), h.max(p))
+            });
         let centre = (lo + hi) * 0.5;
         let aspect = if aspect.is_finite() && aspect > 0.0 {
             aspect
@@ -73,13 +85,13 @@ impl Camera {
         };
         let from = DVec3::new(0.55, 0.45, 0.85).normalize();
         let (forward, right, up) = Self::new(from, DVec3::ZERO, Self::DEFAULT_FOV).basis();
-        let tan_v = 0.92 * (Self::DEFAULT_FOV * 0.5).to_radians().tan();
+        let tan_v = fill * (Self::DEFAULT_FOV * 0.5).to_radians().tan();
         let tan_h = tan_v * aspect;
         // Corner c (relative to the centre) at eye distance D: depth D + c.forward,
         // which must be at least |c.right| / tan_h and |c.up| / tan_v.
-        let dist = box_corners(lo, hi)
-            .into_iter()
-            .map(|corner| {
+        let dist = points
+            .iter()
+            .map(|&corner| {
                 let c = corner - centre;
                 (c.dot(right).abs() / tan_h).max(c.dot(up).abs() / tan_v) - c.dot(forward)
             })

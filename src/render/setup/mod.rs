@@ -4,6 +4,7 @@
 pub(crate) mod bound_search;
 pub(crate) mod camera;
 pub(crate) mod context;
+pub(crate) mod framing;
 pub(crate) mod options;
 pub(crate) mod scene;
 pub(crate) mod stop;
