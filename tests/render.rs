@@ -69,11 +69,8 @@ fn on_silhouette(a: &[bool], b: &[bool], w: usize, h: usize, i: usize) -> bool {
     seen[0] && seen[1]
 }
 
-/// Progressive and ray casting (local bounds), local and global bounds
-/// (progressive), and local bounds with and without fine cells where the
-/// surface may be, agree on every pixel off the silhouettes but a few.
-#[test]
-fn methods_and_bounds_agree_on_every_example() {
+/// The example files, sorted.
+fn example_files() -> Vec<std::path::PathBuf> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
     let mut files: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
@@ -81,6 +78,15 @@ fn methods_and_bounds_agree_on_every_example() {
         .filter(|p| p.extension().is_some_and(|e| e == "imp"))
         .collect();
     files.sort();
+    files
+}
+
+/// Progressive and ray casting (local bounds), local and global bounds
+/// (progressive), and local bounds with and without fine cells where the
+/// surface may be, agree on every pixel off the silhouettes but a few.
+#[test]
+fn methods_and_bounds_agree_on_every_example() {
+    let files = example_files();
     assert!(!files.is_empty());
     let (w, h) = (64u32, 48u32);
     for path in files {
@@ -804,13 +810,7 @@ fn a_colour_field_colours_each_hit_by_its_point() {
 /// vanish reach well beyond the surface (the noisy sphere spans 67 %).
 #[test]
 fn the_default_view_frames_the_surface() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "imp"))
-        .collect();
-    files.sort();
+    let files = example_files();
     let (w, h) = (64u32, 48u32);
     let (mut spans, mut narrow) = (Vec::new(), 0);
     for path in files {
