@@ -3,16 +3,14 @@
 
 use crate::render::field::Field;
 use crate::render::setup::camera::{Camera, View};
+use crate::render::setup::framing::surface_cells;
 use glam::DVec3;
-
-/// Cells per axis of the grid whose intervals look for the surface.
-const CELLS: usize = 16;
 
 /// The likely reason a render hit no pixel.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum BlankCause {
-    /// Sound intervals over a grid of cells show that f keeps one sign all
-    /// over the bounds box, positive (`outside`) or negative: the box holds
+    /// Sound intervals over an octree of cells show that f keeps one sign
+    /// all over the bounds box, positive (`outside`) or negative: the box holds
     /// no surface.
     NoSurfaceInBox {
         /// True where f > 0: the box lies outside the solid.
@@ -100,28 +98,14 @@ fn sees_box(view: &View, lo: DVec3, hi: DVec3) -> bool {
     x1 >= 0.0 && x0 <= w && y1 >= 0.0 && y0 <= h
 }
 
-/// `Some(true)` when sound intervals prove f > 0 in every cell of a
-/// [`CELLS`]^3 grid over the box, `Some(false)` when f < 0 in every cell,
-/// `None` otherwise (or when the field gives no intervals).
+/// `Some(true)` when sound intervals prove f > 0 all over the box (no
+/// cell of the framing's octree may hold the surface, [`surface_cells`]),
+/// `Some(false)` when they prove f < 0, `None` otherwise.
 fn one_sign(field: &dyn Field, lo: DVec3, hi: DVec3) -> Option<bool> {
-    let size = (hi - lo) / CELLS as f64;
-    let boxes: Vec<[DVec3; 2]> = (0..CELLS * CELLS * CELLS)
-        .map(|i| {
-            let at = DVec3::new(
-                (i % CELLS) as f64,
-                (i / CELLS % CELLS) as f64,
-                (i / CELLS / CELLS) as f64,
-            );
-            let a = lo + at * size;
-            [a, (a + size).min(hi)]
-        })
-        .collect();
-    let mut signed = vec![false; boxes.len()];
-    field.one_signed(&boxes, &mut signed);
-    if !signed.iter().all(|&s| s) {
+    if !surface_cells(field).is_empty() {
         return None;
     }
-    // One sign in each cell, and the cells touch: one sign over the box.
+    // No cell may vanish, and the cells tile the box: one sign over it.
     let c = (lo + hi) * 0.5;
     let mut f = [0.0];
     field.eval_batch(&[c.x], &[c.y], &[c.z], &mut f);
