@@ -293,6 +293,15 @@ impl<'f> ProgressiveRender<'f> {
         }
         let mut moved = std::mem::take(&mut self.scratch.moved);
         take_where(&mut self.queues.cones, |c| c.state != ConeState::March, &mut moved);
+        if self.ctx.grid_pending() {
+            // A first sample marches on the coarse grid for SETTLE_STEPS
+            // steps at most, then waits for the planned grid beside those
+            // that would split: what each does on the coarse grid depends
+            // on itself only, not on when the slowest sample settles, so a
+            // tile of the image marches as the whole render does.
+            let settled = |c: &Cone| c.state == ConeState::March && c.steps >= SETTLE_STEPS;
+            take_where(&mut self.queues.cones, settled, &mut self.queues.before_grid);
+        }
         for cone in moved.drain(..) {
             match cone.state {
                 ConeState::Background => self.background(&cone),

@@ -152,8 +152,11 @@ fn the_first_preview_comes_before_the_planned_grid_and_splits_wait_for_it() {
     assert_eq!(pr.ctx.local_cells, 8);
     while !pr.preview_ready() {
         assert!(pr.step());
-        // No sample split on the coarse grid's bounds: they wait.
+        // No sample split on the coarse grid's bounds: they wait. And none
+        // marched on it past SETTLE_STEPS, whatever the others did.
         assert!(pr.queues.rays.is_empty() && pr.queues.cones.iter().all(|c| c.coarse));
+        assert!(pr.queues.cones.iter().all(|c| c.steps < SETTLE_STEPS));
+        assert!(pr.queues.before_grid.iter().all(|c| c.steps <= SETTLE_STEPS));
     }
     assert!(pr.ctx.grid_pending(), "the preview was ready before the planned grid");
     assert!(!pr.queues.before_grid.is_empty());
