@@ -51,9 +51,28 @@ fn polar_ref(x: f64, z: f64, n: f64) -> (f64, f64) {
 }
 
 /// Each surface's value at random points against its formula.
+/// f as a Rust function of the point, the reference a case is checked against.
+type Reference = fn([f64; 3]) -> f64;
+/// Each case's tape equals its reference within 1e-9 (relative) at 2 000
+/// random points of [-3, 3]^3, drawn from the seed `seed`.
+fn agree_with_references(cases: &[(&str, Reference)], seed: u64) {
+    let mut rng = Rng::new(seed);
+    for &(src, reference) in cases {
+        let t = tape(&format!("surface {src};"));
+        let mut ev = PointEval::new(&t);
+        for _ in 0..2000 {
+            let p = rng.point([-3.0; 3], [3.0; 3]);
+            let (got, want) = (ev.eval(p), reference(p));
+            assert!(
+                (got - want).abs() <= 1e-9 * (1.0 + want.abs()),
+                "{src} at {p:?}: {got} vs {want}"
+            );
+        }
+    }
+}
+
 #[test]
 fn domain_operations_and_primitives_match_their_formulas() {
-    type Reference = fn([f64; 3]) -> f64;
     let cases: &[(&str, Reference)] = &[
         ("repeat(p, 1.5).x + 10 * repeat(p, 1.5).y", |p| {
             folded(p[0], 1.5, 0.0, f64::NEG_INFINITY, f64::INFINITY)
@@ -114,19 +133,7 @@ fn domain_operations_and_primitives_match_their_formulas() {
             (p[0].hypot(qy) - 0.6).hypot(p[2]) - 0.15
         }),
     ];
-    let mut rng = Rng::new(21);
-    for &(src, reference) in cases {
-        let t = tape(&format!("surface {src};"));
-        let mut ev = PointEval::new(&t);
-        for _ in 0..2000 {
-            let p = rng.point([-3.0; 3], [3.0; 3]);
-            let (got, want) = (ev.eval(p), reference(p));
-            assert!(
-                (got - want).abs() <= 1e-9 * (1.0 + want.abs()),
-                "{src} at {p:?}: {got} vs {want}"
-            );
-        }
-    }
+    agree_with_references(cases, 21);
     // The edges: the faces of the cells, the axes of polar, its origin.
     let at = |src: &str, p: [f64; 3]| PointEval::new(&tape(&format!("surface {src};"))).eval(p);
     assert_eq!(at("repeat(x, 2)", [1.0, 0.0, 0.0]), 1.0);
@@ -293,7 +300,6 @@ fn toolkit_errors_say_what_is_wrong() {
 /// against their formulas.
 #[test]
 fn profiles_match_their_formulas() {
-    type Reference = fn([f64; 3]) -> f64;
     let cases: &[(&str, Reference)] = &[
         ("length(p.xz - [1, 0.5]) + dot(p.zy, [2, 3])", |p| {
             (p[0] - 1.0).hypot(p[2] - 0.5) + 2.0 * p[2] + 3.0 * p[1]
@@ -332,19 +338,7 @@ fn profiles_match_their_formulas() {
             folded(p[2], 1.5, 0.0, f64::NEG_INFINITY, f64::INFINITY)
         }),
     ];
-    let mut rng = Rng::new(34);
-    for &(src, reference) in cases {
-        let t = tape(&format!("surface {src};"));
-        let mut ev = PointEval::new(&t);
-        for _ in 0..2000 {
-            let p = rng.point([-3.0; 3], [3.0; 3]);
-            let (got, want) = (ev.eval(p), reference(p));
-            assert!(
-                (got - want).abs() <= 1e-9 * (1.0 + want.abs()),
-                "{src} at {p:?}: {got} vs {want}"
-            );
-        }
-    }
+    agree_with_references(cases, 34);
     let mut rng = Rng::new(35);
     for (src, most) in [
         ("circle(p.xz, 1)", 1.0 + 1e-9),
