@@ -867,8 +867,23 @@ fn the_camera_flags_frame_a_vm_model() {
         framed > 0.35 * 64.0 * 48.0 && near > framed && framed > 4.0 * far && far > 0.0,
         "{near} {framed} {far}"
     );
+    // Orthographic, 2 * 0.5 high: the ball of radius 0.5 is a disc the
+    // image's height across (24 pixels of radius) from any distance.
+    for eye in ["0,0,3", "0,0,30"] {
+        let disc = hits(&["--eye", eye, "--ortho", "0.5"]);
+        assert!(
+            (disc / (std::f64::consts::PI * 24.0 * 24.0) - 1.0).abs() < 0.03,
+            "{eye}: {disc}"
+        );
+    }
     for (args, says) in [
         (vec!["--fov", "40"], "need --eye"),
+        (vec!["--ortho", "1"], "need --eye"),
+        (vec!["--ortho", "0", "--eye", "0,0,3"], "finite positive"),
+        (
+            vec!["--ortho", "1", "--fov", "30", "--eye", "0,0,3"],
+            "exclude each other",
+        ),
         (vec!["--eye", "1,2"], "three finite numbers"),
         (vec!["--eye", "0,0,3", "--target", "0,0,3"], "same point"),
         (vec!["--fov", "180", "--eye", "0,0,3"], "between 0 and 180"),

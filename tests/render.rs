@@ -167,6 +167,41 @@ fn a_polynomial_sphere_is_right_to_the_pixel_with_a_loose_bound() {
     }
 }
 
+#[test]
+fn an_orthographic_sphere_is_a_disc_of_its_radius_at_any_depth() {
+    // Two balls of radius 0.5, one near and one far: parallel rays draw
+    // both as discs of exactly 0.5 / (2 h / height) = 12.5 pixels.
+    let s = compile_source(
+        "bounds [-3, -2, -3] .. [3, 2, 3]; \
+         surface min(length(p - [-1, 0, -1.5]), length(p - [1, 0, 1.5])) - 0.5;",
+    )
+    .unwrap();
+    let (w, h, half) = (200u32, 100u32, 2.0);
+    let camera = Camera::new(DVec3::new(0.0, 0.0, 5.0), DVec3::ZERO, 35.0).with_ortho(Some(half));
+    let scene = Scene::new(camera);
+    for method in [Method::Progressive, Method::Raycast] {
+        let out = draw(&s, &scene, w, h, 1.0, method);
+        let mut wrong = 0;
+        for py in 0..h {
+            for px in 0..w {
+                let x = (f64::from(px) + 0.5) / f64::from(h) * 2.0 * half - half * f64::from(w) / f64::from(h);
+                let y = half - (f64::from(py) + 0.5) / f64::from(h) * 2.0 * half;
+                let gap = ((x + 1.0).hypot(y) - 0.5).min((x - 1.0).hypot(y) - 0.5);
+                // Centres within a tenth of a pixel of a rim are ambiguous.
+                if gap.abs() > 0.1 * 2.0 * half / f64::from(h) && (gap < 0.0) != out.hit[(py * w + px) as usize] {
+                    wrong += 1;
+                }
+            }
+        }
+        let hits = out.hit.iter().filter(|&&b| b).count();
+        assert_eq!(wrong, 0, "{method:?}: {wrong} pixels off the exact discs ({hits} hits)");
+        assert!(
+            (hits as f64 - 2.0 * std::f64::consts::PI * 12.5 * 12.5).abs() < 40.0,
+            "{hits}"
+        );
+    }
+}
+
 fn imp(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_imp"))
         .args(args)

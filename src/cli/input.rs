@@ -93,6 +93,16 @@ pub fn parse_fov(s: &str) -> Result<f64, String> {
     }
 }
 
+/// Parses `--ortho`: a finite positive half height.
+pub fn parse_ortho(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(h) if h > 0.0 && h.is_finite() => Ok(h),
+        _ => Err(format!(
+            "the orthographic half height must be a finite positive number, found `{s}`"
+        )),
+    }
+}
+
 /// Parses `--time`: a finite number.
 pub fn parse_time(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {

@@ -132,6 +132,10 @@ pub struct CameraArgs {
     /// The direction that is up in the image, X,Y,Z (default: the file's, else +y).
     #[arg(long, value_name = "X,Y,Z", value_parser = input::parse_point, allow_hyphen_values = true)]
     pub up: Option<[f64; 3]>,
+    /// An orthographic view (parallel rays) whose half height is H, in the
+    /// surface's units (replaces the file's projection).
+    #[arg(long, value_name = "H", value_parser = input::parse_ortho)]
+    pub ortho: Option<f64>,
 }
 
 impl CameraArgs {
@@ -142,6 +146,7 @@ impl CameraArgs {
             target: self.target,
             fov: self.fov,
             up: self.up,
+            ortho: self.ortho,
         }
     }
 

@@ -450,7 +450,13 @@ impl Settings {
                 }
                 self.lipschitz = Some((k, e.span));
             }
-            StmtKind::Camera { eye, target, fov, up } => {
+            StmtKind::Camera {
+                eye,
+                target,
+                fov,
+                up,
+                ortho,
+            } => {
                 self.once("camera", stmt.span)?;
                 let Some(eye) = eye else {
                     return Err(Diagnostic::new(stmt.span, "a camera needs an `eye` position"));
@@ -461,6 +467,12 @@ impl Settings {
                     return Err(Diagnostic::new(
                         stmt.span,
                         "the camera's eye and target are the same point: it would look nowhere",
+                    ));
+                }
+                if let (Some(f), Some(_)) = (fov, ortho) {
+                    return Err(Diagnostic::new(
+                        f.span,
+                        "an orthographic camera (`ortho`) has no field of view: give one or the other",
                     ));
                 }
                 let fov = match fov {
@@ -493,7 +505,30 @@ impl Settings {
                         Some(v)
                     }
                 };
-                self.camera = Some(CameraSpec { eye, target, fov, up });
+                let ortho = match ortho {
+                    None => None,
+                    Some(h) => {
+                        let v = l.expr(h, scope)?;
+                        let h_value = v.constant_scalar(&l.graph, h.span, "the orthographic half height")?;
+                        if !(h_value > 0.0 && h_value.is_finite()) {
+                            return Err(Diagnostic::new(
+                                h.span,
+                                format!(
+                                    "the orthographic half height must be finite and positive, found {}",
+                                    Number(h_value)
+                                ),
+                            ));
+                        }
+                        Some(h_value)
+                    }
+                };
+                self.camera = Some(CameraSpec {
+                    eye,
+                    target,
+                    fov,
+                    up,
+                    ortho,
+                });
             }
             StmtKind::Light { position, intensity } => {
                 let position = match vector(l, position, "the light position") {

@@ -49,10 +49,13 @@ pub struct CameraSpec {
     pub fov: Option<f64>,
     /// The direction that is up in the image (default +y).
     pub up: Option<[f64; 3]>,
+    /// Orthographic (parallel rays) with this half height of the view, in
+    /// the surface's units; else a pinhole with `fov`.
+    pub ortho: Option<f64>,
 }
 
 /// A camera given outside the file (the command line's `--eye`, `--target`,
-/// `--fov`, `--up`): each part given replaces the file's.
+/// `--fov`, `--up`, `--ortho`): each part given replaces the file's.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct CameraOverride {
     /// Eye position.
@@ -63,6 +66,8 @@ pub struct CameraOverride {
     pub fov: Option<f64>,
     /// The direction that is up in the image.
     pub up: Option<[f64; 3]>,
+    /// Orthographic with this half height.
+    pub ortho: Option<f64>,
 }
 
 impl CameraOverride {
@@ -74,13 +79,22 @@ impl CameraOverride {
             return Ok(file);
         }
         let Some(eye) = self.eye.or(file.map(|c| c.eye)) else {
-            return Err("--target, --fov and --up need --eye where the file has no camera".into());
+            return Err("--target, --fov, --up and --ortho need --eye where the file has no camera".into());
+        };
+        if self.fov.is_some() && self.ortho.is_some() {
+            return Err("--fov and --ortho exclude each other: a camera is a pinhole or orthographic".into());
+        }
+        // A projection given here replaces the file's, whichever it was.
+        let (fov, ortho) = match (self.fov, self.ortho) {
+            (None, None) => (file.and_then(|c| c.fov), file.and_then(|c| c.ortho)),
+            given => given,
         };
         let spec = CameraSpec {
             eye,
             target: self.target.or(file.and_then(|c| c.target)),
-            fov: self.fov.or(file.and_then(|c| c.fov)),
+            fov,
             up: self.up.or(file.and_then(|c| c.up)),
+            ortho,
         };
         if spec.target == Some(eye) {
             return Err("the camera's eye and target are the same point: it would look nowhere".into());

@@ -234,6 +234,7 @@ fn settings_are_read() {
             target: Some([0.0; 3]),
             fov: Some(40.0),
             up: None,
+            ortho: None,
         })
     );
     assert_eq!(s.lights.len(), 2);
@@ -664,6 +665,7 @@ fn a_camera_from_outside_replaces_the_parts_it_gives() {
         target: Some([0.0, 1.0, 0.0]),
         fov: Some(20.0),
         up: None,
+        ortho: None,
     });
     let none = CameraOverride::default();
     assert_eq!(none.apply(file), Ok(file));
@@ -699,6 +701,37 @@ fn a_camera_from_outside_replaces_the_parts_it_gives() {
         ..none
     };
     assert!(zero.apply(file).unwrap_err().contains("zero"));
+    // A projection given replaces the file's: --ortho drops its fov, and
+    // --fov drops an orthographic file's half height; both at once is an error.
+    let ortho = CameraOverride {
+        ortho: Some(2.0),
+        ..none
+    };
+    let got = ortho.apply(file).unwrap().unwrap();
+    assert_eq!((got.fov, got.ortho), (None, Some(2.0)));
+    let got = fov.apply(Some(got)).unwrap().unwrap();
+    assert_eq!((got.fov, got.ortho), (Some(50.0), None));
+    let both = CameraOverride {
+        fov: Some(50.0),
+        ortho: Some(2.0),
+        ..none
+    };
+    assert!(both.apply(file).unwrap_err().contains("exclude each other"));
+}
+
+#[test]
+fn a_camera_statement_takes_an_orthographic_half_height() {
+    let s = compile_source("camera eye [0, 0, 5] ortho 1.5 * 2; surface length(p) - 1;").unwrap();
+    assert_eq!(s.camera.unwrap().ortho, Some(3.0));
+    for (src, message) in [
+        ("camera eye [0, 0, 5] ortho 0;", "finite and positive, found 0"),
+        ("camera eye [0, 0, 5] ortho -1;", "finite and positive, found -1"),
+        ("camera eye [0, 0, 5] ortho 1 fov 30;", "has no field of view"),
+        ("camera eye [0, 0, 5] ortho x;", "orthographic half height"),
+    ] {
+        let e = compile_source(&format!("{src} surface length(p) - 1;")).unwrap_err();
+        assert!(e.message.contains(message), "{src}: {}", e.message);
+    }
 }
 
 #[test]

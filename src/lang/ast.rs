@@ -76,7 +76,7 @@ pub enum StmtKind {
     Surface(Expr),
     /// `lipschitz EXPR;`
     Lipschitz(Expr),
-    /// `camera eye E [target T] [fov F];` (each part at most once, any order)
+    /// `camera eye E [target T] [fov F] [up U] [ortho H];` (each part at most once, any order)
     Camera {
         /// `eye` vec3.
         eye: Option<Expr>,
@@ -86,6 +86,8 @@ pub enum StmtKind {
         fov: Option<Expr>,
         /// `up` vec3: the direction that is up in the image (default +y).
         up: Option<Expr>,
+        /// `ortho` scalar: an orthographic view of this half height.
+        ortho: Option<Expr>,
     },
     /// `light POS [INTENSITY];`
     Light {

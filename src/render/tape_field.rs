@@ -232,7 +232,8 @@ pub fn scene_of(surface: &Surface, width: u32, height: u32) -> Scene {
     if let Some(c) = surface.camera {
         let target = c.target.map_or((lo + hi) * 0.5, DVec3::from);
         scene.camera = Camera::new(DVec3::from(c.eye), target, c.fov.unwrap_or(Camera::DEFAULT_FOV))
-            .with_up(c.up.map(DVec3::from));
+            .with_up(c.up.map(DVec3::from))
+            .with_ortho(c.ortho);
     }
     scene.lights = surface
         .lights

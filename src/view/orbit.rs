@@ -28,6 +28,10 @@ pub struct Orbit {
     pitch: f64,
     distance: f64,
     fov_deg: f64,
+    /// An orthographic camera's half height at the starting distance (it
+    /// scales with the distance, so that zooming works as for a pinhole).
+    ortho: Option<f64>,
+    start_distance: f64,
     /// Zoom limits, from the starting distance.
     min_distance: f64,
     max_distance: f64,
@@ -53,6 +57,8 @@ impl Orbit {
             pitch: offset.y.clamp(-1.0, 1.0).asin().to_degrees(),
             distance,
             fov_deg: camera.fov_deg,
+            ortho: camera.ortho,
+            start_distance: distance,
             min_distance: distance * 1e-3,
             max_distance: distance * 1e3,
         }
@@ -82,6 +88,7 @@ impl Orbit {
             self.fov_deg,
         )
         .with_up(self.up)
+        .with_ortho(self.ortho.map(|h| h * self.distance / self.start_distance))
     }
 }
 
@@ -142,5 +149,12 @@ mod tests {
         assert!((o.camera().eye.z - 5e-3).abs() < 1e-9);
         o.zoom(f64::NAN);
         assert!(o.camera().eye.is_finite());
+        // An orthographic view zooms by its half height, as the distance.
+        let mut o = Orbit::new(&Camera::new(DVec3::new(0.0, 0.0, 5.0), DVec3::ZERO, 35.0).with_ortho(Some(2.0)));
+        o.turn(30.0, 10.0);
+        assert_eq!(o.camera().ortho, Some(2.0));
+        o.zoom(2.0);
+        let h = o.camera().ortho.unwrap();
+        assert!((h - 2.0 / ZOOM_STEP / ZOOM_STEP).abs() < 1e-12, "{h}");
     }
 }

@@ -286,12 +286,12 @@ impl<'s> Builder<'s> {
         })
     }
 
-    /// `camera eye E [target T] [fov F];`, parts in any order, each at most
+    /// `camera eye E [target T] [fov F] [up U] [ortho H];`, parts in any order, each at most
     /// once, `eye` required.
     fn camera(&self, pair: P<'s>) -> Result<StmtKind, Diagnostic> {
         let stmt_span = span_of(&pair);
         let mut camera_kw = Span::new(stmt_span.start, stmt_span.start);
-        let (mut eye, mut target, mut fov, mut up) = (None, None, None, None);
+        let (mut eye, mut target, mut fov, mut up, mut ortho) = (None, None, None, None, None);
         let mut inner = pair.into_inner();
         while let Some(p) = inner.next() {
             let slot = match p.as_rule() {
@@ -303,6 +303,7 @@ impl<'s> Builder<'s> {
                 Rule::kw_target => &mut target,
                 Rule::kw_fov => &mut fov,
                 Rule::kw_up => &mut up,
+                Rule::kw_ortho => &mut ortho,
                 _ => return Err(internal(span_of(&p))),
             };
             let value = match inner.next() {
@@ -323,7 +324,13 @@ impl<'s> Builder<'s> {
                 "`camera` needs an `eye` position, e.g. `camera eye [0, 1, 5];`",
             ));
         }
-        Ok(StmtKind::Camera { eye, target, fov, up })
+        Ok(StmtKind::Camera {
+            eye,
+            target,
+            fov,
+            up,
+            ortho,
+        })
     }
 
     /// The next part, which must be an expression.

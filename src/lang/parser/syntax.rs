@@ -83,6 +83,8 @@ fn token_word(rule: Rule) -> Option<&'static str> {
         R::kw_eye => "`eye`",
         R::kw_target => "`target`",
         R::kw_fov => "`fov`",
+        R::kw_up => "`up`",
+        R::kw_ortho => "`ortho`",
         R::kw_in => "`in`",
         _ => return None,
     })

@@ -158,8 +158,14 @@ fn strip(p: &mut Program) {
                 strip_expr(front);
                 back.iter_mut().for_each(strip_expr);
             }
-            StmtKind::Camera { eye, target, fov, up } => {
-                for e in [eye, target, fov, up].into_iter().flatten() {
+            StmtKind::Camera {
+                eye,
+                target,
+                fov,
+                up,
+                ortho,
+            } => {
+                for e in [eye, target, fov, up, ortho].into_iter().flatten() {
                     strip_expr(e);
                 }
             }
@@ -335,10 +341,17 @@ fn surface_lipschitz_color_background_seed_statements() {
 #[test]
 fn camera_statement_parts_in_any_order() {
     let s = one("camera eye [0, 1.5, 5] target [0, 0, 0] fov 35;");
-    let StmtKind::Camera { eye, target, fov, up } = s.kind else {
+    let StmtKind::Camera {
+        eye,
+        target,
+        fov,
+        up,
+        ortho,
+    } = s.kind
+    else {
         panic!()
     };
-    assert!(up.is_none());
+    assert!(up.is_none() && ortho.is_none());
     assert_eq!(eye.map(|e| sx(&e)).as_deref(), Some("[0 1.5 5]"));
     assert_eq!(target.map(|e| sx(&e)).as_deref(), Some("[0 0 0]"));
     assert_eq!(fov.map(|e| (sx(&e), e.span)), Some(("35".into(), sp(44, 46))));
@@ -386,7 +399,7 @@ fn camera_without_eye_is_an_error() {
         "camera;",
         1,
         7,
-        "expected `eye`, `target` or `fov`, found `;`",
+        "expected `eye`, `target`, `fov`, `up` or `ortho`, found `;`",
         "  | camera;\n  |       ^",
     );
 }
@@ -1342,7 +1355,13 @@ fn check_spans(src: &str, p: &Program) {
                 exprs.push(e)
             }
             StmtKind::Color { front, back } => exprs.extend(std::iter::once(front).chain(back.as_ref())),
-            StmtKind::Camera { eye, target, fov, up } => exprs.extend([eye, target, fov, up].into_iter().flatten()),
+            StmtKind::Camera {
+                eye,
+                target,
+                fov,
+                up,
+                ortho,
+            } => exprs.extend([eye, target, fov, up, ortho].into_iter().flatten()),
             StmtKind::Light { position, intensity } => {
                 exprs.push(position);
                 exprs.extend(intensity.as_ref());

@@ -1,4 +1,5 @@
-//! The pinhole camera and the mapping from image coordinates to rays.
+//! The camera (a pinhole, or orthographic) and the mapping from image
+//! coordinates to rays.
 
 use glam::DVec3;
 
@@ -13,8 +14,8 @@ pub(crate) fn box_corners(lo: DVec3, hi: DVec3) -> [DVec3; 8] {
     })
 }
 
-/// A pinhole camera: vertical field of view, right-handed, `up` (+y by
-/// default) up in the image.
+/// A camera: a pinhole with a vertical field of view, or orthographic with
+/// a half height; right-handed, `up` (+y by default) up in the image.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Camera {
     /// Position of the eye.
@@ -27,7 +28,19 @@ pub struct Camera {
     /// The direction that is up in the image (its part across the view
     /// direction), if given; else +y, or ±z looking straight along y.
     pub up: Option<DVec3>,
+    /// Orthographic, with this half height of the view (finite and
+    /// positive): rays parallel to the view direction, `fov_deg` unused.
+    pub ortho: Option<f64>,
 }
+
+/// An orthographic camera is traced as a pinhole this many times its half
+/// height (or its eye's distance, if more) behind its target: its rays then
+/// part by at most a millionth of a radian times the aspect, so a point at
+/// depth `z` from the target moves by at most `z / 1e6` times its offset
+/// from the axis, a thousandth of a pixel on an 8192-pixel image of a
+/// scene a hundred half heights deep. One tracer then serves both cameras,
+/// and hits keep ten digits of the scene's size at that distance.
+const ORTHO_DISTANCE: f64 = 1e6;
 
 impl Camera {
     /// Default vertical field of view of [`Camera::framing`], in degrees.
@@ -40,7 +53,31 @@ impl Camera {
             target,
             fov_deg,
             up: None,
+            ortho: None,
         }
+    }
+
+    /// The same camera, orthographic with half height `h` if given.
+    pub fn with_ortho(self, ortho: Option<f64>) -> Self {
+        Self { ortho, ..self }
+    }
+
+    /// The pinhole that traces this camera: itself, or for an orthographic
+    /// one the pinhole far behind its target ([`ORTHO_DISTANCE`]) whose
+    /// view at the target is `2 h` high. It sees the whole box along the
+    /// view direction, also what lies behind the eye.
+    pub fn pinhole(&self) -> Camera {
+        let Some(h) = self.ortho else {
+            return *self;
+        };
+        let (forward, _, _) = self.basis();
+        let distance = ORTHO_DISTANCE * h.max(self.eye.distance(self.target));
+        Camera::new(
+            self.target - forward * distance,
+            self.target,
+            2.0 * (h / distance).atan().to_degrees(),
+        )
+        .with_up(self.up)
     }
 
     /// The same camera with `up` up in the image (`None`: the default).
@@ -161,6 +198,7 @@ pub struct View {
 impl View {
     /// Binds `camera` to a `width` x `height` image (both at least 1).
     pub fn new(camera: &Camera, width: u32, height: u32) -> Self {
+        let camera = camera.pinhole();
         let (forward, right, up) = camera.basis();
         let (width, height) = (f64::from(width.max(1)), f64::from(height.max(1)));
         Self {

@@ -140,6 +140,11 @@ impl Scene {
         if !self.camera.up.unwrap_or(DVec3::Y).is_finite() {
             return bad("camera up");
         }
+        if self.camera.ortho.is_some_and(|h| !(h > 0.0 && h.is_finite())) {
+            return Err(RenderError::BadScene(
+                "the orthographic half height must be finite and positive".into(),
+            ));
+        }
         if !self.camera.is_proper() {
             return Err(RenderError::BadScene(
                 "the camera looks nowhere: its eye is its target, or its up direction lies along the view".into(),
