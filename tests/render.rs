@@ -838,6 +838,50 @@ fn a_colour_field_colours_each_hit_by_its_point() {
     );
 }
 
+#[test]
+fn a_hit_takes_the_colour_of_the_part_least_there() {
+    // Two overlapping balls, red on the right and blue on the left (the
+    // file's green never shows): each hit belongs to the nearer centre.
+    let parts = "bounds [-2, -1.2, -1.2] .. [2, 1.2, 1.2]; color [0.1, 0.9, 0.1]; \
+                 part right = length(p - [0.6, 0, 0]) - 0.9 color [0.9, 0.1, 0.1]; \
+                 part left = length(p + [0.6, 0, 0]) - 0.9 color [0.1, 0.1, 0.9];";
+    let [_, left, right] = hit_colours(parts, DVec3::new(0.0, 0.0, 6.0));
+    assert!(
+        right[0] > 3.0 * right[2] && right[0] > 3.0 * right[1],
+        "red on the right: {right:?}"
+    );
+    assert!(
+        left[2] > 3.0 * left[0] && left[2] > 3.0 * left[1],
+        "blue on the left: {left:?}"
+    );
+    // The union is the surface: the same hits as its `min` written out.
+    let union = compile_source(parts).unwrap();
+    let written = compile_source(
+        "bounds [-2, -1.2, -1.2] .. [2, 1.2, 1.2]; \
+         surface min(length(p - [0.6, 0, 0]) - 0.9, length(p + [0.6, 0, 0]) - 0.9);",
+    )
+    .unwrap();
+    let scene = Scene::new(Camera::new(DVec3::new(0.0, 0.0, 6.0), DVec3::ZERO, 40.0));
+    let (a, b) = (
+        draw(&union, &scene, 64, 48, 1.0, Method::Progressive),
+        draw(&written, &scene, 64, 48, 1.0, Method::Progressive),
+    );
+    assert_eq!(a.hit, b.hit);
+    // A part without colour takes the file's; one without a highlight is matte.
+    let matte = "bounds [-2, -1.2, -1.2] .. [2, 1.2, 1.2]; color [0.1, 0.9, 0.1]; \
+                 part right = length(p - [0.6, 0, 0]) - 0.9 specular 0; \
+                 part left = length(p + [0.6, 0, 0]) - 0.9 specular 1;";
+    let [_, glossy, plain] = hit_colours(matte, DVec3::new(0.0, 0.0, 6.0));
+    assert!(
+        plain[1] > 3.0 * plain[0] && glossy[1] > 3.0 * glossy[0],
+        "{plain:?} {glossy:?}"
+    );
+    assert!(
+        glossy[0] > plain[0] + 2.0,
+        "a highlight adds white: {plain:?} {glossy:?}"
+    );
+}
+
 /// Without a camera statement, the default view frames the surface: its
 /// hit pixels span at least 70 % of the image's smaller side, on every
 /// example (each with its camera removed). Noise hypertextures are held to

@@ -245,7 +245,7 @@ fn render_frame(a: &AnimateArgs, text: &str, k: u32, cancel: &Arc<AtomicBool>) -
     let field = TapeField::new(&loaded.surface);
     let (w, h) = a.image.size;
     let scene = scene_of(&loaded.surface, w, h).turned(a.turn_of(k));
-    let mut opts = a.image.options(chosen.value);
+    let mut opts = a.image.options(&loaded.surface, chosen.value);
     opts.cancel = Some(cancel.clone());
     let out = render(&field, &scene, &opts, None).map_err(|e| CliError::Usage(e.to_string()))?;
     if !out.stats.complete {

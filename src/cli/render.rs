@@ -6,9 +6,9 @@ use crate::compile::Surface;
 use crate::json::Json;
 use crate::lipschitz::global_bound;
 use crate::render::{
-    bound_search_options, is_stdout, render, scene_of, stage_depth_png, stage_png, stage_text, tiles, write_frame,
-    BlankCause, BoundMode, BuildProgress, Frame, Method, Rect, RenderError, RenderOptions, RenderOutput, Scene,
-    TapeField, MAX_AA, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE,
+    bound_search_options, is_stdout, render, scene_of, shading_of, stage_depth_png, stage_png, stage_text, tiles,
+    write_frame, BlankCause, BoundMode, BuildProgress, Frame, Method, Rect, RenderError, RenderOptions, RenderOutput,
+    Scene, TapeField, MAX_AA, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE,
 };
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -80,9 +80,16 @@ pub struct ImageArgs {
     /// Anti-aliasing: up to N x N sub-samples on silhouette pixels (0 or 1: off).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(0..=i64::from(MAX_AA)))]
     aa: u32,
-    /// Hard shadows.
+    /// Hard shadows (also the file's `shadows` statement).
     #[arg(long)]
     shadows: bool,
+    /// Soft shadows, as if each light were a small ball (also `shadows soft;`).
+    #[arg(long, conflicts_with = "shadows")]
+    soft_shadows: bool,
+    /// Ambient occlusion: creases and hollows get less ambient light (also
+    /// the file's `occlusion` statement).
+    #[arg(long)]
+    ao: bool,
     /// Do not prune the tape per sample (progressive; for comparisons).
     #[arg(long)]
     no_prune: bool,
@@ -94,15 +101,15 @@ pub struct ImageArgs {
 }
 
 impl ImageArgs {
-    /// Render options for the whole image with the bound `lipschitz`.
-    pub(crate) fn options(&self, lipschitz: f64) -> RenderOptions {
+    /// Render options for the whole image of `surface` with the bound `lipschitz`.
+    pub(crate) fn options(&self, surface: &Surface, lipschitz: f64) -> RenderOptions {
         let mut opts = RenderOptions::new(self.size.0, self.size.1, lipschitz);
         opts.method = self.method;
         opts.bound = self.bound;
         opts.local_cells = self.local_cells;
         opts.local_refine = self.local_refine;
         opts.aa = self.aa.max(1);
-        opts.shadows = self.shadows;
+        (opts.shadows, opts.occlusion) = shading_of(surface, self.shadows, self.soft_shadows, self.ao);
         opts.prune = !self.no_prune;
         opts.segments = !self.no_segments;
         opts.max_steps = self.max_steps;
@@ -431,7 +438,7 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
         // still written, and no temporary file is left.
         let _ = ctrlc::set_handler(move || c.store(true, Ordering::SeqCst));
     }
-    let mut opts = a.image.options(chosen.value);
+    let mut opts = a.image.options(surface, chosen.value);
     // The bound's search took its part of the time limit already.
     opts.time_limit = time_limit.map(|l| l.saturating_sub(Duration::from_secs_f64(chosen.seconds)));
     opts.regions = a.region.clone();

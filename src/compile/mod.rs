@@ -18,7 +18,10 @@ mod toolkit_tests;
 mod value;
 mod vm;
 
-pub use surface::{Bounds, CameraOverride, CameraSpec, Inputs, LightSpec, Paint, Param, Surface, Tint, DEFAULT_BOUNDS};
+pub use surface::{
+    Bounds, CameraOverride, CameraSpec, Inputs, LightSpec, Paint, Param, Part, ShadowSpec, Surface, Tint,
+    DEFAULT_BOUNDS,
+};
 pub use vm::compile_vm;
 
 use crate::json::Number;
@@ -154,11 +157,13 @@ pub fn compile_with(program: &Program, inputs: &Inputs) -> Result<Surface, Diagn
         if let StmtKind::Let { name, .. }
         | StmtKind::Fn { name, .. }
         | StmtKind::Blobs { name, .. }
-        | StmtKind::Param { name, .. } = &stmt.kind
+        | StmtKind::Param { name, .. }
+        | StmtKind::Part { name, .. } = &stmt.kind
         {
             l.declared.insert(&name.name);
         }
     }
+    let mut parts: Vec<PartDraft> = Vec::new();
     let mut params = Vec::new();
     let mut settings = Settings::default();
     let mut surface: Option<(Value, Span)> = None;
@@ -204,6 +209,29 @@ pub fn compile_with(program: &Program, inputs: &Inputs) -> Result<Surface, Diagn
                 l.define(name, Def::Value(Value::Scalar(node)), order)?;
                 params.push(p);
             }
+            StmtKind::Part {
+                name,
+                value,
+                front,
+                back,
+                specular,
+            } => {
+                let node = l.expr(value, &scope)?.scalar(value.span, "a part")?;
+                l.define(name, Def::Value(Value::Scalar(node)), order)?;
+                let front = front.as_ref().map(|e| Shade::of(&mut l, e, &scope)).transpose()?;
+                let back = back.as_ref().map(|e| Shade::of(&mut l, e, &scope)).transpose()?;
+                let specular = specular
+                    .as_ref()
+                    .map(|e| unit_interval(&mut l, e, &scope, "the part's highlight"))
+                    .transpose()?;
+                parts.push(PartDraft {
+                    name: name.name.clone(),
+                    node,
+                    span: value.span,
+                    color: front.map(|f| (f, back)),
+                    specular,
+                });
+            }
             StmtKind::Surface(e) => {
                 if surface.is_some() {
                     return Err(Diagnostic::new(
@@ -218,20 +246,24 @@ pub fn compile_with(program: &Program, inputs: &Inputs) -> Result<Surface, Diagn
             _ => settings.apply(&mut l, stmt, &scope)?,
         }
     }
-    let Some((Value::Scalar(out), _)) = surface else {
-        let end = program.stmts.last().map_or(0, |s| s.span.end);
-        return Err(Diagnostic::new(
-            Span::new(end, end),
-            "missing `surface` statement (a file has exactly one)",
-        ));
-    };
-    let color = match settings.color {
-        None => None,
-        Some((front, back)) => Some(Paint {
-            front: front.tint(&l.graph)?,
-            back: back.map(|b| b.tint(&l.graph)).transpose()?,
+    let out = match (surface, parts.split_first()) {
+        (Some((Value::Scalar(out), _)), _) => out,
+        (None, Some((first, rest))) => rest.iter().fold(first.node, |union, p| {
+            l.graph.binary(crate::tape::BinaryOp::Min, union, p.node, p.span)
         }),
+        _ => {
+            let end = program.stmts.last().map_or(0, |s| s.span.end);
+            return Err(Diagnostic::new(
+                Span::new(end, end),
+                "missing `surface` statement (a file has exactly one, or `part`s whose union is the surface)",
+            ));
+        }
     };
+    let color = settings.color.map(|c| paint(c, &l.graph)).transpose()?;
+    let parts = parts
+        .into_iter()
+        .map(|p| p.finish(&l.graph))
+        .collect::<Result<Vec<Part>, Diagnostic>>()?;
     let tape = schedule::schedule(l.graph, out)?;
     let bounds = settings.bounds.unwrap_or(Bounds {
         lo: DEFAULT_BOUNDS.0,
@@ -246,6 +278,9 @@ pub fn compile_with(program: &Program, inputs: &Inputs) -> Result<Surface, Diagn
         lights: settings.lights,
         color,
         background: settings.background,
+        parts,
+        shadows: settings.shadows,
+        occlusion: settings.occlusion,
         seed,
         params,
         uses_time: l.uses_time,
@@ -363,6 +398,48 @@ fn find_seed(program: &Program) -> Result<u64, Diagnostic> {
     Ok(seed.unwrap_or(0))
 }
 
+/// A `part` while the file compiles: its field and colours as nodes of
+/// the graph until the graph is final.
+struct PartDraft {
+    name: String,
+    node: graph::NodeId,
+    span: Span,
+    color: Option<(Shade, Option<Shade>)>,
+    specular: Option<f64>,
+}
+
+impl PartDraft {
+    /// The part once the graph is final.
+    fn finish(self, graph: &graph::Graph) -> Result<Part, Diagnostic> {
+        Ok(Part {
+            name: self.name,
+            tape: schedule::schedule(graph.clone(), self.node)?,
+            color: self.color.map(|c| paint(c, graph)).transpose()?,
+            specular: self.specular,
+        })
+    }
+}
+
+/// The colours of a front and a back once the graph is final.
+fn paint((front, back): (Shade, Option<Shade>), graph: &graph::Graph) -> Result<Paint, Diagnostic> {
+    Ok(Paint {
+        front: front.tint(graph)?,
+        back: back.map(|b| b.tint(graph)).transpose()?,
+    })
+}
+
+/// The constant `e` (`what`), which must lie in [0, 1].
+fn unit_interval(l: &mut Lowerer, e: &Expr, scope: &Scope, what: &str) -> Result<f64, Diagnostic> {
+    let x = l.expr(e, scope)?.constant_scalar(&l.graph, e.span, what)?;
+    if (0.0..=1.0).contains(&x) {
+        return Ok(x);
+    }
+    Err(Diagnostic::new(
+        e.span,
+        format!("{what} must be between 0 and 1, found {}", Number(x)),
+    ))
+}
+
 /// Scene settings collected from their statements.
 #[derive(Default)]
 struct Settings {
@@ -374,6 +451,8 @@ struct Settings {
     /// graph is final.
     color: Option<(Shade, Option<Shade>)>,
     background: Option<[f64; 3]>,
+    shadows: Option<ShadowSpec>,
+    occlusion: Option<Option<f64>>,
     seen: HashMap<&'static str, Span>,
 }
 
@@ -562,17 +641,55 @@ impl Settings {
                 self.once("background", stmt.span)?;
                 self.background = Some(vector(l, e, "the background colour")?);
             }
+            StmtKind::Shadows { soft, spread } => {
+                self.once("shadows", stmt.span)?;
+                let spread = spread
+                    .as_ref()
+                    .map(|e| positive_below(l, e, scope, "the lights' spread", 45.0))
+                    .transpose()?;
+                self.shadows = Some(if *soft {
+                    ShadowSpec::Soft(spread)
+                } else {
+                    ShadowSpec::Hard
+                });
+            }
+            StmtKind::Occlusion(reach) => {
+                self.once("occlusion", stmt.span)?;
+                let reach = reach
+                    .as_ref()
+                    .map(|e| positive_below(l, e, scope, "the occlusion's reach", f64::INFINITY))
+                    .transpose()?;
+                self.occlusion = Some(reach);
+            }
             StmtKind::Seed(_) => {}
             StmtKind::Let { .. }
             | StmtKind::Fn { .. }
             | StmtKind::Blobs { .. }
             | StmtKind::Surface(_)
+            | StmtKind::Part { .. }
             | StmtKind::Param { .. } => {
                 unreachable!("handled by compile")
             }
         }
         Ok(())
     }
+}
+
+/// The constant `e` (`what`), which must be above 0 and below `limit`.
+fn positive_below(l: &mut Lowerer, e: &Expr, scope: &Scope, what: &str, limit: f64) -> Result<f64, Diagnostic> {
+    let v = l.expr(e, scope)?;
+    let x = v.constant_scalar(&l.graph, e.span, what)?;
+    if x > 0.0 && x < limit {
+        return Ok(x);
+    }
+    let range = match limit.is_finite() {
+        true => format!("between 0 and {}", Number(limit)),
+        false => "finite and positive".to_string(),
+    };
+    Err(Diagnostic::new(
+        e.span,
+        format!("{what} must be {range}, found {}", Number(x)),
+    ))
 }
 
 /// The error of `light [0, 5, 0] -1;`, whose position fails to lower: the

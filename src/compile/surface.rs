@@ -115,6 +115,28 @@ pub struct LightSpec {
     pub intensity: f64,
 }
 
+/// A `part` statement: a named part of the surface with its own look.
+#[derive(Clone, Debug)]
+pub struct Part {
+    /// Its name.
+    pub name: String,
+    /// Its field: a hit belongs to the part whose field is least there.
+    pub tape: Tape,
+    /// Its colours, if given (else the file's `color`).
+    pub color: Option<Paint>,
+    /// Its highlight's strength, 0 to 1, if given.
+    pub specular: Option<f64>,
+}
+
+/// A `shadows` statement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ShadowSpec {
+    /// `shadows hard;`
+    Hard,
+    /// `shadows soft [SPREAD];`: the lights' angular radius in degrees, if given.
+    Soft(Option<f64>),
+}
+
 /// The colours of a surface (`color FRONT [back BACK];`), sRGB, each
 /// channel from 0 to 1.
 #[derive(Clone, Debug)]
@@ -164,6 +186,13 @@ pub struct Surface {
     pub color: Option<Paint>,
     /// Background colour.
     pub background: Option<[f64; 3]>,
+    /// The `part` statements, in order: the surface is their union unless a
+    /// `surface` statement gives it.
+    pub parts: Vec<Part>,
+    /// The `shadows` statement, if any.
+    pub shadows: Option<ShadowSpec>,
+    /// The `occlusion` statement, if any: its reach, if given.
+    pub occlusion: Option<Option<f64>>,
     /// Noise seed.
     pub seed: u64,
     /// The file's `param` statements, with the values compiled in.

@@ -720,6 +720,79 @@ fn a_camera_from_outside_replaces_the_parts_it_gives() {
 }
 
 #[test]
+fn parts_make_the_surface_and_name_their_fields() {
+    let s = compile_source(
+        "part a = x - 1 color [1, 0, 0] back [0, 1, 0] specular 0.5; \
+         part b = y specular 0 color [0, 0, 1]; let c = a + b;",
+    )
+    .unwrap();
+    assert_eq!(s.parts.len(), 2);
+    assert_eq!((s.parts[0].name.as_str(), s.parts[0].specular), ("a", Some(0.5)));
+    assert!(s.parts[0].color.as_ref().unwrap().back.is_some());
+    assert_eq!(
+        s.parts[1].color.as_ref().unwrap().front.constant(),
+        Some([0.0, 0.0, 1.0])
+    );
+    // The surface is the union (min) of the parts; each part's tape is its own field.
+    for q in [[0.0, 5.0, 0.0], [3.0, -2.0, 1.0], [0.5, 0.2, 0.0]] {
+        let f = PointEval::new(&s.tape).eval(q);
+        assert!(close(f, (q[0] - 1.0).min(q[1])), "{q:?}: {f}");
+        assert!(close(PointEval::new(&s.parts[1].tape).eval(q), q[1]));
+    }
+    // A `surface` statement gives the surface itself; the parts then only colour it.
+    let given = compile_source("part a = x; part b = y; surface a * b;").unwrap();
+    assert!(close(PointEval::new(&given.tape).eval([2.0, 3.0, 0.0]), 6.0));
+    for (src, message) in [
+        (
+            "part a = x specular 2;",
+            "the part's highlight must be between 0 and 1, found 2",
+        ),
+        (
+            "part a = x color [1, 0, 0] color [0, 1, 0];",
+            "`color` given twice in `part`",
+        ),
+        ("part a = p;", "a part"),
+        ("part a = x; part a = y;", "`a`"),
+        ("let q = 1;", "or `part`s whose union is the surface"),
+    ] {
+        let e = compile_source(src).unwrap_err();
+        assert!(e.message.contains(message), "{src}: {}", e.message);
+    }
+}
+
+#[test]
+fn shadows_and_occlusion_statements() {
+    let s = compile_source("shadows soft 3; occlusion 0.2; surface length(p) - 1;").unwrap();
+    assert_eq!(
+        (s.shadows, s.occlusion),
+        (Some(ShadowSpec::Soft(Some(3.0))), Some(Some(0.2)))
+    );
+    let s = compile_source("shadows hard; occlusion; surface length(p) - 1;").unwrap();
+    assert_eq!((s.shadows, s.occlusion), (Some(ShadowSpec::Hard), Some(None)));
+    let s = compile_source("shadows soft; surface length(p) - 1;").unwrap();
+    assert_eq!((s.shadows, s.occlusion), (Some(ShadowSpec::Soft(None)), None));
+    // The words stay ordinary names in expressions.
+    assert!(compile_source("let soft = 1; let shadows = soft; surface length(p) - shadows;").is_ok());
+    for (src, message) in [
+        (
+            "shadows soft 60;",
+            "the lights' spread must be between 0 and 45, found 60",
+        ),
+        ("shadows soft 0;", "between 0 and 45, found 0"),
+        (
+            "occlusion -1;",
+            "the occlusion's reach must be finite and positive, found -1",
+        ),
+        ("shadows hard; shadows soft;", "a second `shadows` statement"),
+        ("shadows;", "expected `hard` or `soft`"),
+        ("shadows hard 2;", "expected `;`"),
+    ] {
+        let e = compile_source(&format!("{src} surface length(p) - 1;")).unwrap_err();
+        assert!(e.message.contains(message), "{src}: {}", e.message);
+    }
+}
+
+#[test]
 fn a_camera_statement_takes_an_orthographic_half_height() {
     let s = compile_source("camera eye [0, 0, 5] ortho 1.5 * 2; surface length(p) - 1;").unwrap();
     assert_eq!(s.camera.unwrap().ortho, Some(3.0));

@@ -107,6 +107,29 @@ pub enum StmtKind {
     Background(Expr),
     /// `seed N;`
     Seed(Expr),
+    /// `shadows hard;` or `shadows soft [SPREAD];`
+    Shadows {
+        /// Soft (`soft`) rather than hard.
+        soft: bool,
+        /// The lights' angular radius in degrees, for soft shadows.
+        spread: Option<Expr>,
+    },
+    /// `occlusion [REACH];`
+    Occlusion(Option<Expr>),
+    /// `part NAME = EXPR [color FRONT [back BACK]] [specular K];`: a part of
+    /// the surface, also a scalar named `NAME` from here on.
+    Part {
+        /// The part's name.
+        name: Ident,
+        /// Its field.
+        value: Expr,
+        /// Its front's colour, if given.
+        front: Option<Expr>,
+        /// Its back's colour, if given.
+        back: Option<Expr>,
+        /// Its highlight's strength, if given.
+        specular: Option<Expr>,
+    },
     /// `param NAME = DEFAULT [in [LOW, HIGH]];`: a number the command line
     /// may set (`--param NAME=VALUE`).
     Param {

@@ -74,12 +74,12 @@ pub use setup::bound_search::bound_search_options;
 pub use setup::camera::{Camera, View};
 pub use setup::framing::surface_framing;
 pub use setup::options::{
-    BoundMode, BuildProgress, ImagePart, Method, Rect, RenderOptions, MAX_AA, MAX_DIMENSION, MAX_LOCAL_CELLS,
-    MAX_LOCAL_REFINE, MAX_PIXELS,
+    BoundMode, BuildProgress, ImagePart, Method, Rect, RenderOptions, Shadows, DEFAULT_OCCLUSION_REACH, MAX_AA,
+    MAX_DIMENSION, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE, MAX_PIXELS,
 };
-pub use setup::scene::{Light, Scene};
+pub use setup::scene::{ColorField, ColorFn, Finish, Light, Scene};
 pub use stats::Stats;
-pub use tape_field::{scene_of, TapeField};
+pub use tape_field::{scene_of, shading_of, TapeField};
 
 /// Renders `field` with the method in `opts`. With `on_frame`, the progressive
 /// tracer reports the first full preview, then a preview after a pass at most

@@ -1,6 +1,6 @@
 //! A compiled [`Surface`] as a [`Field`], and its scene settings as a [`Scene`].
 
-use crate::compile::{Paint, Surface, Tint};
+use crate::compile::{Paint, Part, ShadowSpec, Surface, Tint};
 use crate::eval::{
     eval_grad_with_registers, eval_grads_with_registers, eval_with_registers, run_lanes, BatchEval, Grad,
     GradRegisters, SoundInterval, TapeValue,
@@ -11,7 +11,8 @@ use crate::prune::{Pruned, Pruner};
 use crate::render::field::Field;
 use crate::render::setup::camera::Camera;
 use crate::render::setup::framing::surface_framing;
-use crate::render::setup::scene::{ColorField, Light, Scene};
+use crate::render::setup::options::{Shadows, DEFAULT_OCCLUSION_REACH};
+use crate::render::setup::scene::{ColorField, Finish, Light, Scene};
 use crate::tape::Tape;
 use glam::DVec3;
 use std::cell::RefCell;
@@ -193,14 +194,54 @@ fn color_field(paint: &Paint) -> Option<ColorField> {
     let front = paint.front.clone();
     let back = paint.back.clone().unwrap_or_else(|| front.clone());
     Some(ColorField(std::sync::Arc::new(
-        move |points: &[DVec3], fronts: &[bool], out: &mut [DVec3]| {
+        move |points: &[DVec3], fronts: &[bool], out: &mut [Finish]| {
             let front = tint_at(&front, points);
             let back = tint_at(&back, points);
             for (k, o) in out.iter_mut().enumerate() {
-                *o = if fronts[k] { front[k] } else { back[k] };
+                o.color = if fronts[k] { front[k] } else { back[k] };
             }
         },
     )))
+}
+
+/// The finish of a file with parts: each hit takes the colours and the
+/// highlight of the part least there (the first on a tie; NaN counts as
+/// least of nothing), and the file's where that part gives none. The
+/// parts' tapes are evaluated at the hits in one batch each.
+fn parts_field(parts: &[Part], file: Option<ColorField>) -> ColorField {
+    let parts: std::sync::Arc<[Part]> = parts.into();
+    ColorField(std::sync::Arc::new(
+        move |points: &[DVec3], fronts: &[bool], out: &mut [Finish]| {
+            if let Some(file) = &file {
+                (file.0)(points, fronts, out);
+            }
+            let [xs, ys, zs] = [0, 1, 2].map(|a| points.iter().map(|p| p[a]).collect::<Vec<f64>>());
+            let mut least = vec![f64::INFINITY; points.len()];
+            let mut owner = vec![0; points.len()];
+            let mut values = vec![0.0; points.len()];
+            for (j, part) in parts.iter().enumerate() {
+                BatchEval::new(&part.tape).eval(&xs, &ys, &zs, &mut values);
+                for (k, &v) in values.iter().enumerate() {
+                    if v < least[k] {
+                        (least[k], owner[k]) = (v, j);
+                    }
+                }
+            }
+            for (j, part) in parts.iter().enumerate() {
+                let mine: Vec<usize> = (0..points.len()).filter(|&k| owner[k] == j).collect();
+                if let Some(s) = part.specular {
+                    mine.iter().for_each(|&k| out[k].specular = s);
+                }
+                let Some(paint) = &part.color else { continue };
+                let at: Vec<DVec3> = mine.iter().map(|&k| points[k]).collect();
+                let front = tint_at(&paint.front, &at);
+                let back = paint.back.as_ref().map_or_else(|| front.clone(), |b| tint_at(b, &at));
+                for (m, &k) in mine.iter().enumerate() {
+                    out[k].color = if fronts[k] { front[m] } else { back[m] };
+                }
+            }
+        },
+    ))
 }
 
 /// A side's colour at each of `points`: its tapes evaluated in one batch.
@@ -219,6 +260,34 @@ fn tint_at(tint: &Tint, points: &[DVec3]) -> Vec<DVec3> {
                 .collect()
         }
     }
+}
+
+/// The shadows and the occlusion's reach to render `surface` with: the
+/// file's `shadows` and `occlusion`, where `hard`, `soft` or `occlusion`
+/// (the command line's) turn them on or choose the kind; a soft spread and
+/// a reach the file gives are kept, else the defaults
+/// ([`Shadows::DEFAULT_SPREAD_DEG`], [`DEFAULT_OCCLUSION_REACH`] of the
+/// box's diagonal).
+pub fn shading_of(surface: &Surface, hard: bool, soft: bool, occlusion: bool) -> (Shadows, Option<f64>) {
+    let file_spread = match surface.shadows {
+        Some(ShadowSpec::Soft(spread)) => spread,
+        _ => None,
+    };
+    let soft_shadows = Shadows::Soft {
+        spread_deg: file_spread.unwrap_or(Shadows::DEFAULT_SPREAD_DEG),
+    };
+    let shadows = match (hard, soft, surface.shadows) {
+        (_, true, _) | (false, false, Some(ShadowSpec::Soft(_))) => soft_shadows,
+        (true, false, _) | (false, false, Some(ShadowSpec::Hard)) => Shadows::Hard,
+        (false, false, None) => Shadows::Off,
+    };
+    let diagonal = DVec3::from(surface.bounds.lo).distance(DVec3::from(surface.bounds.hi));
+    let reach = match (occlusion, surface.occlusion) {
+        (_, Some(Some(reach))) => Some(reach),
+        (true, _) | (false, Some(None)) => Some(DEFAULT_OCCLUSION_REACH * diagonal),
+        (false, None) => None,
+    };
+    (shadows, reach.filter(|r| *r > 0.0 && r.is_finite()))
 }
 
 /// The scene a surface file describes, with defaults for what it leaves out:
@@ -249,6 +318,9 @@ pub fn scene_of(surface: &Surface, width: u32, height: u32) -> Scene {
         }
         scene.back_color = paint.back.as_ref().and_then(Tint::constant).map(DVec3::from);
         scene.color_field = color_field(paint);
+    }
+    if !surface.parts.is_empty() {
+        scene.color_field = Some(parts_field(&surface.parts, scene.color_field.take()));
     }
     if let Some(b) = surface.background {
         scene.background = DVec3::from(b);

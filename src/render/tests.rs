@@ -220,10 +220,12 @@ fn progressive_needs_fewer_evaluations_than_raycast_on_distance_fields() {
 #[test]
 fn evaluation_counts_are_exact() {
     for method in METHODS {
-        for (shadows, aa) in [(false, 1), (true, 3)] {
+        let soft = Shadows::Soft { spread_deg: 4.0 };
+        for (shadows, occlusion, aa) in [(Shadows::Off, None, 1), (Shadows::Hard, None, 3), (soft, Some(0.3), 3)] {
             let field = csg();
             let mut opts = options(64, 48, 1.0, method);
             opts.shadows = shadows;
+            opts.occlusion = occlusion;
             opts.aa = aa;
             opts.frame_interval = std::time::Duration::ZERO;
             let mut frames = 0;
@@ -232,7 +234,7 @@ fn evaluation_counts_are_exact() {
             assert_eq!(
                 out.stats.evaluations,
                 field.calls(),
-                "{method} shadows={shadows} aa={aa}"
+                "{method} shadows={shadows:?} aa={aa}"
             );
             assert!(frames >= 1);
         }
@@ -301,7 +303,8 @@ fn hostile_fields_and_bounds_never_hang_or_crash() {
         for method in METHODS {
             let mut opts = options(48, 36, l, method);
             opts.max_steps = 300;
-            opts.shadows = true;
+            opts.shadows = Shadows::Soft { spread_deg: 10.0 };
+            opts.occlusion = Some(0.2);
             opts.aa = 2;
             let out = run(&field, &scene, &opts);
             assert!(out.stats.complete, "{name} {method}");
@@ -469,7 +472,7 @@ fn shadows_darken_the_floor_under_a_sphere() {
     for method in METHODS {
         let mut opts = options(80, 60, 1.0, method);
         let lit = run(&make(), &scene, &opts);
-        opts.shadows = true;
+        opts.shadows = Shadows::Hard;
         let shadowed = run(&make(), &scene, &opts);
         let view = View::new(&camera, 80, 60);
         let (mut under, mut open) = (0, 0);
@@ -488,6 +491,73 @@ fn shadows_darken_the_floor_under_a_sphere() {
             }
         }
         assert!(under > 5 && open > 50, "{method}: {under} under, {open} open");
+    }
+}
+
+#[test]
+fn soft_shadows_and_occlusion_only_darken_and_need_no_thread_count() {
+    let (lo, hi) = (DVec3::splat(-2.0), DVec3::splat(2.0));
+    let make = || FnField::new(|p| (p.distance(DVec3::new(0.0, 0.3, 0.0)) - 0.5).min(p.y + 0.6), lo, hi);
+    let camera = Camera::new(DVec3::new(0.0, 1.5, 3.5), DVec3::new(0.0, -0.4, 0.0), 45.0);
+    let mut scene = Scene::new(camera);
+    scene.lights = vec![Light {
+        position: DVec3::new(0.0, 8.0, 0.0),
+        intensity: 1.0,
+    }];
+    let (w, h) = (80u32, 60u32);
+    for method in METHODS {
+        let with = |shadows: Shadows, occlusion: Option<f64>| {
+            let mut opts = options(w, h, 1.0, method);
+            (opts.shadows, opts.occlusion) = (shadows, occlusion);
+            run(&make(), &scene, &opts)
+        };
+        let soft_shadows = Shadows::Soft { spread_deg: 6.0 };
+        let plain = with(Shadows::Off, None);
+        let hard = with(Shadows::Hard, None);
+        let soft = with(soft_shadows, None);
+        let ao = with(Shadows::Off, Some(0.3));
+        let view = View::new(&camera, w, h);
+        let (mut umbra, mut penumbra, mut open, mut occluded) = (0, 0, 0, 0);
+        for i in 0..(w * h) as usize {
+            let px = |out: &RenderOutput| out.image.as_raw()[3 * i];
+            for c in 0..3 {
+                let at = |out: &RenderOutput| out.image.as_raw()[3 * i + c];
+                assert!(
+                    at(&soft) <= at(&plain) && at(&ao) <= at(&plain),
+                    "{method}: pixel {i} lighter"
+                );
+            }
+            if !plain.hit[i] {
+                continue;
+            }
+            let p = camera.eye + view.pixel_dir(i as u32 % w, i as u32 / w) * plain.depth[i];
+            let (floor, r) = ((p.y + 0.6).abs() < 1e-3, p.x.hypot(p.z));
+            if floor && r < 0.25 {
+                umbra += 1;
+                assert_eq!(px(&soft), px(&hard), "{method}: the umbra is as dark as a hard shadow");
+                assert!(px(&ao) < px(&plain), "{method}: the floor under the ball is occluded");
+                occluded += 1;
+            } else if floor && r > 1.5 {
+                open += 1;
+                assert_eq!(px(&soft), px(&plain), "{method}: open floor keeps its light");
+                assert_eq!(px(&ao), px(&plain), "{method}: nothing near open floor occludes it");
+            } else if floor && px(&soft) < px(&plain) && px(&soft) != px(&hard) {
+                // Dimmed, but not as a hard shadow is: half lit, either side of its edge.
+                penumbra += 1;
+            }
+        }
+        assert!(
+            umbra > 5 && open > 50 && penumbra > 10 && occluded > 5,
+            "{method}: {umbra} umbra, {penumbra} penumbra, {open} open, {occluded} occluded"
+        );
+        // One thread or two: the same image.
+        let on = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| with(soft_shadows, Some(0.3)))
+        };
+        let (one, two) = (on(1), on(2));
+        assert_eq!(one.image.as_raw(), two.image.as_raw(), "{method}");
+        assert_eq!(one.stats.evaluations, two.stats.evaluations, "{method}");
     }
 }
 
@@ -511,4 +581,23 @@ fn previews_shrink_onto_the_final_surface() {
     let early = frames.iter().take(frames.len() / 2).map(covered).max().unwrap();
     assert!(early >= hits, "early preview covers {early} < {hits}");
     assert!(out.stats.first_frame_s < out.stats.total_s);
+}
+
+#[test]
+fn the_command_line_turns_on_or_chooses_the_files_shadows_and_occlusion() {
+    let file =
+        |src: &str| crate::compile::compile_source(&format!("bounds [0,0,0] .. [3,4,12]; {src} surface x;")).unwrap();
+    let soft = |spread_deg| Shadows::Soft { spread_deg };
+    let default_soft = soft(Shadows::DEFAULT_SPREAD_DEG);
+    let reach = DEFAULT_OCCLUSION_REACH * 13.0;
+    let none = file("");
+    assert_eq!(shading_of(&none, false, false, false), (Shadows::Off, None));
+    assert_eq!(shading_of(&none, true, false, true), (Shadows::Hard, Some(reach)));
+    assert_eq!(shading_of(&none, false, true, false), (default_soft, None));
+    let given = file("shadows soft 2; occlusion 0.5;");
+    assert_eq!(shading_of(&given, false, false, false), (soft(2.0), Some(0.5)));
+    assert_eq!(shading_of(&given, true, false, true), (Shadows::Hard, Some(0.5)));
+    let bare = file("shadows hard; occlusion;");
+    assert_eq!(shading_of(&bare, false, false, false), (Shadows::Hard, Some(reach)));
+    assert_eq!(shading_of(&bare, false, true, false), (default_soft, Some(reach)));
 }

@@ -2,7 +2,7 @@
 //! render pass by pass and publishes the latest frame for the window.
 
 use super::load::Loaded;
-use crate::render::{ProgressiveRender, Rect, RenderOptions, Scene, TapeField};
+use crate::render::{shading_of, ProgressiveRender, Rect, RenderOptions, Scene, TapeField};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{channel, Receiver, Sender, TryRecvError};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
@@ -176,6 +176,8 @@ fn render(setup: &Setup, cancel: Arc<AtomicBool>, rx: &Receiver<Cmd>, latest: &M
     let field = TapeField::new(&setup.loaded.surface);
     let mut opts = RenderOptions::new(setup.width, setup.height, setup.loaded.lipschitz);
     opts.aa = setup.aa;
+    // The file's shadows and occlusion, in the final pass.
+    (opts.shadows, opts.occlusion) = shading_of(&setup.loaded.surface, false, false, false);
     opts.regions = setup.regions.clone();
     opts.cancel = Some(cancel);
     // One round a pass: short passes keep steering and publishing responsive.

@@ -129,6 +129,9 @@ fn is_marker_keyword(rule: Rule) -> bool {
             | Rule::kw_param
             | Rule::kw_in
             | Rule::kw_back
+            | Rule::kw_shadows
+            | Rule::kw_occlusion
+            | Rule::kw_hard
     )
 }
 
@@ -196,6 +199,7 @@ impl<'s> Builder<'s> {
             Rule::camera_stmt => self.camera(pair)?,
             Rule::blobs_stmt => self.blobs(pair)?,
             Rule::fn_stmt => self.function(pair)?,
+            Rule::part_stmt => self.part(pair)?,
             _ => self.simple_stmt(rule, Parts::of(pair), span)?,
         };
         Ok(Stmt { kind, span })
@@ -224,6 +228,14 @@ impl<'s> Builder<'s> {
             },
             Rule::background_stmt => StmtKind::Background(self.next_expr(&mut parts)?),
             Rule::seed_stmt => StmtKind::Seed(self.next_expr(&mut parts)?),
+            Rule::shadows_stmt => {
+                let soft = parts.next_if(Rule::kw_soft).is_some();
+                StmtKind::Shadows {
+                    soft,
+                    spread: self.opt_expr(&mut parts)?,
+                }
+            }
+            Rule::occlusion_stmt => StmtKind::Occlusion(self.opt_expr(&mut parts)?),
             Rule::param_stmt => StmtKind::Param {
                 name: ident(parts.expect(Rule::ident)?),
                 default: self.next_expr(&mut parts)?,
@@ -330,6 +342,39 @@ impl<'s> Builder<'s> {
             fov,
             up,
             ortho,
+        })
+    }
+
+    /// `part NAME = EXPR [color FRONT [back BACK]] [specular K];`, the
+    /// looks in any order, each at most once.
+    fn part(&self, pair: P<'s>) -> Result<StmtKind, Diagnostic> {
+        let stmt_span = span_of(&pair);
+        let mut inner = pair.into_inner().filter(|p| p.as_rule() != Rule::kw_part);
+        let name = ident(inner.next().ok_or_else(|| internal(stmt_span))?);
+        let value = self.expr(inner.next().ok_or_else(|| internal(stmt_span))?)?;
+        let (mut front, mut back, mut specular) = (None, None, None);
+        while let Some(p) = inner.next() {
+            let slot = match p.as_rule() {
+                Rule::kw_color => &mut front,
+                Rule::kw_back => &mut back,
+                Rule::kw_specular => &mut specular,
+                _ => return Err(internal(span_of(&p))),
+            };
+            let e = self.expr(inner.next().ok_or_else(|| internal(stmt_span))?)?;
+            if slot.is_some() {
+                return Err(Diagnostic::new(
+                    span_of(&p),
+                    format!("`{}` given twice in `part`", p.as_str()),
+                ));
+            }
+            *slot = Some(e);
+        }
+        Ok(StmtKind::Part {
+            name,
+            value,
+            front,
+            back,
+            specular,
         })
     }
 

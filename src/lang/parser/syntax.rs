@@ -39,7 +39,10 @@ impl Wanted {
             | R::kw_color
             | R::kw_background
             | R::kw_seed
-            | R::kw_param => Wanted::Statement,
+            | R::kw_param
+            | R::kw_shadows
+            | R::kw_occlusion
+            | R::kw_part => Wanted::Statement,
             R::expr | R::number | R::call | R::vector | R::paren | R::neg => Wanted::Expression,
             R::ident => Wanted::Name,
             R::component => Wanted::Component,
@@ -85,6 +88,9 @@ fn token_word(rule: Rule) -> Option<&'static str> {
         R::kw_fov => "`fov`",
         R::kw_up => "`up`",
         R::kw_ortho => "`ortho`",
+        R::kw_hard => "`hard`",
+        R::kw_soft => "`soft`",
+        R::kw_specular => "`specular`",
         R::kw_in => "`in`",
         _ => return None,
     })

@@ -158,6 +158,18 @@ fn strip(p: &mut Program) {
                 strip_expr(front);
                 back.iter_mut().for_each(strip_expr);
             }
+            StmtKind::Shadows { spread, .. } | StmtKind::Occlusion(spread) => spread.iter_mut().for_each(strip_expr),
+            StmtKind::Part {
+                name,
+                value,
+                front,
+                back,
+                specular,
+            } => {
+                name.span = Span::default();
+                strip_expr(value);
+                [front, back, specular].into_iter().flatten().for_each(strip_expr);
+            }
             StmtKind::Camera {
                 eye,
                 target,
@@ -1355,6 +1367,18 @@ fn check_spans(src: &str, p: &Program) {
                 exprs.push(e)
             }
             StmtKind::Color { front, back } => exprs.extend(std::iter::once(front).chain(back.as_ref())),
+            StmtKind::Shadows { spread, .. } | StmtKind::Occlusion(spread) => exprs.extend(spread.as_ref()),
+            StmtKind::Part {
+                name,
+                value,
+                front,
+                back,
+                specular,
+            } => {
+                assert_eq!(text(src, name.span), name.name);
+                exprs.push(value);
+                exprs.extend([front, back, specular].into_iter().flatten());
+            }
             StmtKind::Camera {
                 eye,
                 target,

@@ -147,6 +147,38 @@ pub const MAX_LOCAL_REFINE: u32 = 8;
 /// Largest anti-aliasing factor.
 pub const MAX_AA: u32 = 16;
 
+/// Shadows of the lights on the surface.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum Shadows {
+    /// Every light reaches every point that faces it.
+    #[default]
+    Off,
+    /// A point lights up only where its ray toward the light meets no surface.
+    Hard,
+    /// As if each light were a ball seen `spread_deg` degrees wide in
+    /// radius: a ray that passes within `d` of the surface at distance `t`
+    /// dims the light as that ball is covered, by the sound empty radius
+    /// `d` against `t tan(spread)`.
+    Soft {
+        /// The lights' angular radius, in degrees (above 0, below 45).
+        spread_deg: f64,
+    },
+}
+
+impl Shadows {
+    /// The lights' angular radius of [`Shadows::Soft`] unless given.
+    pub const DEFAULT_SPREAD_DEG: f64 = 4.0;
+
+    /// Whether any shadow rays are marched.
+    pub fn any(self) -> bool {
+        self != Shadows::Off
+    }
+}
+
+/// The reach of ambient occlusion unless given, as a fraction of the
+/// bounds box's diagonal.
+pub const DEFAULT_OCCLUSION_REACH: f64 = 0.04;
+
 /// Options of one render. Build with [`RenderOptions::new`] and adjust fields.
 #[derive(Clone, Debug)]
 pub struct RenderOptions {
@@ -178,8 +210,11 @@ pub struct RenderOptions {
     pub regions: Vec<Rect>,
     /// Anti-aliasing: up to `aa x aa` sub-samples on silhouette / depth-jump pixels (0 or 1: off).
     pub aa: u32,
-    /// Hard shadows toward every light.
-    pub shadows: bool,
+    /// Shadows toward every light: none, hard, or soft.
+    pub shadows: Shadows,
+    /// Ambient occlusion: the ambient light at a hit is dimmed by how much
+    /// surface lies within this distance along its normal (`None`: off).
+    pub occlusion: Option<f64>,
     /// Set to true (from any thread) to stop the render.
     pub cancel: Option<Arc<AtomicBool>>,
     /// When set, told the share of the local bounds' grid built so far, as
@@ -218,7 +253,7 @@ pub struct ImagePart {
 
 impl RenderOptions {
     /// Defaults: progressive, local bounds (a grid of at most 32 cells per
-    /// axis, its size chosen by the cost model), pruning on, no limits, no regions, no AA, no shadows,
+    /// axis, its size chosen by the cost model), pruning on, no limits, no regions, no AA, no shadows nor occlusion,
     /// 10 000 steps per ray, 16-pixel first samples, 4 rounds per pass, frames
     /// at most every 100 ms.
     pub fn new(width: u32, height: u32, lipschitz: f64) -> Self {
@@ -234,7 +269,8 @@ impl RenderOptions {
             time_limit: None,
             regions: Vec::new(),
             aa: 1,
-            shadows: false,
+            shadows: Shadows::Off,
+            occlusion: None,
             cancel: None,
             build_progress: None,
             max_steps: 10_000,
@@ -287,6 +323,20 @@ impl RenderOptions {
                 "aa {} is above the maximum {MAX_AA}",
                 self.aa
             )));
+        }
+        if let Shadows::Soft { spread_deg } = self.shadows {
+            if !(spread_deg > 0.0 && spread_deg < 45.0) {
+                return Err(RenderError::BadOption(format!(
+                    "the soft shadows' spread {spread_deg} is not between 0 and 45 degrees"
+                )));
+            }
+        }
+        if let Some(reach) = self.occlusion {
+            if !(reach > 0.0 && reach.is_finite()) {
+                return Err(RenderError::BadOption(format!(
+                    "the occlusion's reach {reach} is not finite and positive"
+                )));
+            }
         }
         if let Some(cells) = self.local_cells {
             if !(1..=MAX_LOCAL_CELLS).contains(&cells) {

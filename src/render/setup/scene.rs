@@ -29,14 +29,26 @@ pub struct Scene {
     /// Colours that vary over the surface, replacing `color` and
     /// `back_color` where given.
     pub color_field: Option<ColorField>,
+    /// Strength of the (white) highlight, 0 (matte) to 1.
+    pub specular: f64,
     /// Background colour (sRGB), used for pixels that miss the surface.
     pub background: DVec3,
 }
 
+/// How the surface looks at a point: its colour and highlight.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Finish {
+    /// sRGB colour, each channel 0 to 1.
+    pub color: DVec3,
+    /// Strength of the highlight, 0 (matte) to 1.
+    pub specular: f64,
+}
+
 /// Colours as a function of the point: `(points, fronts, out)` sets
-/// `out[k]` to the sRGB colour (each channel 0 to 1) at `points[k]`, on
-/// its front if `fronts[k]`, else on its back.
-pub type ColorFn = dyn Fn(&[DVec3], &[bool], &mut [DVec3]) + Send + Sync;
+/// `out[k]` to the finish at `points[k]`, on its front if `fronts[k]`, else
+/// on its back. `out` comes filled with the scene's constant colours and
+/// highlight, for what the function leaves as it is.
+pub type ColorFn = dyn Fn(&[DVec3], &[bool], &mut [Finish]) + Send + Sync;
 
 /// A [`ColorFn`] to share; equal only to itself.
 #[derive(Clone)]
@@ -59,6 +71,8 @@ impl Scene {
     pub const DEFAULT_COLOR: DVec3 = DVec3::new(0.78, 0.76, 0.72);
     /// Dark grey.
     pub const DEFAULT_BACKGROUND: DVec3 = DVec3::new(0.1, 0.1, 0.11);
+    /// A soft highlight.
+    pub const DEFAULT_SPECULAR: f64 = 0.25;
 
     /// A scene with `camera`, default lights and default colours.
     pub fn new(camera: Camera) -> Self {
@@ -68,6 +82,7 @@ impl Scene {
             color: Self::DEFAULT_COLOR,
             back_color: None,
             color_field: None,
+            specular: Self::DEFAULT_SPECULAR,
             background: Self::DEFAULT_BACKGROUND,
         }
     }
@@ -152,6 +167,11 @@ impl Scene {
         }
         if !self.color.is_finite() || !self.back_color.unwrap_or(self.color).is_finite() {
             return bad("surface colour");
+        }
+        if !(0.0..=1.0).contains(&self.specular) {
+            return Err(RenderError::BadScene(
+                "the highlight's strength must be between 0 and 1".into(),
+            ));
         }
         if !self.background.is_finite() {
             return bad("background colour");

@@ -97,21 +97,23 @@ fn antialias_batch(ctx: &Ctx, px: &Pixels, edges: &[usize], raw: &mut [u8]) -> b
         .zip(&grads)
         .map(|(&s, &g)| is_front(g, specs[s].dir))
         .collect();
-    let albedos = ctx.lighting.albedos(&points, &fronts);
+    let materials = ctx.lighting.materials(&points, &fronts);
     let pts: Vec<ShadePoint> = hits
         .iter()
         .zip(points)
         .zip(grads)
-        .zip(albedos)
-        .map(|(((&s, p), g), albedo)| ShadePoint {
+        .zip(materials)
+        .map(|(((&s, p), g), material)| ShadePoint {
             p,
             dir: specs[s].dir,
             w: footprint.at(sub_t[s]),
             n: facing_normal(g, specs[s].dir),
-            albedo,
+            material,
+            front: is_front(g, specs[s].dir),
+            slope: g.length(),
         })
         .collect();
-    let (shaded, complete) = shade_points(ctx, &pts, ctx.opts.shadows);
+    let (shaded, complete) = shade_points(ctx, &pts, true);
     if !complete {
         return false;
     }

@@ -4,28 +4,28 @@ use crate::render::setup::context::Ctx;
 use crate::render::shading::antialias::antialias;
 use crate::render::shading::lighting::{srgb8, ShadePoint};
 use crate::render::shading::normals::ensure_normals;
-use crate::render::shading::pixels::{hit_albedos, hit_point, Pixels, SHADE_CHUNK};
+use crate::render::shading::pixels::{hit_materials, Pixels, SHADE_CHUNK};
 use crate::render::shading::shadow::shade_points;
 use image::RgbImage;
 use rayon::prelude::*;
 
 /// Shades the hits into `raw` (8-bit sRGB, 3 bytes a pixel),
-/// [`SHADE_CHUNK`] pixels at a time, with shadows if asked; false (at once)
-/// if shadows were stopped.
-fn shade_hits(ctx: &Ctx, px: &Pixels, raw: &mut [u8], shadows: bool) -> bool {
+/// [`SHADE_CHUNK`] pixels at a time, with shadows and occlusion as asked
+/// if `extras`; false (at once) if shadows were stopped.
+fn shade_hits(ctx: &Ctx, px: &Pixels, raw: &mut [u8], extras: bool) -> bool {
     for (k, chunk) in raw.chunks_mut(3 * SHADE_CHUNK).enumerate() {
         let start = k * SHADE_CHUNK;
         let hits: Vec<usize> = (start..start + chunk.len() / 3)
             .into_par_iter()
             .filter(|&i| px.is_hit(i))
             .collect();
-        let albedos = hit_albedos(ctx, px, &hits);
+        let materials = hit_materials(ctx, px, &hits);
         let pts: Vec<ShadePoint> = hits
             .par_iter()
-            .zip(albedos)
-            .map(|(&i, a)| hit_point(ctx, i, px.hit_t[i], px.normals[i].as_dvec3(), a))
+            .zip(materials)
+            .map(|(&i, a)| px.shade_point(ctx, i, a))
             .collect();
-        let (shaded, complete) = shade_points(ctx, &pts, shadows);
+        let (shaded, complete) = shade_points(ctx, &pts, extras);
         if !complete {
             return false;
         }
@@ -45,9 +45,8 @@ pub(crate) fn shade_final(ctx: &Ctx, px: &mut Pixels, extras: bool) -> (RgbImage
     let bg = srgb8(ctx.lighting.background());
     let mut raw = vec![0; 3 * ctx.len()];
     raw.par_chunks_mut(3).for_each(|c| c.copy_from_slice(&bg));
-    let shadows = extras && ctx.opts.shadows;
     // Shadows that were stopped are left out of the whole image.
-    let mut complete = shade_hits(ctx, px, &mut raw, shadows);
+    let mut complete = shade_hits(ctx, px, &mut raw, extras);
     if !complete {
         shade_hits(ctx, px, &mut raw, false);
     }
@@ -66,7 +65,7 @@ mod tests {
     use super::*;
     use crate::render::setup::context::Grids;
     use crate::render::shading::lighting::facing_normal;
-    use crate::render::shading::pixels::sphere_hits;
+    use crate::render::shading::pixels::{hit_point, sphere_hits};
     use crate::render::testutil::sdf_sphere;
     use crate::render::{Camera, RenderOptions, Scene};
     use glam::DVec3;
@@ -95,8 +94,9 @@ mod tests {
                 hits[i / SHADE_CHUNK] += 1;
                 let p = eye + ctx.camera_ray(i, 0.0, 0).dir * px.hit_t[i];
                 let n = facing_normal(p, ctx.camera_ray(i, 0.0, 0).dir);
-                let albedo = ctx.lighting.albedo_at(p, true);
-                ctx.lighting.shade(&hit_point(&ctx, i, px.hit_t[i], n, albedo), |_| 1.0)
+                let material = ctx.lighting.material_at(p, true);
+                ctx.lighting
+                    .shade(&hit_point(&ctx, i, px.hit_t[i], n, material, true), 1.0, |_| 1.0)
             } else {
                 ctx.lighting.background()
             };

@@ -1,6 +1,6 @@
 //! Lambert + Blinn-Phong shading in linear light, sRGB encoding.
 
-use crate::render::setup::scene::{ColorField, Light, Scene};
+use crate::render::setup::scene::{ColorField, Finish, Light, Scene};
 use glam::DVec3;
 
 /// Ambient light from the sky (along the camera's up) and from the ground
@@ -9,8 +9,11 @@ use glam::DVec3;
 /// form instead of turning flat.
 const SKY: f64 = 0.12;
 const GROUND: f64 = 0.03;
-/// Strength of the (white) highlight.
-const SPECULAR: f64 = 0.25;
+/// The share of the lights' direct light that occlusion dims as it dims
+/// the ambient light: what a crease hides is also light the surface
+/// around it would have scattered there, and with an ambient light a
+/// tenth of the key light's, occlusion of the ambient alone barely shows.
+const OCCLUDED_DIRECT: f64 = 0.5;
 /// Blinn-Phong exponent.
 const SHININESS: i32 = 48;
 
@@ -25,8 +28,21 @@ pub(crate) struct ShadePoint {
     pub w: f64,
     /// Unit normal facing the viewer.
     pub n: DVec3,
-    /// The surface's colour there, in linear light.
+    /// The surface's colour and highlight there.
+    pub material: Material,
+    /// Whether it is the front (f grows toward the eye there).
+    pub front: bool,
+    /// |grad f| there, or NaN where not known.
+    pub slope: f64,
+}
+
+/// A colour in linear light and the strength of the (white) highlight.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Material {
+    /// Colour, linear light.
     pub albedo: DVec3,
+    /// Highlight, 0 to 1.
+    pub specular: f64,
 }
 
 /// The shading normal: the normalized gradient turned toward the viewer, or the
@@ -106,9 +122,9 @@ pub(crate) fn srgb8(c: DVec3) -> [u8; 3] {
 #[derive(Clone, Debug)]
 pub(crate) struct Lighting {
     lights: Vec<Light>,
-    /// The front's and the back's colours, in linear light.
-    albedo: DVec3,
-    back_albedo: DVec3,
+    /// The front's and the back's colours, in sRGB and in linear light.
+    front: Finish,
+    back: Finish,
     field: Option<ColorField>,
     background: DVec3,
     /// Where the sky is: the camera's up.
@@ -126,42 +142,43 @@ impl Lighting {
     pub fn new(scene: &Scene, lo: DVec3, hi: DVec3) -> Self {
         Self {
             lights: scene.effective_lights(lo, hi),
-            albedo: linear(scene.color),
-            back_albedo: linear(scene.back_color.unwrap_or(scene.color)),
+            front: Finish {
+                color: scene.color,
+                specular: scene.specular,
+            },
+            back: Finish {
+                color: scene.back_color.unwrap_or(scene.color),
+                specular: scene.specular,
+            },
             field: scene.color_field.clone(),
             background: linear(scene.background),
             up: scene.camera.up.and_then(|u| u.try_normalize()).unwrap_or(DVec3::Y),
         }
     }
 
-    /// The surface's colours (linear light) at `points`, each on its front
-    /// if `fronts[k]` (where f grows toward the eye), else on its back.
-    pub fn albedos(&self, points: &[DVec3], fronts: &[bool]) -> Vec<DVec3> {
-        match &self.field {
-            Some(field) => {
-                let mut out = vec![DVec3::ZERO; points.len()];
-                (field.0)(points, fronts, &mut out);
-                out.into_iter().map(linear).collect()
-            }
-            None => fronts.iter().map(|&f| self.albedo_of(f)).collect(),
+    /// The surface's materials at `points`, each on its front if
+    /// `fronts[k]` (where f grows toward the eye), else on its back.
+    pub fn materials(&self, points: &[DVec3], fronts: &[bool]) -> Vec<Material> {
+        let side = |front: bool| if front { self.front } else { self.back };
+        let mut out: Vec<Finish> = fronts.iter().map(|&f| side(f)).collect();
+        if let Some(field) = &self.field {
+            (field.0)(points, fronts, &mut out);
         }
+        out.into_iter()
+            .map(|f| Material {
+                albedo: linear(f.color),
+                specular: if f.specular.is_finite() {
+                    f.specular.clamp(0.0, 1.0)
+                } else {
+                    0.0
+                },
+            })
+            .collect()
     }
 
-    /// The colour (linear light) at one point, as [`Self::albedos`].
-    pub fn albedo_at(&self, p: DVec3, front: bool) -> DVec3 {
-        match self.field {
-            Some(_) => self.albedos(&[p], &[front])[0],
-            None => self.albedo_of(front),
-        }
-    }
-
-    /// The constant colour of a side.
-    fn albedo_of(&self, front: bool) -> DVec3 {
-        if front {
-            self.albedo
-        } else {
-            self.back_albedo
-        }
+    /// The material at one point, as [`Self::materials`].
+    pub fn material_at(&self, p: DVec3, front: bool) -> Material {
+        self.materials(&[p], &[front])[0]
     }
 
     /// The lights.
@@ -180,8 +197,9 @@ impl Lighting {
         (l, pt.n.dot(l) > 0.0)
     }
 
-    /// Linear colour at `pt`; `visible(i)` in 0..=1 scales light `i` (shadows).
-    pub fn shade(&self, pt: &ShadePoint, visible: impl Fn(usize) -> f64) -> DVec3 {
+    /// Linear colour at `pt`; `visible(i)` in 0..=1 scales light `i`
+    /// (shadows), and `open` in 0..=1 the ambient light (occlusion).
+    pub fn shade(&self, pt: &ShadePoint, open: f64, visible: impl Fn(usize) -> f64) -> DVec3 {
         let view = -pt.dir;
         let (mut diffuse, mut specular) = (0.0, 0.0);
         for (i, light) in self.lights.iter().enumerate() {
@@ -196,8 +214,9 @@ impl Lighting {
             specular += k * pt.n.dot(h).max(0.0).powi(SHININESS);
         }
         let sky = 0.5 + 0.5 * pt.n.dot(self.up);
-        let ambient = GROUND + (SKY - GROUND) * sky;
-        pt.albedo * (ambient + diffuse) + DVec3::splat(SPECULAR * specular)
+        let ambient = (GROUND + (SKY - GROUND) * sky) * open;
+        let diffuse = diffuse * (1.0 - OCCLUDED_DIRECT * (1.0 - open));
+        pt.material.albedo * (ambient + diffuse) + DVec3::splat(pt.material.specular * specular)
     }
 }
 
@@ -260,17 +279,31 @@ mod tests {
             dir: DVec3::NEG_Z,
             w: 0.01,
             n,
-            albedo: lighting.albedo_at(DVec3::ZERO, true),
+            material: lighting.material_at(DVec3::ZERO, true),
+            front: true,
+            slope: 1.0,
         };
-        let top = lighting.shade(&pt(DVec3::new(0.0, 1.0, 1.0).normalize()), |_| 1.0);
-        let bottom = lighting.shade(&pt(DVec3::new(0.0, -1.0, 1.0).normalize()), |_| 1.0);
-        let shadowed = lighting.shade(&pt(DVec3::new(0.0, 1.0, 1.0).normalize()), |_| 0.0);
+        let top = lighting.shade(&pt(DVec3::new(0.0, 1.0, 1.0).normalize()), 1.0, |_| 1.0);
+        let bottom = lighting.shade(&pt(DVec3::new(0.0, -1.0, 1.0).normalize()), 1.0, |_| 1.0);
+        let shadowed = lighting.shade(&pt(DVec3::new(0.0, 1.0, 1.0).normalize()), 1.0, |_| 0.0);
         assert!(top.x > bottom.x && top.x > shadowed.x);
         // Unlit, a face keeps its form: more sky above than below.
         assert!(shadowed.x > bottom.x && bottom.x > 0.0, "{shadowed} {bottom}");
-        let up = lighting.shade(&pt(DVec3::Y), |_| 0.0);
-        let down = lighting.shade(&pt(DVec3::NEG_Y), |_| 0.0);
-        let albedo = lighting.albedo_at(DVec3::ZERO, true);
+        let up = lighting.shade(&pt(DVec3::Y), 1.0, |_| 0.0);
+        let down = lighting.shade(&pt(DVec3::NEG_Y), 1.0, |_| 0.0);
+        let albedo = lighting.material_at(DVec3::ZERO, true).albedo;
         assert!((up - albedo * SKY).length() < 1e-12 && (down - albedo * GROUND).length() < 1e-12);
+        // Occlusion scales the ambient light, and half the direct light;
+        // partial shadow the lights.
+        let closed = lighting.shade(&pt(DVec3::Y), 0.25, |_| 0.0);
+        assert!((closed - albedo * SKY * 0.25).length() < 1e-12);
+        let n = DVec3::new(0.0, 1.0, 1.0).normalize();
+        let (open, hidden) = (
+            lighting.shade(&pt(n), 1.0, |_| 1.0),
+            lighting.shade(&pt(n), 0.0, |_| 1.0),
+        );
+        assert!(hidden.x < open.x && hidden.x > 0.4 * open.x, "{hidden} {open}");
+        let half = lighting.shade(&pt(DVec3::new(0.0, 1.0, 1.0).normalize()), 1.0, |_| 0.5);
+        assert!(shadowed.x < half.x && half.x < top.x, "{shadowed} {half} {top}");
     }
 }

@@ -42,6 +42,9 @@ pub(crate) fn ensure_normals(ctx: &Ctx, px: &mut Pixels) {
         for ((k, &i), (n, is_flat)) in todo.iter().enumerate().zip(normals) {
             px.normals[i] = n.as_vec3();
             px.back[i] = !is_front(grads[k], dirs[k]);
+            if let Some(slope) = px.slopes.get_mut(i) {
+                *slope = grads[k].length() as f32;
+            }
             if is_flat {
                 flat.push(i);
             }

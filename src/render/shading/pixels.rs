@@ -3,7 +3,8 @@
 use crate::render::error::RenderError;
 use crate::render::march::Outcome;
 use crate::render::setup::context::Ctx;
-use crate::render::shading::lighting::ShadePoint;
+use crate::render::setup::options::Shadows;
+use crate::render::shading::lighting::{Material, ShadePoint};
 use glam::{DVec3, Vec3};
 
 /// What the primary rays found, per pixel.
@@ -23,6 +24,9 @@ pub(crate) struct Pixels {
     ///
     /// [`is_front`]: crate::render::shading::lighting::is_front
     pub back: Vec<bool>,
+    /// |grad f| at the hit, set with its normal, when occlusion or soft
+    /// shadows need it (else empty).
+    pub slopes: Vec<f32>,
     /// Preview colour (sRGB, unshadowed) of a finished pixel, once computed;
     /// empty until the first preview (a render without previews never
     /// pays for it).
@@ -39,6 +43,10 @@ impl Pixels {
             done: ctx.try_filled(n, false)?,
             normals: ctx.try_filled(n, Vec3::NAN)?,
             back: ctx.try_filled(n, false)?,
+            slopes: match ctx.opts.occlusion.is_some() || matches!(ctx.opts.shadows, Shadows::Soft { .. }) {
+                true => ctx.try_filled(n, f32::NAN)?,
+                false => Vec::new(),
+            },
             preview: Vec::new(),
         })
     }
@@ -56,29 +64,41 @@ impl Pixels {
     pub fn is_hit(&self, i: usize) -> bool {
         self.hit_t[i].is_finite()
     }
+
+    /// The shading point of pixel `i`'s hit (its normal computed), of
+    /// `material`.
+    pub fn shade_point(&self, ctx: &Ctx, i: usize, material: Material) -> ShadePoint {
+        let n = self.normals[i].as_dvec3();
+        ShadePoint {
+            slope: self.slopes.get(i).map_or(f64::NAN, |&s| f64::from(s)),
+            ..hit_point(ctx, i, self.hit_t[i], n, material, !self.back[i])
+        }
+    }
 }
 
 /// The shading point of pixel `i`'s hit at distance `t` with normal `n`,
-/// of colour `albedo` (linear light).
-pub(crate) fn hit_point(ctx: &Ctx, i: usize, t: f64, n: DVec3, albedo: DVec3) -> ShadePoint {
+/// of `material`, on the front if `front`.
+pub(crate) fn hit_point(ctx: &Ctx, i: usize, t: f64, n: DVec3, material: Material, front: bool) -> ShadePoint {
     let dir = ctx.camera_ray(i, 0.0, 0).dir;
     ShadePoint {
         p: ctx.view.eye + dir * t,
         dir,
         w: ctx.footprint.at(t),
         n,
-        albedo,
+        material,
+        front,
+        slope: f64::NAN,
     }
 }
 
-/// The colours (linear light) of pixels `hits`' hits, in one batch.
-pub(crate) fn hit_albedos(ctx: &Ctx, px: &Pixels, hits: &[usize]) -> Vec<DVec3> {
+/// The materials of pixels `hits`' hits, in one batch.
+pub(crate) fn hit_materials(ctx: &Ctx, px: &Pixels, hits: &[usize]) -> Vec<Material> {
     let points: Vec<DVec3> = hits
         .iter()
         .map(|&i| ctx.view.eye + ctx.camera_ray(i, 0.0, 0).dir * px.hit_t[i])
         .collect();
     let fronts: Vec<bool> = hits.iter().map(|&i| !px.back[i]).collect();
-    ctx.lighting.albedos(&points, &fronts)
+    ctx.lighting.materials(&points, &fronts)
 }
 
 /// Pixels shaded together (normals, the final pass): the per-hit

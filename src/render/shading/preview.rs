@@ -36,10 +36,11 @@ pub(crate) fn preview(ctx: &Ctx, px: &mut Pixels, live: &[LiveSample]) -> RgbIma
             *c = Some(match hit_t[i].is_finite() {
                 true => {
                     let p = ctx.view.eye + ctx.camera_ray(i, 0.0, 0).dir * hit_t[i];
-                    let albedo = ctx.lighting.albedo_at(p, !back[i]);
+                    let material = ctx.lighting.material_at(p, !back[i]);
+                    let n = normals[i].as_dvec3();
                     srgb8(
                         ctx.lighting
-                            .shade(&hit_point(ctx, i, hit_t[i], normals[i].as_dvec3(), albedo), |_| 1.0),
+                            .shade(&hit_point(ctx, i, hit_t[i], n, material, !back[i]), 1.0, |_| 1.0),
                     )
                 }
                 false => bg,
@@ -51,17 +52,19 @@ pub(crate) fn preview(ctx: &Ctx, px: &mut Pixels, live: &[LiveSample]) -> RgbIma
     let points: Vec<DVec3> = live.iter().map(|l| l.1).collect();
     let grads = gradients(&ctx.field, &points);
     let fronts: Vec<bool> = live.iter().zip(&grads).map(|(l, &g)| is_front(g, l.2)).collect();
-    let albedos = ctx.lighting.albedos(&points, &fronts);
+    let materials = ctx.lighting.materials(&points, &fronts);
     let width = ctx.opts.width as usize;
-    for ((&(rect, p, dir), g), albedo) in live.iter().zip(grads).zip(albedos) {
+    for ((&(rect, p, dir), g), material) in live.iter().zip(grads).zip(materials) {
         let pt = ShadePoint {
             p,
             dir,
             w: 0.0,
             n: facing_normal(g, dir),
-            albedo,
+            material,
+            front: is_front(g, dir),
+            slope: g.length(),
         };
-        let c = srgb8(ctx.lighting.shade(&pt, |_| 1.0));
+        let c = srgb8(ctx.lighting.shade(&pt, 1.0, |_| 1.0));
         for y in rect.y..rect.y + rect.h {
             let row = 3 * (y as usize * width + rect.x as usize);
             for px in raw[row..row + 3 * rect.w as usize].chunks_exact_mut(3) {
