@@ -3,12 +3,14 @@
 # soft shadows and ambient occlusion, each against the plain render, in
 # alternating runs (medians of whole-render seconds, `total_s` in the
 # stats), and the evaluations of each (which do not depend on the machine).
+# Files whose own statements ask for shadows or occlusion are left out:
+# their plain render is not plain.
 # Usage: benches/shading_cost.sh [--runs 3] [--size 640x480] [FILES...]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --quiet
 python3 - "$@" <<'PY'
-import json, os, statistics, subprocess, sys, tempfile
+import json, os, re, statistics, subprocess, sys, tempfile
 
 args = sys.argv[1:]
 runs, size, files = 3, "640x480", []
@@ -22,6 +24,8 @@ while args:
         files.append(a)
 if not files:
     files = sorted(f"examples/{f}" for f in os.listdir("examples") if f.endswith(".imp"))
+own_look = re.compile(r"^\s*(shadows|occlusion)\b", re.M)
+files = [f for f in files if not own_look.search(open(f).read())]
 tmp = tempfile.mkdtemp()
 modes = {"plain": [], "hard": ["--shadows"], "soft": ["--soft-shadows"], "ao": ["--ao"]}
 

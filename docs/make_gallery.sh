@@ -10,7 +10,7 @@ cargo build --release --quiet
 mkdir -p docs/gallery
 for f in examples/*.imp; do
   name=$(basename "$f" .imp)
-  ./target/release/imp render "$f" -o "docs/gallery/$name.png" --size 256x192 --aa 3
+  ./target/release/imp render "$f" -o "docs/gallery/$name.png" --size 256x192 --aa 3 --soft-shadows --ao
 done
 mesh=$(mktemp -d)
 ./target/release/imp mesh examples/csg.imp -o "$mesh/csg.stl" --resolution 64
