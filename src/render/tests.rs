@@ -584,6 +584,50 @@ fn previews_shrink_onto_the_final_surface() {
 }
 
 #[test]
+fn a_rippled_surfaces_first_previews_look_like_its_smooth_shape() {
+    // A sphere with a fine ripple (period 0.1, 1/8 of a first sample's
+    // width): the first previews shade it as the plain sphere, not as
+    // the ripple's random gradients at the samples' fronts (static).
+    let (lo, hi) = (DVec3::splat(-1.5), DVec3::splat(1.5));
+    let ripple = |p: DVec3| 0.03 * (60.0 * p.x).sin() * (60.0 * p.y).sin() * (60.0 * p.z).sin();
+    let rippled = FnField::new(move |p| p.length() - 1.0 + ripple(p), lo, hi);
+    let smooth = FnField::new(|p| p.length() - 1.0, lo, hi);
+    let scene = Scene::new(Camera::new(DVec3::new(0.0, 0.5, 3.5), DVec3::ZERO, 40.0));
+    let first_frames = |field: &FnField, l: f64| {
+        let mut opts = options(128, 96, l, Method::Progressive);
+        opts.frame_interval = std::time::Duration::ZERO;
+        opts.steps_per_pass = 1;
+        let mut frames: Vec<image::RgbImage> = Vec::new();
+        let mut cb = |f: &Frame| frames.push(f.image.clone());
+        render(field, &scene, &opts, Some(&mut cb)).unwrap();
+        frames.truncate(3);
+        frames
+    };
+    // One bound for both, so that their samples march alike.
+    let l = 1.0 + 0.03 * 60.0 * 3f64.sqrt();
+    let (a, b) = (first_frames(&rippled, l), first_frames(&smooth, l));
+    let bg = crate::render::shading::lighting::srgb8(
+        crate::render::shading::lighting::Lighting::new(&scene, lo, hi).background(),
+    );
+    for (k, (a, b)) in a.iter().zip(&b).enumerate() {
+        let off: Vec<u32> = a
+            .pixels()
+            .zip(b.pixels())
+            .filter(|(x, y)| x.0 != bg && y.0 != bg)
+            .map(|(x, y)| u32::from(x.0[1].abs_diff(y.0[1])))
+            .collect();
+        let mean = f64::from(off.iter().sum::<u32>()) / off.len() as f64;
+        assert!(off.len() > 1000, "preview {k}: {} pixels drawn", off.len());
+        // Shaded by the gradients at the fronts they were 38, 35 and 28
+        // levels off; by the shell of the fronts and smoothed f, 22 to 19.
+        assert!(
+            mean < 25.0,
+            "preview {k}: {mean:.1} levels from the smooth sphere's on average"
+        );
+    }
+}
+
+#[test]
 fn the_command_line_turns_on_or_chooses_the_files_shadows_and_occlusion() {
     let file =
         |src: &str| crate::compile::compile_source(&format!("bounds [0,0,0] .. [3,4,12]; {src} surface x;")).unwrap();
