@@ -224,7 +224,7 @@ impl LocalBounds {
 
     /// The grid with `m^3` fine cells in each cell where f may vanish, `m =
     /// refine(those cells)` (none if `m < 2`); `cells` are its cells' own
-    /// facts ([`Self::cell_facts`]).
+    /// facts (each cell's narrowest neighbourhood's), in cell order.
     fn with_fine(
         mut self,
         field: &dyn Field,
@@ -237,18 +237,6 @@ impl LocalBounds {
         let active = Active::of(field, cells, |i| grid_cell_box(lo, hi, n, i));
         self.fine = Fine::build(field, self.lipschitz, &coarse, refine(&active) as usize, build);
         self
-    }
-
-    /// The grid with fine cells as [`Self::build_with`] adds them, for a
-    /// grid built without.
-    pub fn refined(self, field: &dyn Field, refine: &dyn Fn(&Active) -> u32, build: &Build) -> Self {
-        let cells = self.cell_facts();
-        self.with_fine(field, &cells, refine, build)
-    }
-
-    /// Every cell's own facts (its narrowest neighbourhood's), in cell order.
-    fn cell_facts(&self) -> Vec<CellFacts> {
-        self.facts.iter().step_by(self.reach.len()).copied().collect()
     }
 
     /// Bytes a grid of `cells^3` cells takes while being built (its

@@ -77,11 +77,6 @@ impl MarchParams {
         self
     }
 
-    /// The local bounds in use, if any.
-    pub fn local_bounds(&self) -> Option<&LocalBounds> {
-        self.local.as_deref()
-    }
-
     /// Uses `local` from now on in place of the local bounds held (the
     /// marchers' states hold no fact of the old ones, only empty distances,
     /// which stay true), with the longest segment its cells set.

@@ -53,12 +53,7 @@ const FIRST_CELLS: u32 = 8;
 /// What a [`Grids::CoarseFirst`] render still has to build of its planned
 /// grid of local bounds.
 #[derive(Clone, Copy, Debug)]
-enum Pending {
-    /// The planned grid, finer than the first.
-    Grid(Plan),
-    /// The fine cells of the planned grid, which is the first.
-    Fine(Plan),
-}
+struct Pending(Plan);
 
 /// Which grids of local bounds a render builds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -152,12 +147,12 @@ impl<'f> Ctx<'f> {
             match grids {
                 Grids::CoarseFirst if plan.cells > FIRST_CELLS => {
                     ctx.build_grid(first, Some(1), false);
-                    ctx.pending = Some(Pending::Grid(plan));
+                    ctx.pending = Some(Pending(plan));
                 }
-                Grids::CoarseFirst if plan.cells == FIRST_CELLS && opts.local_refine != Some(1) => {
-                    ctx.build_grid(first, Some(1), false);
-                    ctx.pending = Some(Pending::Fine(plan));
-                }
+                // The planned grid is as coarse as the first would be: the
+                // first preview marches by the global bound alone (a
+                // noise's 8^3 grid took 80 ms of landscape's first 130).
+                Grids::CoarseFirst if plan.cells <= FIRST_CELLS => ctx.pending = Some(Pending(plan)),
                 _ => ctx.build_grid(plan, opts.local_refine, true),
             }
             if ctx.bound == BoundMode::Local {
@@ -248,37 +243,11 @@ impl<'f> Ctx<'f> {
     /// Builds the planned grid of local bounds, if still pending, and
     /// marches with it from now on.
     pub fn finish_grid(&mut self) {
-        match self.pending.take() {
-            Some(Pending::Grid(plan)) => self.build_grid(plan, self.opts.local_refine, true),
-            Some(Pending::Fine(plan)) => self.refine_grid(plan),
-            None => {}
+        if let Some(Pending(plan)) = self.pending.take() {
+            self.build_grid(plan, self.opts.local_refine, true);
         }
     }
 
-    /// Adds to the grid in use the fine cells that `plan` affords (or the
-    /// options ask for).
-    fn refine_grid(&mut self, plan: Plan) {
-        let Some(local) = self.mp.local_bounds().cloned() else {
-            return;
-        };
-        let start = self.stop.elapsed_s();
-        let cost = self.field.local_cost();
-        let asked = self.opts.local_refine;
-        let refine = |active: &Active| {
-            asked.unwrap_or_else(|| crate::render::bounds::plan::affordable_refine(&plan, cost, active))
-        };
-        let stop = &self.stop;
-        let cancelled = || stop.should_stop();
-        let build = Build {
-            cancelled: &cancelled,
-            progress: &|_| {},
-            prune: self.opts.prune,
-        };
-        let local = local.refined(&self.field, &refine, &build);
-        (self.local_refine, self.refined_cells) = (local.refine() as u32, local.refined_cells() as u64);
-        self.mp.replace_local(local);
-        self.bound_build_s += self.stop.elapsed_s() - start;
-    }
     /// Number of pixels.
     pub fn len(&self) -> usize {
         self.opts.width as usize * self.opts.height as usize
