@@ -98,7 +98,7 @@ fn methods_and_bounds_agree_on_every_example() {
         let r = draw(&s, &scene, w, h, l, Method::Raycast);
         let g = draw_with(&s, &scene, (w, h), l, Method::Progressive, BoundMode::Global);
         let f = draw_tuned(&s, &scene, (w, h), l, |o| {
-            (o.local_cells, o.local_refine) = (Some(8), Some(3))
+            (o.bound, o.local_cells, o.local_refine) = (BoundMode::Local, Some(8), Some(3))
         });
         assert!(
             p.stats.complete && r.stats.complete && g.stats.complete && f.stats.complete,

@@ -56,9 +56,10 @@ pub struct ImageArgs {
     /// progressive (the default) or raycast (the per-pixel baseline).
     #[arg(long, default_value = "progressive", value_parser = parse_method)]
     method: Method,
-    /// local (the default: per-cell bounds on a grid over the box, each capped
-    /// by the global one) or global (one bound everywhere).
-    #[arg(long, default_value = "local", value_parser = parse_bound)]
+    /// auto (the default: local where the global bound is loose near the
+    /// surface, else global), local (per-cell bounds on a grid over the
+    /// box, each capped by the global one) or global (one bound everywhere).
+    #[arg(long, default_value = "auto", value_parser = parse_bound)]
     bound: BoundMode,
     /// Local bounds: this many grid cells per axis (default: chosen from the
     /// field's cost, the image's size and how loose the bound is near the
@@ -628,7 +629,9 @@ pub(crate) fn warn_of(out: &RenderOutput, surface: &Surface, a: &ImageArgs) {
     if out.stats.capped_rays > 0 {
         let hint = match out.stats.bound {
             BoundMode::Global => "try --bound local, a larger --max-steps, or a smaller --lipschitz if you know one",
-            BoundMode::Local => "a larger --max-steps, or a smaller --lipschitz if you know one, may help",
+            BoundMode::Local | BoundMode::Auto => {
+                "a larger --max-steps, or a smaller --lipschitz if you know one, may help"
+            }
         };
         let rays = match out.stats.capped_rays {
             1 => "1 ray".to_string(),

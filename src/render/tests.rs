@@ -597,6 +597,8 @@ fn a_rippled_surfaces_first_previews_look_like_its_smooth_shape() {
         let mut opts = options(128, 96, l, Method::Progressive);
         opts.frame_interval = std::time::Duration::ZERO;
         opts.steps_per_pass = 1;
+        // Neither has local bounds: no grid to wait for in either.
+        opts.bound = BoundMode::Global;
         let mut frames: Vec<image::RgbImage> = Vec::new();
         let mut cb = |f: &Frame| frames.push(f.image.clone());
         render(field, &scene, &opts, Some(&mut cb)).unwrap();

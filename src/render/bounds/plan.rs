@@ -25,13 +25,13 @@ pub struct Plan {
 
 /// The finest grid for an image of `pixels`: `max` cells per axis, halved
 /// as often as needed (down to 4) until `cells^3` times the field's cost per
-/// cell fits [`UNITS_PER_PIXEL`] per pixel, scaled down where the bound
-/// `lipschitz` is hardly above |grad f| near the surface
-/// ([`looseness`] below 2: finer cells could not bound f much better; a
+/// cell fits [`UNITS_PER_PIXEL`] per pixel, scaled down where the global
+/// bound is hardly above |grad f| near the surface (`loose()`, its
+/// [`looseness`], asked for only where the grid could be finer than 8^3, below 2: finer cells could not bound f much better; a
 /// coarse grid still gives the one-signed regions and the slopes along
 /// rays). Depends on the field and the image only, so a render evaluates
 /// the same points on every machine.
-pub fn plan(field: &dyn Field, max: u32, pixels: usize, lipschitz: f64) -> Plan {
+pub fn plan(field: &dyn Field, max: u32, pixels: usize, loose: impl FnOnce() -> f64) -> Plan {
     let fits = |budget: f64| {
         let mut n = max.max(1);
         while n > 4 && field.grid_cost(n) > budget {
@@ -45,8 +45,7 @@ pub fn plan(field: &dyn Field, max: u32, pixels: usize, lipschitz: f64) -> Plan 
         // Coarse anyway, or no local bounds at all: no need to look closer.
         return plan;
     }
-    let loose = looseness(field, lipschitz);
-    fits(full * (loose - 1.0).clamp(1.0 / 16.0, 1.0))
+    fits(full * (loose() - 1.0).clamp(1.0 / 16.0, 1.0))
 }
 
 /// How far above |grad f| the grid's bounds must be, in the median cell

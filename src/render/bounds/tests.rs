@@ -734,18 +734,18 @@ fn grids_are_sized_by_the_cost_of_a_cell_and_the_image() {
     let (cheap, noisy) = (TapeField::new(&cheap), TapeField::new(&noisy));
     assert!(noisy.local_cost() > 10.0 * cheap.local_cost());
     let pixels = 512 * 384;
-    let n = crate::render::bounds::plan::plan(&cheap, DEFAULT_CELLS, pixels, 1e3).cells;
+    let n = crate::render::bounds::plan::plan(&cheap, DEFAULT_CELLS, pixels, || 1e3).cells;
     assert_eq!(n, DEFAULT_CELLS);
-    let m = crate::render::bounds::plan::plan(&noisy, DEFAULT_CELLS, pixels, 1e3).cells;
+    let m = crate::render::bounds::plan::plan(&noisy, DEFAULT_CELLS, pixels, || 1e3).cells;
     assert!((4..DEFAULT_CELLS).contains(&m), "{m}");
     // Fewer pixels, fewer cells; never below 4 nor above the maximum asked.
-    assert!(crate::render::bounds::plan::plan(&cheap, DEFAULT_CELLS, 64 * 48, 1e3).cells < n);
+    assert!(crate::render::bounds::plan::plan(&cheap, DEFAULT_CELLS, 64 * 48, || 1e3).cells < n);
     assert_eq!(
-        crate::render::bounds::plan::plan(&noisy, DEFAULT_CELLS, 1, 1e3).cells,
+        crate::render::bounds::plan::plan(&noisy, DEFAULT_CELLS, 1, || 1e3).cells,
         4
     );
     assert_eq!(
-        crate::render::bounds::plan::plan(&cheap, 8, usize::MAX / 2, 1e3).cells,
+        crate::render::bounds::plan::plan(&cheap, 8, usize::MAX / 2, || 1e3).cells,
         8
     );
 }
@@ -869,6 +869,24 @@ fn looseness_tells_distances_from_polynomials() {
     assert!(quartic > 3.0, "{quartic}");
     let empty = loose("bounds [-2, -2, -2] .. [2, 2, 2]; surface length(p) + 1;");
     assert_eq!(empty, f64::INFINITY);
+}
+
+#[test]
+fn auto_takes_local_bounds_only_where_the_global_one_is_loose() {
+    let scene = Scene::new(Camera::new(DVec3::new(0.0, 1.0, 4.0), DVec3::ZERO, 40.0));
+    for (src, want) in [
+        (
+            "bounds [-2, -2, -2] .. [2, 2, 2]; surface length(p) - 1;",
+            BoundMode::Global,
+        ),
+        (TORUS, BoundMode::Local),
+    ] {
+        let s = surface(src);
+        let opts = RenderOptions::new(32, 24, global(&s));
+        assert_eq!(opts.bound, BoundMode::Auto, "the default");
+        let out = render(&TapeField::new(&s), &scene, &opts, None).unwrap();
+        assert_eq!(out.stats.bound, want, "{src}");
+    }
 }
 
 #[test]

@@ -55,7 +55,7 @@ const SEARCH_STALL: f64 = 1.01;
 pub fn bound_search_options(bound: BoundMode, pixels: u64, time_limit: Option<Duration>) -> SearchOptions {
     let global_scale = GLOBAL_SEARCH_UNITS / LOCAL_SEARCH_UNITS;
     let scale = match bound {
-        BoundMode::Local => (pixels as f64 / LOCAL_SEARCH_PIXELS).clamp(1.0, global_scale),
+        BoundMode::Local | BoundMode::Auto => (pixels as f64 / LOCAL_SEARCH_PIXELS).clamp(1.0, global_scale),
         BoundMode::Global => global_scale,
     };
     // The global search's budgets are the local ones at the largest scale.

@@ -3,13 +3,14 @@
 
 use crate::render::bounds::cell::Build;
 use crate::render::bounds::local::{Active, LocalBounds};
+use crate::render::bounds::plan::looseness;
 use crate::render::bounds::plan::Plan;
 use crate::render::counting::CountingField;
 use crate::render::error::RenderError;
 use crate::render::field::Field;
 use crate::render::march::{Footprint, MarchParams, RaySpec};
 use crate::render::setup::camera::View;
-use crate::render::setup::options::{BoundMode, Method, RenderOptions};
+use crate::render::setup::options::{BoundMode, Method, RenderOptions, LOCAL_LOOSENESS};
 use crate::render::setup::scene::Scene;
 use crate::render::setup::stop::Stop;
 use crate::render::shading::lighting::Lighting;
@@ -50,10 +51,16 @@ pub(crate) struct Ctx<'f> {
 /// soon.
 const FIRST_CELLS: u32 = 8;
 
-/// What a [`Grids::CoarseFirst`] render still has to build of its planned
-/// grid of local bounds.
+/// What a [`Grids::CoarseFirst`] render does once its first preview is
+/// ready; until then its first samples that would split wait.
 #[derive(Clone, Copy, Debug)]
-struct Pending(Plan);
+enum Pending {
+    /// Build the planned grid of local bounds.
+    Grid(Plan),
+    /// Nothing (a render by the global bound): the first samples wait only
+    /// so that the first preview comes as soon as with a grid to build.
+    Preview,
+}
 
 /// Which grids of local bounds a render builds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -137,8 +144,16 @@ impl<'f> Ctx<'f> {
             stop,
             pending: None,
         };
-        if opts.bound == BoundMode::Local {
-            let plan = ctx.plan_grid();
+        // Auto needs the looseness at once; local bounds only to size a
+        // grid finer than 8^3 (a render's evaluations count it).
+        let auto = (opts.bound == BoundMode::Auto).then(|| looseness(&ctx.field, opts.lipschitz));
+        let local = match opts.bound {
+            BoundMode::Global => false,
+            BoundMode::Local => true,
+            BoundMode::Auto => auto.is_some_and(|l| l >= LOCAL_LOOSENESS),
+        };
+        if local {
+            let plan = ctx.plan_grid(|| auto.unwrap_or_else(|| looseness(&ctx.field, opts.lipschitz)));
             check_grid_memory(plan.cells)?;
             let first = Plan {
                 cells: FIRST_CELLS,
@@ -147,24 +162,27 @@ impl<'f> Ctx<'f> {
             match grids {
                 Grids::CoarseFirst if plan.cells > FIRST_CELLS => {
                     ctx.build_grid(first, Some(1), false);
-                    ctx.pending = Some(Pending(plan));
+                    ctx.pending = Some(Pending::Grid(plan));
                 }
                 // The planned grid is as coarse as the first would be: the
                 // first preview marches by the global bound alone (a
                 // noise's 8^3 grid took 80 ms of landscape's first 130).
-                Grids::CoarseFirst if plan.cells <= FIRST_CELLS => ctx.pending = Some(Pending(plan)),
+                Grids::CoarseFirst if plan.cells <= FIRST_CELLS => ctx.pending = Some(Pending::Grid(plan)),
                 _ => ctx.build_grid(plan, opts.local_refine, true),
             }
             if ctx.bound == BoundMode::Local {
                 // The plan's sampling of f is part of the build.
                 ctx.bound_build_s = ctx.stop.elapsed_s();
             }
+        } else if grids == Grids::CoarseFirst {
+            ctx.pending = Some(Pending::Preview);
         }
         Ok(ctx)
     }
 
-    /// How fine a grid of local bounds the options and the field ask for.
-    fn plan_grid(&self) -> Plan {
+    /// How fine a grid of local bounds the options and the field ask for,
+    /// with the global bound `looseness()` times |grad f| near the surface.
+    fn plan_grid(&self, looseness: impl FnOnce() -> f64) -> Plan {
         let opts = &self.opts;
         let (full_width, full_height) = opts.full_size();
         // The whole image's: every part of it gets the same grid.
@@ -176,7 +194,7 @@ impl<'f> Ctx<'f> {
                     &self.field,
                     crate::render::bounds::local::DEFAULT_CELLS,
                     pixels,
-                    opts.lipschitz,
+                    looseness,
                 );
                 Plan {
                     cells: cells.unwrap_or(plan.cells),
@@ -234,8 +252,8 @@ impl<'f> Ctx<'f> {
         self.bound_build_s += self.stop.elapsed_s() - start;
     }
 
-    /// True while the grid of local bounds that the render plans is not
-    /// built yet ([`Grids::CoarseFirst`]).
+    /// True until [`Self::finish_grid`] in a [`Grids::CoarseFirst`] render:
+    /// its first samples that would split wait meanwhile.
     pub fn grid_pending(&self) -> bool {
         self.pending.is_some()
     }
@@ -243,7 +261,7 @@ impl<'f> Ctx<'f> {
     /// Builds the planned grid of local bounds, if still pending, and
     /// marches with it from now on.
     pub fn finish_grid(&mut self) {
-        if let Some(Pending(plan)) = self.pending.take() {
+        if let Some(Pending::Grid(plan)) = self.pending.take() {
             self.build_grid(plan, self.opts.local_refine, true);
         }
     }

@@ -54,7 +54,20 @@ pub enum BoundMode {
     /// Per-region bounds from the field ([`Field::local_jets`](crate::render::Field::local_jets)),
     /// each capped by L; the global bound for fields without them.
     Local,
+    /// Local where the global bound is loose near the surface
+    /// ([`LOCAL_LOOSENESS`]), else global: where L is hardly above |grad f|
+    /// there, local bounds save fewer evaluations than their lookups cost.
+    Auto,
 }
+
+/// [`BoundMode::Auto`] takes local bounds where L is at least this many
+/// times |grad f| near the surface ([`looseness`]). Measured at 512x512
+/// (BENCHMARKS.md, "Local or global bounds"): below 2.1, global renders
+/// took 0.5x to 0.93x the local ones' time; from 2.98 up, local ones took
+/// 0.01x to 0.5x the global ones'.
+///
+/// [`looseness`]: crate::render::bounds::plan::looseness
+pub const LOCAL_LOOSENESS: f64 = 2.5;
 
 impl BoundMode {
     /// Lower-case name, as used in stats and on the command line.
@@ -62,6 +75,7 @@ impl BoundMode {
         match self {
             BoundMode::Global => "global",
             BoundMode::Local => "local",
+            BoundMode::Auto => "auto",
         }
     }
 }
@@ -69,13 +83,14 @@ impl BoundMode {
 impl std::str::FromStr for BoundMode {
     type Err = RenderError;
 
-    /// Parses `global` or `local`.
+    /// Parses `global`, `local` or `auto`.
     fn from_str(s: &str) -> Result<Self, RenderError> {
         match s {
             "global" => Ok(BoundMode::Global),
             "local" => Ok(BoundMode::Local),
+            "auto" => Ok(BoundMode::Auto),
             _ => Err(RenderError::BadOption(format!(
-                "unknown bound {s:?} (expected global or local)"
+                "unknown bound {s:?} (expected auto, global or local)"
             ))),
         }
     }
@@ -262,7 +277,7 @@ impl RenderOptions {
             height,
             method: Method::Progressive,
             lipschitz,
-            bound: BoundMode::Local,
+            bound: BoundMode::Auto,
             local_cells: None,
             local_refine: None,
             segments: true,

@@ -122,13 +122,30 @@ pub(crate) fn srgb8(c: DVec3) -> [u8; 3] {
 #[derive(Clone, Debug)]
 pub(crate) struct Lighting {
     lights: Vec<Light>,
-    /// The front's and the back's colours, in sRGB and in linear light.
+    /// The front's and the back's finishes (sRGB), what a colour field
+    /// starts from.
     front: Finish,
     back: Finish,
+    /// The same as materials (linear light), converted once.
+    front_material: Material,
+    back_material: Material,
     field: Option<ColorField>,
     background: DVec3,
     /// Where the sky is: the camera's up.
     up: DVec3,
+}
+
+/// A finish as a material: its colour in linear light, its highlight in
+/// [0, 1] (0 where not finite).
+fn material(f: Finish) -> Material {
+    Material {
+        albedo: linear(f.color),
+        specular: if f.specular.is_finite() {
+            f.specular.clamp(0.0, 1.0)
+        } else {
+            0.0
+        },
+    }
 }
 
 /// sRGB (display) colour to linear light; a channel that is not finite is 0.
@@ -140,16 +157,20 @@ fn linear(c: DVec3) -> DVec3 {
 impl Lighting {
     /// From the scene (default lights when it has none) for the box `lo..hi`.
     pub fn new(scene: &Scene, lo: DVec3, hi: DVec3) -> Self {
+        let front = Finish {
+            color: scene.color,
+            specular: scene.specular,
+        };
+        let back = Finish {
+            color: scene.back_color.unwrap_or(scene.color),
+            specular: scene.specular,
+        };
         Self {
             lights: scene.effective_lights(lo, hi),
-            front: Finish {
-                color: scene.color,
-                specular: scene.specular,
-            },
-            back: Finish {
-                color: scene.back_color.unwrap_or(scene.color),
-                specular: scene.specular,
-            },
+            front,
+            back,
+            front_material: material(front),
+            back_material: material(back),
             field: scene.color_field.clone(),
             background: linear(scene.background),
             up: scene.camera.up.and_then(|u| u.try_normalize()).unwrap_or(DVec3::Y),
@@ -159,21 +180,14 @@ impl Lighting {
     /// The surface's materials at `points`, each on its front if
     /// `fronts[k]` (where f grows toward the eye), else on its back.
     pub fn materials(&self, points: &[DVec3], fronts: &[bool]) -> Vec<Material> {
+        let Some(field) = &self.field else {
+            let side = |front: bool| if front { self.front_material } else { self.back_material };
+            return fronts.iter().map(|&f| side(f)).collect();
+        };
         let side = |front: bool| if front { self.front } else { self.back };
         let mut out: Vec<Finish> = fronts.iter().map(|&f| side(f)).collect();
-        if let Some(field) = &self.field {
-            (field.0)(points, fronts, &mut out);
-        }
-        out.into_iter()
-            .map(|f| Material {
-                albedo: linear(f.color),
-                specular: if f.specular.is_finite() {
-                    f.specular.clamp(0.0, 1.0)
-                } else {
-                    0.0
-                },
-            })
-            .collect()
+        (field.0)(points, fronts, &mut out);
+        out.into_iter().map(material).collect()
     }
 
     /// The material at one point, as [`Self::materials`].
