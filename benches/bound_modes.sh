@@ -8,27 +8,19 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --quiet
 python3 - "$@" <<'PY'
-import json, os, statistics, subprocess, sys, tempfile
+import os, statistics, sys, tempfile
 
-args = sys.argv[1:]
-runs, size, files = 3, "512x512", []
-while args:
-    a = args.pop(0)
-    if a == "--runs":
-        runs = int(args.pop(0))
-    elif a == "--size":
-        size = args.pop(0)
-    else:
-        files.append(a)
+sys.path.insert(0, "benches")
+from common import examples, parse, render_stats
+
+opts, files = parse(sys.argv[1:], size="512x512")
+runs, size = opts["runs"], opts["size"]
 if not files:
-    files = sorted(f"examples/{f}" for f in os.listdir("examples") if f.endswith(".imp"))
+    files = examples()
 tmp = tempfile.mkdtemp()
 
 def stats(path, bound):
-    out = os.path.join(tmp, "s.json")
-    subprocess.run(["target/release/imp", "render", path, "--size", size, "-o", os.path.join(tmp, "x.png"),
-                    "--stats", out, "--bound", bound], check=True, stderr=subprocess.DEVNULL)
-    return json.load(open(out))
+    return render_stats("target/release/imp", path, size, ["--bound", bound], tmp)
 
 print(f"{'file':<20} {'L':>9} {'local s':>8} {'global s':>8} {'global/local':>12} {'evals local':>11} {'evals global':>12} {'auto':>6}")
 for path in files:

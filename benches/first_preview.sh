@@ -8,31 +8,20 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --quiet
 python3 - "$@" <<'PY'
-import json, os, statistics, subprocess, sys, tempfile
+import os, statistics, sys, tempfile
 
-args = sys.argv[1:]
-other, runs, size, files = None, 3, "640x480", []
-while args:
-    a = args.pop(0)
-    if a == "--vs":
-        other = args.pop(0)
-    elif a == "--runs":
-        runs = int(args.pop(0))
-    elif a == "--size":
-        size = args.pop(0)
-    else:
-        files.append(a)
+sys.path.insert(0, "benches")
+from common import examples, parse, render_stats
+
+opts, files = parse(sys.argv[1:], options=("--vs",))
+other, runs, size = opts["vs"], opts["runs"], opts["size"]
 if not files:
-    files = sorted(f"examples/{f}" for f in os.listdir("examples") if f.endswith(".imp"))
-    files += [f for f in ("../shared/models/colonnade.vm",) if os.path.exists(f)]
+    files = examples() + [f for f in ("../shared/models/colonnade.vm",) if os.path.exists(f)]
 imp = "target/release/imp"
 tmp = tempfile.mkdtemp()
 
 def stats(binary, path):
-    out = os.path.join(tmp, "s.json")
-    subprocess.run([binary, "render", path, "--size", size, "-o", os.path.join(tmp, "x.png"), "--stats", out],
-                   check=True, stderr=subprocess.DEVNULL)
-    return json.load(open(out))
+    return render_stats(binary, path, size, [], tmp)
 
 head = f"{'file':<20} {'first s':>8} {'total s':>8} {'evals':>9}"
 if other:

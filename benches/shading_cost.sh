@@ -10,30 +10,22 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --quiet
 python3 - "$@" <<'PY'
-import json, os, re, statistics, subprocess, sys, tempfile
+import os, re, statistics, sys, tempfile
 
-args = sys.argv[1:]
-runs, size, files = 3, "640x480", []
-while args:
-    a = args.pop(0)
-    if a == "--runs":
-        runs = int(args.pop(0))
-    elif a == "--size":
-        size = args.pop(0)
-    else:
-        files.append(a)
+sys.path.insert(0, "benches")
+from common import examples, parse, render_stats
+
+opts, files = parse(sys.argv[1:])
+runs, size = opts["runs"], opts["size"]
 if not files:
-    files = sorted(f"examples/{f}" for f in os.listdir("examples") if f.endswith(".imp"))
+    files = examples()
 own_look = re.compile(r"^\s*(shadows|occlusion)\b", re.M)
 files = [f for f in files if not own_look.search(open(f).read())]
 tmp = tempfile.mkdtemp()
 modes = {"plain": [], "hard": ["--shadows"], "soft": ["--soft-shadows"], "ao": ["--ao"]}
 
 def stats(path, flags):
-    out = os.path.join(tmp, "s.json")
-    subprocess.run(["target/release/imp", "render", path, "--size", size, "-o", os.path.join(tmp, "x.png"),
-                    "--stats", out] + flags, check=True, stderr=subprocess.DEVNULL)
-    return json.load(open(out))
+    return render_stats("target/release/imp", path, size, flags, tmp)
 
 print(f"{'file':<20} {'plain s':>8} {'hard/plain':>10} {'soft/plain':>10} {'soft/hard':>9} {'ao/plain':>8}"
       f" {'evals plain':>11} {'hard':>10} {'soft':>10} {'ao':>10}")

@@ -459,16 +459,24 @@ fn anti_aliasing_only_touches_edges() {
     }
 }
 
-#[test]
-fn shadows_darken_the_floor_under_a_sphere() {
+/// A ball of radius 0.5 at height 0.3 over the floor `y = -0.6`, seen from
+/// above-front and lit from straight above: a fresh field each call, the
+/// camera and the scene.
+fn ball_over_floor() -> (impl Fn() -> FnField, Camera, Scene) {
     let (lo, hi) = (DVec3::splat(-2.0), DVec3::splat(2.0));
-    let make = || FnField::new(|p| (p.distance(DVec3::new(0.0, 0.3, 0.0)) - 0.5).min(p.y + 0.6), lo, hi);
+    let make = move || FnField::new(|p| (p.distance(DVec3::new(0.0, 0.3, 0.0)) - 0.5).min(p.y + 0.6), lo, hi);
     let camera = Camera::new(DVec3::new(0.0, 1.5, 3.5), DVec3::new(0.0, -0.4, 0.0), 45.0);
     let mut scene = Scene::new(camera);
     scene.lights = vec![Light {
         position: DVec3::new(0.0, 8.0, 0.0),
         intensity: 1.0,
     }];
+    (make, camera, scene)
+}
+
+#[test]
+fn shadows_darken_the_floor_under_a_sphere() {
+    let (make, camera, scene) = ball_over_floor();
     for method in METHODS {
         let mut opts = options(80, 60, 1.0, method);
         let lit = run(&make(), &scene, &opts);
@@ -496,14 +504,7 @@ fn shadows_darken_the_floor_under_a_sphere() {
 
 #[test]
 fn soft_shadows_and_occlusion_only_darken_and_need_no_thread_count() {
-    let (lo, hi) = (DVec3::splat(-2.0), DVec3::splat(2.0));
-    let make = || FnField::new(|p| (p.distance(DVec3::new(0.0, 0.3, 0.0)) - 0.5).min(p.y + 0.6), lo, hi);
-    let camera = Camera::new(DVec3::new(0.0, 1.5, 3.5), DVec3::new(0.0, -0.4, 0.0), 45.0);
-    let mut scene = Scene::new(camera);
-    scene.lights = vec![Light {
-        position: DVec3::new(0.0, 8.0, 0.0),
-        intensity: 1.0,
-    }];
+    let (make, camera, scene) = ball_over_floor();
     let (w, h) = (80u32, 60u32);
     for method in METHODS {
         let with = |shadows: Shadows, occlusion: Option<f64>| {
