@@ -56,10 +56,10 @@ pub struct ImageArgs {
     /// progressive (the default) or raycast (the per-pixel baseline).
     #[arg(long, default_value = "progressive", value_parser = parse_method)]
     method: Method,
-    /// auto (the default: local where the global bound is loose near the
-    /// surface, else global), local (per-cell bounds on a grid over the
-    /// box, each capped by the global one) or global (one bound everywhere).
-    #[arg(long, default_value = "auto", value_parser = parse_bound)]
+    /// local (the default: per-cell bounds on a grid over the box, each
+    /// capped by the global one), global (one bound everywhere) or auto
+    /// (local where the global bound is loose near the surface, else global).
+    #[arg(long, default_value = "local", value_parser = parse_bound)]
     bound: BoundMode,
     /// Local bounds: this many grid cells per axis (default: chosen from the
     /// field's cost, the image's size and how loose the bound is near the

@@ -71,8 +71,8 @@ pub fn render_in_process(name: &str, text: &str, size: u32, view: View) -> Resul
             Scene::new(Camera::new(DVec3::new(0.0, 0.0, d), DVec3::ZERO, fov))
         }
     };
-    let mut opts = RenderOptions::new(size, size, lipschitz);
-    opts.bound = BoundMode::Local;
+    // The default bound mode, as `imp render` takes it.
+    let opts = RenderOptions::new(size, size, lipschitz);
     let out = render(&field, &scene, &opts, None).map_err(|e| format!("{name}: {e}"))?;
     let seconds = start.elapsed().as_secs_f64();
     Ok(ImpRun {

@@ -882,8 +882,8 @@ fn auto_takes_local_bounds_only_where_the_global_one_is_loose() {
         (TORUS, BoundMode::Local),
     ] {
         let s = surface(src);
-        let opts = RenderOptions::new(32, 24, global(&s));
-        assert_eq!(opts.bound, BoundMode::Auto, "the default");
+        let mut opts = RenderOptions::new(32, 24, global(&s));
+        opts.bound = BoundMode::Auto;
         let out = render(&TapeField::new(&s), &scene, &opts, None).unwrap();
         assert_eq!(out.stats.bound, want, "{src}");
     }

@@ -62,9 +62,12 @@ pub enum BoundMode {
 
 /// [`BoundMode::Auto`] takes local bounds where L is at least this many
 /// times |grad f| near the surface ([`looseness`]). Measured at 512x512
-/// (BENCHMARKS.md, "Local or global bounds"): below 2.1, global renders
-/// took 0.5x to 0.93x the local ones' time; from 2.98 up, local ones took
-/// 0.01x to 0.5x the global ones'.
+/// in the examples' own views (BENCHMARKS.md, "Local or global bounds"):
+/// below 2.1, global renders took 0.5x to 0.93x the local ones' time;
+/// from 2.98 up, local ones took 0.01x to 0.5x the global ones'. Not the
+/// default: rays along a flat face (an extrusion seen down its axis)
+/// crawl by the global bound, where the local slopes along the ray let
+/// them jump (prospero seen from above took 9x as long).
 ///
 /// [`looseness`]: crate::render::bounds::plan::looseness
 pub const LOCAL_LOOSENESS: f64 = 2.5;
@@ -277,7 +280,7 @@ impl RenderOptions {
             height,
             method: Method::Progressive,
             lipschitz,
-            bound: BoundMode::Auto,
+            bound: BoundMode::Local,
             local_cells: None,
             local_refine: None,
             segments: true,
