@@ -722,14 +722,15 @@ fn merged_tiles_are_the_whole_render_bit_for_bit() {
     let at = |name: &str| dir.join(name).to_str().unwrap().to_string();
     let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/examples");
     // 5 tiles (5x1) of a size that 16 divides in neither direction; AA and
-    // shadows, whose pixels look at their neighbours and at the lights.
-    for (file, method) in [
-        ("csg.imp", "progressive"),
-        ("blobs_few.imp", "progressive"),
-        ("csg.imp", "raycast"),
+    // shadows, whose pixels look at their neighbours and at the lights, and
+    // occlusion, whose tapes are pruned per run of hits.
+    for (file, method, shadows) in [
+        ("csg.imp", "progressive", "--shadows"),
+        ("blobs_few.imp", "progressive", "--soft-shadows"),
+        ("csg.imp", "raycast", "--shadows"),
     ] {
         let file = format!("{examples}/{file}");
-        let common = ["--size", "150x107", "--method", method, "--aa", "2", "--shadows"];
+        let common = ["--size", "150x107", "--method", method, "--aa", "2", shadows, "--ao"];
         let whole = at("whole.png");
         run_ok(&[&["render", &file, "-o", &whole][..], &common].concat());
         let mut tiles = Vec::new();
