@@ -91,6 +91,7 @@ fn token_word(rule: Rule) -> Option<&'static str> {
         R::kw_hard => "`hard`",
         R::kw_soft => "`soft`",
         R::kw_specular => "`specular`",
+        R::kw_color => "`color`",
         R::kw_in => "`in`",
         _ => return None,
     })
@@ -101,6 +102,12 @@ fn token_word(rule: Rule) -> Option<&'static str> {
 /// else fits or when `found` looks like a component (`.w`).
 fn wanted_set(positives: &[Rule], found: &str) -> Vec<Wanted> {
     let mut wanted: Vec<Wanted> = positives.iter().filter_map(|&r| Wanted::of(r)).collect();
+    if positives.contains(&Rule::kw_specular) {
+        // Inside a `part`, where `color` continues the statement instead
+        // of starting one.
+        wanted.retain(|w| *w != Wanted::Statement);
+        wanted.push(Wanted::Token(Rule::kw_color));
+    }
     wanted.sort();
     wanted.dedup();
     if wanted.contains(&Wanted::Expression) {
