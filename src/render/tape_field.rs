@@ -191,14 +191,11 @@ fn color_field(paint: &Paint) -> Option<ColorField> {
     if !varies(&paint.front) && !paint.back.as_ref().is_some_and(varies) {
         return None;
     }
-    let front = paint.front.clone();
-    let back = paint.back.clone().unwrap_or_else(|| front.clone());
+    let paint = paint.clone();
     Some(ColorField(std::sync::Arc::new(
         move |points: &[DVec3], fronts: &[bool], out: &mut [Finish]| {
-            let front = tint_at(&front, points);
-            let back = tint_at(&back, points);
-            for (k, o) in out.iter_mut().enumerate() {
-                o.color = if fronts[k] { front[k] } else { back[k] };
+            for (o, c) in out.iter_mut().zip(paint_at(&paint, points, fronts)) {
+                o.color = c;
             }
         },
     )))
@@ -227,21 +224,40 @@ fn parts_field(parts: &[Part], file: Option<ColorField>) -> ColorField {
                     }
                 }
             }
-            for (j, part) in parts.iter().enumerate() {
-                let mine: Vec<usize> = (0..points.len()).filter(|&k| owner[k] == j).collect();
+            let mut members = vec![Vec::new(); parts.len()];
+            for (k, &j) in owner.iter().enumerate() {
+                members[j].push(k);
+            }
+            for (part, mine) in parts.iter().zip(&members) {
                 if let Some(s) = part.specular {
                     mine.iter().for_each(|&k| out[k].specular = s);
                 }
                 let Some(paint) = &part.color else { continue };
                 let at: Vec<DVec3> = mine.iter().map(|&k| points[k]).collect();
-                let front = tint_at(&paint.front, &at);
-                let back = paint.back.as_ref().map_or_else(|| front.clone(), |b| tint_at(b, &at));
-                for (m, &k) in mine.iter().enumerate() {
-                    out[k].color = if fronts[k] { front[m] } else { back[m] };
+                let sides: Vec<bool> = mine.iter().map(|&k| fronts[k]).collect();
+                for (&k, c) in mine.iter().zip(paint_at(paint, &at, &sides)) {
+                    out[k].color = c;
                 }
             }
         },
     ))
+}
+
+/// The colours of `paint` at `points`, each on its front if `fronts[k]`,
+/// else on its back (the front's where no back is given); each side's
+/// tapes evaluated once.
+fn paint_at(paint: &Paint, points: &[DVec3], fronts: &[bool]) -> Vec<DVec3> {
+    let front = tint_at(&paint.front, points);
+    let Some(back) = &paint.back else {
+        return front;
+    };
+    let back = tint_at(back, points);
+    front
+        .into_iter()
+        .zip(back)
+        .zip(fronts)
+        .map(|((f, b), &is_front)| if is_front { f } else { b })
+        .collect()
 }
 
 /// A side's colour at each of `points`: its tapes evaluated in one batch.

@@ -63,9 +63,16 @@ const TILE: u32 = 16;
 // A tile of a render (`--tile`) must start on a block's corner.
 const _: () = assert!(crate::render::tiles::TILE_ALIGN.is_multiple_of(TILE));
 
-/// Fields of fewer ops evaluate gradients on their own tape: pruning it
+/// Fields of fewer ops evaluate at hits on their own tape: pruning it
 /// costs more than the ops it could drop.
 const MIN_PRUNE_OPS: usize = 64;
+
+/// Whether hits are evaluated by tapes pruned to the boxes around groups
+/// of them: pruning is on and the field is a tape of [`MIN_PRUNE_OPS`] or
+/// more.
+pub(crate) fn prunes_at_hits(ctx: &Ctx) -> bool {
+    ctx.opts.prune && ctx.field.tape_len().is_some_and(|n| n >= MIN_PRUNE_OPS)
+}
 
 /// The gradients of f at `points`, the hit points of the pixels `pixels`:
 /// each image tile's hits by the tape pruned to the box around them (equal
@@ -73,7 +80,7 @@ const MIN_PRUNE_OPS: usize = 64;
 /// cannot prune, or pruning is off.
 fn tile_gradients(ctx: &Ctx, pixels: &[usize], points: &[DVec3]) -> Vec<DVec3> {
     let field = &ctx.field;
-    if !ctx.opts.prune || field.tape_len().is_none_or(|n| n < MIN_PRUNE_OPS) {
+    if !prunes_at_hits(ctx) {
         return gradients(field, points);
     }
     let tile_of = |k: usize| {

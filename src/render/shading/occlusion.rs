@@ -4,6 +4,7 @@
 use crate::render::field::Field;
 use crate::render::setup::context::Ctx;
 use crate::render::shading::lighting::ShadePoint;
+use crate::render::shading::normals::prunes_at_hits;
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -13,9 +14,6 @@ const SAMPLES: usize = 5;
 /// Hits whose points share one tape, pruned to the box around them
 /// (consecutive hits lie on a row of the image, mostly on one part).
 const GROUP: usize = 64;
-
-/// Fields of fewer ops evaluate on their own tape: pruning costs more.
-const MIN_PRUNE_OPS: usize = 64;
 
 /// The share of the ambient light (0 to 1) that reaches each of `pts`.
 /// At the point `h` along the normal, a surface no nearer than `h` leaves
@@ -60,7 +58,7 @@ pub(crate) fn occlusion(ctx: &Ctx, pts: &[ShadePoint], reach: f64) -> Vec<f64> {
 /// pruned to the part of the box around the group.
 fn values_in_groups(ctx: &Ctx, points: &[DVec3], group: usize) -> Vec<f64> {
     let field = &ctx.field;
-    let prune = ctx.opts.prune && field.tape_len().is_some_and(|n| n >= MIN_PRUNE_OPS);
+    let prune = prunes_at_hits(ctx);
     let mut out = vec![0.0; points.len()];
     points
         .par_chunks(group)

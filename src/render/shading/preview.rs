@@ -34,19 +34,25 @@ const SHELL_MIN_WIDTH: u32 = 8;
 /// static). `None` for a sample with no neighbour on an axis, or narrower
 /// than [`SHELL_MIN_WIDTH`].
 fn front_normals(ctx: &Ctx, px: &Pixels, live: &[LiveSample]) -> Vec<Option<DVec3>> {
+    if live.iter().all(|&(rect, _, _)| rect.w.max(rect.h) < SHELL_MIN_WIDTH) {
+        return vec![None; live.len()];
+    }
     let (w, h) = (ctx.opts.width as usize, ctx.opts.height as usize);
-    let mut fronts = vec![DVec3::NAN; w * h];
-    fronts.par_iter_mut().enumerate().for_each(|(i, f)| {
-        if px.is_hit(i) {
-            *f = ctx.view.eye + ctx.camera_ray(i, 0.0, 0).dir * px.hit_t[i];
-        }
-    });
-    for &(rect, p, _) in live {
+    // The live sample covering each pixel (finished pixels have none): 4
+    // bytes a pixel, and a hit's point computed only where it is looked at.
+    let mut owner = vec![u32::MAX; w * h];
+    for (k, &(rect, _, _)) in live.iter().enumerate() {
         for y in rect.y..rect.y + rect.h {
             let row = y as usize * w;
-            fronts[row + rect.x as usize..row + (rect.x + rect.w) as usize].fill(p);
+            owner[row + rect.x as usize..row + (rect.x + rect.w) as usize].fill(k as u32);
         }
     }
+    let front = |i: usize| match owner[i] {
+        u32::MAX => px
+            .is_hit(i)
+            .then(|| ctx.view.eye + ctx.camera_ray(i, 0.0, 0).dir * px.hit_t[i]),
+        k => Some(live[k as usize].1),
+    };
     live.par_iter()
         .map(|&(rect, p, dir)| {
             if rect.w.max(rect.h) < SHELL_MIN_WIDTH {
@@ -57,11 +63,11 @@ fn front_normals(ctx: &Ctx, px: &Pixels, live: &[LiveSample]) -> Vec<Option<DVec
             let at = |x: i64, y: i64| {
                 let inside = (0..w as i64).contains(&x) && (0..h as i64).contains(&y);
                 let q = if inside {
-                    fronts[y as usize * w + x as usize]
+                    front(y as usize * w + x as usize)
                 } else {
-                    DVec3::NAN
+                    None
                 };
-                (q.is_finite() && q.distance(p) <= reach).then_some(q)
+                q.filter(|q| q.is_finite() && q.distance(p) <= reach)
             };
             let tangent = |before: Option<DVec3>, after: Option<DVec3>| match (before, after) {
                 (Some(b), Some(a)) => Some(a - b),
