@@ -145,10 +145,24 @@ fn round_with<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &TapeEval, t
 /// runs of a few that neighbouring probes form (prospero at 512x384: 5.4
 /// points per call). The batch evaluator pays its per-op dispatch once per
 /// call, which on long tapes ate most of what pruning saved. Every point is
-/// evaluated on its own, so the values are the same bits as unsorted; the
-/// probes then advance chunk by chunk as in [`eval_chunk`].
+/// evaluated on its own, so the values are the same bits as unsorted.
+/// Probes are read and advanced in their own order, chunk by chunk (a ray's
+/// state is a few hundred bytes: visited in tape order, each would be a
+/// cache miss); only their points and values move in tape order.
 fn round_by_tape<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &TapeEval, tests: &SegmentsEval) {
-    let order = by_tape(probes, shared);
+    let mut points = vec![DVec3::ZERO; probes.len()];
+    let mut tapes = vec![SEGMENT; probes.len()];
+    probes
+        .par_chunks(CHUNK)
+        .zip(points.par_chunks_mut(CHUNK).zip(tapes.par_chunks_mut(CHUNK)))
+        .for_each(|(chunk, (points, tapes))| {
+            for ((probe, p), t) in chunk.iter().zip(points).zip(tapes) {
+                if probe.segment(shared).is_none() {
+                    (*p, *t) = (probe.query(shared), probe.tape());
+                }
+            }
+        });
+    let order = by_tape(&tapes);
     let mut values = vec![0.0; order.len()];
     order
         .par_chunks(CHUNK)
@@ -157,25 +171,25 @@ fn round_by_tape<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &TapeEval
             let mut xs = [0.0; CHUNK];
             let mut ys = [0.0; CHUNK];
             let mut zs = [0.0; CHUNK];
-            for (j, &(_, k)) in order.iter().enumerate() {
-                let p = probes[k as usize].query(shared);
+            for (j, &k) in order.iter().enumerate() {
+                let p = points[k as usize];
                 (xs[j], ys[j], zs[j]) = (p.x, p.y, p.z);
             }
             let n = order.len();
-            eval_runs(eval, |j| order[j].0, &xs[..n], &ys[..n], &zs[..n], out);
+            eval_runs(eval, |j| tapes[order[j] as usize], &xs[..n], &ys[..n], &zs[..n], out);
         });
     // Each probe's value at its index (NaN for probes that want a segment).
     let mut by_probe = vec![f64::NAN; probes.len()];
-    for (&(_, k), &f) in order.iter().zip(&values) {
+    for (&k, &f) in order.iter().zip(&values) {
         by_probe[k as usize] = f;
     }
     probes
         .par_chunks_mut(CHUNK)
-        .zip(by_probe.par_chunks(CHUNK))
-        .for_each(|(chunk, values)| {
+        .zip(by_probe.par_chunks(CHUNK).zip(tapes.par_chunks(CHUNK)))
+        .for_each(|(chunk, (values, tapes))| {
             let mut segments = false;
-            for (probe, &f) in chunk.iter_mut().zip(values) {
-                if probe.segment(shared).is_some() {
+            for ((probe, &f), &t) in chunk.iter_mut().zip(values).zip(tapes) {
+                if t == SEGMENT {
                     segments = true;
                 } else {
                     probe.advance(f, shared);
@@ -187,14 +201,19 @@ fn round_by_tape<P: Probe>(probes: &mut [P], shared: &P::Shared, eval: &TapeEval
         });
 }
 
-/// (tape, index) of the probes that want a point value, by tape and then by
-/// index: a counting sort, as tape numbers are small and dense.
-fn by_tape<P: Probe>(probes: &[P], shared: &P::Shared) -> Vec<(TapeId, u32)> {
+/// In a round's tape list: the probe wants a segment test, no point value.
+const SEGMENT: TapeId = TapeId::MAX;
+
+/// The indices of the probes that want a point value (`tapes[k]` not
+/// [`SEGMENT`]), by tape and then by index: a counting sort, as tape
+/// numbers are small and dense.
+fn by_tape(tapes: &[TapeId]) -> Vec<u32> {
     let wanted = || {
-        let probes = probes.iter().enumerate();
-        probes
-            .filter(|(_, p)| p.segment(shared).is_none())
-            .map(|(k, p)| (p.tape(), k as u32))
+        tapes
+            .iter()
+            .enumerate()
+            .filter(|(_, &t)| t != SEGMENT)
+            .map(|(k, &t)| (t, k as u32))
     };
     let mut start = Vec::new();
     for (id, _) in wanted() {
@@ -207,10 +226,10 @@ fn by_tape<P: Probe>(probes: &[P], shared: &P::Shared) -> Vec<(TapeId, u32)> {
     for i in 1..start.len() {
         start[i] += start[i - 1];
     }
-    let mut order = vec![(FULL_TAPE, 0); start.last().copied().unwrap_or(0)];
+    let mut order = vec![0; start.last().copied().unwrap_or(0)];
     for (id, k) in wanted() {
         let slot = &mut start[id as usize];
-        order[*slot] = (id, k);
+        order[*slot] = k;
         *slot += 1;
     }
     order

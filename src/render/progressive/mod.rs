@@ -143,11 +143,6 @@ impl<'f> ProgressiveRender<'f> {
             return false;
         }
         self.activate();
-        if !self.tapes.is_empty() {
-            // Samples of one tape next to each other: they share batches.
-            self.queues.cones.sort_unstable_by_key(|c| (c.tapes.near, c.tapes.far));
-            self.queues.rays.sort_unstable_by_key(|r| (r.tapes.near, r.tapes.far));
-        }
         for _ in 0..self.ctx.opts.steps_per_pass {
             if self.queues.cones.is_empty() && self.queues.rays.is_empty() {
                 if !self.queues.waiting.is_empty() {
