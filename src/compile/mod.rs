@@ -7,6 +7,8 @@
 //! drops dead nodes and assigns registers.
 
 mod builtins;
+#[cfg(test)]
+mod distance_tests;
 mod graph;
 mod lower;
 mod schedule;
