@@ -167,6 +167,7 @@ fn stats_json(l: &Loaded, m: &Mesh, s: &MeshStats, bound: (Option<f64>, &str), s
         ("euler", Json::Num(t.euler as f64)),
         ("volume", Json::Num(m.volume())),
         ("surface_cells", Json::Num(s.surface_cells as f64)),
+        ("sheet_splits", Json::Num(s.sheet_splits as f64)),
         ("octree_boxes", Json::Num(s.boxes as f64)),
         ("interval_skips", Json::Num(s.interval_skips as f64)),
         ("lipschitz_skips", Json::Num(s.lipschitz_skips as f64)),

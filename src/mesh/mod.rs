@@ -9,7 +9,9 @@
 //! in each cell (one per [`cell`] cycle, which keeps the mesh manifold) by
 //! the quadratic error of the tangent planes ([`qef`]), which keeps sharp
 //! edges and corners. Each crossed edge then gives a quad of the four
-//! cells around it ([`connect`]). [`write`] saves the mesh as STL, OBJ or PLY.
+//! cells around it ([`connect`]); where two sheets still meet at an edge,
+//! [`repair`] gives each its own copies of the edge's vertices. [`write`]
+//! saves the mesh as STL, OBJ or PLY.
 
 mod cell;
 mod connect;
@@ -17,6 +19,7 @@ mod contour;
 mod grid;
 mod octree;
 mod qef;
+mod repair;
 mod topology;
 mod write;
 
@@ -64,6 +67,8 @@ pub struct MeshStats {
     pub surface_cells: usize,
     /// Cycles of crossed edges cut into arcs (at ambiguous faces).
     pub splits: u64,
+    /// Vertices copied where sheets still met at an edge ([`repair`]).
+    pub sheet_splits: u64,
 }
 
 /// Meshes the surface of `tape` in `bounds` with cubic cells of side
@@ -99,6 +104,12 @@ pub fn mesh(
         triangles.extend(split.cuts.iter().flat_map(|&c| connect::seam(&cells, split.key, c)));
         triangles.extend(connect::hub(&cells, split));
     }
+    let mut mesh = Mesh {
+        positions,
+        normals,
+        triangles,
+    };
+    let sheet_splits = repair::split_shared_edges(&mut mesh) as u64;
     let c = &walk.counts;
     let bricks = c.bricks.load(Ordering::Relaxed);
     let stats = MeshStats {
@@ -111,11 +122,7 @@ pub fn mesh(
         mean_tape_len: (bricks > 0).then(|| c.brick_tape_ops.load(Ordering::Relaxed) as f64 / bricks as f64),
         surface_cells: cells.0.len(),
         splits: splits.len() as u64,
-    };
-    let mesh = Mesh {
-        positions,
-        normals,
-        triangles,
+        sheet_splits,
     };
     Ok((mesh, stats))
 }

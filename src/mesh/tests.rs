@@ -198,3 +198,22 @@ fn cycles_cut_at_ambiguous_faces_are_sealed() {
     // (Not `near`: |f| / |grad f| misjudges the distance where noise bends.)
     closed(&m);
 }
+
+#[test]
+fn sheets_that_meet_at_an_edge_are_split_apart() {
+    // At these resolutions the cells' cuts left edges of four triangles
+    // (Clebsch: 1, 1 and 70; the gyroid at 64: 94), which the last split
+    // gives a vertex per sheet.
+    for (name, cells) in [
+        ("clebsch_cubic.imp", 48.0),
+        ("clebsch_cubic.imp", 96.0),
+        ("gyroid.imp", 64.0),
+    ] {
+        let s = example(name);
+        // (Not `near`: the box cuts both, and cap vertices lie on the box.)
+        let (m, _) = mesh_of(&s, cells);
+        let t = m.topology();
+        assert!(t.is_closed_manifold(), "{name} at {cells}: {t:?}");
+        assert!(m.volume() > 0.0);
+    }
+}
