@@ -527,6 +527,10 @@ pub struct JetEval<'a> {
     point: PointEval<'a>,
     /// Scratch of [`eval_centred_many`](Self::eval_centred_many).
     lanes: JetLanes,
+    /// Whether the tape has polar folds, and the registers of the runs
+    /// that split boxes at their faces ([`super::folds`]).
+    folds: bool,
+    fold_regs: Vec<Jet>,
 }
 
 /// Scratch space of centred jets over many boxes at once, reusable across
@@ -547,6 +551,8 @@ pub struct JetLanes {
     point_regs: Vec<f64>,
     point_inputs: Vec<[f64; 3]>,
     point_values: Vec<f64>,
+    /// Registers of the runs that split boxes at polar folds' faces.
+    fold_regs: Vec<Jet>,
 }
 
 impl JetLanes {
@@ -570,6 +576,11 @@ impl JetLanes {
                 .push([0, 1, 2].map(|a| Interval::point(0.5 * (lo[a] + hi[a]))));
         }
         run_lanes(tape, &mut self.jets, &self.boxes, &mut out[..n]);
+        if super::folds::has_folds(tape) {
+            for (jet, &inputs) in out.iter_mut().zip(&self.boxes) {
+                split_at_folds(tape, &mut self.fold_regs, inputs, jet);
+            }
+        }
         self.values.clear();
         self.values.resize(n, Interval::point(0.0));
         run_lanes(tape, &mut self.centres, &self.points, &mut self.values);
@@ -682,18 +693,24 @@ impl<'a> JetEval<'a> {
             centre: IntervalEval::new(tape),
             point: PointEval::new(tape),
             lanes: JetLanes::default(),
+            folds: super::folds::has_folds(tape),
+            fold_regs: Vec::new(),
         }
     }
 
-    /// The jet of f over the box `[lo, hi]`.
+    /// The jet of f over the box `[lo, hi]`; where the box crosses faces
+    /// of polar folds, its slope bound is the largest over the sides.
     pub fn eval(&mut self, lo: [f64; 3], hi: [f64; 3]) -> BoxBound {
         let mut culprit = None;
         let inputs = [0, 1, 2].map(|i| Interval::new(lo[i], hi[i]));
-        let jet = run(self.tape, &mut self.regs, inputs, |i, j: &Jet| {
+        let mut jet = run(self.tape, &mut self.regs, inputs, |i, j: &Jet| {
             if culprit.is_none() && !j.k.is_finite() {
                 culprit = Some(i);
             }
         });
+        if self.folds {
+            split_at_folds(self.tape, &mut self.fold_regs, inputs, &mut jet);
+        }
         BoxBound { jet, culprit }
     }
 
@@ -718,6 +735,16 @@ impl<'a> JetEval<'a> {
     /// at a time, clebsch_cubic at 64^3 cells).
     pub fn eval_centred_many(&mut self, boxes: &[([f64; 3], [f64; 3])], out: &mut [Jet]) {
         self.lanes.eval_centred(self.tape, boxes.len(), |i| boxes[i], out);
+    }
+}
+
+/// Lowers `jet`'s slope bound over the box `inputs` to the largest over the
+/// sides of the polar folds' faces it crosses ([`super::folds`]).
+fn split_at_folds(tape: &Tape, regs: &mut Vec<Jet>, inputs: [Interval; 3], jet: &mut Jet) {
+    if jet.k.is_finite() {
+        if let Some(k) = super::folds::split_bound(tape, regs, inputs) {
+            jet.k = jet.k.min(k);
+        }
     }
 }
 

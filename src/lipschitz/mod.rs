@@ -10,6 +10,7 @@
 //! with that sampled lower bound, so the report says how tight it is.
 
 mod cost;
+mod folds;
 mod jet;
 mod norm;
 mod sample;
