@@ -72,7 +72,7 @@ pub fn has_folds(tape: &Tape) -> bool {
 pub fn split_bound(tape: &Tape, regs: &mut Vec<Jet>, inputs: [Interval; 3]) -> Option<f64> {
     let mut folds = Vec::new();
     run(tape, regs, inputs, &mut folds, None);
-    let combos: usize = folds.iter().map(|f| f.count).product();
+    let combos = folds.iter().try_fold(1usize, |n, f| n.checked_mul(f.count))?;
     if folds.is_empty() || combos > MAX_SPLITS {
         return None;
     }
