@@ -83,8 +83,6 @@ pub struct Pruner {
     /// Per op, the last op of the pruned tape that reads it ([`NONE`]: not
     /// in the pruned tape; [`OUTPUT`]: its output).
     last_use: Vec<u32>,
-    /// The register allocator's buffers, kept from prune to prune.
-    alloc: (Vec<u32>, Vec<Reg>),
 }
 
 impl Pruner {
@@ -115,9 +113,7 @@ impl Pruner {
 
     /// The forward pass: encloses every op's value over the box and decides
     /// what it is there, with its inputs (`args`) already followed through
-    /// earlier decisions. One dispatch per op ([`step`]): the pass runs
-    /// for every sample a render specialises, and each further dispatch on
-    /// a tape of mixed ops is a mispredicted branch.
+    /// earlier decisions.
     fn decide_all(&mut self, tape: &Tape, inputs: [Interval; 3]) {
         self.regs.resize(tape.registers(), SoundInterval::constant(0.0));
         self.source.resize(tape.registers(), NONE);
@@ -125,31 +121,23 @@ impl Pruner {
         self.args.reserve(tape.len());
         self.consts.clear();
         for (i, op) in tape.ops().iter().enumerate() {
-            let Step {
-                value,
-                fate,
-                out,
-                reads,
-            } = step(tape, op, &inputs, &self.regs);
-            // Written in place, field by field: a whole-struct copy of
-            // narrow stores reloaded wide stalls store forwarding.
-            self.args.push([NONE; 3]);
-            let args = self.args.last_mut().expect("just pushed");
-            for (slot, &r) in args.iter_mut().zip(&reads.regs[..reads.len]) {
+            let mut args = [NONE; 3];
+            for (slot, r) in args.iter_mut().zip(op.inputs()) {
                 *slot = self.source[usize::from(r)];
             }
-            let source = match fate {
+            let source = match decide(tape, op, &self.regs) {
                 Fate::Keep => i as u32,
                 Fate::Input(k) => args[k],
                 Fate::Const(c) => {
                     self.consts.push((i as u32, c));
-                    *args = [CONSTANT, NONE, NONE];
+                    args = [CONSTANT, NONE, NONE];
                     i as u32
                 }
             };
-            let reg = &mut self.regs[usize::from(out)];
-            (reg.v, reg.sound) = (value.v, value.sound);
-            self.source[usize::from(out)] = source;
+            self.args.push(args);
+            let out = usize::from(op.out());
+            self.regs[out] = apply_op(tape, op, &inputs, &self.regs);
+            self.source[out] = source;
         }
     }
 
@@ -183,23 +171,16 @@ impl Pruner {
     /// allocated anew: an op's register is taken before its inputs' are
     /// released, so that no output aliases an input. `None` in the
     /// unlikely case that it needs more than 65 536 registers.
-    fn emit(&mut self, tape: &Tape, out: usize, kept: usize) -> Option<Tape> {
-        // The allocator compares `last_use` with op numbers only, so the
-        // output's mark (no op's number) reads as never read.
-        let (reg_of, free) = std::mem::take(&mut self.alloc);
-        let mut regs = Registers::reusing(std::mem::take(&mut self.last_use), reg_of, free);
+    fn emit(&self, tape: &Tape, out: usize, kept: usize) -> Option<Tape> {
+        // `Registers` reads `u32::MAX` as never read: the output, and the
+        // ops left out (which it never sees).
+        let last_use = self.last_use.iter().map(|&u| if u == OUTPUT { NONE } else { u });
+        let mut regs = Registers::new(last_use.collect());
         let mut ops = Vec::with_capacity(kept);
         let mut spans = Vec::with_capacity(kept);
         let mut consts = self.consts.iter();
-        let mut failed = false;
-        for i in 0..=out {
-            if regs.last_use(i) == NONE {
-                continue;
-            }
-            let Some(r) = regs.take(i) else {
-                failed = true;
-                break;
-            };
+        for i in (0..=out).filter(|&i| self.last_use[i] != NONE) {
+            let r = regs.take(i)?;
             let op = if self.args[i][0] == CONSTANT {
                 let value = consts.find(|c| c.0 as usize == i).map_or(0.0, |c| c.1);
                 Op::Const { out: r, value }
@@ -212,148 +193,66 @@ impl Pruner {
             ops.push(op);
             spans.push(tape.span(i));
         }
-        let count = regs.count();
-        let (last_use, reg_of, free) = regs.into_buffers();
-        (self.last_use, self.alloc) = (last_use, (reg_of, free));
-        (!failed).then(|| tape.with_ops(ops, spans, count))
+        Some(tape.with_ops(ops, spans, regs.count()))
     }
 }
 
-/// The registers an op reads: `regs[..len]`, in order.
-#[derive(Clone, Copy)]
-struct Reads {
-    regs: [Reg; 3],
-    len: usize,
-}
-
-impl Reads {
-    const NONE: Reads = Reads { regs: [0; 3], len: 0 };
-    fn one(a: Reg) -> Reads {
-        Reads {
-            regs: [a, 0, 0],
-            len: 1,
-        }
-    }
-    fn two(a: Reg, b: Reg) -> Reads {
-        Reads {
-            regs: [a, b, 0],
-            len: 2,
-        }
-    }
-    fn three(regs: [Reg; 3]) -> Reads {
-        Reads { regs, len: 3 }
-    }
-}
-
-/// What one op is over the box.
-struct Step {
-    /// Its sound interval (as [`apply_op`] gives it).
-    value: SoundInterval,
-    /// What it is there.
-    fate: Fate,
-    /// The register it writes.
-    out: Reg,
-    /// The registers it reads.
-    reads: Reads,
-}
-
-/// The value and fate of `op` over the box, from the sound intervals of its
-/// inputs in `regs` (read before the op writes its output), in one match.
-#[inline(always)]
-fn step(tape: &Tape, op: &Op, inputs: &[Interval; 3], regs: &[SoundInterval]) -> Step {
+/// The fate of `op` in the box, from the sound intervals of its inputs in
+/// `regs` (read before the op writes its output).
+fn decide(tape: &Tape, op: &Op, regs: &[SoundInterval]) -> Fate {
     let reg = |r: Reg| regs[usize::from(r)];
-    let keep = |value, out, reads| Step {
-        value,
-        fate: Fate::Keep,
-        out,
-        reads,
-    };
+    let both = |a: Reg, b: Reg| (reg(a).sound && reg(b).sound).then(|| (reg(a).v, reg(b).v));
     match *op {
-        Op::Binary { op, out, a, b } => {
-            let (x, y) = (reg(a), reg(b));
-            let fate = match op {
-                BinaryOp::Min | BinaryOp::Max if x.sound && y.sound => {
-                    let (a, b) = (x.v, y.v);
-                    let (first, second) = match op {
-                        BinaryOp::Min => (a.hi <= b.lo, b.hi <= a.lo),
-                        _ => (a.lo >= b.hi, b.lo >= a.hi),
-                    };
-                    pick([(first, Fate::Input(0)), (second, Fate::Input(1))])
-                }
-                _ => Fate::Keep,
+        Op::Binary {
+            op: op @ (BinaryOp::Min | BinaryOp::Max),
+            a,
+            b,
+            ..
+        } => {
+            let Some((a, b)) = both(a, b) else { return Fate::Keep };
+            let (first, second) = match op {
+                BinaryOp::Min => (a.hi <= b.lo, b.hi <= a.lo),
+                _ => (a.lo >= b.hi, b.lo >= a.hi),
             };
-            Step {
-                value: x.binary(op, y),
-                fate,
-                out,
-                reads: Reads::two(a, b),
-            }
+            pick([(first, Fate::Input(0)), (second, Fate::Input(1))])
         }
         Op::BinaryImm {
-            op,
-            imm_left,
-            out,
+            op: op @ (BinaryOp::Min | BinaryOp::Max),
             a,
             imm,
-        } => {
-            let x = reg(a);
-            let fate = match op {
-                BinaryOp::Min | BinaryOp::Max if x.sound => {
-                    let (operand, constant) = match op {
-                        BinaryOp::Min => (x.v.hi <= imm, x.v.lo >= imm),
-                        _ => (x.v.lo >= imm, x.v.hi <= imm),
-                    };
-                    pick([(operand, Fate::Input(0)), (constant, Fate::Const(imm))])
-                }
-                _ => Fate::Keep,
+            ..
+        } if reg(a).sound => {
+            let a = reg(a).v;
+            let (operand, constant) = match op {
+                BinaryOp::Min => (a.hi <= imm, a.lo >= imm),
+                _ => (a.lo >= imm, a.hi <= imm),
             };
-            Step {
-                value: x.binary_imm(op, imm, imm_left),
-                fate,
-                out,
-                reads: Reads::one(a),
-            }
+            pick([(operand, Fate::Input(0)), (constant, Fate::Const(imm))])
         }
-        Op::Unary { op, out, a } => keep(reg(a).unary(op), out, Reads::one(a)),
-        Op::Blend { op, out, a, b, k } => {
-            let (x, y) = (reg(a), reg(b));
+        Op::Blend { op, a, b, k, .. } => {
             // Where |a - b| >= k the blend is exactly min (smin) or max
             // (smax). The relative margin makes the float difference at
             // every point at least k: `fl(b - a) >= fl(b.lo - a.hi)` by
             // monotone rounding.
+            let Some((a, b)) = both(a, b) else { return Fate::Keep };
             let apart = |low: Interval, high: Interval| high.lo - low.hi >= k * (1.0 + 1e-9);
-            let fate = if x.sound && y.sound {
-                let (first, second) = match op {
-                    BlendOp::SMin => (apart(x.v, y.v), apart(y.v, x.v)),
-                    BlendOp::SMax => (apart(y.v, x.v), apart(x.v, y.v)),
-                };
-                pick([(first, Fate::Input(0)), (second, Fate::Input(1))])
-            } else {
-                Fate::Keep
+            let (first, second) = match op {
+                BlendOp::SMin => (apart(a, b), apart(b, a)),
+                BlendOp::SMax => (apart(b, a), apart(a, b)),
             };
-            Step {
-                value: x.blend(op, y, k),
-                fate,
-                out,
-                reads: Reads::two(a, b),
-            }
+            pick([(first, Fate::Input(0)), (second, Fate::Input(1))])
         }
-        Op::Blobs { out, x, y, z, index } => {
-            let args = [x, y, z].map(reg);
-            let set = &tape.blob_sets()[index as usize];
+        Op::Blobs { x, y, z, index, .. } if [x, y, z].iter().all(|&r| reg(r).sound) => {
+            let lo = [x, y, z].map(|r| reg(r).v.lo);
+            let hi = [x, y, z].map(|r| reg(r).v.hi);
             // No support meets the box: the sum is 0 at every point of it.
-            let misses = args.iter().all(|a| a.sound) && !set.meets_any(args.map(|a| a.v.lo), args.map(|a| a.v.hi));
-            Step {
-                value: SoundInterval::blobs(set, args),
-                fate: if misses { Fate::Const(0.0) } else { Fate::Keep },
-                out,
-                reads: Reads::three([x, y, z]),
+            if tape.blob_sets()[index as usize].meets_any(lo, hi) {
+                Fate::Keep
+            } else {
+                Fate::Const(0.0)
             }
         }
-        Op::Const { out, .. } | Op::Input { out, .. } => keep(apply_op(tape, op, inputs, regs), out, Reads::NONE),
-        Op::Noise { out, x, y, z, .. } | Op::Box { out, x, y, z, .. } => {
-            keep(apply_op(tape, op, inputs, regs), out, Reads::three([x, y, z]))
-        }
+        _ => Fate::Keep,
     }
 }
 

@@ -25,27 +25,12 @@ impl Registers {
     /// An allocator for values `0..last_use.len()`, value `i` read for the
     /// last time by value `last_use[i]` (`u32::MAX` if never read).
     pub fn new(last_use: Vec<u32>) -> Self {
-        Registers::reusing(last_use, Vec::new(), Vec::new())
-    }
-
-    /// [`new`](Self::new) in the buffers `reg_of` and `free` of an earlier
-    /// allocator (see [`into_buffers`](Self::into_buffers)), so that an
-    /// allocation in a loop allocates nothing.
-    pub fn reusing(last_use: Vec<u32>, mut reg_of: Vec<u32>, mut free: Vec<Reg>) -> Self {
-        reg_of.clear();
-        reg_of.resize(last_use.len(), NONE);
-        free.clear();
         Registers {
-            reg_of,
+            reg_of: vec![NONE; last_use.len()],
             last_use,
-            free,
+            free: Vec::new(),
             next: 0,
         }
-    }
-
-    /// The buffers back: `last_use`, `reg_of` and `free`.
-    pub fn into_buffers(self) -> (Vec<u32>, Vec<u32>, Vec<Reg>) {
-        (self.last_use, self.reg_of, self.free)
     }
 
     /// Takes a register for value `id` (before its inputs are released);
@@ -78,11 +63,6 @@ impl Registers {
                 self.reg_of[input] = NONE;
             }
         }
-    }
-
-    /// The last value that reads value `id`, as given.
-    pub fn last_use(&self, id: usize) -> u32 {
-        self.last_use[id]
     }
 
     /// Registers used in all (at least 1).
