@@ -12,7 +12,7 @@
 //! combination, for a few folds), each with the values of the whole box,
 //! which hold the side's; the box's bound is the largest of those.
 
-use super::jet::Jet;
+use super::jet::{fold_gradient, Jet};
 use crate::eval::apply_op;
 use crate::interval::Interval;
 use crate::tape::{BinaryOp, Op, Tape};
@@ -41,17 +41,13 @@ fn half_wedges(a: Interval, b: Interval, n: u8) -> Option<(i64, usize)> {
     (lo.is_finite() && hi.is_finite()).then(|| (lo as i64, (hi - lo) as usize + 1))
 }
 
-/// The slopes of the fold's output `op` in its operands `(a, b)` on half
-/// -wedge `m`: a row of the turn by `-phi`, mirrored on odd `m`.
-fn slopes(op: BinaryOp, n: u8, m: i64) -> (Interval, Interval) {
+/// The turn of half-wedge `m` onto the first (`cos` and `sin` of its
+/// angle) and its side (`-1`: mirrored), as [`Interval::polar_sector`]
+/// gives them for a box inside it.
+fn turn(n: u8, m: i64) -> ((Interval, Interval), Interval) {
     let w = std::f64::consts::TAU / f64::from(n);
     let (k, s) = if m % 2 == 0 { (m / 2, 1.0) } else { ((m + 1) / 2, -1.0) };
-    let (cos, sin) = Interval::polar_turn(w * k as f64);
-    let side = Interval::point(s);
-    match op {
-        BinaryOp::PolarX(_) => (cos, sin),
-        _ => (sin.neg().mul(side), cos.mul(side)),
-    }
+    (Interval::polar_turn(w * k as f64), Interval::point(s))
 }
 
 /// Whether the tape folds by `polar`.
@@ -67,32 +63,65 @@ pub fn has_folds(tape: &Tape) -> bool {
     })
 }
 
-/// The slope bound of f over the box `inputs`, split at the faces of the
-/// polar folds it crosses; `None` where it crosses none, or too many.
-pub fn split_bound(tape: &Tape, regs: &mut Vec<Jet>, inputs: [Interval; 3]) -> Option<f64> {
+/// The jet of f over the box `inputs` (`inspect` called after each op, as
+/// [`crate::eval::run`] does), its slope bound lowered where the box
+/// crosses faces of polar folds.
+pub fn eval(tape: &Tape, regs: &mut Vec<Jet>, inputs: [Interval; 3], inspect: &mut dyn FnMut(usize, &Jet)) -> Jet {
     let mut folds = Vec::new();
-    run(tape, regs, inputs, &mut folds, None);
-    let combos = folds.iter().try_fold(1usize, |n, f| n.checked_mul(f.count))?;
-    if folds.is_empty() || combos > MAX_SPLITS {
-        return None;
+    let mut jet = run(tape, regs, inputs, Folds::Find(&mut folds), inspect);
+    lower(&mut jet, tape, regs, inputs, &folds);
+    jet
+}
+
+/// Lowers the slope bound of `jet`, f's jet over the box `inputs` computed
+/// elsewhere (over many boxes at once), where the box crosses faces of
+/// polar folds: the same as [`eval`]'s.
+pub fn lower_at_folds(tape: &Tape, regs: &mut Vec<Jet>, inputs: [Interval; 3], jet: &mut Jet) {
+    let mut folds = Vec::new();
+    run(tape, regs, inputs, Folds::Find(&mut folds), &mut |_, _| {});
+    lower(jet, tape, regs, inputs, &folds);
+}
+
+/// Lowers `jet.k` to the largest slope bound over the combinations of the
+/// half-wedges of `folds` (the folds the box crosses faces of); unchanged
+/// where it crosses none, or too many.
+fn lower(jet: &mut Jet, tape: &Tape, regs: &mut Vec<Jet>, inputs: [Interval; 3], folds: &[Fold]) {
+    let Some(combos) = folds.iter().try_fold(1usize, |n, f| n.checked_mul(f.count)) else {
+        return;
+    };
+    if !jet.k.is_finite() || folds.is_empty() || combos > MAX_SPLITS {
+        return;
     }
     let mut worst = 0.0f64;
     for combo in 0..combos {
-        let k = run(tape, regs, inputs, &mut folds, Some(combo)).k;
+        let k = run(tape, regs, inputs, Folds::Hold(folds, combo), &mut |_, _| {}).k;
         if k.is_nan() {
-            return None;
+            return;
         }
         worst = worst.max(k);
     }
-    Some(worst)
+    jet.k = jet.k.min(worst);
 }
 
-/// The tape's jet over the box, each fold of `folds` held to the
-/// half-wedge that digit `j` of `combo` (in the folds' mixed radix) names;
-/// with `combo` none, the folds crossed are listed in `folds` instead.
-fn run(tape: &Tape, regs: &mut Vec<Jet>, inputs: [Interval; 3], folds: &mut Vec<Fold>, combo: Option<usize>) -> Jet {
+/// What a run of the tape does at the polar folds.
+enum Folds<'a> {
+    /// Lists the folds whose faces the box crosses.
+    Find(&'a mut Vec<Fold>),
+    /// Holds each of these folds to the half-wedge that its digit of the
+    /// combination (in the folds' mixed radix) names.
+    Hold(&'a [Fold], usize),
+}
+
+/// The tape's jet over the box, `inspect` called after each op.
+fn run(
+    tape: &Tape,
+    regs: &mut Vec<Jet>,
+    inputs: [Interval; 3],
+    mut folds: Folds,
+    inspect: &mut dyn FnMut(usize, &Jet),
+) -> Jet {
     regs.resize(tape.registers(), Jet::default());
-    for op in tape.ops() {
+    for (i, op) in tape.ops().iter().enumerate() {
         let mut jet = apply_op(tape, op, &inputs, regs);
         if let Op::Binary {
             op: op @ (BinaryOp::PolarX(n) | BinaryOp::PolarZ(n)),
@@ -103,10 +132,11 @@ fn run(tape: &Tape, regs: &mut Vec<Jet>, inputs: [Interval; 3], folds: &mut Vec<
         {
             let (ja, jb) = (regs[usize::from(a)], regs[usize::from(b)]);
             let held = |f: &Fold| f.a == ja.v && f.b == jb.v && f.n == n;
-            match (combo, folds.iter().position(held)) {
-                (None, None) => {
-                    if let Some((first, count)) = half_wedges(ja.v, jb.v, n).filter(|w| w.1 > 1) {
-                        folds.push(Fold {
+            match &mut folds {
+                Folds::Find(found) => {
+                    let wedges = half_wedges(ja.v, jb.v, n).filter(|w| w.1 > 1);
+                    if let (Some((first, count)), false) = (wedges, found.iter().any(held)) {
+                        found.push(Fold {
                             a: ja.v,
                             b: jb.v,
                             n,
@@ -115,15 +145,19 @@ fn run(tape: &Tape, regs: &mut Vec<Jet>, inputs: [Interval; 3], folds: &mut Vec<
                         });
                     }
                 }
-                (Some(c), Some(j)) if jet.k.is_finite() => {
-                    let radix: usize = folds[..j].iter().map(|f| f.count).product();
-                    let m = folds[j].first + ((c / radix) % folds[j].count) as i64;
-                    let (sa, sb) = slopes(op, n, m);
-                    jet.g = [0, 1, 2].map(|i| ja.g[i].mul(sa).add(jb.g[i].mul(sb)));
+                Folds::Hold(held_folds, combo) if jet.k.is_finite() => {
+                    if let Some(j) = held_folds.iter().position(held) {
+                        let radix: usize = held_folds[..j].iter().map(|f| f.count).product();
+                        let f = &held_folds[j];
+                        let m = f.first + ((*combo / radix) % f.count) as i64;
+                        let (cos_sin, sides) = turn(n, m);
+                        jet.g = fold_gradient(op, cos_sin, sides, &ja, &jb);
+                    }
                 }
-                _ => {}
+                Folds::Hold(..) => {}
             }
         }
+        inspect(i, &jet);
         regs[usize::from(op.out())] = jet;
     }
     regs[usize::from(tape.output())]
@@ -167,14 +201,8 @@ mod tests {
                 let r = 0.3 * rng.unit().powi(3);
                 let (lo, hi) = (c.map(|v| v - r), c.map(|v| v + r));
                 let k = jets.eval(lo, hi).jet.k;
-                let plain = run(
-                    &t,
-                    &mut Vec::new(),
-                    [0, 1, 2].map(|i| Interval::new(lo[i], hi[i])),
-                    &mut Vec::new(),
-                    None,
-                )
-                .k;
+                let boxed = [0, 1, 2].map(|i| Interval::new(lo[i], hi[i]));
+                let plain = run(&t, &mut Vec::new(), boxed, Folds::Find(&mut Vec::new()), &mut |_, _| {}).k;
                 tighter += usize::from(k < plain * 0.99);
                 for _ in 0..64 {
                     let norm = grads.eval(rng.point(lo, hi)).norm();

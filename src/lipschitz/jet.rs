@@ -448,17 +448,29 @@ fn polar(op: BinaryOp, n: u8, a: Jet, b: Jet, v: Interval) -> Jet {
             ((phi.cos(), phi.sin()), unit)
         }
     };
+    Jet {
+        v,
+        g: fold_gradient(op, (cos, sin), sides, &a, &b),
+        k: up(jacobian_norm(&[a, b])),
+    }
+    .tighten()
+}
+
+/// The gradient of the fold's output `op` (`polar_x` or `polar_z`) where
+/// it turns `(a, b)` by `-phi` (`(cos, sin)` of `phi`), mirrored where
+/// `sides` is `-1`: a row of that turn applied to the operands' gradients.
+pub(super) fn fold_gradient(
+    op: BinaryOp,
+    (cos, sin): (Interval, Interval),
+    sides: Interval,
+    a: &Jet,
+    b: &Jet,
+) -> [Interval; 3] {
     let (sa, sb) = match op {
         BinaryOp::PolarX(_) => (cos, sin),
         _ => (sin.neg().mul(sides), cos.mul(sides)),
     };
-    let g = [0, 1, 2].map(|i| a.g[i].mul(sa).add(b.g[i].mul(sb)));
-    Jet {
-        v,
-        g,
-        k: up(jacobian_norm(&[a, b])),
-    }
-    .tighten()
+    [0, 1, 2].map(|i| a.g[i].mul(sa).add(b.g[i].mul(sb)))
 }
 
 /// Upper bound of the spectral norm of the Jacobian of `u = (args)` (up to
@@ -527,10 +539,8 @@ pub struct JetEval<'a> {
     point: PointEval<'a>,
     /// Scratch of [`eval_centred_many`](Self::eval_centred_many).
     lanes: JetLanes,
-    /// Whether the tape has polar folds, and the registers of the runs
-    /// that split boxes at their faces ([`super::folds`]).
+    /// Whether the tape has polar folds ([`super::folds`]).
     folds: bool,
-    fold_regs: Vec<Jet>,
 }
 
 /// Scratch space of centred jets over many boxes at once, reusable across
@@ -578,7 +588,7 @@ impl JetLanes {
         run_lanes(tape, &mut self.jets, &self.boxes, &mut out[..n]);
         if super::folds::has_folds(tape) {
             for (jet, &inputs) in out.iter_mut().zip(&self.boxes) {
-                split_at_folds(tape, &mut self.fold_regs, inputs, jet);
+                super::folds::lower_at_folds(tape, &mut self.fold_regs, inputs, jet);
             }
         }
         self.values.clear();
@@ -694,7 +704,6 @@ impl<'a> JetEval<'a> {
             point: PointEval::new(tape),
             lanes: JetLanes::default(),
             folds: super::folds::has_folds(tape),
-            fold_regs: Vec::new(),
         }
     }
 
@@ -703,14 +712,16 @@ impl<'a> JetEval<'a> {
     pub fn eval(&mut self, lo: [f64; 3], hi: [f64; 3]) -> BoxBound {
         let mut culprit = None;
         let inputs = [0, 1, 2].map(|i| Interval::new(lo[i], hi[i]));
-        let mut jet = run(self.tape, &mut self.regs, inputs, |i, j: &Jet| {
+        let mut inspect = |i, j: &Jet| {
             if culprit.is_none() && !j.k.is_finite() {
                 culprit = Some(i);
             }
-        });
-        if self.folds {
-            split_at_folds(self.tape, &mut self.fold_regs, inputs, &mut jet);
-        }
+        };
+        let jet = if self.folds {
+            super::folds::eval(self.tape, &mut self.regs, inputs, &mut inspect)
+        } else {
+            run(self.tape, &mut self.regs, inputs, &mut inspect)
+        };
         BoxBound { jet, culprit }
     }
 
@@ -735,16 +746,6 @@ impl<'a> JetEval<'a> {
     /// at a time, clebsch_cubic at 64^3 cells).
     pub fn eval_centred_many(&mut self, boxes: &[([f64; 3], [f64; 3])], out: &mut [Jet]) {
         self.lanes.eval_centred(self.tape, boxes.len(), |i| boxes[i], out);
-    }
-}
-
-/// Lowers `jet`'s slope bound over the box `inputs` to the largest over the
-/// sides of the polar folds' faces it crosses ([`super::folds`]).
-fn split_at_folds(tape: &Tape, regs: &mut Vec<Jet>, inputs: [Interval; 3], jet: &mut Jet) {
-    if jet.k.is_finite() {
-        if let Some(k) = super::folds::split_bound(tape, regs, inputs) {
-            jet.k = jet.k.min(k);
-        }
     }
 }
 
