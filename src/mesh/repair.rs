@@ -17,11 +17,7 @@ fn key(a: u32, b: u32) -> (u32, u32) {
 /// under its lower vertex (a counting sort), each vertex's few sorted.
 /// Cheap enough to run on every mesh.
 fn shared_edges(triangles: &[[u32; 3]]) -> Vec<(u32, u32)> {
-    let all = || {
-        triangles
-            .iter()
-            .flat_map(|t| (0..3).map(move |k| key(t[k], t[(k + 1) % 3])))
-    };
+    let all = || edges_of(triangles);
     let vertices = triangles.iter().flatten().max().map_or(0, |&v| v as usize + 1);
     let mut start = vec![0u32; vertices + 1];
     for (a, _) in all() {
@@ -51,8 +47,8 @@ fn shared_edges(triangles: &[[u32; 3]]) -> Vec<(u32, u32)> {
 
 /// How many triangles hold each edge of `of`.
 fn edge_counts(triangles: &[[u32; 3]], of: &[[u32; 3]]) -> HashMap<(u32, u32), u32> {
-    let mut counts: HashMap<(u32, u32), u32> = edges(of).into_iter().map(|e| (e, 0)).collect();
-    for e in edges(triangles) {
+    let mut counts: HashMap<(u32, u32), u32> = edges_of(of).map(|e| (e, 0)).collect();
+    for e in edges_of(triangles) {
         if let Some(c) = counts.get_mut(&e) {
             *c += 1;
         }
@@ -92,8 +88,7 @@ fn fans(x: u32, around: &[usize], triangles: &[[u32; 3]], counts: &HashMap<(u32,
 
 /// Splits the vertices of edges held by more than two triangles, one copy
 /// per fan of triangles around them. The vertices that such edges join are
-/// split together, and kept only where every edge of their triangles then
-/// lies in two triangles; returns the number of vertices added.
+/// split together ([`split_cluster`]); returns the number of vertices added.
 pub fn split_shared_edges(mesh: &mut Mesh) -> usize {
     let shared = shared_edges(&mesh.triangles);
     if shared.is_empty() {
@@ -168,15 +163,14 @@ fn split_cluster(
     }
 }
 
-fn edges(tris: &[[u32; 3]]) -> Vec<(u32, u32)> {
-    tris.iter()
-        .flat_map(|t| (0..3).map(move |k| key(t[k], t[(k + 1) % 3])))
-        .collect()
+/// The edges of `tris`, one per side of each triangle.
+fn edges_of(tris: &[[u32; 3]]) -> impl Iterator<Item = (u32, u32)> + '_ {
+    tris.iter().flat_map(|t| (0..3).map(move |k| key(t[k], t[(k + 1) % 3])))
 }
 
 /// Moves the edges of `tris` into (`add`) or out of `counts`.
 fn shift(counts: &mut HashMap<(u32, u32), u32>, tris: &[[u32; 3]], add: bool) {
-    for e in edges(tris) {
+    for e in edges_of(tris) {
         let c = counts.entry(e).or_insert(0);
         *c = if add { *c + 1 } else { *c - 1 };
     }
@@ -185,7 +179,7 @@ fn shift(counts: &mut HashMap<(u32, u32), u32>, tris: &[[u32; 3]], add: bool) {
 /// The edges of `tris` in more than two triangles, and whether one is in
 /// a single triangle.
 fn faults(counts: &HashMap<(u32, u32), u32>, tris: &[[u32; 3]]) -> (usize, bool) {
-    let mut e = edges(tris);
+    let mut e: Vec<(u32, u32)> = edges_of(tris).collect();
     e.sort_unstable();
     e.dedup();
     (
