@@ -16,7 +16,9 @@ shift 4
 task=${SLURM_ARRAY_TASK_ID:?run this with sbatch --array=1-N}
 imp=${IMP:-imp}
 case $mode in
-  tiles) exec "$imp" render "$file" -o "$dir/tile_$task.png" --tile "$task/$count" "$@" ;;
+  # The tiles share one grid of local bounds in DIR/.grids: the first
+  # tasks build it, the others load it.
+  tiles) exec "$imp" render "$file" -o "$dir/tile_$task.png" --tile "$task/$count" --grid-cache "$dir/.grids" "$@" ;;
   frames) exec "$imp" animate "$file" -o "$dir" --frames "$count" --frame "$task" "$@" ;;
   *) echo "slurm_array.sbatch: the mode is tiles or frames, found '$mode'" >&2; exit 2 ;;
 esac

@@ -784,6 +784,75 @@ fn merged_tiles_are_the_whole_render_bit_for_bit() {
 }
 
 #[test]
+fn a_cached_grid_gives_the_same_image_and_stats() {
+    let dir = test_dir("grid-cache");
+    let at = |name: &str| dir.join(name).to_str().unwrap().to_string();
+    let cache = at("grids");
+    let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/examples");
+    // What must not depend on the cache: the image and every count.
+    let counts = [
+        "evaluations",
+        "prunes",
+        "local_cells",
+        "local_refine",
+        "refined_cells",
+        "mean_tape_len",
+    ];
+    let render = |file: &str, png: &str, extra: &[&str]| -> String {
+        let stats = at("stats.json");
+        let args = [
+            &["render", file, "-o", png, "--size", "150x107", "--stats", &stats][..],
+            extra,
+        ]
+        .concat();
+        let o = imp(&args, "");
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
+        std::fs::read_to_string(&stats).unwrap()
+    };
+    for (file, tile) in [("csg.imp", None), ("blobs_few.imp", None), ("csg.imp", Some("2/3"))] {
+        let file = format!("{examples}/{file}");
+        let tile = tile.map_or(vec![], |t| vec!["--tile", t]);
+        let plain = render(&file, &at("plain.png"), &tile);
+        assert!(plain.contains("\"grid_cache\": \"off\""), "{plain}");
+        let with = [&tile[..], &["--grid-cache", &cache]].concat();
+        let _ = std::fs::remove_dir_all(&cache);
+        for (png, says) in [("stored.png", "stored"), ("loaded.png", "loaded")] {
+            let j = render(&file, &at(png), &with);
+            assert!(j.contains(&format!("\"grid_cache\": \"{says}\"")), "{file}: {j}");
+            for key in counts {
+                assert_eq!(json_number(&j, key), json_number(&plain, key), "{file} {says}: {key}");
+            }
+            let (a, b) = (std::fs::read(at("plain.png")).unwrap(), std::fs::read(at(png)).unwrap());
+            assert!(a == b, "{file}: the image with a {says} grid differs");
+        }
+    }
+    // Another surface in the same cache builds its own grid.
+    let j = render(
+        &format!("{examples}/sphere.imp"),
+        &at("sphere.png"),
+        &["--grid-cache", &cache],
+    );
+    assert!(j.contains("\"grid_cache\": \"stored\""), "{j}");
+    // A cache that cannot be written is a warning; the render goes on.
+    std::fs::write(at("file"), "").unwrap();
+    let blocked = format!("{}/grids", at("file"));
+    let args = [
+        "render",
+        &format!("{examples}/csg.imp"),
+        "-o",
+        &at("x.png"),
+        "--size",
+        "64x48",
+        "--grid-cache",
+        &blocked,
+    ];
+    let o = imp(&args, "");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stderr(&o).contains("was not stored in"), "{}", stderr(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn an_animation_frame_is_the_render_at_its_time_and_a_rerun_resumes() {
     let dir = test_dir("animate");
     let file = dir.join("wave.imp");

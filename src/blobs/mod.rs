@@ -259,6 +259,15 @@ fn box_ok(lo: [f64; 3], hi: [f64; 3]) -> bool {
 }
 
 impl BlobSet {
+    /// Everything the set's values depend on, as text that holds every
+    /// number exactly (for [`crate::tape::Tape::content_hash`]).
+    pub(crate) fn content(&self) -> String {
+        format!(
+            "{:?} {:?} {:?} {:?} {:?} {:?}",
+            self.kernel, self.blobs, self.cutoff, self.s_cut, self.value_tail, self.grad_tail
+        )
+    }
+
     /// Builds the set and its spatial index (linear time after a sort by
     /// radius class; 10 000 blobs take about a millisecond).
     ///

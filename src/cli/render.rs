@@ -7,8 +7,8 @@ use crate::json::Json;
 use crate::lipschitz::global_bound;
 use crate::render::{
     bound_search_options, is_stdout, render, scene_of, shading_of, stage_depth_png, stage_png, stage_text, tiles,
-    write_frame, BlankCause, BoundMode, BuildProgress, Frame, Method, Rect, RenderError, RenderOptions, RenderOutput,
-    Scene, TapeField, MAX_AA, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE,
+    write_frame, BlankCause, BoundMode, BuildProgress, Frame, GridCache, GridCacheUse, Method, Rect, RenderError,
+    RenderOptions, RenderOutput, Scene, TapeField, MAX_AA, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE,
 };
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -97,6 +97,11 @@ pub struct ImageArgs {
     /// Local bounds: no segment tests for crawling rays (for comparisons).
     #[arg(long)]
     no_segments: bool,
+    /// Keep grids of local bounds in this directory and load them from it:
+    /// tiles, frames and re-renders of one surface at one size then build
+    /// the grid once (the image is the same).
+    #[arg(long, value_name = "DIR")]
+    grid_cache: Option<PathBuf>,
     #[command(flatten)]
     pub(crate) camera: super::CameraArgs,
 }
@@ -114,6 +119,7 @@ impl ImageArgs {
         opts.prune = !self.no_prune;
         opts.segments = !self.no_segments;
         opts.max_steps = self.max_steps;
+        opts.grid_cache = self.grid_cache.as_ref().map(GridCache::new);
         opts
     }
 }
@@ -624,7 +630,7 @@ fn tile_json(file: &str, t: Rect, index: u32, count: u32, (w, h): (u32, u32)) ->
 }
 
 /// Warnings about a finished render: rays at the step cap, a surface
-/// undefined everywhere, fine cells fewer than asked.
+/// undefined everywhere, fine cells fewer than asked, a grid not stored.
 pub(crate) fn warn_of(out: &RenderOutput, surface: &Surface, a: &ImageArgs) {
     if out.stats.capped_rays > 0 {
         let hint = match out.stats.bound {
@@ -644,6 +650,12 @@ pub(crate) fn warn_of(out: &RenderOutput, surface: &Surface, a: &ImageArgs) {
     }
     if !out.hit.contains(&true) && crate::compile::undefined_everywhere(&surface.tape, &surface.bounds, 4096) {
         errln!("{}", crate::compile::UNDEFINED_WARNING);
+    }
+    if let (GridCacheUse::Failed(e), Some(dir)) = (&out.stats.grid_cache, &a.grid_cache) {
+        errln!(
+            "warning: the grid of local bounds was not stored in {}: {e}",
+            dir.display()
+        );
     }
     if let Some(m) = a.local_refine {
         let got = out.stats.local_refine;

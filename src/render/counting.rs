@@ -2,6 +2,7 @@
 
 use crate::lipschitz::Jet;
 use crate::prune::Pruned;
+use crate::render::bounds::store::BuildCounts;
 use crate::render::field::Field;
 use crate::tape::Tape;
 use glam::DVec3;
@@ -59,6 +60,23 @@ impl<'f> CountingField<'f> {
     /// Boxes pruned so far (one interval evaluation of a tape each).
     pub fn prunes(&self) -> u64 {
         self.prunes.load(Ordering::Relaxed)
+    }
+
+    /// The counts of evaluations, their ops and prunes so far.
+    pub(crate) fn build_counts(&self) -> BuildCounts {
+        BuildCounts {
+            points: self.count(),
+            ops: self.ops.load(Ordering::Relaxed),
+            prunes: self.prunes(),
+        }
+    }
+
+    /// Adds `counts` of work done elsewhere for this render (a grid of local
+    /// bounds loaded from a cache, with the counts of its build).
+    pub(crate) fn add_counts(&self, counts: BuildCounts) {
+        self.count.fetch_add(counts.points, Ordering::Relaxed);
+        self.ops.fetch_add(counts.ops, Ordering::Relaxed);
+        self.prunes.fetch_add(counts.prunes, Ordering::Relaxed);
     }
 
     /// Evaluates a tape that [`Field::prune`] returned, counting its points and ops.
@@ -127,6 +145,10 @@ impl Field for CountingField<'_> {
 
     fn local_cost(&self) -> f64 {
         self.inner.local_cost()
+    }
+
+    fn content_key(&self) -> Option<u128> {
+        self.inner.content_key()
     }
 
     fn grid_cost(&self, cells: u32) -> f64 {

@@ -77,4 +77,10 @@ pub trait Field: Sync {
     fn tape_len(&self) -> Option<usize> {
         None
     }
+    /// A 128-bit hash of f and its box: fields with equal keys are the same
+    /// field, so work done on one (a grid of local bounds) holds for the
+    /// other. `None` (the default): unknown, and nothing is shared.
+    fn content_key(&self) -> Option<u128> {
+        None
+    }
 }

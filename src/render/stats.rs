@@ -50,6 +50,34 @@ pub struct Stats {
     pub total_s: f64,
     /// False if a time limit or cancel stopped the render early.
     pub complete: bool,
+    /// What the cache of grids of local bounds did
+    /// ([`RenderOptions::grid_cache`](crate::render::RenderOptions::grid_cache)).
+    pub grid_cache: GridCacheUse,
+}
+
+/// What a render's cache of grids of local bounds did for its grid.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum GridCacheUse {
+    /// No cache, no grid, or a field without a key.
+    Off,
+    /// The grid was loaded.
+    Loaded,
+    /// The grid was built and stored.
+    Stored,
+    /// The grid was built, and storing it failed (the error's text).
+    Failed(String),
+}
+
+impl GridCacheUse {
+    /// `off`, `loaded`, `stored` or `failed` (the stats' `grid_cache`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            GridCacheUse::Off => "off",
+            GridCacheUse::Loaded => "loaded",
+            GridCacheUse::Stored => "stored",
+            GridCacheUse::Failed(_) => "failed",
+        }
+    }
 }
 
 impl Stats {
@@ -62,7 +90,7 @@ impl Stats {
     /// lipschitz, bound, bound_build_s, local_cells, local_refine,
     /// refined_cells, evaluations, mean_tape_len, prunes, segment_jets,
     /// segment_intervals, capped_rays, passes, first_frame_s, total_s,
-    /// complete` (non-finite or unknown
+    /// complete, grid_cache` (non-finite or unknown
     /// numbers as null); `imp render --stats` adds its own keys to it.
     pub fn to_json_value(&self) -> Json {
         Json::obj([
@@ -85,6 +113,7 @@ impl Stats {
             ("first_frame_s", Json::Num(self.first_frame_s)),
             ("total_s", Json::Num(self.total_s)),
             ("complete", Json::Bool(self.complete)),
+            ("grid_cache", Json::Str(self.grid_cache.name().to_string())),
         ])
     }
 
@@ -120,13 +149,14 @@ mod tests {
             first_frame_s: 0.25,
             total_s: f64::NAN,
             complete: true,
+            grid_cache: GridCacheUse::Loaded,
         };
         assert_eq!(
             s.to_json(),
             "{\"method\": \"raycast\", \"width\": 4, \"height\": 2, \"lipschitz\": 1.5, \"bound\": \"local\", \
              \"bound_build_s\": 0.5, \"local_cells\": 16, \"local_refine\": 4, \"refined_cells\": 9, \"evaluations\": 80, \
              \"mean_tape_len\": 12.5, \"prunes\": 7, \"segment_jets\": 5, \"segment_intervals\": 6, \"capped_rays\": 2, \"passes\": 3, \"first_frame_s\": 0.25, \
-             \"total_s\": null, \"complete\": true}"
+             \"total_s\": null, \"complete\": true, \"grid_cache\": \"loaded\"}"
         );
         assert_eq!(s.evaluations_per_pixel(), 10.0);
     }

@@ -183,6 +183,11 @@ impl Field for TapeField<'_> {
     fn tape_len(&self) -> Option<usize> {
         Some(self.tape.len())
     }
+
+    fn content_key(&self) -> Option<u128> {
+        let corners = [self.lo, self.hi].map(|c| c.to_array().map(f64::to_bits));
+        Some(crate::tape::hash128(&(self.tape.content_hash(), corners)))
+    }
 }
 
 /// The colours of `paint` as a function of the point, if a side varies.

@@ -92,6 +92,17 @@ impl Tape {
         h.finish()
     }
 
+    /// A 128-bit hash of all the tape computes with: its ops, output,
+    /// noises, blob sets and boxes. Tapes with equal hashes compute the same
+    /// function (what a cache of work done on a tape needs; [`Self::fingerprint`]
+    /// hashes the ops alone).
+    pub fn content_hash(&self) -> u128 {
+        let blobs: Vec<String> = self.blob_sets.iter().map(BlobSet::content).collect();
+        let boxes: Vec<[u64; 3]> = self.boxes.iter().map(|b| b.map(f64::to_bits)).collect();
+        let noises = format!("{:?}", self.noises);
+        hash128(&(self.fingerprint(), self.ops.len(), self.output, noises, blobs, boxes))
+    }
+
     /// The ops in evaluation order.
     pub fn ops(&self) -> &[Op] {
         &self.ops
@@ -203,4 +214,17 @@ impl std::hash::Hasher for WordHasher {
     fn write_u64(&mut self, v: u64) {
         self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x517c_c1b7_2722_0a95);
     }
+}
+
+/// A 128-bit hash of `value`: two 64-bit hashes, seeded apart. Stable within
+/// one build of imp (the standard hasher may change between Rust releases).
+pub fn hash128(value: &impl std::hash::Hash) -> u128 {
+    use std::hash::{Hash, Hasher};
+    let half = |seed: u64| {
+        let mut h = std::hash::DefaultHasher::new();
+        seed.hash(&mut h);
+        value.hash(&mut h);
+        h.finish()
+    };
+    (u128::from(half(1)) << 64) | u128::from(half(2))
 }

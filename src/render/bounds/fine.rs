@@ -15,6 +15,7 @@
 
 use crate::render::bounds::cell::{facts_of_boxes, Build, CellFacts};
 use crate::render::bounds::grid::grid_cell_box;
+use crate::render::bounds::store::{Reader, Writer};
 use crate::render::field::Field;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -158,6 +159,33 @@ impl Fine {
     /// How many coarse cells have fine cells.
     pub fn blocks(&self) -> usize {
         self.facts.len() / (self.m * self.m * self.m * FINE_LEVELS)
+    }
+
+    /// Writes the fine cells ([`Fine::read`] reads them back).
+    pub(crate) fn write(&self, w: &mut Writer) {
+        w.u64(self.m as u64);
+        w.words(self.block_of.iter().map(|&b| u64::from(b)));
+        w.facts(&self.facts);
+    }
+
+    /// Fine cells that [`Fine::write`] wrote for a grid of `n^3` cells, if
+    /// they fit one: every block index names a block, every block is there.
+    pub(crate) fn read(r: &mut Reader, n: usize) -> Option<Fine> {
+        let m = usize::try_from(r.u64()?).ok().filter(|&m| (2..=1 << 10).contains(&m))?;
+        let block_of: Vec<u32> = r
+            .words()?
+            .into_iter()
+            .map(u32::try_from)
+            .collect::<Result<_, _>>()
+            .ok()?;
+        let facts = r.facts()?;
+        let per = m * m * m * FINE_LEVELS;
+        let blocks = facts.len() / per;
+        let fits = block_of.len() == n * n * n
+            && facts.len() == blocks * per
+            && blocks > 0
+            && block_of.iter().all(|&b| b == NONE || (b as usize) < blocks);
+        fits.then_some(Fine { m, block_of, facts })
     }
 }
 

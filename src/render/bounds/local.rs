@@ -28,6 +28,7 @@
 use crate::render::bounds::cell::{facts_of_boxes, widen, Build, CellFacts};
 use crate::render::bounds::fine::{Coarse, Fine, FINE_LEVELS};
 use crate::render::bounds::grid::{grid_cell_box, reaches, Place};
+use crate::render::bounds::store::{Reader, Writer};
 use crate::render::field::Field;
 use crate::render::rounds::gradients;
 use glam::DVec3;
@@ -237,6 +238,56 @@ impl LocalBounds {
         let active = Active::of(field, cells, |i| grid_cell_box(lo, hi, n, i));
         self.fine = Fine::build(field, self.lipschitz, &coarse, refine(&active) as usize, build);
         self
+    }
+
+    /// Writes the grid ([`LocalBounds::read`] reads it back).
+    pub(crate) fn write(&self, w: &mut Writer) {
+        w.vec3(self.lo);
+        w.vec3(self.hi);
+        w.u64(self.n as u64);
+        w.f64(self.lipschitz);
+        w.facts(&self.facts);
+        w.bytes(&self.quiet);
+        w.u64(u64::from(self.fine.is_some()));
+        if let Some(fine) = &self.fine {
+            fine.write(w);
+        }
+    }
+
+    /// A grid that [`LocalBounds::write`] wrote, if it reads back whole and
+    /// consistent (its sizes fit its cells; its scales are worked out again
+    /// as a build does).
+    pub(crate) fn read(r: &mut Reader) -> Option<LocalBounds> {
+        let (lo, hi) = (r.vec3()?, r.vec3()?);
+        let n = usize::try_from(r.u64()?).ok().filter(|&n| (1..=1 << 12).contains(&n))?;
+        let lipschitz = r.f64()?;
+        let facts = r.facts()?;
+        let quiet = r.bytes()?;
+        let reach = reaches(n);
+        let levels = reach.len();
+        let cells = n * n * n;
+        let fits =
+            facts.len() == cells * levels && quiet.len() == cells && quiet.iter().all(|&q| usize::from(q) <= levels);
+        let fine = match r.u64()? {
+            0 => None,
+            1 => Some(Fine::read(r, n)?),
+            _ => return None,
+        };
+        let extent = hi - lo;
+        let ok = fits && lo.is_finite() && hi.is_finite() && lo.cmple(hi).all();
+        ok.then(|| LocalBounds {
+            lo,
+            hi,
+            n,
+            scale: DVec3::select(extent.cmpgt(DVec3::ZERO), n as f64 / extent, DVec3::ZERO),
+            size: extent / n as f64,
+            diag: extent.length(),
+            lipschitz,
+            reach,
+            facts,
+            quiet,
+            fine,
+        })
     }
 
     /// Bytes a grid of `cells^3` cells takes while being built (its

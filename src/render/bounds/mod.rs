@@ -7,5 +7,6 @@ pub(crate) mod fine;
 pub(crate) mod grid;
 pub(crate) mod local;
 pub(crate) mod plan;
+pub mod store;
 #[cfg(test)]
 mod tests;

@@ -5,6 +5,7 @@ use crate::render::bounds::cell::Build;
 use crate::render::bounds::local::{Active, LocalBounds};
 use crate::render::bounds::plan::looseness;
 use crate::render::bounds::plan::Plan;
+use crate::render::bounds::store::GridKey;
 use crate::render::counting::CountingField;
 use crate::render::error::RenderError;
 use crate::render::field::Field;
@@ -14,7 +15,7 @@ use crate::render::setup::options::{BoundMode, Method, RenderOptions, LOCAL_LOOS
 use crate::render::setup::scene::Scene;
 use crate::render::setup::stop::Stop;
 use crate::render::shading::lighting::Lighting;
-use crate::render::stats::Stats;
+use crate::render::stats::{GridCacheUse, Stats};
 
 /// The validated setting of one render.
 pub(crate) struct Ctx<'f> {
@@ -44,6 +45,8 @@ pub(crate) struct Ctx<'f> {
     pub stop: Stop,
     /// What is still to build of the planned grid of local bounds.
     pending: Option<Pending>,
+    /// What the cache of grids did for the last grid built.
+    grid_cache: GridCacheUse,
 }
 
 /// Cells per axis of the first grid of a [`Grids::CoarseFirst`] render: a
@@ -143,6 +146,7 @@ impl<'f> Ctx<'f> {
             opts: opts.clone(),
             stop,
             pending: None,
+            grid_cache: GridCacheUse::Off,
         };
         // Auto needs the looseness at once; local bounds only to size a
         // grid finer than 8^3 (a render's evaluations count it).
@@ -232,9 +236,31 @@ impl<'f> Ctx<'f> {
             progress: &progress,
             prune: opts.prune,
         };
-        let built = match refine_given {
-            Some(1) => LocalBounds::build_without_fine(&self.field, opts.lipschitz, plan.cells, &build),
-            _ => LocalBounds::build_with(&self.field, opts.lipschitz, plan.cells, &refine, &build),
+        let key = self.grid_key(plan, refine_given);
+        let cache = opts.grid_cache.as_ref().zip(key);
+        let loaded = cache.and_then(|(cache, key)| cache.load(key));
+        let built = match loaded {
+            Some((local, counts)) => {
+                self.field.add_counts(counts);
+                self.grid_cache = GridCacheUse::Loaded;
+                Some(local)
+            }
+            None => {
+                let before = self.field.build_counts();
+                let built = match refine_given {
+                    Some(1) => LocalBounds::build_without_fine(&self.field, opts.lipschitz, plan.cells, &build),
+                    _ => LocalBounds::build_with(&self.field, opts.lipschitz, plan.cells, &refine, &build),
+                };
+                // A build that a stop cut short may lack its fine cells.
+                if let (Some((cache, key)), Some(local), false) = (cache, &built, stop.should_stop()) {
+                    let counts = self.field.build_counts().since(before);
+                    self.grid_cache = match cache.store(key, local, counts) {
+                        Ok(()) => GridCacheUse::Stored,
+                        Err(e) => GridCacheUse::Failed(e.to_string()),
+                    };
+                }
+                built
+            }
         };
         report(1.0);
         if let Some(local) = built {
@@ -250,6 +276,20 @@ impl<'f> Ctx<'f> {
             (self.bound, self.local_cells) = (BoundMode::Local, plan.cells);
         }
         self.bound_build_s += self.stop.elapsed_s() - start;
+    }
+
+    /// The key of the grid of `plan` with `refine` fine cells (`None`: as
+    /// the plan affords) in a cache of grids, if the field has a key.
+    fn grid_key(&self, plan: Plan, refine: Option<u32>) -> Option<GridKey> {
+        let field = self.field.content_key()?;
+        let refine = refine.map_or(u64::MAX, u64::from);
+        let settings = [
+            u64::from(plan.cells),
+            plan.budget.to_bits(),
+            refine,
+            u64::from(self.opts.prune),
+        ];
+        Some(GridKey::new(field, self.opts.lipschitz, &settings))
     }
 
     /// True until [`Self::finish_grid`] in a [`Grids::CoarseFirst`] render:
@@ -313,6 +353,7 @@ impl<'f> Ctx<'f> {
             first_frame_s: first_frame_s.unwrap_or(total_s),
             total_s,
             complete,
+            grid_cache: self.grid_cache.clone(),
         }
     }
 

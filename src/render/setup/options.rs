@@ -1,5 +1,6 @@
 //! What a render is asked to do.
 
+use crate::render::bounds::store::GridCache;
 use crate::render::error::RenderError;
 use std::fmt;
 use std::sync::atomic::AtomicBool;
@@ -254,6 +255,9 @@ pub struct RenderOptions {
     /// part (a tile): the camera, and every choice that depends on the
     /// image's size, are the whole image's.
     pub part: Option<ImagePart>,
+    /// Where grids of local bounds are kept and looked up
+    /// ([`crate::render::bounds::store`]); `None`: each render builds its own.
+    pub grid_cache: Option<GridCache>,
 }
 
 /// The place of a rendered part in the whole image.
@@ -297,6 +301,7 @@ impl RenderOptions {
             prune: true,
             frame_interval: Duration::from_millis(100),
             part: None,
+            grid_cache: None,
         }
     }
 
