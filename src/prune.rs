@@ -285,6 +285,30 @@ mod tests {
         out
     }
 
+    /// A tape over a param's range is pruned by the range: what it keeps
+    /// is f at every value of it. In the second file only the value (the
+    /// top of the range) would let the second branch go.
+    #[test]
+    fn pruning_by_a_range_holds_at_every_value_of_it() {
+        let (lo, hi) = ([-0.5; 3], [0.5; 3]);
+        let points = points_in(lo, hi, &mut Rng::new(3), 50);
+        for (src, shorter) in [
+            ("param a = 0.5 in [0, 1]; surface min(length(p) - a, x + 3 + a);", true),
+            ("param a = 1 in [0, 1]; surface min(length(p) - 1, x + 2 * a);", false),
+        ] {
+            let crate::compile::RangeBound::Tape(tape) = compile_source(src).unwrap().range_bound else {
+                panic!("{src}: no tape over the range")
+            };
+            let pruned = Pruner::new().prune(&tape, lo, hi).tape;
+            assert_eq!(pruned.is_some(), shorter, "{src}");
+            let short = pruned.as_ref().unwrap_or(&tape);
+            for a in [0.0, 0.3, 1.0] {
+                let (full, short) = (tape.with_param_values(&[a]), short.with_param_values(&[a]));
+                assert_eq!(eval_at(&full, &points), eval_at(&short, &points), "{src} at a = {a}");
+            }
+        }
+    }
+
     /// Prunes `tape` over the box and checks, at points of the box, that the
     /// pruned tape gives exactly f and that a sound range holds f; then
     /// prunes the pruned tape over a sub-box and checks that too. Returns the

@@ -656,27 +656,43 @@ fn a_render_is_the_same_on_any_number_of_threads() {
     hogs.into_iter().for_each(|h| h.join().unwrap());
 }
 
+/// `imp check --json` of `file` with `extra` arguments: exit 0, its stdout.
+fn check_json(file: &str, extra: &[&str]) -> String {
+    let mut args = vec!["check", file, "--json"];
+    args.extend_from_slice(extra);
+    let o = imp(&args, "");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    stdout(&o)
+}
+
 #[test]
 fn params_and_time_change_the_surface_and_its_bound() {
     let file = TempFile::new(
         "params.imp",
         "param k = 1 in [0.5, 4];\nsurface k * (length(p) - 0.5 - 0.25 * sin(3 * t));\n",
     );
-    let check = |extra: &[&str]| {
-        let mut args = vec!["check", file.path(), "--json"];
-        args.extend_from_slice(extra);
-        let o = imp(&args, "");
-        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-        stdout(&o)
-    };
+    // Without a range, the value is a constant of the tape, and so of its bound.
+    let fixed = TempFile::new(
+        "fixed.imp",
+        "param k = 1;\nsurface k * (length(p) - 0.5 - 0.25 * sin(3 * t));\n",
+    );
+    let check = |extra: &[&str]| check_json(file.path(), extra);
+    let lipschitz = |json: &str| json_number(json, "lipschitz").unwrap();
+    let l1 = lipschitz(&check_json(fixed.path(), &[]));
+    let l3 = lipschitz(&check_json(fixed.path(), &["--param", "k=3"]));
+    assert!((l3 / l1 - 3.0).abs() < 0.05, "k = 3 triples the bound: {l1} -> {l3}");
+    // With one, the bound holds over the whole range: that at its top, 4.
     let base = check(&[]);
     let steeper = check(&["--param", "k=3"]);
-    let (l0, l3) = (
-        json_number(&base, "lipschitz").unwrap(),
-        json_number(&steeper, "lipschitz").unwrap(),
+    assert_eq!(lipschitz(&base), lipschitz(&steeper), "one bound for every value");
+    assert!(
+        (lipschitz(&base) / l1 - 4.0).abs() < 0.05,
+        "{} against {l1}",
+        lipschitz(&base)
     );
-    assert!((l3 / l0 - 3.0).abs() < 0.05, "k = 3 triples the bound: {l0} -> {l3}");
     assert!(steeper.contains("\"params\": {\"k\": 3}"), "{steeper}");
+    assert!(steeper.contains("\"bound_params\": [\"k\"]"), "{steeper}");
+    assert!(check_json(fixed.path(), &[]).contains("\"bound_params\": []"));
     let eval = |extra: &[&str]| {
         let mut args = vec!["eval", file.path()];
         args.extend_from_slice(extra);
@@ -701,6 +717,51 @@ fn params_and_time_change_the_surface_and_its_bound() {
         assert_eq!(o.status.code(), Some(2), "{all:?}");
         assert!(stderr(&o).contains(says), "{all:?}: {}", stderr(&o));
     }
+}
+
+#[test]
+fn renders_at_values_of_a_range_step_by_one_bound() {
+    let file = TempFile::new(
+        "twist.imp",
+        "param w = 1 in [0.5, 1.5];\nbounds [-1.5, -1.5, -1.5] .. [1.5, 1.5, 1.5];\nsurface box(twist(p, w), [0.8, 1, 0.4]);\n",
+    );
+    let dir = test_dir("ranged");
+    let stats_at = |w: &str| {
+        let (png, stats) = (dir.join(format!("{w}.png")), dir.join(format!("{w}.json")));
+        run_ok(&[
+            "render",
+            file.path(),
+            "--param",
+            &format!("w={w}"),
+            "--size",
+            "48x36",
+            "--bound",
+            "global",
+            "-o",
+            png.to_str().unwrap(),
+            "--stats",
+            stats.to_str().unwrap(),
+        ]);
+        std::fs::read_to_string(stats).unwrap()
+    };
+    let (low, high) = (stats_at("0.5"), stats_at("1.5"));
+    let global = |s: &str| json_number(s, "lipschitz").unwrap();
+    assert_eq!(global(&low), global(&high), "{low}\n{high}");
+    assert!(low.contains("\"bound_params\": [\"w\"]"), "{low}");
+    // A ranged param needed as a constant: the bound is the value's, and says so.
+    let polar = TempFile::new(
+        "polar.imp",
+        "param n = 5 in [3, 8];\nsurface length(polar(p, n)) - 1;\n",
+    );
+    let o = imp(&["check", polar.path(), "--json"], "");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stdout(&o).contains("\"bound_params\": []"), "{}", stdout(&o));
+    assert!(
+        stderr(&o).contains("holds at the given param values only") && stderr(&o).contains("polar.imp:2:"),
+        "{}",
+        stderr(&o)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A fresh directory for one test's files.

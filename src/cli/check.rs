@@ -2,9 +2,10 @@
 
 use super::input::load;
 use super::{CliError, SurfaceArgs};
-use crate::json::Json;
+use crate::compile::RangeBound;
+use crate::json::{Json, Number};
 use crate::lang::{Diagnostic, Span};
-use crate::lipschitz::{empirical_max, global_bound, SearchOptions, SAMPLES};
+use crate::lipschitz::{SearchOptions, SAMPLES};
 
 /// Jet cost units (cells times the tape's cost per jet) of `imp check`'s
 /// search: noise fields end by these, everything else by its 400 000 cells
@@ -77,11 +78,14 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
         time_limit: CHECK_BACKSTOP,
         ..SearchOptions::default()
     };
-    let bound = global_bound(&s.tape, lo, hi, opts);
+    let bound = s.automatic_bound(opts);
     if bound.timed_out {
         errln!("{}", super::render::backstop_warning(CHECK_BACKSTOP, bound.cells));
     }
-    let sample = empirical_max(&s.tape, lo, hi, a.samples, bound.sampled);
+    if let Some(note) = s.range_note(&l.name, &l.text) {
+        errln!("{note}");
+    }
+    let sample = s.sampled_gradients(a.samples, bound.sampled);
     let sampled = sample.max;
     if sample.defined == 0 {
         errln!("{}", crate::compile::UNDEFINED_WARNING);
@@ -133,6 +137,7 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
             ("timed_out", Json::Bool(bound.timed_out)),
             ("time", Json::Num(a.surface.time.unwrap_or(0.0))),
             ("params", s.params_json()),
+            ("bound_params", s.bound_params_json()),
         ]);
         outln!("{j}");
     } else {
@@ -150,6 +155,17 @@ pub fn run(a: CheckArgs) -> Result<u8, CliError> {
                 }
             ),
             None => outln!("automatic   unbounded"),
+        }
+        let ranges: Vec<String> = s
+            .params
+            .iter()
+            .filter_map(|p| {
+                p.range
+                    .map(|(lo, hi)| format!("{} in [{}, {}]", p.name, Number(lo), Number(hi)))
+            })
+            .collect();
+        if matches!(s.range_bound, RangeBound::Tape(_)) {
+            outln!("over        {} (one bound for every value)", ranges.join(", "));
         }
         if let Some((_, c)) = &culprit {
             outln!("{c}");

@@ -4,7 +4,6 @@ use super::input::{load, Loaded};
 use super::render::{same_file, writable};
 use super::{CliError, SurfaceArgs};
 use crate::json::Json;
-use crate::lipschitz::global_bound;
 use crate::mesh::{mesh, write_mesh, Format, Mesh, MeshStats};
 use crate::render::{bound_search_options, is_stdout, stage, stage_text, BoundMode, RenderError};
 use std::io::IsTerminal;
@@ -68,7 +67,7 @@ fn choose_bound(a: &MeshArgs, l: &Loaded) -> Result<(Option<f64>, &'static str, 
     }
     let s = &l.surface;
     let opts = bound_search_options(BoundMode::Local, 0, None);
-    let b = global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts);
+    let b = s.automatic_bound(opts);
     let source = if b.value.is_some() { "automatic" } else { "none" };
     Ok((b.for_tracing(), source, t.elapsed().as_secs_f64()))
 }

@@ -4,7 +4,6 @@ use super::input::{load, parse_size, Loaded};
 use super::{CliError, SurfaceArgs};
 use crate::compile::Surface;
 use crate::json::Json;
-use crate::lipschitz::global_bound;
 use crate::render::{
     bound_search_options, is_stdout, render, scene_of, shading_of, stage_depth_png, stage_png, stage_text, tiles,
     write_frame, BlankCause, BoundMode, BuildProgress, Frame, Method, Rect, RenderError, RenderOptions, RenderOutput,
@@ -186,7 +185,7 @@ pub(crate) fn choose_bound(
     let t = Instant::now();
     let auto = || {
         let opts = bound_search_options(a.bound, render_pixels(a), time_limit);
-        let b = global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts);
+        let b = s.automatic_bound(opts);
         if b.timed_out && time_limit.is_none() {
             errln!("{}", backstop_warning(opts.time_limit, b.cells));
         }
@@ -208,7 +207,7 @@ pub(crate) fn choose_bound(
             Some(v) => ("the automatic bound", v),
             None => (
                 "the largest sampled |grad f|",
-                crate::compile::sampled_gradient_floor(&s.tape, &s.bounds, b.sampled),
+                crate::compile::sampled_gradient_floor(s, b.sampled),
             ),
         };
         if crate::lipschitz::below(l, v) {
@@ -230,6 +229,9 @@ pub(crate) fn choose_bound(
         });
     }
     let b = auto();
+    if let Some(note) = s.range_note(&loaded.name, &loaded.text) {
+        errln!("{note}");
+    }
     match b.for_tracing() {
         Some(v) => Ok(ChosenBound {
             value: v,
@@ -246,7 +248,7 @@ pub(crate) fn choose_bound(
                 )
             });
             let advice = crate::compile::bound_advice(&loaded.name, &loaded.text);
-            let floor = crate::compile::bound_floor_note(&s.tape, &s.bounds, b.sampled);
+            let floor = crate::compile::bound_floor_note(s, b.sampled);
             Err(CliError::Usage(format!(
                 "the automatic Lipschitz bound of {} is unbounded: {advice} ({floor}){at}",
                 loaded.name
@@ -671,6 +673,7 @@ pub(crate) fn stats_json(out: &RenderOutput, loaded: &Loaded, chosen: &ChosenBou
     j.set("tape_ops", Json::Num(surface.tape.len() as f64));
     j.set("time", Json::Num(inputs.time.unwrap_or(0.0)));
     j.set("params", surface.params_json());
+    j.set("bound_params", surface.bound_params_json());
     // A tape always has a mean length: the whole tape's when nothing ran.
     j.set(
         "mean_tape_len",

@@ -8,7 +8,7 @@
 use crate::blobs::BlobSet;
 use crate::lang::{Diagnostic, Span};
 use crate::noise::Noise;
-use crate::tape::{BinaryOp, BlendOp, UnaryOp};
+use crate::tape::{BinaryOp, BlendOp, TapeParam, UnaryOp};
 use std::collections::HashMap;
 
 /// Index of a node in its [`Graph`].
@@ -49,13 +49,15 @@ pub enum Node {
     Blobs(NodeId, NodeId, NodeId, u16),
     /// Distance to box number `index` at (x, y, z).
     Box(NodeId, NodeId, NodeId, u16),
+    /// Param number `index`: never folded, as its value over a box is a range.
+    Param(u16),
 }
 
 impl Node {
     /// The node's inputs, in order.
     pub fn inputs(&self) -> impl Iterator<Item = NodeId> {
         let (n, a) = match *self {
-            Node::Const(_) | Node::Input(_) => (0, [0; 3]),
+            Node::Const(_) | Node::Input(_) | Node::Param(_) => (0, [0; 3]),
             Node::Unary(_, a) => (1, [a, 0, 0]),
             Node::Binary(_, a, b) | Node::Blend(_, a, b, _) => (2, [a, b, 0]),
             Node::Noise(x, y, z, _) | Node::Blobs(x, y, z, _) | Node::Box(x, y, z, _) => (3, [x, y, z]),
@@ -78,6 +80,8 @@ pub struct Graph {
     /// seed, is the only one: made on first use, so a tape without noise
     /// carries none).
     pub noises: Vec<Noise>,
+    /// The params that [`Node::Param`] index.
+    pub params: Vec<TapeParam>,
     /// The seed of the file's noise.
     seed: u64,
 }
@@ -113,6 +117,13 @@ impl Graph {
         }
         self.boxes.push(half_extents);
         Some((self.boxes.len() - 1) as u16)
+    }
+
+    /// A node for a new param, or none when the indices run out.
+    pub fn param(&mut self, param: TapeParam, span: Span) -> Option<NodeId> {
+        let index = u16::try_from(self.params.len()).ok()?;
+        self.params.push(param);
+        Some(self.intern(Node::Param(index), span))
     }
 
     /// The index of the file's noise, made on first use.
@@ -338,7 +349,8 @@ impl Graph {
             }
             let total = match self.node(n) {
                 Node::Const(Bits(v)) => v.is_finite(),
-                Node::Input(_) => true,
+                // A param's range is finite.
+                Node::Input(_) | Node::Param(_) => true,
                 Node::Unary(op, _) => matches!(
                     op,
                     UnaryOp::Neg | UnaryOp::Abs | UnaryOp::Square | UnaryOp::Sin | UnaryOp::Cos | UnaryOp::Atan

@@ -21,7 +21,7 @@ mod value;
 mod vm;
 
 pub use surface::{
-    Bounds, CameraOverride, CameraSpec, Inputs, LightSpec, Paint, Param, Part, ShadowSpec, Surface, Tint,
+    Bounds, CameraOverride, CameraSpec, Inputs, LightSpec, Paint, Param, Part, RangeBound, ShadowSpec, Surface, Tint,
     DEFAULT_BOUNDS,
 };
 pub use vm::compile_vm;
@@ -29,7 +29,7 @@ pub use vm::compile_vm;
 use crate::json::Number;
 use crate::lang::ast::{AddOp, Expr, ExprKind, Program, Stmt, StmtKind};
 use crate::lang::{self, Diagnostic, Span};
-use crate::tape::Tape;
+use crate::tape::{Tape, TapeParam};
 use lower::{Def, Lowerer, Scope};
 use std::collections::HashMap;
 use value::Value;
@@ -51,14 +51,13 @@ pub fn bound_advice(name: &str, text: &str) -> &'static str {
     }
 }
 
-/// The largest |grad f| of `tape` over `bounds` that `imp check` finds by
-/// default ([`crate::lipschitz::empirical_max`] of
-/// [`crate::lipschitz::SAMPLES`] points), or `found` (the bound search's own)
-/// if larger: no sound bound is below it, which is what a bound by hand is
-/// checked against where the automatic one is unbounded.
-pub fn sampled_gradient_floor(tape: &Tape, bounds: &Bounds, found: f64) -> f64 {
-    let samples = crate::lipschitz::SAMPLES;
-    crate::lipschitz::empirical_max(tape, bounds.lo, bounds.hi, samples, found).max
+/// The largest |grad f| of `surface` that `imp check` finds by default
+/// ([`Surface::sampled_gradients`] of [`crate::lipschitz::SAMPLES`] points),
+/// or `found` (the bound search's own) if larger: no sound bound is below
+/// it, which is what a bound by hand is checked against where the automatic
+/// one is unbounded.
+pub fn sampled_gradient_floor(surface: &Surface, found: f64) -> f64 {
+    surface.sampled_gradients(crate::lipschitz::SAMPLES, found).max
 }
 
 /// Whether f is NaN at each of `samples` random points of `bounds` (a
@@ -78,10 +77,10 @@ pub const UNDEFINED_WARNING: &str =
     "warning: f is undefined (NaN) at every sampled point of the bounds box: nothing can render \
      (the square root of a negative value, or 0 / 0?)";
 
-/// Where a bound by hand must start when the automatic bound of `tape` over
-/// `bounds` is unbounded: a note naming [`sampled_gradient_floor`].
-pub fn bound_floor_note(tape: &Tape, bounds: &Bounds, found: f64) -> String {
-    let sampled = rounded_up(sampled_gradient_floor(tape, bounds, found));
+/// Where a bound by hand must start when the automatic bound of `surface`
+/// is unbounded: a note naming [`sampled_gradient_floor`].
+pub fn bound_floor_note(surface: &Surface, found: f64) -> String {
+    let sampled = rounded_up(sampled_gradient_floor(surface, found));
     format!("|grad f| reaches {sampled} at sampled points: a sound bound is at least that")
 }
 
@@ -151,7 +150,23 @@ pub fn compile(program: &Program) -> Result<Surface, Diagnostic> {
 }
 
 /// Compiles a parsed program with the time and `param` values of `inputs`.
+/// Where it has ranged params it is compiled twice: the second time, for
+/// the bound over their ranges ([`RangeBound`]).
 pub fn compile_with(program: &Program, inputs: &Inputs) -> Result<Surface, Diagnostic> {
+    let mut surface = compile_program(program, inputs, false)?;
+    if surface.params.iter().any(|p| p.range.is_some()) {
+        surface.range_bound = match compile_program(program, inputs, true) {
+            Ok(ranged) => RangeBound::Tape(ranged.tape),
+            Err(why) => RangeBound::Blocked(why),
+        };
+    }
+    Ok(surface)
+}
+
+/// Compiles a parsed program; with `ranged_as_ops`, each param with a
+/// range is an op that boxes read as its range ([`crate::tape::Op::Param`]),
+/// else every param is a constant.
+fn compile_program(program: &Program, inputs: &Inputs, ranged_as_ops: bool) -> Result<Surface, Diagnostic> {
     let seed = find_seed(program)?;
     let mut l = Lowerer::new(seed);
     l.time = inputs.time;
@@ -207,7 +222,19 @@ pub fn compile_with(program: &Program, inputs: &Inputs) -> Result<Surface, Diagn
                     .find(|(n, _)| *n == name.name)
                     .map(|&(_, v)| v);
                 let p = param(&mut l, stmt.span, name, default, range.as_ref(), given, &scope)?;
-                let node = l.graph.constant_node(p.value, name.span);
+                let node = match p.range {
+                    Some((low, high)) if ranged_as_ops => {
+                        let ranged = TapeParam {
+                            value: p.value,
+                            low,
+                            high,
+                        };
+                        l.graph
+                            .param(ranged, name.span)
+                            .ok_or_else(|| Diagnostic::new(stmt.span, "too many ranged params (at most 65 535)"))?
+                    }
+                    _ => l.graph.constant_node(p.value, name.span),
+                };
                 l.define(name, Def::Value(Value::Scalar(node)), order)?;
                 params.push(p);
             }
@@ -286,6 +313,7 @@ pub fn compile_with(program: &Program, inputs: &Inputs) -> Result<Surface, Diagn
         seed,
         params,
         uses_time: l.uses_time,
+        range_bound: RangeBound::NoRange,
     })
 }
 

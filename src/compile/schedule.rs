@@ -8,10 +8,10 @@
 
 use super::graph::{Bits, Graph, Node, NodeId};
 use crate::lang::Diagnostic;
-use crate::tape::{Op, Registers, Tape};
+use crate::tape::{Op, Registers, Tables, Tape};
 
 /// Builds the tape computing `output`, which takes the graph's blob sets,
-/// boxes and noise functions.
+/// boxes, noise functions and params.
 pub fn schedule(graph: Graph, output: NodeId) -> Result<Tape, Diagnostic> {
     let n = graph.nodes().len();
     let order = post_order(&graph, output);
@@ -41,6 +41,7 @@ pub fn schedule(graph: Graph, output: NodeId) -> Result<Tape, Diagnostic> {
         let op = match graph.nodes()[id] {
             Node::Const(Bits(value)) => Op::Const { out, value },
             Node::Input(axis) => Op::Input { out, axis },
+            Node::Param(index) => Op::Param { out, index },
             Node::Unary(op, a) => Op::Unary { op, out, a: r(a) },
             Node::Binary(op, a, b) => match (graph.constant(a), graph.constant(b)) {
                 (Some(imm), None) => Op::BinaryImm {
@@ -98,14 +99,13 @@ pub fn schedule(graph: Graph, output: NodeId) -> Result<Tape, Diagnostic> {
         regs.release(id, register_inputs(&graph, graph.nodes()[id]).map(|i| i as usize));
     }
     // The output must be the last op: it is, as the root of the post-order.
-    Ok(Tape::new(
-        ops,
-        spans,
-        regs.count(),
-        graph.noises,
-        graph.blob_sets,
-        graph.boxes,
-    ))
+    let tables = Tables {
+        noises: graph.noises,
+        blob_sets: graph.blob_sets,
+        boxes: graph.boxes,
+        params: graph.params,
+    };
+    Ok(Tape::new(ops, spans, regs.count(), tables))
 }
 
 /// The inputs of `node` that are read from registers (constants of binary

@@ -1,6 +1,9 @@
 //! What a compiled file is: the tape of f and the scene settings.
 
-use crate::lang::Span;
+use crate::lang::{Diagnostic, Span};
+use crate::lipschitz::{
+    empirical_max, global_bound, param_settings, sample_gradients, Bound, GradientSample, SearchOptions,
+};
 use crate::tape::Tape;
 
 /// The default bounds box of LANGUAGE.md.
@@ -199,9 +202,89 @@ pub struct Surface {
     pub params: Vec<Param>,
     /// Whether f or a setting uses the time `t`.
     pub uses_time: bool,
+    /// The tape the automatic bound is searched on where params have ranges.
+    pub range_bound: RangeBound,
+}
+
+/// Where a file has params with a range, what its automatic bound is
+/// searched on.
+#[derive(Clone, Debug)]
+pub enum RangeBound {
+    /// No param has a range: the bound is that of the tape of f.
+    NoRange,
+    /// f with each ranged param an op that boxes read as its range: its
+    /// bound holds at every value of the ranges, so one bound serves them
+    /// all.
+    Tape(Tape),
+    /// A ranged param is used where a constant is needed (an exponent, a
+    /// number of copies, a blob's radius, the bounds box): the bound holds
+    /// at the compiled values only. The error says where.
+    Blocked(Diagnostic),
 }
 
 impl Surface {
+    /// The tape the automatic bound is searched on: the ranged tape where
+    /// there is one, else the tape of f.
+    pub fn bound_tape(&self) -> &Tape {
+        match &self.range_bound {
+            RangeBound::Tape(t) => t,
+            RangeBound::NoRange | RangeBound::Blocked(_) => &self.tape,
+        }
+    }
+
+    /// The automatic bound over the bounds box and, where params have
+    /// ranges, over every value in them: every command gets it here, so
+    /// renders at different values step by the same bound.
+    pub fn automatic_bound(&self, opts: SearchOptions) -> Bound {
+        global_bound(self.bound_tape(), self.bounds.lo, self.bounds.hi, opts)
+    }
+
+    /// The names of the params over whose whole range the automatic bound
+    /// holds, as a JSON array for stats and reports.
+    pub fn bound_params_json(&self) -> crate::json::Json {
+        let names = match self.range_bound {
+            RangeBound::Tape(_) => self
+                .params
+                .iter()
+                .filter(|p| p.range.is_some())
+                .map(|p| crate::json::Json::Str(p.name.clone()))
+                .collect(),
+            RangeBound::NoRange | RangeBound::Blocked(_) => Vec::new(),
+        };
+        crate::json::Json::Arr(names)
+    }
+
+    /// Why the automatic bound holds at the given values only, though params
+    /// have ranges, as a note for the file `name` of source `text`.
+    pub fn range_note(&self, name: &str, text: &str) -> Option<String> {
+        let RangeBound::Blocked(why) = &self.range_bound else {
+            return None;
+        };
+        let at = why.locate(name, text);
+        Some(format!(
+            "note: the automatic bound holds at the given param values only, not over their ranges: \
+             a ranged param is used where a constant is needed, at {}:{}:{}",
+            at.file, at.line, at.column
+        ))
+    }
+
+    /// The largest |grad f| of `samples` random points of the bounds box
+    /// (raised to `found`): at the compiled values, and where the bound
+    /// covers ranges, also at a few fixed values across them, so that a
+    /// bound over the ranges is judged against them. The counts are those
+    /// at the compiled values.
+    pub fn sampled_gradients(&self, samples: usize, found: f64) -> GradientSample {
+        let (lo, hi) = (self.bounds.lo, self.bounds.hi);
+        let mut sample = empirical_max(&self.tape, lo, hi, samples, found);
+        if let RangeBound::Tape(ranged) = &self.range_bound {
+            for values in param_settings(ranged.params(), RANGE_SAMPLE_MIXES) {
+                let at = sample_gradients(&ranged.with_param_values(&values), lo, hi, samples, 1);
+                sample.max = sample.max.max(at.max);
+            }
+        }
+        sample
+    }
+
     /// The values of the file's parameters, by name, for stats and reports.
     pub fn params_json(&self) -> crate::json::Json {
         crate::json::Json::obj(
@@ -226,6 +309,10 @@ impl Surface {
         Some(format!("--param {unknown}: {name} has no `param {unknown}` ({has})"))
     }
 }
+
+/// Settings of the params at random points of their ranges that
+/// [`Surface::sampled_gradients`] samples, besides their ends and middles.
+const RANGE_SAMPLE_MIXES: usize = 4;
 
 /// A `param` statement of a file and the value it was compiled with.
 #[derive(Clone, Debug, PartialEq)]

@@ -174,6 +174,7 @@ pub fn compile_vm(source: &str) -> Result<Surface, Diagnostic> {
         seed: 0,
         params: Vec::new(),
         uses_time: false,
+        range_bound: super::RangeBound::NoRange,
     })
 }
 

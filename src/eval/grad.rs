@@ -1,9 +1,9 @@
 //! Forward-mode automatic differentiation: values with their gradients.
 
-use super::value::{run, run_lanes, TapeValue};
+use super::value::{run, run_lanes, run_with_params, TapeValue};
 use crate::blobs::BlobSet;
 use crate::noise::Noise;
-use crate::tape::{box_distance, box_gradient, polar_sector, BinaryOp, BlendOp, Tape, UnaryOp};
+use crate::tape::{box_distance, box_gradient, polar_sector, BinaryOp, BlendOp, Tape, TapeParam, UnaryOp};
 
 /// A value and its gradient with respect to (x, y, z).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -201,6 +201,9 @@ impl TapeValue for Grad {
     fn input(v: f64, axis: usize) -> Grad {
         Grad::input(v, axis)
     }
+    fn param(p: &TapeParam) -> Grad {
+        Grad::constant(p.value)
+    }
     fn unary(self, op: UnaryOp) -> Grad {
         Grad::unary(self, op)
     }
@@ -248,6 +251,12 @@ impl<'a> GradEval<'a> {
     /// f and its gradient at `p`.
     pub fn eval(&mut self, p: [f64; 3]) -> Grad {
         eval_grad_with_registers(self.tape, &mut self.regs, p)
+    }
+
+    /// f and its gradient at `p` with the tape's params at the values of
+    /// `params` (one for each).
+    pub fn eval_with_params(&mut self, p: [f64; 3], params: &[TapeParam]) -> Grad {
+        run_with_params(self.tape, &mut self.regs, p, params, |_, _| {})
     }
 
     /// `out[i]` = f and gradient at `(xs[i], ys[i], zs[i])`, the same bit for

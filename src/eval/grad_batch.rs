@@ -191,13 +191,8 @@ fn eval_chunk(tape: &Tape, regs: &mut [Lanes], inputs: [&[f64]; 3]) {
     let n = inputs[0].len();
     for op in tape.ops() {
         match *op {
-            Op::Const { out, value } => {
-                let o = &mut regs[out as usize];
-                o.v[..n].fill(value);
-                for d in &mut o.d {
-                    d[..n].fill(0.0);
-                }
-            }
+            Op::Const { out, value } => constant(regs, out, value, n),
+            Op::Param { out, index } => constant(regs, out, tape.params()[usize::from(index)].value, n),
             Op::Input { out, axis } => {
                 let o = &mut regs[out as usize];
                 o.v[..n].copy_from_slice(inputs[axis as usize]);
@@ -247,6 +242,16 @@ fn eval_chunk(tape: &Tape, regs: &mut [Lanes], inputs: [&[f64]; 3]) {
                 vector(regs, out, [x, y, z], n, |p| set.value_grad(p));
             }
         }
+    }
+}
+
+/// `o = value` with a zero gradient.
+#[inline(always)]
+fn constant(regs: &mut [Lanes], out: u16, value: f64, n: usize) {
+    let o = &mut regs[out as usize];
+    o.v[..n].fill(value);
+    for d in &mut o.d {
+        d[..n].fill(0.0);
     }
 }
 

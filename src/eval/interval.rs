@@ -4,7 +4,7 @@ use super::value::{run, TapeValue};
 use crate::blobs::BlobSet;
 use crate::interval::Interval;
 use crate::noise::Noise;
-use crate::tape::{BinaryOp, BlendOp, Tape, UnaryOp};
+use crate::tape::{BinaryOp, BlendOp, Tape, TapeParam, UnaryOp};
 
 /// Evaluates a tape over axis-aligned boxes.
 pub struct IntervalEval<'a> {
@@ -85,6 +85,9 @@ impl TapeValue for Interval {
     fn input(v: Interval, _axis: usize) -> Interval {
         v
     }
+    fn param(p: &TapeParam) -> Interval {
+        Interval::new(p.low, p.high)
+    }
     fn unary(self, op: UnaryOp) -> Interval {
         op.apply_interval(self)
     }
@@ -147,6 +150,9 @@ impl TapeValue for SoundInterval {
     }
     fn input(v: Interval, _axis: usize) -> SoundInterval {
         SoundInterval::of(v, true)
+    }
+    fn param(p: &TapeParam) -> SoundInterval {
+        SoundInterval::of(Interval::new(p.low, p.high), true)
     }
     fn unary(self, op: UnaryOp) -> SoundInterval {
         let makes_nan = match op {

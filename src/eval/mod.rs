@@ -28,4 +28,4 @@ pub use grad_batch::{eval_grads_with_registers, GradRegisters, BATCH};
 pub(crate) use interval::box_interval;
 pub use interval::{IntervalEval, SoundInterval};
 pub use point::PointEval;
-pub use value::{apply_op, run, run_lanes, TapeValue};
+pub use value::{apply_op, apply_op_with_params, run, run_lanes, run_with_params, TapeValue};

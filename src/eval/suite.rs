@@ -5,7 +5,7 @@
 use super::{
     eval_grads_with_registers, run, BatchEval, GradEval, GradRegisters, IntervalEval, PointEval, SoundInterval,
 };
-use crate::compile::compile_source;
+use crate::compile::{compile_source, compile_source_with, Inputs, RangeBound};
 use crate::interval::Interval;
 use crate::lipschitz::{global_bound, Jet, JetEval, Rng, SearchOptions};
 use crate::tape::{BinaryOp, Tape, UnaryOp};
@@ -585,6 +585,113 @@ fn an_interval_past_a_nan_is_not_sound() {
     assert!(v.sound && v.one_signed(), "{v:?}");
 }
 
+/// Files with ranged params, each param used in a different way.
+const RANGED: &[&str] = &[
+    "param r = 0.4 in [0.2, 0.8]; surface length(p) - r;",
+    "param k = 2 in [1, 3]; surface k * x + sin(k * y);",
+    "param k = 0.3 in [0.1, 0.5]; surface smin(length(p - [0.4, 0, 0]) - 0.5, box(p, [0.3, 0.6, 0.2]), k);",
+    "param w = 1 in [0.5, 1.5]; surface box(twist(p, w), [0.8, 1, 0.4]);",
+    "param s = 1 in [0.5, 2]; param h = 0.2 in [0, 0.4]; surface sin(x * s) / s + cylinder(p, h + 0.3, h + 0.5);",
+];
+
+/// The tape of `src` with each ranged param an op, the ranged params'
+/// names, and the settings of them to test at: the ends and middles of the
+/// ranges and random points of them.
+fn ranged(src: &str, rng: &mut Rng) -> (Tape, Vec<String>, Vec<Vec<f64>>) {
+    let s = compile_source(src).unwrap_or_else(|e| panic!("{src}: {e:?}"));
+    let names = s
+        .params
+        .iter()
+        .filter(|p| p.range.is_some())
+        .map(|p| p.name.clone())
+        .collect();
+    let RangeBound::Tape(tape) = s.range_bound else {
+        panic!("{src}: no tape over the ranges: {:?}", s.range_bound)
+    };
+    let mut settings = crate::lipschitz::param_settings(tape.params(), 0);
+    for _ in 0..4 {
+        settings.push(tape.params().iter().map(|p| p.at(rng.unit())).collect());
+    }
+    (tape, names, settings)
+}
+
+/// The param op in every evaluator: at a point, each reads the value (and
+/// the tape is f compiled at that value); over a box, intervals, sound
+/// intervals and jets hold f and its gradient at every value of the range.
+fn check_param_op(src: &str, rng: &mut Rng) {
+    let (tape, names, settings) = ranged(src, rng);
+    for values in settings {
+        let at = tape.with_param_values(&values);
+        check_evaluators(&at, rng);
+        let inputs = Inputs {
+            time: 0.0,
+            params: names.iter().cloned().zip(values.iter().copied()).collect(),
+        };
+        let compiled = compile_source_with(src, &inputs).expect("compiles at the value").tape;
+        let (mut a, mut b) = (PointEval::new(&at), PointEval::new(&compiled));
+        for _ in 0..200 {
+            let p = rng.point([-2.0; 3], [2.0; 3]);
+            let (u, v) = (a.eval(p), b.eval(p));
+            assert!(
+                (u - v).abs() <= 1e-12 * (1.0 + v.abs()),
+                "{src} {values:?} at {p:?}: {u} vs {v}"
+            );
+        }
+        check_ranges_hold(&tape, &at, rng, src);
+    }
+}
+
+/// `text` with each `x`, `y` or `z` that stands alone (not part of a name,
+/// nor a swizzle after a dot) replaced by `with(axis)`.
+fn substitute_axes(text: &str, with: impl Fn(char) -> String) -> String {
+    let chars: Vec<char> = text.chars().collect();
+    let part_of_name = |c: Option<&char>| c.is_some_and(|c| c.is_alphanumeric() || *c == '_' || *c == '.');
+    let mut out = String::new();
+    for (i, &c) in chars.iter().enumerate() {
+        let alone = !part_of_name(i.checked_sub(1).and_then(|j| chars.get(j))) && !part_of_name(chars.get(i + 1));
+        match c {
+            'x' | 'y' | 'z' if alone => out.push_str(&with(c)),
+            _ => out.push(c),
+        }
+    }
+    out
+}
+
+/// Intervals, sound intervals and jets of `tape` (its params over their
+/// ranges) hold f and its gradient of `at` (its params at one value).
+fn check_ranges_hold(tape: &Tape, at: &Tape, rng: &mut Rng, src: &str) {
+    let (mut iv, mut jets, mut g) = (IntervalEval::new(tape), JetEval::new(tape), GradEval::new(at));
+    for _ in 0..40 {
+        let (lo, hi) = box_of(rng);
+        let range = iv.eval(lo, hi);
+        let inputs = [0, 1, 2].map(|a| Interval::new(lo[a], hi[a]));
+        let sound: SoundInterval = run(tape, &mut Vec::new(), inputs, |_, _| {});
+        let jet = jets.eval(lo, hi).jet;
+        let centred = jets.eval_centred(lo, hi).jet;
+        for _ in 0..40 {
+            let r = g.eval(rng.point(lo, hi));
+            if !r.v.is_finite() {
+                continue;
+            }
+            for i in [range, sound.v, jet.v, centred.v] {
+                assert!(i.contains(r.v), "{src}: {} outside {i}", r.v);
+            }
+            for i in 0..3 {
+                assert!(jet.g[i].contains(r.d[i]), "{src}: d{i} {} outside {}", r.d[i], jet.g[i]);
+            }
+            assert!(r.norm() <= jet.k, "{src}: |grad| {} above {}", r.norm(), jet.k);
+        }
+    }
+}
+
+#[test]
+fn the_param_op_is_its_value_at_points_and_its_range_over_boxes() {
+    let mut rng = Rng::new(21);
+    for src in RANGED {
+        check_param_op(src, &mut rng);
+    }
+}
+
 /// Random expressions of x, y, z over every op the language lowers to.
 pub(crate) fn expr() -> impl Strategy<Value = String> {
     let leaf = prop_oneof![
@@ -748,6 +855,25 @@ proptest! {
         check_grad_batch_equals_point(&tape, &mut rng);
         check_interval_and_jet(&tape, &mut rng);
         check_bound_covers_gradients(&tape, &mut rng, &text);
+    }
+
+    #[test]
+    fn random_expressions_of_a_ranged_param_agree_across_evaluators(e in expr(), seed in 0u64..1000) {
+        // The param scales y and shifts z, so it reaches every op of e.
+        let body = substitute_axes(&e, |c| match c {
+            'y' => "(y * a)".to_string(),
+            'z' => "(z + a)".to_string(),
+            c => c.to_string(),
+        });
+        let src = format!("param a = 1 in [0.5, 1.5]; surface {body};");
+        let mut rng = Rng::new(seed);
+        let (tape, _, settings) = ranged(&src, &mut rng);
+        for values in settings.iter().take(3) {
+            let at = tape.with_param_values(values);
+            check_batch_equals_point(&at, &mut rng, 40);
+            check_grad_batch_equals_point(&at, &mut rng);
+            check_ranges_hold(&tape, &at, &mut rng, &src);
+        }
     }
 
     #[test]

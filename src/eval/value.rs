@@ -8,7 +8,7 @@
 
 use crate::blobs::BlobSet;
 use crate::noise::Noise;
-use crate::tape::{box_distance, BinaryOp, BlendOp, Op, Tape, UnaryOp};
+use crate::tape::{box_distance, BinaryOp, BlendOp, Op, Tape, TapeParam, UnaryOp};
 
 /// A number type the tape can be evaluated in.
 pub trait TapeValue: Copy {
@@ -18,6 +18,9 @@ pub trait TapeValue: Copy {
     fn constant(v: f64) -> Self;
     /// The input along `axis` (0, 1, 2) with value `v`.
     fn input(v: Self::Input, axis: usize) -> Self;
+    /// A param: a number type of points takes its value, one of boxes its
+    /// range, and either has a zero gradient (it does not vary with x, y, z).
+    fn param(p: &TapeParam) -> Self;
     /// `op(self)`.
     fn unary(self, op: UnaryOp) -> Self;
     /// `op(self, b)`.
@@ -43,11 +46,19 @@ pub trait TapeValue: Copy {
     fn box_sdf(h: [f64; 3], args: [Self; 3]) -> Self;
 }
 
-/// The value of `op` (an op of `tape`), reading registers through `reg`.
+/// The value of `op` (an op of `tape`), reading registers through `reg`
+/// and its params from `params` (the tape's own, or a part of their ranges).
 #[inline(always)]
-fn apply<T: TapeValue>(tape: &Tape, op: &Op, inputs: &[T::Input; 3], reg: impl Fn(u16) -> T) -> T {
+fn apply<T: TapeValue>(
+    tape: &Tape,
+    op: &Op,
+    inputs: &[T::Input; 3],
+    params: &[TapeParam],
+    reg: impl Fn(u16) -> T,
+) -> T {
     match *op {
         Op::Const { value, .. } => T::constant(value),
+        Op::Param { index, .. } => T::param(&params[usize::from(index)]),
         Op::Input { axis, .. } => T::input(inputs[axis as usize], axis as usize),
         Op::Unary { op, a, .. } => reg(a).unary(op),
         Op::Binary { op, a, b, .. } => reg(a).binary(op, reg(b)),
@@ -66,22 +77,42 @@ fn apply<T: TapeValue>(tape: &Tape, op: &Op, inputs: &[T::Input; 3], reg: impl F
 /// looks at an op's inputs before the op writes its output).
 #[inline(always)]
 pub fn apply_op<T: TapeValue>(tape: &Tape, op: &Op, inputs: &[T::Input; 3], regs: &[T]) -> T {
-    apply(tape, op, inputs, |a| regs[usize::from(a)])
+    apply(tape, op, inputs, tape.params(), |a| regs[usize::from(a)])
+}
+
+/// [`apply_op`] with the tape's params replaced by `params` (one for each).
+#[inline(always)]
+pub fn apply_op_with_params<T: TapeValue>(
+    tape: &Tape,
+    op: &Op,
+    inputs: &[T::Input; 3],
+    params: &[TapeParam],
+    regs: &[T],
+) -> T {
+    apply(tape, op, inputs, params, |a| regs[usize::from(a)])
 }
 
 /// Runs `tape` on `inputs` in the register file `regs` (grown as needed),
 /// calling `inspect(i, value)` after op `i`; returns the output.
-pub fn run<T: TapeValue>(
+pub fn run<T: TapeValue>(tape: &Tape, regs: &mut Vec<T>, inputs: [T::Input; 3], inspect: impl FnMut(usize, &T)) -> T {
+    run_with_params(tape, regs, inputs, tape.params(), inspect)
+}
+
+/// [`run`] with the tape's params replaced by `params` (one for each): the
+/// bound search runs a tape over parts of the params' ranges.
+pub fn run_with_params<T: TapeValue>(
     tape: &Tape,
     regs: &mut Vec<T>,
     inputs: [T::Input; 3],
+    params: &[TapeParam],
     mut inspect: impl FnMut(usize, &T),
 ) -> T {
+    assert_eq!(params.len(), tape.params().len(), "one for each param");
     if regs.len() < tape.registers() {
         regs.resize(tape.registers(), T::constant(0.0));
     }
     for (i, op) in tape.ops().iter().enumerate() {
-        let v = apply(tape, op, &inputs, |a| regs[a as usize]);
+        let v = apply(tape, op, &inputs, params, |a| regs[a as usize]);
         inspect(i, &v);
         regs[op.out() as usize] = v;
     }
@@ -103,7 +134,7 @@ pub fn run_lanes<T: TapeValue>(tape: &Tape, regs: &mut Vec<T>, inputs: &[[T::Inp
         let o = op.out() as usize * lanes;
         // Lane l reads and writes only lane l, so an op may overwrite its operand.
         for (l, input) in inputs.iter().enumerate() {
-            let v = apply(tape, op, input, |a| regs[a as usize * lanes + l]);
+            let v = apply(tape, op, input, tape.params(), |a| regs[a as usize * lanes + l]);
             regs[o + l] = v;
         }
     }
@@ -118,6 +149,9 @@ impl TapeValue for f64 {
     }
     fn input(v: f64, _axis: usize) -> f64 {
         v
+    }
+    fn param(p: &TapeParam) -> f64 {
+        p.value
     }
     fn unary(self, op: UnaryOp) -> f64 {
         op.apply(self)

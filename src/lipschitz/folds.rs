@@ -13,9 +13,9 @@
 //! which hold the side's; the box's bound is the largest of those.
 
 use super::jet::{fold_gradient, Jet};
-use crate::eval::apply_op;
+use crate::eval::apply_op_with_params;
 use crate::interval::Interval;
-use crate::tape::{BinaryOp, Op, Tape};
+use crate::tape::{BinaryOp, Op, Tape, TapeParam};
 
 /// Most combinations of half-wedges a box is bounded over: beyond, (near
 /// an axis, where all the wedges meet), the hull stands.
@@ -63,14 +63,28 @@ pub fn has_folds(tape: &Tape) -> bool {
     })
 }
 
-/// The jet of f over the box `inputs` (`inspect` called after each op, as
-/// [`crate::eval::run`] does), its slope bound lowered where the box
-/// crosses faces of polar folds.
-pub fn eval(tape: &Tape, regs: &mut Vec<Jet>, inputs: [Interval; 3], inspect: &mut dyn FnMut(usize, &Jet)) -> Jet {
+/// The jet of f over the box `inputs` and the ranges of `params`
+/// (`inspect` called after each op, as [`crate::eval::run`] does), its
+/// slope bound lowered where the box crosses faces of polar folds.
+pub fn eval(
+    tape: &Tape,
+    regs: &mut Vec<Jet>,
+    inputs: [Interval; 3],
+    params: &[TapeParam],
+    inspect: &mut dyn FnMut(usize, &Jet),
+) -> Jet {
     let mut folds = Vec::new();
-    let mut jet = run(tape, regs, inputs, Folds::Find(&mut folds), inspect);
-    lower(&mut jet, tape, regs, inputs, &folds);
+    let over = Over { inputs, params };
+    let mut jet = run(tape, regs, over, Folds::Find(&mut folds), inspect);
+    lower(&mut jet, tape, regs, over, &folds);
     jet
+}
+
+/// What a run is over: a box, and the ranges of the tape's params.
+#[derive(Clone, Copy)]
+struct Over<'a> {
+    inputs: [Interval; 3],
+    params: &'a [TapeParam],
 }
 
 /// Lowers the slope bound of `jet`, f's jet over the box `inputs` computed
@@ -78,14 +92,18 @@ pub fn eval(tape: &Tape, regs: &mut Vec<Jet>, inputs: [Interval; 3], inspect: &m
 /// polar folds: the same as [`eval`]'s.
 pub fn lower_at_folds(tape: &Tape, regs: &mut Vec<Jet>, inputs: [Interval; 3], jet: &mut Jet) {
     let mut folds = Vec::new();
-    run(tape, regs, inputs, Folds::Find(&mut folds), &mut |_, _| {});
-    lower(jet, tape, regs, inputs, &folds);
+    let over = Over {
+        inputs,
+        params: tape.params(),
+    };
+    run(tape, regs, over, Folds::Find(&mut folds), &mut |_, _| {});
+    lower(jet, tape, regs, over, &folds);
 }
 
 /// Lowers `jet.k` to the largest slope bound over the combinations of the
 /// half-wedges of `folds` (the folds the box crosses faces of); unchanged
 /// where it crosses none, or too many.
-fn lower(jet: &mut Jet, tape: &Tape, regs: &mut Vec<Jet>, inputs: [Interval; 3], folds: &[Fold]) {
+fn lower(jet: &mut Jet, tape: &Tape, regs: &mut Vec<Jet>, over: Over, folds: &[Fold]) {
     let Some(combos) = folds.iter().try_fold(1usize, |n, f| n.checked_mul(f.count)) else {
         return;
     };
@@ -94,7 +112,7 @@ fn lower(jet: &mut Jet, tape: &Tape, regs: &mut Vec<Jet>, inputs: [Interval; 3],
     }
     let mut worst = 0.0f64;
     for combo in 0..combos {
-        let k = run(tape, regs, inputs, Folds::Hold(folds, combo), &mut |_, _| {}).k;
+        let k = run(tape, regs, over, Folds::Hold(folds, combo), &mut |_, _| {}).k;
         if k.is_nan() {
             return;
         }
@@ -112,17 +130,12 @@ enum Folds<'a> {
     Hold(&'a [Fold], usize),
 }
 
-/// The tape's jet over the box, `inspect` called after each op.
-fn run(
-    tape: &Tape,
-    regs: &mut Vec<Jet>,
-    inputs: [Interval; 3],
-    mut folds: Folds,
-    inspect: &mut dyn FnMut(usize, &Jet),
-) -> Jet {
+/// The tape's jet over the box and ranges of `over`, `inspect` called
+/// after each op.
+fn run(tape: &Tape, regs: &mut Vec<Jet>, over: Over, mut folds: Folds, inspect: &mut dyn FnMut(usize, &Jet)) -> Jet {
     regs.resize(tape.registers(), Jet::default());
     for (i, op) in tape.ops().iter().enumerate() {
-        let mut jet = apply_op(tape, op, &inputs, regs);
+        let mut jet = apply_op_with_params(tape, op, &over.inputs, over.params, regs);
         if let Op::Binary {
             op: op @ (BinaryOp::PolarX(n) | BinaryOp::PolarZ(n)),
             a,
@@ -202,7 +215,11 @@ mod tests {
                 let (lo, hi) = (c.map(|v| v - r), c.map(|v| v + r));
                 let k = jets.eval(lo, hi).jet.k;
                 let boxed = [0, 1, 2].map(|i| Interval::new(lo[i], hi[i]));
-                let plain = run(&t, &mut Vec::new(), boxed, Folds::Find(&mut Vec::new()), &mut |_, _| {}).k;
+                let over = Over {
+                    inputs: boxed,
+                    params: &[],
+                };
+                let plain = run(&t, &mut Vec::new(), over, Folds::Find(&mut Vec::new()), &mut |_, _| {}).k;
                 tighter += usize::from(k < plain * 0.99);
                 for _ in 0..64 {
                     let norm = grads.eval(rng.point(lo, hi)).norm();

@@ -19,11 +19,11 @@
 
 use super::norm::{norm_max, norm_up, spectral_norm_bound, up, SQUARES_SAFE};
 use crate::blobs::BlobSet;
-use crate::eval::{run, run_lanes, IntervalEval, PointEval, TapeValue};
+use crate::eval::{run_lanes, run_with_params, IntervalEval, PointEval, TapeValue};
 use crate::interval::Interval;
 use crate::noise::Noise;
 use crate::noise::NOISE_LIPSCHITZ;
-use crate::tape::{BinaryOp, BlendOp, Tape, UnaryOp};
+use crate::tape::{BinaryOp, BlendOp, Tape, TapeParam, UnaryOp};
 
 /// Value enclosure, gradient enclosure and gradient-norm bound over a box.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -624,6 +624,15 @@ impl TapeValue for Jet {
     fn input(v: Interval, axis: usize) -> Jet {
         Jet::input(v, axis)
     }
+    /// Its range, with no slope in x, y or z: the rules that need an
+    /// operand constant in the point (a period, a divisor) take its range.
+    fn param(p: &TapeParam) -> Jet {
+        Jet {
+            v: Interval::new(p.low, p.high),
+            g: [ZERO; 3],
+            k: 0.0,
+        }
+    }
     fn unary(self, op: UnaryOp) -> Jet {
         Jet::unary(self, op).finite_or_unbounded()
     }
@@ -710,6 +719,12 @@ impl<'a> JetEval<'a> {
     /// The jet of f over the box `[lo, hi]`; where the box crosses faces
     /// of polar folds, its slope bound is the largest over the sides.
     pub fn eval(&mut self, lo: [f64; 3], hi: [f64; 3]) -> BoxBound {
+        self.eval_with_params(lo, hi, self.tape.params())
+    }
+
+    /// [`eval`](Self::eval) over the ranges of `params` (one for each of
+    /// the tape's) instead of the tape's own: the bound search splits them.
+    pub fn eval_with_params(&mut self, lo: [f64; 3], hi: [f64; 3], params: &[TapeParam]) -> BoxBound {
         let mut culprit = None;
         let inputs = [0, 1, 2].map(|i| Interval::new(lo[i], hi[i]));
         let mut inspect = |i, j: &Jet| {
@@ -718,9 +733,9 @@ impl<'a> JetEval<'a> {
             }
         };
         let jet = if self.folds {
-            super::folds::eval(self.tape, &mut self.regs, inputs, &mut inspect)
+            super::folds::eval(self.tape, &mut self.regs, inputs, params, &mut inspect)
         } else {
-            run(self.tape, &mut self.regs, inputs, &mut inspect)
+            run_with_params(self.tape, &mut self.regs, inputs, params, &mut inspect)
         };
         BoxBound { jet, culprit }
     }

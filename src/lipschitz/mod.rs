@@ -17,7 +17,7 @@ mod sample;
 mod search;
 
 pub use jet::{BoxBound, Jet, JetEval, JetLanes};
-pub use sample::{empirical_max, sample_gradients, GradientSample, Rng, SAMPLES};
+pub use sample::{empirical_max, param_settings, sample_gradients, GradientSample, Rng, SAMPLES};
 pub use search::{global_bound, Bound, SearchOptions, STALL_FROM};
 
 use crate::tape::Tape;

@@ -2,7 +2,7 @@
 //! bound of the true maximum, used to judge (never to make) a bound.
 
 use crate::eval::{eval_grads_with_registers, Grad, GradRegisters};
-use crate::tape::Tape;
+use crate::tape::{Tape, TapeParam};
 use rayon::prelude::*;
 
 /// A small deterministic generator (SplitMix64), so reports are repeatable.
@@ -33,6 +33,23 @@ impl Rng {
     pub fn point(&mut self, lo: [f64; 3], hi: [f64; 3]) -> [f64; 3] {
         [0, 1, 2].map(|i| lo[i] + (hi[i] - lo[i]) * self.unit())
     }
+}
+
+/// Values of `params` to sample gradients at, one value per param in
+/// each setting: all at their low ends, all at their middles, all at their
+/// high ends, then `mixed` settings of random points of each range (a fixed
+/// seed). Fixed points of the ranges, not the compiled values, so what is
+/// found is the same whatever values are given.
+pub fn param_settings(params: &[TapeParam], mixed: usize) -> Vec<Vec<f64>> {
+    let mut rng = Rng::new(1);
+    let mut settings: Vec<Vec<f64>> = [0.0, 0.5, 1.0]
+        .iter()
+        .map(|&t| params.iter().map(|p| p.at(t)).collect())
+        .collect();
+    for _ in 0..mixed {
+        settings.push(params.iter().map(|p| p.at(rng.unit())).collect());
+    }
+    settings
 }
 
 /// The |grad f| a sample counts: 0 where f or it is NaN or infinite (f is

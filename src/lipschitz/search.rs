@@ -3,7 +3,7 @@
 use super::jet::JetEval;
 use crate::eval::GradEval;
 use crate::lang::Span;
-use crate::tape::Tape;
+use crate::tape::{Tape, TapeParam};
 use rayon::prelude::*;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -86,13 +86,22 @@ impl Bound {
     }
 }
 
-#[derive(Clone, Copy, Debug)]
+/// A part of the box and of the params' ranges, and its jet bound.
+#[derive(Clone, Debug)]
 struct Cell {
     upper: f64,
-    lo: [f64; 3],
-    hi: [f64; 3],
+    piece: Piece,
     depth: u32,
     culprit: Option<usize>,
+}
+
+/// A box, and a part of each param's range (valued at its middle, where
+/// the cell's gradient is sampled).
+#[derive(Clone, Debug)]
+struct Piece {
+    lo: [f64; 3],
+    hi: [f64; 3],
+    params: Box<[TapeParam]>,
 }
 
 impl PartialEq for Cell {
@@ -112,43 +121,67 @@ impl Ord for Cell {
     }
 }
 
-/// Splits a cell in two along each used axis.
-fn children(c: &Cell, axes: [bool; 3]) -> Vec<([f64; 3], [f64; 3])> {
-    let mut out = vec![(c.lo, c.hi)];
-    for a in 0..3 {
-        if !axes[a] {
-            continue;
-        }
+/// The part `low..high` of a param's range, valued at its middle.
+fn param_part(low: f64, high: f64) -> TapeParam {
+    TapeParam {
+        value: 0.5 * (low + high),
+        low,
+        high,
+    }
+}
+
+/// Splits a piece at `depth` in two along each used axis and along one of
+/// its params, each in turn by depth: a bound over a whole range suffers
+/// from the dependency problem (`sin(s x) / s` has slopes up to the range's
+/// ratio of ends), which narrower parts of it shrink.
+fn children(piece: &Piece, depth: u32, axes: [bool; 3]) -> Vec<Piece> {
+    let mut out = vec![piece.clone()];
+    for a in (0..3).filter(|&a| axes[a]) {
         let mut next = Vec::with_capacity(out.len() * 2);
-        for (lo, hi) in out {
-            let mid = 0.5 * (lo[a] + hi[a]);
-            let mut h1 = hi;
-            h1[a] = mid;
-            let mut l2 = lo;
-            l2[a] = mid;
-            next.push((lo, h1));
-            next.push((l2, hi));
+        for p in out {
+            let mid = 0.5 * (p.lo[a] + p.hi[a]);
+            let (mut low, mut high) = (p.clone(), p);
+            low.hi[a] = mid;
+            high.lo[a] = mid;
+            next.push(low);
+            next.push(high);
         }
         out = next;
     }
-    out
+    if piece.params.is_empty() {
+        return out;
+    }
+    let j = depth as usize % piece.params.len();
+    let q = piece.params[j];
+    if q.low >= q.high {
+        return out;
+    }
+    let mid = 0.5 * (q.low + q.high);
+    out.into_iter()
+        .flat_map(|p| {
+            let (mut low, mut high) = (p.clone(), p);
+            low.params[j] = param_part(q.low, mid);
+            high.params[j] = param_part(mid, q.high);
+            [low, high]
+        })
+        .collect()
 }
 
-/// Evaluates cells in parallel: their jet bound and the gradient at their centre.
-fn evaluate(tape: &Tape, boxes: &[([f64; 3], [f64; 3], u32)]) -> Vec<(Cell, f64)> {
-    boxes
-        .par_iter()
+/// Evaluates pieces at `depth` in parallel: their jet bound and the
+/// gradient at their centre (in the box and in the params' ranges).
+fn evaluate(tape: &Tape, pieces: Vec<(Piece, u32)>) -> Vec<(Cell, f64)> {
+    pieces
+        .into_par_iter()
         .map_init(
             || (JetEval::new(tape), GradEval::new(tape)),
-            |(jets, grads), &(lo, hi, depth)| {
-                let b = jets.eval(lo, hi);
-                let centre = [0, 1, 2].map(|i| 0.5 * (lo[i] + hi[i]));
-                let g = super::sample::sample_norm(&grads.eval(centre));
+            |(jets, grads), (piece, depth)| {
+                let b = jets.eval_with_params(piece.lo, piece.hi, &piece.params);
+                let centre = [0, 1, 2].map(|i| 0.5 * (piece.lo[i] + piece.hi[i]));
+                let g = super::sample::sample_norm(&grads.eval_with_params(centre, &piece.params));
                 let upper = if b.jet.k.is_nan() { f64::INFINITY } else { b.jet.k };
                 let cell = Cell {
                     upper,
-                    lo,
-                    hi,
+                    piece,
                     depth,
                     culprit: b.culprit,
                 };
@@ -166,23 +199,13 @@ pub fn global_bound(tape: &Tape, lo: [f64; 3], hi: [f64; 3], opts: SearchOptions
     let mut heap = BinaryHeap::new();
     let mut sampled: f64 = 0.0;
     let mut cells = 0;
-    let root = Cell {
-        upper: f64::INFINITY,
-        lo,
-        hi,
-        depth: 0,
-        culprit: None,
-    };
+    let params = tape.params().iter().map(|p| param_part(p.low, p.high)).collect();
     // Start from a few levels of subdivision so the first batch is parallel.
-    let mut first = vec![(lo, hi)];
-    for _ in 0..2 {
-        first = first
-            .iter()
-            .flat_map(|&(l, h)| children(&Cell { lo: l, hi: h, ..root }, axes))
-            .collect();
+    let mut first = vec![Piece { lo, hi, params }];
+    for depth in 0..2 {
+        first = first.iter().flat_map(|p| children(p, depth, axes)).collect();
     }
-    let first: Vec<_> = first.into_iter().map(|(l, h)| (l, h, 2)).collect();
-    for (c, g) in evaluate(tape, &first) {
+    for (c, g) in evaluate(tape, first.into_iter().map(|p| (p, 2)).collect()) {
         sampled = sampled.max(g);
         heap.push(c);
         cells += 1;
@@ -190,11 +213,12 @@ pub fn global_bound(tape: &Tape, lo: [f64; 3], hi: [f64; 3], opts: SearchOptions
     let cost = JetEval::cost(tape);
     // The cells and the bound when the stall rule last looked.
     let mut checkpoint: Option<(usize, f64)> = None;
-    while let Some(top) = heap.peek().copied() {
+    while let Some(top) = heap.peek().cloned() {
         let done = top.upper <= sampled * opts.tolerance;
         let unbounded = !top.upper.is_finite() && top.depth >= opts.max_unbounded_depth;
         // A cell too small to split in floating point cannot be improved.
-        let too_small = (0..3).any(|i| axes[i] && top.hi[i] - top.lo[i] <= 1e-9 * (hi[i] - lo[i]));
+        let (top_lo, top_hi) = (top.piece.lo, top.piece.hi);
+        let too_small = (0..3).any(|i| axes[i] && top_hi[i] - top_lo[i] <= 1e-9 * (hi[i] - lo[i]));
         let mut stalled = false;
         if let Some(factor) = opts.stall.filter(|_| cells >= STALL_FROM && top.upper.is_finite()) {
             match checkpoint {
@@ -224,17 +248,18 @@ pub fn global_bound(tape: &Tape, lo: [f64; 3], hi: [f64; 3], opts: SearchOptions
             };
         }
         // Split the worst few cells at once, evaluating their children in parallel.
-        let mut boxes = Vec::new();
-        while boxes.len() < SPLIT_BATCH {
+        let mut pieces = Vec::new();
+        while pieces.len() < SPLIT_BATCH {
             match heap.peek() {
                 Some(c) if c.upper > sampled * opts.tolerance => {
                     let c = heap.pop().expect("peeked");
-                    boxes.extend(children(&c, axes).into_iter().map(|(l, h)| (l, h, c.depth + 1)));
+                    let depth = c.depth + 1;
+                    pieces.extend(children(&c.piece, c.depth, axes).into_iter().map(|p| (p, depth)));
                 }
                 _ => break,
             }
         }
-        for (c, g) in evaluate(tape, &boxes) {
+        for (c, g) in evaluate(tape, pieces) {
             sampled = sampled.max(g);
             heap.push(c);
             cells += 1;
@@ -267,6 +292,80 @@ mod tests {
             ..SearchOptions::default()
         };
         global_bound(&s.tape, s.bounds.lo, s.bounds.hi, opts)
+    }
+
+    /// Files with one ranged param: in a norm's offset, in a product and a
+    /// sine, as a blend width, as a twist rate, in a divisor.
+    const RANGED: &[(&str, f64, f64)] = &[
+        ("param q = 0.4 in [0.2, 0.8]; surface length(p) - q;", 0.2, 0.8),
+        ("param q = 2 in [1, 3]; surface q * x + sin(q * y);", 1.0, 3.0),
+        (
+            "param q = 0.3 in [0.1, 0.5]; surface smin(length(p - [0.5, 0, 0]) - 0.6, box(p + [0.4, 0, 0], [0.5, 0.4, 0.3]), q);",
+            0.1,
+            0.5,
+        ),
+        (
+            "param q = 1 in [0.5, 1.5]; bounds [-1.5, -1.5, -1.5] .. [1.5, 1.5, 1.5]; surface box(twist(p, q), [0.8, 1, 0.4]);",
+            0.5,
+            1.5,
+        ),
+        ("param q = 1 in [0.5, 2]; surface sin(x * q) / q + y / (q + 1);", 0.5, 2.0),
+    ];
+
+    fn at(src: &str, q: f64) -> crate::compile::Surface {
+        let inputs = crate::compile::Inputs {
+            time: 0.0,
+            params: vec![("q".to_string(), q)],
+        };
+        crate::compile::compile_source_with(src, &inputs).expect("compiles")
+    }
+
+    fn range_bound(src: &str, q: f64) -> Bound {
+        let opts = SearchOptions {
+            max_cells: 60_000,
+            time_limit: Duration::from_secs(60),
+            ..SearchOptions::default()
+        };
+        at(src, q).automatic_bound(opts)
+    }
+
+    #[test]
+    fn a_bound_over_a_range_holds_the_gradients_at_every_value_of_it() {
+        let mut rng = super::super::Rng::new(5);
+        for &(src, low, high) in RANGED {
+            let b = range_bound(src, low);
+            let l = b.value.expect("bounded");
+            // The same bound whatever value the file is compiled at.
+            for q in [high, 0.5 * (low + high)] {
+                assert_eq!(range_bound(src, q).value, b.value, "{src} at {q}");
+            }
+            for seed in 0..24 {
+                let q = low + (high - low) * rng.unit();
+                let s = at(src, q);
+                let g = super::super::sample_gradients(&s.tape, s.bounds.lo, s.bounds.hi, 2000, seed).max;
+                assert!(
+                    !super::super::below(l, g),
+                    "{src}: |grad| {g} at q = {q} above the bound {l}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_bound_over_a_range_is_tight_where_the_slope_grows_with_the_param() {
+        let close = |src: &str, want: f64| {
+            let l = range_bound(src, 1.5).value.expect("bounded");
+            assert!((l - want).abs() <= 1e-9 * want, "{src}: {l} against {want}");
+        };
+        close("param q = 2 in [1, 3]; surface q * x;", 3.0);
+        close("param q = 2 in [1, 3]; surface length(p) - q;", 1.0);
+        close("param q = 2 in [1, 3]; surface (length(p) - 1) / q;", 1.0);
+        // Split over the range, a divisor's dependency problem shrinks:
+        // |grad| is at most hypot(cos(q x), 1), where the whole range at
+        // once would bound `q / q` by the ratio of its ends.
+        let src = "param q = 1 in [0.5, 2]; surface sin(x * q) / q + y;";
+        let l = range_bound(src, 1.0).value.expect("bounded");
+        assert!(l <= 1.02 * 2f64.sqrt(), "{l}");
     }
 
     #[test]

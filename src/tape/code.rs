@@ -2,7 +2,7 @@
 //! and operand order, so that an op costs one dispatch (an [`Op`] takes two
 //! or three: its kind, its operation, the side of its constant).
 
-use super::{BinaryOp, BlendOp, Op, Reg, UnaryOp};
+use super::{BinaryOp, BlendOp, Op, Reg, TapeParam, UnaryOp};
 
 /// What an [`Instr`] computes; `a`, `b`, `c` are its register operands,
 /// `imm` its constant. The common operations have opcodes of their own, the
@@ -95,8 +95,9 @@ pub struct Instr {
 }
 
 impl Instr {
-    /// The instruction of `op`.
-    pub fn of(op: &Op) -> Instr {
+    /// The instruction of `op`, an op of a tape whose params are `params`:
+    /// a param is its value, as at every point.
+    pub fn of(op: &Op, params: &[TapeParam]) -> Instr {
         let mut i = Instr {
             code: Code::Const,
             out: op.out(),
@@ -107,6 +108,7 @@ impl Instr {
         };
         match *op {
             Op::Const { value, .. } => i.imm = value,
+            Op::Param { index, .. } => i.imm = params[usize::from(index)].value,
             Op::Input { axis, .. } => i.code = [Code::X, Code::Y, Code::Z][usize::from(axis)],
             Op::Unary { op, a, .. } => (i.code, i.a) = (unary(op), a),
             Op::Binary { op, a, b, .. } => (i.code, i.a, i.b) = (binary(op), a, b),
@@ -184,9 +186,9 @@ mod tests {
             a: 1,
             imm: 0.5,
         };
-        assert_eq!(Instr::of(&op(true)).code, Code::ImmSub);
-        assert_eq!(Instr::of(&op(false)).code, Code::SubImm);
-        let i = Instr::of(&op(true));
+        assert_eq!(Instr::of(&op(true), &[]).code, Code::ImmSub);
+        assert_eq!(Instr::of(&op(false), &[]).code, Code::SubImm);
+        let i = Instr::of(&op(true), &[]);
         assert_eq!((i.out, i.a, i.imm), (2, 1, 0.5));
     }
 }

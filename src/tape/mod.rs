@@ -21,6 +21,27 @@ use crate::noise::Noise;
 use std::fmt::Write as _;
 use std::sync::Arc;
 
+/// A `param` with a range as a tape reads it ([`Op::Param`]): the point
+/// evaluators read its value, the interval evaluators and jets its range. So
+/// a box's enclosures and bounds hold for every value in the range, and a
+/// point's value is f at the compiled value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TapeParam {
+    /// The value at a point.
+    pub value: f64,
+    /// The range's low end.
+    pub low: f64,
+    /// The range's high end.
+    pub high: f64,
+}
+
+impl TapeParam {
+    /// The point of the range a fraction `t` of the way from low to high.
+    pub fn at(&self, t: f64) -> f64 {
+        (self.low + t * (self.high - self.low)).clamp(self.low, self.high)
+    }
+}
+
 /// A compiled function of (x, y, z).
 #[derive(Clone, Debug)]
 pub struct Tape {
@@ -34,54 +55,88 @@ pub struct Tape {
     noises: Arc<[Noise]>,
     blob_sets: Arc<[BlobSet]>,
     boxes: Arc<[[f64; 3]]>,
+    params: Arc<[TapeParam]>,
+}
+
+/// What ops index besides registers, shared by a tape and the tapes pruned
+/// from it.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Tables {
+    /// The noise functions of [`Op::Noise`].
+    pub noises: Vec<Noise>,
+    /// The blob sets of [`Op::Blobs`].
+    pub blob_sets: Vec<BlobSet>,
+    /// The half extents of [`Op::Box`].
+    pub boxes: Vec<[f64; 3]>,
+    /// The params of [`Op::Param`].
+    pub params: Vec<TapeParam>,
 }
 
 impl Tape {
     /// Assembles a tape; `spans[i]` is the source text op `i` came from.
     /// The last op's register is the output. Callers (the scheduler) ensure
     /// every register is written before it is read.
-    pub(crate) fn new(
-        ops: Vec<Op>,
-        spans: Vec<Span>,
-        registers: usize,
-        noises: Vec<Noise>,
-        blob_sets: Vec<BlobSet>,
-        boxes: Vec<[f64; 3]>,
-    ) -> Tape {
-        Tape::assemble(ops, spans, registers, noises.into(), blob_sets.into(), boxes.into())
+    pub(crate) fn new(ops: Vec<Op>, spans: Vec<Span>, registers: usize, tables: Tables) -> Tape {
+        assert!(!ops.is_empty(), "a tape has at least one op");
+        assert_eq!(ops.len(), spans.len());
+        let params: Arc<[TapeParam]> = tables.params.into();
+        Tape {
+            output: ops[ops.len() - 1].out(),
+            code: ops.iter().map(|op| Instr::of(op, &params)).collect(),
+            ops,
+            spans,
+            registers,
+            noises: tables.noises.into(),
+            blob_sets: tables.blob_sets.into(),
+            boxes: tables.boxes.into(),
+            params,
+        }
     }
 
-    /// Another tape over the same noises, blob sets and boxes (shared, not
-    /// copied): what pruning builds. Same contract as [`Tape::new`].
+    /// Another tape over the same noises, blob sets, boxes and params
+    /// (shared, not copied): what pruning builds. Same contract as
+    /// [`Tape::new`].
     pub(crate) fn with_ops(&self, ops: Vec<Op>, spans: Vec<Span>, registers: usize) -> Tape {
-        let (noises, blob_sets, boxes) = (&self.noises, &self.blob_sets, &self.boxes);
-        Tape::assemble(ops, spans, registers, noises.clone(), blob_sets.clone(), boxes.clone())
-    }
-
-    fn assemble(
-        ops: Vec<Op>,
-        spans: Vec<Span>,
-        registers: usize,
-        noises: Arc<[Noise]>,
-        blob_sets: Arc<[BlobSet]>,
-        boxes: Arc<[[f64; 3]]>,
-    ) -> Tape {
         assert!(!ops.is_empty(), "a tape has at least one op");
         assert_eq!(ops.len(), spans.len());
         Tape {
             output: ops[ops.len() - 1].out(),
-            code: ops.iter().map(Instr::of).collect(),
+            code: ops.iter().map(|op| Instr::of(op, &self.params)).collect(),
             ops,
             spans,
             registers,
-            noises,
-            blob_sets,
-            boxes,
+            noises: self.noises.clone(),
+            blob_sets: self.blob_sets.clone(),
+            boxes: self.boxes.clone(),
+            params: self.params.clone(),
+        }
+    }
+
+    /// The same tape with param `i` valued `values[i]` at points (its
+    /// range unchanged): f at other values of the params, for sampling.
+    pub fn with_param_values(&self, values: &[f64]) -> Tape {
+        assert_eq!(values.len(), self.params.len(), "one value per param");
+        let params: Arc<[TapeParam]> = self
+            .params
+            .iter()
+            .zip(values)
+            .map(|(p, &value)| TapeParam { value, ..*p })
+            .collect();
+        Tape {
+            ops: self.ops.clone(),
+            code: self.ops.iter().map(|op| Instr::of(op, &params)).collect(),
+            spans: self.spans.clone(),
+            registers: self.registers,
+            output: self.output,
+            noises: self.noises.clone(),
+            blob_sets: self.blob_sets.clone(),
+            boxes: self.boxes.clone(),
+            params,
         }
     }
 
     /// A hash of the ops (and so of the function the tape computes, given
-    /// the noises, blob sets and boxes it shares): tapes with equal ops have
+    /// the noises, blob sets, boxes and params it shares): tapes with equal ops have
     /// equal fingerprints.
     pub fn fingerprint(&self) -> u64 {
         use std::hash::Hasher;
@@ -154,6 +209,12 @@ impl Tape {
         &self.boxes
     }
 
+    /// The params that `Op::Param` indexes: none unless the tape was
+    /// compiled for a bound over the params' ranges.
+    pub fn params(&self) -> &[TapeParam] {
+        &self.params
+    }
+
     /// A readable listing: one op a line, then the op and register counts.
     pub fn disassemble(&self) -> String {
         let mut s = String::new();
@@ -162,6 +223,9 @@ impl Tape {
         }
         for (i, h) in self.boxes.iter().enumerate() {
             let _ = writeln!(s, "# box#{i}: half extents {h:?}");
+        }
+        for (i, p) in self.params.iter().enumerate() {
+            let _ = writeln!(s, "# param#{i}: {} in [{}, {}]", p.value, p.low, p.high);
         }
         for (i, b) in self.blob_sets.iter().enumerate() {
             let _ = writeln!(s, "# blobs#{i}: {} {} blobs", b.len(), b.kernel().name());

@@ -110,6 +110,14 @@ pub enum Op {
         /// The constant.
         value: f64,
     },
+    /// `out = ` the tape's param number `index`: its value at a point, its
+    /// range over a box (see [`TapeParam`](super::TapeParam)).
+    Param {
+        /// Destination.
+        out: Reg,
+        /// Which of the tape's params.
+        index: u16,
+    },
     /// `out = x`, `y` or `z` (axis 0, 1, 2).
     Input {
         /// Destination.
@@ -232,6 +240,7 @@ impl Op {
             Op::Noise { out, x, y, z, index } => (6, [out, x, y, z], u64::from(index)),
             Op::Box { out, x, y, z, index } => (7, [out, x, y, z], u64::from(index)),
             Op::Blobs { out, x, y, z, index } => (8, [out, x, y, z], u64::from(index)),
+            Op::Param { out, index } => (9, [out, 0, 0, 0], u64::from(index)),
         };
         state.write_u8(tag);
         for r in regs {
@@ -244,6 +253,7 @@ impl Op {
     pub fn out(&self) -> Reg {
         match *self {
             Op::Const { out, .. }
+            | Op::Param { out, .. }
             | Op::Input { out, .. }
             | Op::Unary { out, .. }
             | Op::Binary { out, .. }
@@ -260,7 +270,7 @@ impl Op {
     /// The registers the op reads, in order (immediates excluded).
     pub fn inputs(&self) -> impl Iterator<Item = Reg> {
         let (n, r) = match *self {
-            Op::Const { .. } | Op::Input { .. } => (0, [0; 3]),
+            Op::Const { .. } | Op::Param { .. } | Op::Input { .. } => (0, [0; 3]),
             Op::Unary { a, .. } | Op::BinaryImm { a, .. } => (1, [a, 0, 0]),
             Op::Binary { a, b, .. } | Op::Blend { a, b, .. } => (2, [a, b, 0]),
             Op::Noise { x, y, z, .. } | Op::Box { x, y, z, .. } | Op::Blobs { x, y, z, .. } => (3, [x, y, z]),
@@ -274,6 +284,7 @@ impl Op {
         let [i, j, k] = inputs;
         match *self {
             Op::Const { value, .. } => Op::Const { out, value },
+            Op::Param { index, .. } => Op::Param { out, index },
             Op::Input { axis, .. } => Op::Input { out, axis },
             Op::Unary { op, .. } => Op::Unary { op, out, a: i },
             Op::Binary { op, .. } => Op::Binary { op, out, a: i, b: j },
@@ -611,6 +622,7 @@ impl fmt::Display for Op {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
             Op::Const { out, value } => write!(f, "r{out} = const {value}"),
+            Op::Param { out, index } => write!(f, "r{out} = param#{index}"),
             Op::Input { out, axis } => write!(f, "r{out} = {}", ["x", "y", "z"][axis as usize]),
             Op::Unary { op, out, a } => write!(f, "r{out} = {} r{a}", op.name()),
             Op::Binary { op, out, a, b } => write!(f, "r{out} = {} r{a} r{b}", op.name()),
@@ -644,6 +656,7 @@ mod tests {
     fn with_registers_keeps_the_op_and_moves_its_registers() {
         let ops = [
             Op::Const { out: 1, value: 2.5 },
+            Op::Param { out: 1, index: 3 },
             Op::Input { out: 1, axis: 2 },
             Op::Unary {
                 op: UnaryOp::Sin,

@@ -2,7 +2,7 @@
 
 use crate::compile::{bound_advice, bound_floor_note, compile_named_with, Bounds, CameraOverride, Inputs, Surface};
 use crate::lang::{decode_source, Diagnostic, SourceError};
-use crate::lipschitz::{global_bound, SearchOptions};
+use crate::lipschitz::SearchOptions;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -109,7 +109,12 @@ pub fn load_text(name: &str, text: &str, over: &Overrides, cache: &mut BoundCach
     }
     let compile_s = start.elapsed().as_secs_f64();
     let start = Instant::now();
-    let key = format!("{:?} {:?}", surface.tape, surface.bounds);
+    // What the bound depends on: the bound tape without its params' values
+    // (a bound over their ranges is the same at every value), so stepping a
+    // ranged param keeps it.
+    let tape = surface.bound_tape();
+    let lows: Vec<f64> = tape.params().iter().map(|p| p.low).collect();
+    let key = format!("{:?} {:?}", tape.with_param_values(&lows), surface.bounds);
     if key != cache.key {
         let opts = SearchOptions {
             tolerance: 1.05,
@@ -117,7 +122,7 @@ pub fn load_text(name: &str, text: &str, over: &Overrides, cache: &mut BoundCach
             time_limit: BOUND_BUDGET,
             ..SearchOptions::default()
         };
-        let b = global_bound(&surface.tape, surface.bounds.lo, surface.bounds.hi, opts);
+        let b = surface.automatic_bound(opts);
         *cache = BoundCache {
             key,
             bound: b.for_tracing(),
@@ -153,7 +158,7 @@ pub fn load_text(name: &str, text: &str, over: &Overrides, cache: &mut BoundCach
             let advice = format!(
                 "{} ({})",
                 bound_advice(name, text),
-                bound_floor_note(&surface.tape, &surface.bounds, cache.sampled)
+                bound_floor_note(&surface, cache.sampled)
             );
             Err(match cache.culprit {
                 Some(span) => LoadError::at(
