@@ -148,14 +148,27 @@ impl Tape {
     }
 
     /// A 128-bit hash of all the tape computes with: its ops, output,
-    /// noises, blob sets and boxes. Tapes with equal hashes compute the same
+    /// noises, blob sets, boxes and params. Tapes with equal hashes compute the same
     /// function (what a cache of work done on a tape needs; [`Self::fingerprint`]
     /// hashes the ops alone).
     pub fn content_hash(&self) -> u128 {
         let blobs: Vec<String> = self.blob_sets.iter().map(BlobSet::content).collect();
         let boxes: Vec<[u64; 3]> = self.boxes.iter().map(|b| b.map(f64::to_bits)).collect();
         let noises = format!("{:?}", self.noises);
-        hash128(&(self.fingerprint(), self.ops.len(), self.output, noises, blobs, boxes))
+        let params: Vec<[u64; 3]> = self
+            .params
+            .iter()
+            .map(|p| [p.value, p.low, p.high].map(f64::to_bits))
+            .collect();
+        hash128(&(
+            self.fingerprint(),
+            self.ops.len(),
+            self.output,
+            noises,
+            blobs,
+            boxes,
+            params,
+        ))
     }
 
     /// The ops in evaluation order.
