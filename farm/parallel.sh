@@ -30,15 +30,16 @@ case $mode in
     trap 'rm -rf "$work"' EXIT
     ext=${file##*.}
     cp "$file" "$work/input.$ext"
-    # On this machine the tiles share one grid of local bounds: the first
-    # jobs build it, the others load it. Over ssh each host builds its own.
-    transfer=() grids=(--grid-cache grids)
+    # On this machine the tiles share one cache of the bound and the grid of
+    # local bounds: the first jobs compute them, the others load them. Over
+    # ssh each host computes its own.
+    transfer=() cache=(--cache cache)
     if [[ ${#hosts[@]} -gt 0 ]]; then
       transfer=(--transferfile "input.$ext" --return "tile_{}.png" --return "tile_{}.tile.json" --cleanup)
-      grids=()
+      cache=()
     fi
     (cd "$work" && seq 1 "$count" | parallel --will-cite --halt now,fail=1 "${hosts[@]}" "${transfer[@]}" \
-      "$imp" render "input.$ext" -o "tile_{}.png" --tile "{}/$count" "${grids[@]}" "$@")
+      "$imp" render "input.$ext" -o "tile_{}.png" --tile "{}/$count" "${cache[@]}" "$@")
     "$imp" merge "$out" "$work"/tile_*.png
     ;;
   frames)

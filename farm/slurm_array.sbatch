@@ -16,9 +16,9 @@ shift 4
 task=${SLURM_ARRAY_TASK_ID:?run this with sbatch --array=1-N}
 imp=${IMP:-imp}
 case $mode in
-  # The tiles share one grid of local bounds in DIR/.grids: the first
-  # tasks build it, the others load it.
-  tiles) exec "$imp" render "$file" -o "$dir/tile_$task.png" --tile "$task/$count" --grid-cache "$dir/.grids" "$@" ;;
+  # The tiles share one cache of the bound and the grid of local bounds in
+  # DIR/.cache: the first tasks compute them, the others load them.
+  tiles) exec "$imp" render "$file" -o "$dir/tile_$task.png" --tile "$task/$count" --cache "$dir/.cache" "$@" ;;
   frames) exec "$imp" animate "$file" -o "$dir" --frames "$count" --frame "$task" "$@" ;;
   *) echo "slurm_array.sbatch: the mode is tiles or frames, found '$mode'" >&2; exit 2 ;;
 esac

@@ -9,6 +9,7 @@
 #![warn(missing_docs)]
 
 pub mod blobs;
+pub mod cache;
 /// The `imp` command line, for the binary (`src/main.rs`): its types are
 /// not part of the library's interface.
 #[doc(hidden)]

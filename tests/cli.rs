@@ -845,10 +845,10 @@ fn merged_tiles_are_the_whole_render_bit_for_bit() {
 }
 
 #[test]
-fn a_cached_grid_gives_the_same_image_and_stats() {
-    let dir = test_dir("grid-cache");
+fn a_cached_bound_and_grid_give_the_same_image_and_stats() {
+    let dir = test_dir("cache");
     let at = |name: &str| dir.join(name).to_str().unwrap().to_string();
-    let cache = at("grids");
+    let cache = at("cache");
     let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/examples");
     // What must not depend on the cache: the image and every count.
     let counts = [
@@ -875,11 +875,17 @@ fn a_cached_grid_gives_the_same_image_and_stats() {
         let tile = tile.map_or(vec![], |t| vec!["--tile", t]);
         let plain = render(&file, &at("plain.png"), &tile);
         assert!(plain.contains("\"grid_cache\": \"off\""), "{plain}");
-        let with = [&tile[..], &["--grid-cache", &cache]].concat();
+        let with = [&tile[..], &["--cache", &cache]].concat();
         let _ = std::fs::remove_dir_all(&cache);
         for (png, says) in [("stored.png", "stored"), ("loaded.png", "loaded")] {
             let j = render(&file, &at(png), &with);
             assert!(j.contains(&format!("\"grid_cache\": \"{says}\"")), "{file}: {j}");
+            assert!(j.contains(&format!("\"bound_cache\": \"{says}\"")), "{file}: {j}");
+            assert_eq!(
+                json_number(&j, "lipschitz"),
+                json_number(&plain, "lipschitz"),
+                "{file} {says}"
+            );
             for key in counts {
                 assert_eq!(json_number(&j, key), json_number(&plain, key), "{file} {says}: {key}");
             }
@@ -887,16 +893,17 @@ fn a_cached_grid_gives_the_same_image_and_stats() {
             assert!(a == b, "{file}: the image with a {says} grid differs");
         }
     }
-    // Another surface in the same cache builds its own grid.
+    // Another surface in the same cache computes its own.
     let j = render(
         &format!("{examples}/sphere.imp"),
         &at("sphere.png"),
-        &["--grid-cache", &cache],
+        &["--cache", &cache],
     );
     assert!(j.contains("\"grid_cache\": \"stored\""), "{j}");
+    assert!(j.contains("\"bound_cache\": \"stored\""), "{j}");
     // A cache that cannot be written is a warning; the render goes on.
     std::fs::write(at("file"), "").unwrap();
-    let blocked = format!("{}/grids", at("file"));
+    let blocked = format!("{}/cache", at("file"));
     let args = [
         "render",
         &format!("{examples}/csg.imp"),
@@ -904,12 +911,21 @@ fn a_cached_grid_gives_the_same_image_and_stats() {
         &at("x.png"),
         "--size",
         "64x48",
-        "--grid-cache",
+        "--cache",
         &blocked,
     ];
     let o = imp(&args, "");
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    assert!(stderr(&o).contains("was not stored in"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("grid of local bounds was not stored in"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(
+        stderr(&o).contains("automatic bound was not stored in"),
+        "{}",
+        stderr(&o)
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -2,12 +2,13 @@
 
 use super::input::{load, parse_size, Loaded};
 use super::{CliError, SurfaceArgs};
+use crate::cache::{Cache, CacheUse};
 use crate::compile::Surface;
 use crate::json::Json;
 use crate::render::{
     bound_search_options, is_stdout, render, scene_of, shading_of, stage_depth_png, stage_png, stage_text, tiles,
-    write_frame, BlankCause, BoundMode, BuildProgress, Frame, GridCache, GridCacheUse, Method, Rect, RenderError,
-    RenderOptions, RenderOutput, Scene, TapeField, MAX_AA, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE,
+    write_frame, BlankCause, BoundMode, BuildProgress, Frame, Method, Rect, RenderError, RenderOptions, RenderOutput,
+    Scene, TapeField, MAX_AA, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE,
 };
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -96,16 +97,21 @@ pub struct ImageArgs {
     /// Local bounds: no segment tests for crawling rays (for comparisons).
     #[arg(long)]
     no_segments: bool,
-    /// Keep grids of local bounds in this directory and load them from it:
-    /// tiles, frames and re-renders of one surface at one size then build
-    /// the grid once (the image is the same).
+    /// Keep the automatic bound and the grid of local bounds in this
+    /// directory and load them from it: tiles, frames and re-renders of one
+    /// surface at one size then compute them once (the image is the same).
     #[arg(long, value_name = "DIR")]
-    grid_cache: Option<PathBuf>,
+    cache: Option<PathBuf>,
     #[command(flatten)]
     pub(crate) camera: super::CameraArgs,
 }
 
 impl ImageArgs {
+    /// The cache `--cache` names, if any.
+    pub(crate) fn cache(&self) -> Option<Cache> {
+        self.cache.as_ref().map(Cache::new)
+    }
+
     /// Render options for the whole image of `surface` with the bound `lipschitz`.
     pub(crate) fn options(&self, surface: &Surface, lipschitz: f64) -> RenderOptions {
         let mut opts = RenderOptions::new(self.size.0, self.size.1, lipschitz);
@@ -118,7 +124,7 @@ impl ImageArgs {
         opts.prune = !self.no_prune;
         opts.segments = !self.no_segments;
         opts.max_steps = self.max_steps;
-        opts.grid_cache = self.grid_cache.as_ref().map(GridCache::new);
+        opts.cache = self.cache();
         opts
     }
 }
@@ -177,6 +183,8 @@ pub(crate) struct ChosenBound {
     /// Whether the search's time backstop ended it (the bound may then
     /// differ from run to run).
     pub(crate) timed_out: bool,
+    /// What `--cache` did for the automatic bound.
+    pub(crate) cache: CacheUse,
 }
 
 /// Chooses the bound: `--lipschitz`, else the file's, else the automatic one.
@@ -189,13 +197,20 @@ pub(crate) fn choose_bound(
 ) -> Result<ChosenBound, CliError> {
     let s = &loaded.surface;
     let t = Instant::now();
+    let cache = a.cache();
     let auto = || {
         let opts = bound_search_options(a.bound, render_pixels(a), time_limit);
-        let b = s.automatic_bound(opts);
+        let (b, used) = s.automatic_bound_cached(opts, cache.as_ref());
         if b.timed_out && time_limit.is_none() {
             errln!("{}", backstop_warning(opts.time_limit, b.cells));
         }
-        b
+        if let (CacheUse::Failed(e), Some(c)) = (&used, &cache) {
+            errln!(
+                "warning: the automatic bound was not stored in {}: {e}",
+                c.dir().display()
+            );
+        }
+        (b, used)
     };
     super::check_lipschitz_flag(a.lipschitz)?;
     // A bound given by hand is used as given, with a warning where the
@@ -208,7 +223,7 @@ pub(crate) fn choose_bound(
         .map(|l| (l, "flag", "--lipschitz"))
         .or(s.lipschitz.map(|l| (l, "declared", "the file's lipschitz")));
     if let Some((l, source, what)) = given {
-        let b = auto();
+        let (b, cache) = auto();
         let (against, v) = match b.value {
             Some(v) => ("the automatic bound", v),
             None => (
@@ -232,9 +247,10 @@ pub(crate) fn choose_bound(
             source,
             seconds: t.elapsed().as_secs_f64(),
             timed_out: b.timed_out,
+            cache,
         });
     }
-    let b = auto();
+    let (b, cache) = auto();
     if let Some(note) = s.range_note(&loaded.name, &loaded.text) {
         errln!("{note}");
     }
@@ -244,6 +260,7 @@ pub(crate) fn choose_bound(
             source: "automatic",
             seconds: t.elapsed().as_secs_f64(),
             timed_out: b.timed_out,
+            cache,
         }),
         None => {
             let at = b.culprit.map_or(String::new(), |(_, span)| {
@@ -453,9 +470,10 @@ pub fn run(a: RenderArgs) -> Result<u8, CliError> {
     opts.regions = a.region.clone();
     opts.cancel = Some(cancel);
     let padded = tile.map(|t| tiles::padded(t, w, h));
-    if let Some(rect) = padded {
+    if let (Some(rect), Some(t)) = (padded, tile) {
         let (part, pw, ph) = tiles::part_options(rect, w, h);
         (opts.part, opts.width, opts.height) = (Some(part), pw, ph);
+        opts.needed = Some(tiles::needed(t, rect, w, h));
     }
     if a.frames.is_some() {
         opts.frame_interval = Duration::ZERO;
@@ -653,7 +671,7 @@ pub(crate) fn warn_of(out: &RenderOutput, surface: &Surface, a: &ImageArgs) {
     if !out.hit.contains(&true) && crate::compile::undefined_everywhere(&surface.tape, &surface.bounds, 4096) {
         errln!("{}", crate::compile::UNDEFINED_WARNING);
     }
-    if let (GridCacheUse::Failed(e), Some(dir)) = (&out.stats.grid_cache, &a.grid_cache) {
+    if let (CacheUse::Failed(e), Some(dir)) = (&out.stats.grid_cache, &a.cache) {
         errln!(
             "warning: the grid of local bounds was not stored in {}: {e}",
             dir.display()
@@ -679,6 +697,7 @@ pub(crate) fn stats_json(out: &RenderOutput, loaded: &Loaded, chosen: &ChosenBou
     }
     j.set("lipschitz_source", Json::Str(chosen.source.to_string()));
     j.set("bound_s", Json::Num(chosen.seconds));
+    j.set("bound_cache", Json::Str(chosen.cache.name().to_string()));
     j.set("bound_search_timed_out", Json::Bool(chosen.timed_out));
     j.set("evaluations_per_pixel", Json::Num(s.evaluations_per_pixel()));
     j.set("hit_pixels", Json::Num(hits as f64));

@@ -1,5 +1,6 @@
 //! What a compiled file is: the tape of f and the scene settings.
 
+use crate::cache::{Cache, CacheUse};
 use crate::lang::{Diagnostic, Span};
 use crate::lipschitz::{
     empirical_max, global_bound, param_settings, sample_gradients, Bound, GradientSample, SearchOptions,
@@ -237,6 +238,32 @@ impl Surface {
     /// renders at different values step by the same bound.
     pub fn automatic_bound(&self, opts: SearchOptions) -> Bound {
         global_bound(self.bound_tape(), self.bounds.lo, self.bounds.hi, opts)
+    }
+
+    /// [`Self::automatic_bound`], loaded from `cache` where it holds the
+    /// same search of the same function, else searched and stored there
+    /// (not a search that its time budget ended: that one may differ from
+    /// run to run); with what the cache did.
+    pub fn automatic_bound_cached(&self, opts: SearchOptions, cache: Option<&Cache>) -> (Bound, CacheUse) {
+        let Some(cache) = cache else {
+            return (self.automatic_bound(opts), CacheUse::Off);
+        };
+        let box_bits = [self.bounds.lo, self.bounds.hi].map(|c| c.map(f64::to_bits));
+        let key = crate::cache::key(&("bound", self.bound_tape().content_hash(), box_bits, format!("{opts:?}")));
+        let loaded = cache.load("bound", key).and_then(|bytes| {
+            let mut r = crate::cache::Reader::new(&bytes);
+            Bound::read(&mut r).filter(|_| r.at_end())
+        });
+        if let Some(b) = loaded {
+            return (b, CacheUse::Loaded);
+        }
+        let b = self.automatic_bound(opts);
+        if b.timed_out {
+            return (b, CacheUse::Off);
+        }
+        let mut w = crate::cache::Writer::default();
+        b.write(&mut w);
+        (b, CacheUse::of_store(cache.store("bound", key, &w.into_bytes())))
     }
 
     /// The names of the params over whose whole range the automatic bound

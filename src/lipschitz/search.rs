@@ -1,6 +1,7 @@
 //! Branch and bound for `sup |grad f|` over a box.
 
 use super::jet::JetEval;
+use crate::cache::{Reader, Writer};
 use crate::eval::GradEval;
 use crate::lang::Span;
 use crate::tape::{Tape, TapeParam};
@@ -77,6 +78,42 @@ pub struct Bound {
 }
 
 impl Bound {
+    /// Writes the bound ([`Bound::read`] reads it back).
+    pub fn write(&self, w: &mut Writer) {
+        w.u8(u8::from(self.value.is_some()));
+        w.f64(self.value.unwrap_or(0.0));
+        w.u8(u8::from(self.culprit.is_some()));
+        let (op, span) = self.culprit.unwrap_or((0, Span::new(0, 0)));
+        w.words([op, span.start, span.end].into_iter().map(|x| x as u64));
+        w.f64(self.sampled);
+        w.u64(self.cells as u64);
+        w.u8(u8::from(self.converged));
+        w.u8(u8::from(self.timed_out));
+    }
+
+    /// A bound that [`Bound::write`] wrote.
+    pub fn read(r: &mut Reader) -> Option<Bound> {
+        let flag = |b: u8| match b {
+            0 => Some(false),
+            1 => Some(true),
+            _ => None,
+        };
+        let has_value = flag(r.u8()?)?;
+        let value = r.f64()?;
+        let has_culprit = flag(r.u8()?)?;
+        let words = r.words()?;
+        let [op, start, end] = <[u64; 3]>::try_from(words).ok()?.map(|x| usize::try_from(x).ok());
+        let culprit = (op?, Span::new(start?, end?));
+        Some(Bound {
+            value: has_value.then_some(value),
+            culprit: has_culprit.then_some(culprit),
+            sampled: r.f64()?,
+            cells: usize::try_from(r.u64()?).ok()?,
+            converged: flag(r.u8()?)?,
+            timed_out: flag(r.u8()?)?,
+        })
+    }
+
     /// The bound a tracer can step by: `value`, but 1 where that is 0. A
     /// bound of 0 is exact for a constant f (no surface unless f is 0
     /// everywhere), but the tracers divide by the bound, and any positive

@@ -61,7 +61,6 @@ pub mod tiles;
 pub use blank::BlankCause;
 pub use bounds::cell::CellFacts;
 pub use bounds::local::{Active, LocalBounds, DEFAULT_CELLS};
-pub use bounds::store::GridCache;
 pub use counting::CountingField;
 pub use error::RenderError;
 pub use field::Field;
@@ -79,7 +78,7 @@ pub use setup::options::{
     MAX_DIMENSION, MAX_LOCAL_CELLS, MAX_LOCAL_REFINE, MAX_PIXELS,
 };
 pub use setup::scene::{ColorField, ColorFn, Finish, Light, Scene};
-pub use stats::{GridCacheUse, Stats};
+pub use stats::Stats;
 pub use tape_field::{scene_of, shading_of, TapeField};
 
 /// Renders `field` with the method in `opts`. With `on_frame`, the progressive

@@ -1,5 +1,6 @@
 //! Measurements of one render.
 
+use crate::cache::CacheUse;
 use crate::json::Json;
 use crate::render::setup::options::{BoundMode, Method};
 
@@ -50,34 +51,9 @@ pub struct Stats {
     pub total_s: f64,
     /// False if a time limit or cancel stopped the render early.
     pub complete: bool,
-    /// What the cache of grids of local bounds did
-    /// ([`RenderOptions::grid_cache`](crate::render::RenderOptions::grid_cache)).
-    pub grid_cache: GridCacheUse,
-}
-
-/// What a render's cache of grids of local bounds did for its grid.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum GridCacheUse {
-    /// No cache, no grid, or a field without a key.
-    Off,
-    /// The grid was loaded.
-    Loaded,
-    /// The grid was built and stored.
-    Stored,
-    /// The grid was built, and storing it failed (the error's text).
-    Failed(String),
-}
-
-impl GridCacheUse {
-    /// `off`, `loaded`, `stored` or `failed` (the stats' `grid_cache`).
-    pub fn name(&self) -> &'static str {
-        match self {
-            GridCacheUse::Off => "off",
-            GridCacheUse::Loaded => "loaded",
-            GridCacheUse::Stored => "stored",
-            GridCacheUse::Failed(_) => "failed",
-        }
-    }
+    /// What the cache ([`RenderOptions::cache`](crate::render::RenderOptions::cache))
+    /// did for the grid of local bounds.
+    pub grid_cache: CacheUse,
 }
 
 impl Stats {
@@ -149,7 +125,7 @@ mod tests {
             first_frame_s: 0.25,
             total_s: f64::NAN,
             complete: true,
-            grid_cache: GridCacheUse::Loaded,
+            grid_cache: CacheUse::Loaded,
         };
         assert_eq!(
             s.to_json(),

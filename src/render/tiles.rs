@@ -91,6 +91,18 @@ pub fn padded(tile: Rect, width: u32, height: u32) -> Rect {
     Rect::new(x0, y0, x1 - x0, y1 - y0)
 }
 
+/// The pixels of `part` (the padded part of a `width` x `height` image
+/// that is rendered for `tile`) that the tile needs, in the part's own
+/// coordinates: the tile and the neighbours its pixels look at. The rest
+/// of the margin only completes the first samples and blocks.
+pub fn needed(tile: Rect, part: Rect, width: u32, height: u32) -> Rect {
+    let x0 = tile.x.saturating_sub(NEIGHBOUR_REACH);
+    let y0 = tile.y.saturating_sub(NEIGHBOUR_REACH);
+    let x1 = (tile.x + tile.w + NEIGHBOUR_REACH).min(width);
+    let y1 = (tile.y + tile.h + NEIGHBOUR_REACH).min(height);
+    Rect::new(x0 - part.x, y0 - part.y, x1 - x0, y1 - y0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -13,9 +13,10 @@
 //! uses that coarse cell's facts for its part (they hold over the whole
 //! coarse cell, so over each of its fine cells): every fine facts is sound.
 
+use crate::cache::{Reader, Writer};
 use crate::render::bounds::cell::{facts_of_boxes, Build, CellFacts};
 use crate::render::bounds::grid::grid_cell_box;
-use crate::render::bounds::store::{Reader, Writer};
+use crate::render::bounds::store::{read_facts, write_facts};
 use crate::render::field::Field;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -165,7 +166,7 @@ impl Fine {
     pub(crate) fn write(&self, w: &mut Writer) {
         w.u64(self.m as u64);
         w.words(self.block_of.iter().map(|&b| u64::from(b)));
-        w.facts(&self.facts);
+        write_facts(w, &self.facts);
     }
 
     /// Fine cells that [`Fine::write`] wrote for a grid of `n^3` cells, if
@@ -178,7 +179,7 @@ impl Fine {
             .map(u32::try_from)
             .collect::<Result<_, _>>()
             .ok()?;
-        let facts = r.facts()?;
+        let facts = read_facts(r)?;
         let per = m * m * m * FINE_LEVELS;
         let blocks = facts.len() / per;
         let fits = block_of.len() == n * n * n

@@ -25,10 +25,11 @@
 //! radius is ever below `v / L`. What a cell knows is a [`CellFacts`]; how fine
 //! the grid is, [`super::plan`] decides.
 
+use crate::cache::{Reader, Writer};
 use crate::render::bounds::cell::{facts_of_boxes, widen, Build, CellFacts};
 use crate::render::bounds::fine::{Coarse, Fine, FINE_LEVELS};
 use crate::render::bounds::grid::{grid_cell_box, reaches, Place};
-use crate::render::bounds::store::{Reader, Writer};
+use crate::render::bounds::store::{read_facts, write_facts};
 use crate::render::field::Field;
 use crate::render::rounds::gradients;
 use glam::DVec3;
@@ -246,7 +247,7 @@ impl LocalBounds {
         w.vec3(self.hi);
         w.u64(self.n as u64);
         w.f64(self.lipschitz);
-        w.facts(&self.facts);
+        write_facts(w, &self.facts);
         w.bytes(&self.quiet);
         w.u64(u64::from(self.fine.is_some()));
         if let Some(fine) = &self.fine {
@@ -261,7 +262,7 @@ impl LocalBounds {
         let (lo, hi) = (r.vec3()?, r.vec3()?);
         let n = usize::try_from(r.u64()?).ok().filter(|&n| (1..=1 << 12).contains(&n))?;
         let lipschitz = r.f64()?;
-        let facts = r.facts()?;
+        let facts = read_facts(r)?;
         let quiet = r.bytes()?;
         let reach = reaches(n);
         let levels = reach.len();

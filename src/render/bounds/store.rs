@@ -1,50 +1,21 @@
-//! Grids of local bounds kept on disk (`--grid-cache DIR`), so that the
-//! tiles of one image, the frames of a turntable and re-renders with other
-//! lights or another camera load the grid instead of building it again.
-//!
-//! A grid is a function of the field, the global bound, the plan and the
-//! build's options, and of the code that built it. Its file is named by a
-//! 128-bit hash of all of these ([`GridKey`]) and holds the key again, so a
-//! stale or foreign file is a miss, never a wrong grid. A loaded grid is the
-//! built one bit for bit (a checksum ends the file: a damaged one is a
-//! miss too), and it brings the counts of the work its build did
+//! Grids of local bounds in a [`Cache`]: a grid depends on the field, the
+//! global bound, the plan and the build's options, and a loaded grid is the
+//! built one bit for bit. It brings the counts of the work its build did
 //! (evaluations, ops, prunes), which the render adds as if it had built it:
 //! images and stats do not depend on the cache.
 
+use crate::cache::{Cache, Reader, Writer};
 use crate::render::bounds::cell::CellFacts;
 use crate::render::bounds::local::LocalBounds;
-use crate::tape::hash128;
-use glam::DVec3;
-use std::path::{Path, PathBuf};
 
-/// The first bytes of a grid file, with its format's version.
-const MAGIC: &[u8; 8] = b"IMPGRID1";
+/// The kind of grid entries in a cache.
+const KIND: &str = "grid";
 
-/// What a grid depends on, hashed: see the module's doc.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct GridKey(pub u128);
-
-impl GridKey {
-    /// The key of the grid built for the field of key `field` with global
-    /// bound `lipschitz` and the build's other settings `settings` (its
-    /// plan, fine cells and pruning, in a fixed order).
-    pub fn new(field: u128, lipschitz: f64, settings: &[u64]) -> GridKey {
-        let mut words = vec![field as u64, (field >> 64) as u64, lipschitz.to_bits()];
-        words.extend_from_slice(settings);
-        GridKey(hash128(&(words, build_identity())))
-    }
-}
-
-/// The running program's identity (its version, and its executable's size
-/// and time of change): another build of imp may build other grids.
-fn build_identity() -> (String, u64, u128) {
-    let exe = std::env::current_exe().and_then(std::fs::metadata).ok();
-    let size = exe.as_ref().map_or(0, std::fs::Metadata::len);
-    let changed = exe
-        .and_then(|m| m.modified().ok())
-        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
-        .map_or(0, |d| d.as_nanos());
-    (env!("CARGO_PKG_VERSION").to_string(), size, changed)
+/// The key of the grid built for the field of key `field` with global
+/// bound `lipschitz` and the build's other settings `settings` (its plan,
+/// fine cells and pruning, in a fixed order).
+pub fn grid_key(field: u128, lipschitz: f64, settings: &[u64]) -> u128 {
+    crate::cache::key(&(KIND, field, lipschitz.to_bits(), settings))
 }
 
 /// The counts of the work a grid's build did, as the render's stats count it.
@@ -69,176 +40,66 @@ impl BuildCounts {
     }
 }
 
-/// A directory of grid files.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct GridCache {
-    dir: PathBuf,
+/// The grid stored under `key` and its build's counts, if there is one and
+/// it reads back whole.
+pub fn load_grid(cache: &Cache, key: u128) -> Option<(LocalBounds, BuildCounts)> {
+    let bytes = cache.load(KIND, key)?;
+    let mut r = Reader::new(&bytes);
+    let counts = BuildCounts {
+        points: r.u64()?,
+        ops: r.u64()?,
+        prunes: r.u64()?,
+    };
+    let grid = LocalBounds::read(&mut r)?;
+    r.at_end().then_some((grid, counts))
 }
 
-impl GridCache {
-    /// The cache in `dir` (created when the first grid is stored).
-    pub fn new(dir: impl Into<PathBuf>) -> GridCache {
-        GridCache { dir: dir.into() }
-    }
+/// Stores `grid` and its build's `counts` under `key`.
+pub fn store_grid(cache: &Cache, key: u128, grid: &LocalBounds, counts: BuildCounts) -> std::io::Result<()> {
+    let mut w = Writer::default();
+    w.u64(counts.points);
+    w.u64(counts.ops);
+    w.u64(counts.prunes);
+    grid.write(&mut w);
+    cache.store(KIND, key, &w.into_bytes())
+}
 
-    fn path(&self, key: GridKey) -> PathBuf {
-        self.dir.join(format!("grid-{:032x}.bin", key.0))
-    }
+/// Bytes per cell's facts.
+const FACTS_BYTES: usize = 29;
 
-    /// The grid stored under `key` and its build's counts, if there is one
-    /// and it reads back whole.
-    pub fn load(&self, key: GridKey) -> Option<(LocalBounds, BuildCounts)> {
-        let bytes = std::fs::read(self.path(key)).ok()?;
-        let (payload, sum) = bytes.split_at_checked(bytes.len().checked_sub(16)?)?;
-        (u128::from_le_bytes(sum.try_into().ok()?) == hash128(&payload)).then_some(())?;
-        let mut r = Reader { bytes: payload, at: 0 };
-        (r.take(8)? == MAGIC).then_some(())?;
-        (r.u128()? == key.0).then_some(())?;
-        let counts = BuildCounts {
-            points: r.u64()?,
-            ops: r.u64()?,
-            prunes: r.u64()?,
+/// Writes `facts` with their count.
+pub(crate) fn write_facts(w: &mut Writer, facts: &[CellFacts]) {
+    w.u64(facts.len() as u64);
+    w.reserve(facts.len() * FACTS_BYTES);
+    for f in facts {
+        for &x in [f.k].iter().chain(&f.g_lo).chain(&f.g_hi) {
+            w.f32(x);
+        }
+        w.u8(u8::from(f.may_vanish));
+    }
+}
+
+/// Facts that [`write_facts`] wrote.
+pub(crate) fn read_facts(r: &mut Reader) -> Option<Vec<CellFacts>> {
+    let n = r.count(FACTS_BYTES)?;
+    let mut out = Vec::with_capacity(n);
+    for _ in 0..n {
+        let k = r.f32()?;
+        let g_lo = [r.f32()?, r.f32()?, r.f32()?];
+        let g_hi = [r.f32()?, r.f32()?, r.f32()?];
+        let may_vanish = match r.u8()? {
+            0 => false,
+            1 => true,
+            _ => return None,
         };
-        let grid = LocalBounds::read(&mut r)?;
-        r.at_end().then_some((grid, counts))
+        out.push(CellFacts {
+            k,
+            g_lo,
+            g_hi,
+            may_vanish,
+        });
     }
-
-    /// Stores `grid` and its build's `counts` under `key`, atomically (a
-    /// file of its own renamed into place: concurrent renders that store the
-    /// same key write the same bytes). Errors are the caller's to report.
-    pub fn store(&self, key: GridKey, grid: &LocalBounds, counts: BuildCounts) -> std::io::Result<()> {
-        let mut w = Writer::default();
-        w.bytes.extend_from_slice(MAGIC);
-        w.u128(key.0);
-        w.u64(counts.points);
-        w.u64(counts.ops);
-        w.u64(counts.prunes);
-        grid.write(&mut w);
-        let sum = hash128(&w.bytes.as_slice());
-        w.u128(sum);
-        std::fs::create_dir_all(&self.dir)?;
-        let path = self.path(key);
-        let tmp = temp_beside(&path);
-        std::fs::write(&tmp, &w.bytes)
-            .and_then(|()| std::fs::rename(&tmp, &path))
-            .inspect_err(|_| {
-                let _ = std::fs::remove_file(&tmp);
-            })
-    }
-}
-
-/// A name beside `path` that no other process writes.
-fn temp_beside(path: &Path) -> PathBuf {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.subsec_nanos());
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(format!(".{}.{nanos}.tmp", std::process::id()));
-    path.with_file_name(name)
-}
-
-/// Little-endian bytes of a grid.
-#[derive(Default)]
-pub(crate) struct Writer {
-    bytes: Vec<u8>,
-}
-
-impl Writer {
-    pub(crate) fn u64(&mut self, x: u64) {
-        self.bytes.extend_from_slice(&x.to_le_bytes());
-    }
-    fn u128(&mut self, x: u128) {
-        self.bytes.extend_from_slice(&x.to_le_bytes());
-    }
-    pub(crate) fn f64(&mut self, x: f64) {
-        self.u64(x.to_bits());
-    }
-    pub(crate) fn vec3(&mut self, v: DVec3) {
-        for x in v.to_array() {
-            self.f64(x);
-        }
-    }
-    pub(crate) fn bytes(&mut self, b: &[u8]) {
-        self.u64(b.len() as u64);
-        self.bytes.extend_from_slice(b);
-    }
-    pub(crate) fn words(&mut self, w: impl ExactSizeIterator<Item = u64>) {
-        self.u64(w.len() as u64);
-        w.for_each(|x| self.u64(x));
-    }
-    pub(crate) fn facts(&mut self, facts: &[CellFacts]) {
-        self.u64(facts.len() as u64);
-        self.bytes.reserve(facts.len() * 29);
-        for f in facts {
-            for x in [f.k].iter().chain(&f.g_lo).chain(&f.g_hi) {
-                self.bytes.extend_from_slice(&x.to_le_bytes());
-            }
-            self.bytes.push(u8::from(f.may_vanish));
-        }
-    }
-}
-
-/// Reads what a [`Writer`] wrote; `None` at a short or malformed read.
-pub(crate) struct Reader<'a> {
-    bytes: &'a [u8],
-    at: usize,
-}
-
-impl Reader<'_> {
-    fn take(&mut self, n: usize) -> Option<&[u8]> {
-        let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len())?;
-        let b = &self.bytes[self.at..end];
-        self.at = end;
-        Some(b)
-    }
-    fn at_end(&self) -> bool {
-        self.at == self.bytes.len()
-    }
-    pub(crate) fn u64(&mut self) -> Option<u64> {
-        Some(u64::from_le_bytes(self.take(8)?.try_into().ok()?))
-    }
-    fn u128(&mut self) -> Option<u128> {
-        Some(u128::from_le_bytes(self.take(16)?.try_into().ok()?))
-    }
-    pub(crate) fn f64(&mut self) -> Option<f64> {
-        self.u64().map(f64::from_bits)
-    }
-    pub(crate) fn vec3(&mut self) -> Option<DVec3> {
-        Some(DVec3::new(self.f64()?, self.f64()?, self.f64()?))
-    }
-    /// A length that the rest of the file can hold, at `each` bytes an item.
-    fn len(&mut self, each: usize) -> Option<usize> {
-        let n = usize::try_from(self.u64()?).ok()?;
-        (n.checked_mul(each)? <= self.bytes.len() - self.at).then_some(n)
-    }
-    pub(crate) fn bytes(&mut self) -> Option<Vec<u8>> {
-        let n = self.len(1)?;
-        self.take(n).map(<[u8]>::to_vec)
-    }
-    pub(crate) fn words(&mut self) -> Option<Vec<u64>> {
-        let n = self.len(8)?;
-        (0..n).map(|_| self.u64()).collect()
-    }
-    pub(crate) fn facts(&mut self) -> Option<Vec<CellFacts>> {
-        let n = self.len(29)?;
-        let mut out = Vec::with_capacity(n);
-        for _ in 0..n {
-            let b = self.take(29)?;
-            let f = |i: usize| f32::from_le_bytes([b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3]]);
-            let may_vanish = match b[28] {
-                0 => false,
-                1 => true,
-                _ => return None,
-            };
-            out.push(CellFacts {
-                k: f(0),
-                g_lo: [f(1), f(2), f(3)],
-                g_hi: [f(4), f(5), f(6)],
-                may_vanish,
-            });
-        }
-        Some(out)
-    }
+    Some(out)
 }
 
 #[cfg(test)]
@@ -247,11 +108,12 @@ mod tests {
     use crate::compile::compile_source;
     use crate::render::field::Field;
     use crate::render::TapeField;
+    use glam::DVec3;
 
     fn bytes_of(grid: &LocalBounds) -> Vec<u8> {
         let mut w = Writer::default();
         grid.write(&mut w);
-        w.bytes
+        w.into_bytes()
     }
 
     /// A grid with fine cells of a bumpy surface, and its field's key.
@@ -266,17 +128,18 @@ mod tests {
     #[test]
     fn a_stored_grid_loads_bit_for_bit_with_its_counts() {
         let (grid, field) = grid();
-        let dir = tempdir();
-        let cache = GridCache::new(&dir);
-        let key = GridKey::new(field, 3.0, &[8, 2]);
-        assert!(cache.load(key).is_none());
+        let dir = std::env::temp_dir().join(format!("imp-grid-store-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let cache = Cache::new(&dir);
+        let key = grid_key(field, 3.0, &[8, 2]);
+        assert!(load_grid(&cache, key).is_none());
         let counts = BuildCounts {
             points: 5,
             ops: 70,
             prunes: 3,
         };
-        cache.store(key, &grid, counts).expect("stores");
-        let (loaded, got) = cache.load(key).expect("loads");
+        store_grid(&cache, key, &grid, counts).expect("stores");
+        let (loaded, got) = load_grid(&cache, key).expect("loads");
         assert_eq!(got, counts);
         assert_eq!(bytes_of(&loaded), bytes_of(&grid));
         // Lookups agree, not only the bytes.
@@ -286,55 +149,27 @@ mod tests {
         }
         // Another bound, plan or field is another key: a miss.
         for other in [
-            GridKey::new(field, 3.5, &[8, 2]),
-            GridKey::new(field, 3.0, &[8, 3]),
-            GridKey::new(field ^ 1, 3.0, &[8, 2]),
+            grid_key(field, 3.5, &[8, 2]),
+            grid_key(field, 3.0, &[8, 3]),
+            grid_key(field ^ 1, 3.0, &[8, 2]),
         ] {
             assert_ne!(other, key);
-            assert!(cache.load(other).is_none());
+            assert!(load_grid(&cache, other).is_none());
         }
         let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
-    fn a_damaged_or_foreign_file_is_a_miss() {
-        let (grid, field) = grid();
-        let dir = tempdir();
-        let cache = GridCache::new(&dir);
-        let key = GridKey::new(field, 3.0, &[8]);
-        cache.store(key, &grid, BuildCounts::default()).expect("stores");
-        let path = cache.path(key);
-        let whole = std::fs::read(&path).expect("reads");
-        // Cut short anywhere, or with a byte changed in its header or sizes.
-        for cut in [0, 7, 8, 24, 100, whole.len() / 2, whole.len() - 1] {
-            std::fs::write(&path, &whole[..cut]).expect("writes");
-            assert!(cache.load(key).is_none(), "cut at {cut}");
-        }
-        for at in [0, 9, 60, 80] {
-            let mut bad = whole.clone();
-            bad[at] ^= 0x5a;
-            std::fs::write(&path, &bad).expect("writes");
-            assert!(cache.load(key).is_none(), "byte {at} changed");
-        }
-        // A file stored under one key and renamed to another's name.
-        let other = GridKey::new(field, 2.0, &[8]);
-        std::fs::write(cache.path(other), &whole).expect("writes");
-        assert!(cache.load(other).is_none());
-        std::fs::write(&path, &whole).expect("writes");
-        assert!(cache.load(key).is_some(), "the whole file loads");
-        let _ = std::fs::remove_dir_all(&dir);
-    }
-
-    /// A fresh directory for one test.
-    fn tempdir() -> PathBuf {
-        let dir = std::env::temp_dir().join(format!(
-            "imp-grid-test-{}-{}",
-            std::process::id(),
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_nanos())
-        ));
-        std::fs::create_dir_all(&dir).expect("creates");
-        dir
+    fn a_grid_whose_sizes_do_not_fit_its_cells_is_refused() {
+        let (grid, _) = grid();
+        let bytes = bytes_of(&grid);
+        assert!(LocalBounds::read(&mut Reader::new(&bytes)).is_some());
+        // The cell count (after the two corners) raised by one: the facts no
+        // longer fit the cells, whatever the checksum would say.
+        let mut bad = bytes.clone();
+        bad[48] += 1;
+        assert!(LocalBounds::read(&mut Reader::new(&bad)).is_none());
+        // Cut short.
+        assert!(LocalBounds::read(&mut Reader::new(&bytes[..bytes.len() - 5])).is_none());
     }
 }

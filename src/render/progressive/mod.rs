@@ -343,6 +343,11 @@ impl<'f> ProgressiveRender<'f> {
     /// that evaluation.
     fn spawn(&mut self, rect: Rect, parent: Option<&Cone>, d_hint: f64) {
         let (r, steps) = parent.map_or((0.0, 0), |p| (p.r, p.steps));
+        if !self.ctx.needs(&rect) {
+            // Unwanted: left as misses, unmarched (every other sample and
+            // ray marches as it would anyway).
+            return self.leave(rect, r);
+        }
         if rect.w == 1 && rect.h == 1 {
             let i = self.index(rect.x, rect.y);
             self.px.ray_start[i] = r;
@@ -371,11 +376,16 @@ impl<'f> ProgressiveRender<'f> {
     }
 
     fn background(&mut self, cone: &Cone) {
-        let Rect { x, y, w, h } = cone.rect;
+        self.leave(cone.rect, cone.r);
+    }
+
+    /// Finishes the pixels of `rect` as misses, empty up to `r`.
+    fn leave(&mut self, rect: Rect, r: f64) {
+        let Rect { x, y, w, h } = rect;
         for py in y..y + h {
             for px in x..x + w {
                 let i = self.index(px, py);
-                self.px.ray_start[i] = cone.r;
+                self.px.ray_start[i] = r;
                 self.px.finish(i, Outcome::Miss);
             }
         }

@@ -173,3 +173,35 @@ fn the_first_preview_comes_before_the_planned_grid_and_splits_wait_for_it() {
     let cast = crate::render::render(&field, &scene, &opts, None).unwrap();
     assert_eq!(out.hit, cast.hit, "{waited} samples waited");
 }
+
+#[test]
+fn samples_away_from_the_needed_pixels_are_not_marched() {
+    for method in [Method::Progressive, Method::Raycast] {
+        let (field, scene, mut opts) = sphere_96x72(1.5);
+        opts.method = method;
+        let whole = crate::render::render(&field, &scene, &opts, None).unwrap();
+        let needed = Rect::new(30, 20, 9, 7);
+        opts.needed = Some(needed);
+        let part = crate::render::render(&field, &scene, &opts, None).unwrap();
+        assert!(
+            part.stats.evaluations * 4 < whole.stats.evaluations,
+            "{method:?}: {} of {} evaluations",
+            part.stats.evaluations,
+            whole.stats.evaluations
+        );
+        let mut hits = 0;
+        for y in 0..72 {
+            for x in 0..96 {
+                let i = (y * 96 + x) as usize;
+                if needed.contains(x, y) {
+                    // Bit for bit what the whole render found there.
+                    assert_eq!(part.depth[i].to_bits(), whole.depth[i].to_bits(), "{method:?}: {x},{y}");
+                    hits += usize::from(part.hit[i]);
+                } else {
+                    assert!(!part.hit[i], "{method:?}: {x},{y} outside is a miss");
+                }
+            }
+        }
+        assert!(hits > 0, "the needed pixels see the sphere");
+    }
+}

@@ -1,21 +1,22 @@
 //! Everything one render needs, validated once: counted field, view, marching
 //! parameters, lighting, options and clock.
 
+use crate::cache::CacheUse;
 use crate::render::bounds::cell::Build;
 use crate::render::bounds::local::{Active, LocalBounds};
 use crate::render::bounds::plan::looseness;
 use crate::render::bounds::plan::Plan;
-use crate::render::bounds::store::GridKey;
+use crate::render::bounds::store::{grid_key, load_grid, store_grid};
 use crate::render::counting::CountingField;
 use crate::render::error::RenderError;
 use crate::render::field::Field;
 use crate::render::march::{Footprint, MarchParams, RaySpec};
 use crate::render::setup::camera::View;
-use crate::render::setup::options::{BoundMode, Method, RenderOptions, LOCAL_LOOSENESS};
+use crate::render::setup::options::{BoundMode, Method, Rect, RenderOptions, LOCAL_LOOSENESS};
 use crate::render::setup::scene::Scene;
 use crate::render::setup::stop::Stop;
 use crate::render::shading::lighting::Lighting;
-use crate::render::stats::{GridCacheUse, Stats};
+use crate::render::stats::Stats;
 
 /// The validated setting of one render.
 pub(crate) struct Ctx<'f> {
@@ -46,7 +47,7 @@ pub(crate) struct Ctx<'f> {
     /// What is still to build of the planned grid of local bounds.
     pending: Option<Pending>,
     /// What the cache of grids did for the last grid built.
-    grid_cache: GridCacheUse,
+    grid_cache: CacheUse,
 }
 
 /// Cells per axis of the first grid of a [`Grids::CoarseFirst`] render: a
@@ -146,7 +147,7 @@ impl<'f> Ctx<'f> {
             opts: opts.clone(),
             stop,
             pending: None,
-            grid_cache: GridCacheUse::Off,
+            grid_cache: CacheUse::Off,
         };
         // Auto needs the looseness at once; local bounds only to size a
         // grid finer than 8^3 (a render's evaluations count it).
@@ -237,12 +238,12 @@ impl<'f> Ctx<'f> {
             prune: opts.prune,
         };
         let key = self.grid_key(plan, refine_given);
-        let cache = opts.grid_cache.as_ref().zip(key);
-        let loaded = cache.and_then(|(cache, key)| cache.load(key));
+        let cache = opts.cache.as_ref().zip(key);
+        let loaded = cache.and_then(|(cache, key)| load_grid(cache, key));
         let built = match loaded {
             Some((local, counts)) => {
                 self.field.add_counts(counts);
-                self.grid_cache = GridCacheUse::Loaded;
+                self.grid_cache = CacheUse::Loaded;
                 Some(local)
             }
             None => {
@@ -254,10 +255,7 @@ impl<'f> Ctx<'f> {
                 // A build that a stop cut short may lack its fine cells.
                 if let (Some((cache, key)), Some(local), false) = (cache, &built, stop.should_stop()) {
                     let counts = self.field.build_counts().since(before);
-                    self.grid_cache = match cache.store(key, local, counts) {
-                        Ok(()) => GridCacheUse::Stored,
-                        Err(e) => GridCacheUse::Failed(e.to_string()),
-                    };
+                    self.grid_cache = CacheUse::of_store(store_grid(cache, key, local, counts));
                 }
                 built
             }
@@ -280,7 +278,7 @@ impl<'f> Ctx<'f> {
 
     /// The key of the grid of `plan` with `refine` fine cells (`None`: as
     /// the plan affords) in a cache of grids, if the field has a key.
-    fn grid_key(&self, plan: Plan, refine: Option<u32>) -> Option<GridKey> {
+    fn grid_key(&self, plan: Plan, refine: Option<u32>) -> Option<u128> {
         let field = self.field.content_key()?;
         let refine = refine.map_or(u64::MAX, u64::from);
         let settings = [
@@ -289,7 +287,7 @@ impl<'f> Ctx<'f> {
             refine,
             u64::from(self.opts.prune),
         ];
-        Some(GridKey::new(field, self.opts.lipschitz, &settings))
+        Some(grid_key(field, self.opts.lipschitz, &settings))
     }
 
     /// True until [`Self::finish_grid`] in a [`Grids::CoarseFirst`] render:
@@ -304,6 +302,11 @@ impl<'f> Ctx<'f> {
         if let Some(Pending::Grid(plan)) = self.pending.take() {
             self.build_grid(plan, self.opts.local_refine, true);
         }
+    }
+
+    /// Whether any pixel of `rect` is wanted ([`RenderOptions::needed`]).
+    pub fn needs(&self, rect: &Rect) -> bool {
+        self.opts.needed.is_none_or(|n| n.intersects(rect))
     }
 
     /// Number of pixels.

@@ -1,6 +1,6 @@
 //! What a render is asked to do.
 
-use crate::render::bounds::store::GridCache;
+use crate::cache::Cache;
 use crate::render::error::RenderError;
 use std::fmt;
 use std::sync::atomic::AtomicBool;
@@ -255,9 +255,13 @@ pub struct RenderOptions {
     /// part (a tile): the camera, and every choice that depends on the
     /// image's size, are the whole image's.
     pub part: Option<ImagePart>,
+    /// Only these pixels (and the pixels they look at) are wanted, as of a
+    /// tile in its margin: samples that touch none of them are not marched,
+    /// and their pixels are left as misses. `None`: every pixel.
+    pub needed: Option<Rect>,
     /// Where grids of local bounds are kept and looked up
-    /// ([`crate::render::bounds::store`]); `None`: each render builds its own.
-    pub grid_cache: Option<GridCache>,
+    /// ([`crate::cache`]); `None`: each render builds its own.
+    pub cache: Option<Cache>,
 }
 
 /// The place of a rendered part in the whole image.
@@ -301,7 +305,8 @@ impl RenderOptions {
             prune: true,
             frame_interval: Duration::from_millis(100),
             part: None,
-            grid_cache: None,
+            needed: None,
+            cache: None,
         }
     }
 
