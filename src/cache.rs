@@ -12,8 +12,10 @@
 
 use crate::tape::hash128;
 use glam::DVec3;
+use std::collections::HashMap;
 use std::hash::Hash;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 /// The first bytes of an entry, with the format's version.
 const MAGIC: &[u8; 8] = b"IMPCACH1";
@@ -68,19 +70,35 @@ impl CacheUse {
     }
 }
 
-/// A directory of entries.
-#[derive(Clone, Debug, PartialEq, Eq)]
+/// Entries held in memory, by kind and key.
+type Held = Arc<Mutex<HashMap<(String, u128), Arc<Vec<u8>>>>>;
+
+/// A directory of entries, or entries held in memory for the runs of one
+/// process (the frames of an animation whose surface does not move).
+#[derive(Clone, Debug)]
 pub struct Cache {
     dir: PathBuf,
+    held: Option<Held>,
 }
 
 impl Cache {
     /// The cache in `dir` (created when the first entry is stored).
     pub fn new(dir: impl Into<PathBuf>) -> Cache {
-        Cache { dir: dir.into() }
+        Cache {
+            dir: dir.into(),
+            held: None,
+        }
     }
 
-    /// The directory.
+    /// A cache in memory, for this process only.
+    pub fn in_memory() -> Cache {
+        Cache {
+            dir: PathBuf::new(),
+            held: Some(Held::default()),
+        }
+    }
+
+    /// The directory (empty for a cache in memory).
     pub fn dir(&self) -> &Path {
         &self.dir
     }
@@ -92,6 +110,10 @@ impl Cache {
     /// The bytes stored as `kind` under `key`, if the file is there, whole
     /// and of that key.
     pub fn load(&self, kind: &str, key: u128) -> Option<Vec<u8>> {
+        if let Some(held) = &self.held {
+            let held = held.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            return held.get(&(kind.to_string(), key)).map(|b| b.to_vec());
+        }
         let bytes = std::fs::read(self.path(kind, key)).ok()?;
         let (body, sum) = bytes.split_at_checked(bytes.len().checked_sub(16)?)?;
         (u128::from_le_bytes(sum.try_into().ok()?) == hash128(&body)).then_some(())?;
@@ -104,6 +126,11 @@ impl Cache {
     /// renamed into place: runs that store the same key write the same
     /// bytes). Errors are the caller's to report.
     pub fn store(&self, kind: &str, key: u128, payload: &[u8]) -> std::io::Result<()> {
+        if let Some(held) = &self.held {
+            let mut held = held.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            held.insert((kind.to_string(), key), Arc::new(payload.to_vec()));
+            return Ok(());
+        }
         let mut w = Writer::default();
         w.bytes.extend_from_slice(MAGIC);
         w.u128(key);
@@ -288,5 +315,17 @@ mod tests {
         std::fs::write(&path, &whole).expect("writes");
         assert_eq!(cache.load("x", k), Some(payload));
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_cache_in_memory_is_shared_by_its_clones() {
+        let cache = Cache::in_memory();
+        let other = cache.clone();
+        let k = key(&"m");
+        assert!(cache.load("x", k).is_none());
+        other.store("x", k, b"abc").expect("stores");
+        assert_eq!(cache.load("x", k).as_deref(), Some(&b"abc"[..]));
+        assert!(cache.load("y", k).is_none());
+        assert!(Cache::in_memory().load("x", k).is_none(), "another cache");
     }
 }

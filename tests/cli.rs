@@ -996,6 +996,40 @@ fn an_animation_frame_is_the_render_at_its_time_and_a_rerun_resumes() {
 }
 
 #[test]
+fn a_turntable_frame_is_the_same_rendered_alone() {
+    // The frames of a turntable share their bound and grid in memory: each
+    // is still the image it is rendered alone.
+    let dir = test_dir("turntable");
+    let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/examples");
+    let file = format!("{examples}/csg.imp");
+    let (all, alone) = (dir.join("all"), dir.join("alone"));
+    let anim = |out: &std::path::Path, extra: &[&str]| {
+        let base = [
+            "animate",
+            &file,
+            "-o",
+            out.to_str().unwrap(),
+            "--frames",
+            "4",
+            "--turntable",
+            "90",
+            "--size",
+            "80x60",
+        ];
+        run_ok(&[&base[..], extra].concat());
+    };
+    anim(&all, &[]);
+    anim(&alone, &["--frame", "3"]);
+    let frame = |d: &std::path::Path| std::fs::read(d.join("frame_00003.png")).unwrap();
+    assert!(frame(&all) == frame(&alone), "frame 3 differs when rendered alone");
+    assert!(
+        std::fs::read(all.join("frame_00001.png")).unwrap() != frame(&all),
+        "the turn moved nothing"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn the_camera_flags_frame_a_vm_model() {
     let dir = test_dir("camera");
     let model = dir.join("ball.vm");

@@ -5,6 +5,7 @@
 use super::input::{compile_with_inputs, finite_numbers, read_text};
 use super::render::{choose_bound, warn_of, ImageArgs};
 use super::{CliError, SurfaceArgs};
+use crate::cache::Cache;
 use crate::compile::Inputs;
 use crate::json::Json;
 use crate::render::{render, scene_of, stage_bytes, stage_png, stage_text, RenderError, TapeField};
@@ -108,7 +109,7 @@ fn frame_path(dir: &Path, k: u32) -> PathBuf {
 
 /// Renders the frames not yet in the directory, then the animated PNG;
 /// exit 0, or 2 on errors.
-pub fn run(a: AnimateArgs) -> Result<u8, CliError> {
+pub fn run(mut a: AnimateArgs) -> Result<u8, CliError> {
     if a.time_range.is_some() && a.surface.time.is_some() {
         return Err(CliError::Usage(
             "--time and --time-range: give one (a still time, or a range)".into(),
@@ -121,6 +122,12 @@ pub fn run(a: AnimateArgs) -> Result<u8, CliError> {
         )));
     }
     let text = read_text(&a.surface.file)?;
+    if a.image.cache().is_none() && !moves(&a, &text)? {
+        // Every frame has the same surface, so the same bound and grid of
+        // local bounds: the first frames compute them, the others load them.
+        a.image.shared_cache = Some(Cache::in_memory());
+    }
+    let a = a;
     let dir = &a.output;
     prepare_dir(dir, &a.manifest())?;
     let cancel = Arc::new(AtomicBool::new(false));
@@ -222,6 +229,17 @@ enum Outcome {
     Rendered,
     /// Ctrl-C stopped it: nothing was written.
     Stopped,
+}
+
+/// Whether the animation's surface changes from frame to frame (it uses
+/// the time, over a range of times).
+fn moves(a: &AnimateArgs, text: &str) -> Result<bool, CliError> {
+    let inputs = Inputs {
+        time: a.time_of(1),
+        params: a.surface.params.clone(),
+    };
+    let loaded = compile_with_inputs(&a.surface.file, text, a.surface.bounds, &inputs)?;
+    Ok(loaded.surface.uses_time && a.time_of(1) != a.time_of(a.frames))
 }
 
 /// Renders frame `k` and writes it (atomically).

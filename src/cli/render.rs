@@ -102,14 +102,21 @@ pub struct ImageArgs {
     /// surface at one size then compute them once (the image is the same).
     #[arg(long, value_name = "DIR")]
     cache: Option<PathBuf>,
+    /// A cache that the command sets up itself (the frames of an animation
+    /// share one in memory where the surface does not move).
+    #[arg(skip)]
+    pub(crate) shared_cache: Option<Cache>,
     #[command(flatten)]
     pub(crate) camera: super::CameraArgs,
 }
 
 impl ImageArgs {
-    /// The cache `--cache` names, if any.
+    /// The cache `--cache` names, else the command's own, if any.
     pub(crate) fn cache(&self) -> Option<Cache> {
-        self.cache.as_ref().map(Cache::new)
+        self.cache
+            .as_ref()
+            .map(Cache::new)
+            .or_else(|| self.shared_cache.clone())
     }
 
     /// Render options for the whole image of `surface` with the bound `lipschitz`.
