@@ -114,7 +114,11 @@ impl Cache {
             let held = held.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
             return held.get(&(kind.to_string(), key)).map(|b| b.to_vec());
         }
-        let bytes = std::fs::read(self.path(kind, key)).ok()?;
+        // A regular file only: a FIFO or a device there would block or
+        // never end.
+        let path = self.path(kind, key);
+        std::fs::metadata(&path).ok().filter(std::fs::Metadata::is_file)?;
+        let bytes = std::fs::read(path).ok()?;
         let (body, sum) = bytes.split_at_checked(bytes.len().checked_sub(16)?)?;
         (u128::from_le_bytes(sum.try_into().ok()?) == hash128(&body)).then_some(())?;
         let mut r = Reader::new(body);
@@ -137,6 +141,9 @@ impl Cache {
         w.bytes.extend_from_slice(payload);
         let sum = hash128(&w.bytes.as_slice());
         w.u128(sum);
+        if self.dir.exists() && !self.dir.is_dir() {
+            return Err(std::io::Error::other("it is not a directory"));
+        }
         std::fs::create_dir_all(&self.dir)?;
         let path = self.path(kind, key);
         let tmp = temp_beside(&path);
@@ -314,6 +321,24 @@ mod tests {
         assert!(cache.load("x", other).is_none());
         std::fs::write(&path, &whole).expect("writes");
         assert_eq!(cache.load("x", k), Some(payload));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_device_or_a_directory_in_an_entrys_place_is_a_miss() {
+        let dir = tempdir("special");
+        let cache = Cache::new(&dir);
+        let k = key(&"special");
+        std::os::unix::fs::symlink("/dev/zero", cache.path("x", k)).expect("links");
+        assert!(cache.load("x", k).is_none(), "/dev/zero is read whole");
+        let d = key(&"dir");
+        std::fs::create_dir(cache.path("x", d)).expect("creates");
+        assert!(cache.load("x", d).is_none());
+        // A cache directory that is a file says so.
+        let file = Cache::new(dir.join("file"));
+        std::fs::write(dir.join("file"), "").expect("writes");
+        let e = file.store("x", k, b"abc").unwrap_err();
+        assert!(e.to_string().contains("not a directory"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -1019,9 +1019,19 @@ fn a_turntable_frame_is_the_same_rendered_alone() {
         run_ok(&[&base[..], extra].concat());
     };
     anim(&all, &[]);
-    anim(&alone, &["--frame", "3"]);
+    let cache = dir.join("cache");
+    anim(&alone, &["--frame", "3", "--cache", cache.to_str().unwrap()]);
     let frame = |d: &std::path::Path| std::fs::read(d.join("frame_00003.png")).unwrap();
     assert!(frame(&all) == frame(&alone), "frame 3 differs when rendered alone");
+    // The cache changes no frame, so a run without it goes on in the same directory.
+    anim(&alone, &[]);
+    for k in 1..=4 {
+        let name = format!("frame_0000{k}.png");
+        assert!(
+            std::fs::read(all.join(&name)).unwrap() == std::fs::read(alone.join(&name)).unwrap(),
+            "{name}"
+        );
+    }
     assert!(
         std::fs::read(all.join("frame_00001.png")).unwrap() != frame(&all),
         "the turn moved nothing"

@@ -97,7 +97,7 @@ impl AnimateArgs {
             ("turntable", Json::Num(self.turntable.unwrap_or(0.0))),
             ("params", Json::Str(params.join(" "))),
             ("bounds", Json::Str(format!("{:?}", self.surface.bounds))),
-            ("image", Json::Str(format!("{:?}", self.image))),
+            ("image", Json::Str(format!("{:?}", self.image.without_cache()))),
         ])
     }
 }

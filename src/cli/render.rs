@@ -111,6 +111,16 @@ pub struct ImageArgs {
 }
 
 impl ImageArgs {
+    /// The same flags without the cache, which changes no image (what an
+    /// animation's frames must agree on).
+    pub(crate) fn without_cache(&self) -> ImageArgs {
+        ImageArgs {
+            cache: None,
+            shared_cache: None,
+            ..self.clone()
+        }
+    }
+
     /// The cache `--cache` names, else the command's own, if any.
     pub(crate) fn cache(&self) -> Option<Cache> {
         self.cache

@@ -317,6 +317,9 @@ fn compile_program(program: &Program, inputs: &Inputs, ranged_as_ops: bool) -> R
     })
 }
 
+/// What a `param`'s range is called in its errors.
+const RANGE: &str = "a parameter's range";
+
 /// The `param` statement `name = default [in [low, high]]` (the whole
 /// statement at `span`) with the value `given` from outside, if any: the
 /// value it compiles to. The default and the given value must be finite
@@ -331,7 +334,18 @@ fn param(
     scope: &Scope,
 ) -> Result<Param, Diagnostic> {
     let mut number = |e: &Expr, what: &str| -> Result<f64, Diagnostic> {
+        // A range that moved with the time would give every frame its own
+        // "one bound over the range".
+        let timed_before = std::mem::replace(&mut l.uses_time, false);
         let v = l.expr(e, scope)?.constant_scalar(&l.graph, e.span, what)?;
+        let timed_here = l.uses_time;
+        l.uses_time |= timed_before;
+        if timed_here && what == RANGE {
+            return Err(Diagnostic::new(
+                e.span,
+                "a parameter's range cannot depend on the time `t`: give numbers",
+            ));
+        }
         match v.is_finite() {
             true => Ok(v),
             false => Err(Diagnostic::new(
@@ -343,7 +357,7 @@ fn param(
     let value = number(default, "a parameter's default")?;
     let range = match range {
         Some((lo, hi)) => {
-            let r = (number(lo, "a parameter's range")?, number(hi, "a parameter's range")?);
+            let r = (number(lo, RANGE)?, number(hi, RANGE)?);
             if r.0 > r.1 {
                 return Err(Diagnostic::new(
                     Span::new(lo.span.start, hi.span.end),

@@ -640,6 +640,18 @@ fn params_out_of_their_range_are_errors_at_the_statement() {
     assert!(err("param r = 1; param r = 2; surface x;").contains("`r` is already defined"));
     assert!(err("param pi = 1; surface x;").contains("built-in"));
     assert!(err("param r = 1 in [0, ]; surface x;").contains("expected an expression"));
+    // A range that moved with the time would not be one range for all frames,
+    // even where the time was used before it.
+    for src in [
+        "param r = 0.5 in [0.2, 0.3 + 2 * t]; surface length(p) - r;",
+        "let w = t; param r = 0.5 in [0.2 * (1 + t), 1]; surface length(p) - r + w;",
+    ] {
+        let e = compile_source_with(src, &given(0.5, &[])).unwrap_err();
+        assert!(e.message.contains("cannot depend on the time"), "{}", e.message);
+        assert!(src[e.span.start..e.span.end].contains('t'), "{:?}", e.span);
+    }
+    // A file that defines its own `t` may use it there: a constant.
+    assert!(compile_source("let t = 2; param r = 0.5 in [0, t]; surface length(p) - r;").is_ok());
 }
 
 #[test]
