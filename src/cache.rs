@@ -109,10 +109,12 @@ impl Cache {
 
     /// The bytes stored as `kind` under `key`, if the file is there, whole
     /// and of that key.
-    pub fn load(&self, kind: &str, key: u128) -> Option<Vec<u8>> {
+    pub fn load(&self, kind: &str, key: u128) -> Option<Entry> {
         if let Some(held) = &self.held {
             let held = held.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-            return held.get(&(kind.to_string(), key)).map(|b| b.to_vec());
+            let bytes = held.get(&(kind.to_string(), key))?.clone();
+            let end = bytes.len();
+            return Some(Entry { bytes, start: 0, end });
         }
         // A regular file only: a FIFO or a device there would block or
         // never end.
@@ -123,7 +125,12 @@ impl Cache {
         (u128::from_le_bytes(sum.try_into().ok()?) == hash128(&body)).then_some(())?;
         let mut r = Reader::new(body);
         (r.take(8)? == MAGIC && r.u128()? == key).then_some(())?;
-        Some(body[r.at..].to_vec())
+        let (start, end) = (r.at, body.len());
+        Some(Entry {
+            bytes: Arc::new(bytes),
+            start,
+            end,
+        })
     }
 
     /// Stores `payload` as `kind` under `key`, atomically (a file of its own
@@ -152,6 +159,21 @@ impl Cache {
             .inspect_err(|_| {
                 let _ = std::fs::remove_file(&tmp);
             })
+    }
+}
+
+/// The payload of an entry as loaded (not copied out of the file's bytes).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Entry {
+    bytes: Arc<Vec<u8>>,
+    start: usize,
+    end: usize,
+}
+
+impl Entry {
+    /// The bytes stored.
+    pub fn payload(&self) -> &[u8] {
+        &self.bytes[self.start..self.end]
     }
 }
 
@@ -300,7 +322,7 @@ mod tests {
         assert_ne!(k, key(&"two"));
         assert!(cache.load("x", k).is_none());
         cache.store("x", k, &payload).expect("stores");
-        assert_eq!(cache.load("x", k), Some(payload.clone()));
+        assert_eq!(cache.load("x", k).as_ref().map(Entry::payload), Some(&payload[..]));
         assert!(cache.load("y", k).is_none(), "another kind");
         let path = cache.path("x", k);
         let whole = std::fs::read(&path).expect("reads");
@@ -320,7 +342,7 @@ mod tests {
         std::fs::write(cache.path("x", other), &whole).expect("writes");
         assert!(cache.load("x", other).is_none());
         std::fs::write(&path, &whole).expect("writes");
-        assert_eq!(cache.load("x", k), Some(payload));
+        assert_eq!(cache.load("x", k).as_ref().map(Entry::payload), Some(&payload[..]));
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -349,7 +371,7 @@ mod tests {
         let k = key(&"m");
         assert!(cache.load("x", k).is_none());
         other.store("x", k, b"abc").expect("stores");
-        assert_eq!(cache.load("x", k).as_deref(), Some(&b"abc"[..]));
+        assert_eq!(cache.load("x", k).as_ref().map(Entry::payload), Some(&b"abc"[..]));
         assert!(cache.load("y", k).is_none());
         assert!(Cache::in_memory().load("x", k).is_none(), "another cache");
     }

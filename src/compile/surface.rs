@@ -250,8 +250,8 @@ impl Surface {
         };
         let box_bits = [self.bounds.lo, self.bounds.hi].map(|c| c.map(f64::to_bits));
         let key = crate::cache::key(&("bound", self.bound_tape().content_hash(), box_bits, format!("{opts:?}")));
-        let loaded = cache.load("bound", key).and_then(|bytes| {
-            let mut r = crate::cache::Reader::new(&bytes);
+        let loaded = cache.load("bound", key).and_then(|entry| {
+            let mut r = crate::cache::Reader::new(entry.payload());
             Bound::read(&mut r).filter(|_| r.at_end())
         });
         if let Some(b) = loaded {

@@ -43,8 +43,8 @@ impl BuildCounts {
 /// The grid stored under `key` and its build's counts, if there is one and
 /// it reads back whole.
 pub fn load_grid(cache: &Cache, key: u128) -> Option<(LocalBounds, BuildCounts)> {
-    let bytes = cache.load(KIND, key)?;
-    let mut r = Reader::new(&bytes);
+    let entry = cache.load(KIND, key)?;
+    let mut r = Reader::new(entry.payload());
     let counts = BuildCounts {
         points: r.u64()?,
         ops: r.u64()?,
