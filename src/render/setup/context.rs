@@ -238,7 +238,10 @@ impl<'f> Ctx<'f> {
             prune: opts.prune,
         };
         // The key hashes the whole tape: only worked out for a cache.
-        let cache = opts.cache.as_ref().and_then(|c| Some((c, self.grid_key(plan, refine_given)?)));
+        let cache = opts
+            .cache
+            .as_ref()
+            .and_then(|c| Some((c, self.grid_key(plan, refine_given)?)));
         let loaded = cache.and_then(|(cache, key)| load_grid(cache, key));
         let built = match loaded {
             Some((local, counts)) => {
