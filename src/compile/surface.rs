@@ -249,8 +249,13 @@ impl Surface {
             return (self.automatic_bound(opts), CacheUse::Off);
         };
         let box_bits = [self.bounds.lo, self.bounds.hi].map(|c| c.map(f64::to_bits));
-        let key = crate::cache::key(&("bound", self.bound_tape().content_hash(), box_bits, format!("{opts:?}")));
-        let loaded = cache.load("bound", key).and_then(|entry| {
+        let key = crate::cache::key(&(
+            BOUND_KIND,
+            self.bound_tape().content_hash(),
+            box_bits,
+            format!("{opts:?}"),
+        ));
+        let loaded = cache.load(BOUND_KIND, key).and_then(|entry| {
             let mut r = crate::cache::Reader::new(entry.payload());
             Bound::read(&mut r).filter(|_| r.at_end())
         });
@@ -263,7 +268,7 @@ impl Surface {
         }
         let mut w = crate::cache::Writer::default();
         b.write(&mut w);
-        (b, CacheUse::of_store(cache.store("bound", key, &w.into_bytes())))
+        (b, CacheUse::of_store(cache.store(BOUND_KIND, key, &w.into_bytes())))
     }
 
     /// The names of the params over whose whole range the automatic bound
@@ -336,6 +341,9 @@ impl Surface {
         Some(format!("--param {unknown}: {name} has no `param {unknown}` ({has})"))
     }
 }
+
+/// The kind of the automatic bound's entries in a cache.
+const BOUND_KIND: &str = "bound";
 
 /// Settings of the params at random points of their ranges that
 /// [`Surface::sampled_gradients`] samples, besides their ends and middles.

@@ -164,7 +164,6 @@ impl LocalBounds {
     fn grid(field: &dyn Field, lipschitz: f64, cells: u32, build: &Build) -> Option<(LocalBounds, Vec<CellFacts>)> {
         let (lo, hi) = field.bounds();
         let n = cells.max(1) as usize;
-        let size = (hi - lo) / n as f64;
         // Cells by bricks, so that each chunk of the build is a compact
         // region over which the tape prunes well.
         let order = brick_order(n);
@@ -206,22 +205,35 @@ impl LocalBounds {
             .par_chunks(levels)
             .map(|h| h.iter().take_while(|h| !h.may_vanish).count() as u8)
             .collect();
+        let grid = LocalBounds::assemble((lo, hi), n, lipschitz, facts, quiet, None);
+        Some((grid, cells))
+    }
+
+    /// The grid of `n^3` cells over the box `lo..hi` with these facts, its
+    /// scales worked out from the box (by the build and by a load alike, so
+    /// a loaded grid looks cells up as the built one does).
+    fn assemble(
+        (lo, hi): (DVec3, DVec3),
+        n: usize,
+        lipschitz: f64,
+        facts: Vec<CellFacts>,
+        quiet: Vec<u8>,
+        fine: Option<Fine>,
+    ) -> LocalBounds {
         let extent = hi - lo;
-        let scale = DVec3::select(extent.cmpgt(DVec3::ZERO), n as f64 / extent, DVec3::ZERO);
-        let grid = LocalBounds {
+        LocalBounds {
             lo,
             hi,
             n,
-            scale,
-            size,
+            scale: DVec3::select(extent.cmpgt(DVec3::ZERO), n as f64 / extent, DVec3::ZERO),
+            size: extent / n as f64,
             diag: extent.length(),
             lipschitz,
-            reach,
+            reach: reaches(n),
             facts,
             quiet,
-            fine: None,
-        };
-        Some((grid, cells))
+            fine,
+        }
     }
 
     /// The grid with `m^3` fine cells in each cell where f may vanish, `m =
@@ -264,8 +276,7 @@ impl LocalBounds {
         let lipschitz = r.f64()?;
         let facts = read_facts(r)?;
         let quiet = r.bytes()?;
-        let reach = reaches(n);
-        let levels = reach.len();
+        let levels = reaches(n).len();
         let cells = n * n * n;
         let fits =
             facts.len() == cells * levels && quiet.len() == cells && quiet.iter().all(|&q| usize::from(q) <= levels);
@@ -274,21 +285,8 @@ impl LocalBounds {
             1 => Some(Fine::read(r, n)?),
             _ => return None,
         };
-        let extent = hi - lo;
         let ok = fits && lo.is_finite() && hi.is_finite() && lo.cmple(hi).all();
-        ok.then(|| LocalBounds {
-            lo,
-            hi,
-            n,
-            scale: DVec3::select(extent.cmpgt(DVec3::ZERO), n as f64 / extent, DVec3::ZERO),
-            size: extent / n as f64,
-            diag: extent.length(),
-            lipschitz,
-            reach,
-            facts,
-            quiet,
-            fine,
-        })
+        ok.then(|| LocalBounds::assemble((lo, hi), n, lipschitz, facts, quiet, fine))
     }
 
     /// Bytes a grid of `cells^3` cells takes while being built (its
